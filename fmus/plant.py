@@ -1,0 +1,106 @@
+"""The real 5R robot as a simulated plant: task-space state integrated with the torque held.
+
+The state is the TCP position and velocity ``(x, y, vx, vy)``; the actuated joint angles
+follow from the inverse kinematics in the plant's fixed working mode. Over one
+communication step the torque is held (zero-order hold) and the state is integrated with
+the classical fourth-order Runge-Kutta method on ``substeps`` equal sub-intervals. With the
+default of 4 sub-steps per 10 ms the position error against an adaptive reference solution
+(scipy ``solve_ivp``, DOP853, rtol 1e-10) stays below 1e-8 m over 1.5 s of aggressive motion
+(``tests/test_plant_fmu.py`` measures it through the FMU).
+"""
+
+from __future__ import annotations
+
+import math
+
+from .robot import (ELBOWS_OUT, KinematicsError, RobotParameters, forward_dynamics,
+                    inverse_kinematics, joint_rates, singularity_margins)
+
+#: Smallest |sin| singularity margin accepted for an initial pose.
+MIN_SINGULARITY_MARGIN = 1e-3
+
+
+class RobotPlant:
+    """Numerical model of the real robot.
+
+    Parameters
+    ----------
+    params : RobotParameters
+        The real robot's parameters.
+    x0, y0 : float
+        Initial TCP position [m]; the robot starts at rest.
+    substeps : int
+        RK4 sub-steps per call of :meth:`step`.
+    working_mode : (int, int)
+        Working mode of the inverse kinematics.
+
+    Raises
+    ------
+    KinematicsError
+        If the initial pose is out of reach or at a singularity.
+    """
+
+    def __init__(self, params: RobotParameters, x0: float, y0: float, substeps: int = 4,
+                 working_mode: tuple[int, int] = ELBOWS_OUT) -> None:
+        if int(substeps) < 1:
+            raise ValueError(f"substeps must be at least 1, got {substeps}")
+        self.params = params
+        self.substeps = int(substeps)
+        self.working_mode = working_mode
+        check_pose(params, x0, y0, working_mode)
+        self.state = (float(x0), float(y0), 0.0, 0.0)
+
+    def derivative(self, state: tuple[float, float, float, float],
+                   tau1: float, tau2: float) -> tuple[float, float, float, float]:
+        """Time derivative ``(vx, vy, ax, ay)`` of the state under torques ``tau1, tau2``."""
+        x, y, vx, vy = state
+        q1, q2 = inverse_kinematics(self.params, x, y, self.working_mode)
+        ax, ay = forward_dynamics(self.params, x, y, vx, vy, tau1, tau2, q1, q2)
+        return vx, vy, ax, ay
+
+    def step(self, tau1: float, tau2: float, dt: float) -> tuple[float, float, float, float]:
+        """Advance the state by ``dt`` seconds with the torques held; returns the new state."""
+        h = dt / self.substeps
+        s = self.state
+        f = self.derivative
+        for _ in range(self.substeps):
+            k1 = f(s, tau1, tau2)
+            k2 = f(tuple(si + 0.5 * h * ki for si, ki in zip(s, k1)), tau1, tau2)
+            k3 = f(tuple(si + 0.5 * h * ki for si, ki in zip(s, k2)), tau1, tau2)
+            k4 = f(tuple(si + h * ki for si, ki in zip(s, k3)), tau1, tau2)
+            s = tuple(si + h / 6.0 * (a + 2.0 * b + 2.0 * c + d)
+                      for si, a, b, c, d in zip(s, k1, k2, k3, k4))
+        if not all(math.isfinite(v) for v in s):
+            raise FloatingPointError("the plant state became non-finite")
+        self.state = s
+        return s
+
+    def joint_measurements(self) -> tuple[float, float, float, float]:
+        """What the encoders see: ``(q1, q2, dq1, dq2)`` [rad, rad/s]."""
+        x, y, vx, vy = self.state
+        q1, q2 = inverse_kinematics(self.params, x, y, self.working_mode)
+        dq1, dq2 = joint_rates(self.params, x, y, vx, vy, q1, q2)
+        return q1, q2, dq1, dq2
+
+
+def check_pose(params: RobotParameters, x: float, y: float,
+               working_mode: tuple[int, int] = ELBOWS_OUT,
+               min_margin: float = MIN_SINGULARITY_MARGIN) -> tuple[float, float]:
+    """Check that ``(x, y)`` is reachable and clear of singularities; return the margins.
+
+    Raises
+    ------
+    KinematicsError
+        Naming the pose and the violated condition.
+    """
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise KinematicsError(f"TCP position ({x}, {y}) is not finite")
+    q1, q2 = inverse_kinematics(params, x, y, working_mode)
+    serial, parallel = singularity_margins(params, x, y, q1, q2)
+    if serial < min_margin:
+        raise KinematicsError(
+            f"TCP ({x:.6g}, {y:.6g}) m is at a serial singularity (margin {serial:.3g} < {min_margin})")
+    if parallel < min_margin:
+        raise KinematicsError(
+            f"TCP ({x:.6g}, {y:.6g}) m is at a parallel singularity (margin {parallel:.3g} < {min_margin})")
+    return serial, parallel
