@@ -1,0 +1,53 @@
+"""Generic fixed-step co-simulation master for FMI 2.0 Co-Simulation FMUs (via fmpy).
+
+The package knows FMI and block diagrams, nothing of the models it runs:
+
+- :mod:`orchestrator.scenario`: the TOML scenario format (components, parameters,
+  connections, master settings, named variants) and its two-stage validation.
+- :mod:`orchestrator.fmu`: :class:`FMUInstance`, a thin wrapper of one FMU instance over
+  ``fmpy.fmi2.FMU2Slave`` (extraction into a folder that is always removed, per-instance
+  log capture, errors that name the instance and the FMI call).
+- :mod:`orchestrator.master`: the Gauss-Seidel and Jacobi masters, :class:`CoSimulation`
+  (open / initialise / step / reset / close) and :func:`simulate`.
+- :mod:`orchestrator.results`: :class:`SimulationResult` and atomic CSV files.
+
+Typical use::
+
+    from orchestrator import simulate, write_csv
+    result = simulate("scenarios/closed_loop.toml", variant="rmpct")
+    write_csv(result, "results/rmpct.csv")
+"""
+
+import logging as _logging
+
+from .fmu import FMUError, FMUInstance
+from .master import CoSimulation, SimulationError, simulate
+from .results import SimulationResult, read_csv, write_csv
+from .scenario import (Component, Connection, Scenario, ScenarioError, expand_connections,
+                       load_scenario, read_model_descriptions, scenario_from_dict,
+                       validate_against_fmus, validate_scenario)
+
+# FMU log messages go to the logger "orchestrator.fmu"; silent unless the application
+# configures logging (errors also appear in the exceptions).
+_logging.getLogger("orchestrator").addHandler(_logging.NullHandler())
+
+__all__ = [
+    "CoSimulation",
+    "Component",
+    "Connection",
+    "FMUError",
+    "FMUInstance",
+    "Scenario",
+    "ScenarioError",
+    "SimulationError",
+    "SimulationResult",
+    "expand_connections",
+    "load_scenario",
+    "read_csv",
+    "read_model_descriptions",
+    "scenario_from_dict",
+    "simulate",
+    "validate_against_fmus",
+    "validate_scenario",
+    "write_csv",
+]
