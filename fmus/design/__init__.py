@@ -1,0 +1,1 @@
+"""Offline robust design: sets, gains, invariant sets."""
