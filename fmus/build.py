@@ -34,7 +34,7 @@ PROJECT_VERSION = "0.1.0"
 
 #: Run-time code embedded in every FMU (paths relative to the ``fmus`` package).
 RUNTIME_FILES: tuple[str, ...] = (
-    "slave_base.py", "plant.py", "estimator.py", "reference.py", "robot", "control",
+    "slave_base.py", "controller_slave.py", "plant.py", "estimator.py", "reference.py", "robot", "control",
 )
 #: Build-time code whose changes must rebuild every FMU.
 BUILDER_FILES: tuple[str, ...] = ("build.py", "model_description.py")
@@ -52,6 +52,10 @@ class FmuSpec:
 FMU_SPECS: tuple[FmuSpec, ...] = (
     FmuSpec("Plant5R", "fmu_plant5r.py"),
     FmuSpec("TcpEstimator", "fmu_tcp_estimator.py"),
+    FmuSpec("Reference", "fmu_reference.py"),
+    FmuSpec("RmpcT", "fmu_rmpct.py", needs_design=True),
+    FmuSpec("Rmpc", "fmu_rmpc.py", needs_design=True),
+    FmuSpec("Ctc", "fmu_ctc.py", needs_design=True),
 )
 
 

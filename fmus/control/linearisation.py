@@ -1,0 +1,44 @@
+"""Nonlinear feedback linearisation with the identified model, and the torque limit.
+
+``tau = D_hat(x_hat) u + H_hat(x_hat)`` turns the robot into two decoupled double
+integrators ``x'' = u`` (exactly, if model and estimate were perfect). The torque is then
+clipped to ``|tau_i| <= tau_max``; a clip means the design's input set did not hold and is
+counted by the caller.
+"""
+
+from __future__ import annotations
+
+from ..robot import ELBOWS_OUT, RobotParameters, inverse_dynamics
+
+
+class FeedbackLinearisation:
+    """Map a virtual input (TCP acceleration) to actuated torques.
+
+    Parameters
+    ----------
+    model : RobotParameters
+        The identified model.
+    tau_max : float
+        Torque limit of each actuator [N.m].
+    working_mode : (int, int)
+        Working mode for the inverse kinematics.
+    """
+
+    def __init__(self, model: RobotParameters, tau_max: float,
+                 working_mode: tuple[int, int] = ELBOWS_OUT) -> None:
+        if not tau_max > 0:
+            raise ValueError(f"tau_max must be positive, got {tau_max}")
+        self.model = model
+        self.tau_max = float(tau_max)
+        self.working_mode = working_mode
+
+    def torque(self, x: float, y: float, vx: float, vy: float,
+               ux: float, uy: float) -> tuple[float, float, bool]:
+        """``(tau1, tau2, clipped)`` for virtual input ``(ux, uy)`` at estimated state ``x_hat``."""
+        tau1, tau2 = inverse_dynamics(self.model, x, y, vx, vy, ux, uy, self.working_mode)
+        limit = self.tau_max
+        clipped = abs(tau1) > limit or abs(tau2) > limit
+        if clipped:
+            tau1 = max(-limit, min(limit, tau1))
+            tau2 = max(-limit, min(limit, tau2))
+        return tau1, tau2, clipped

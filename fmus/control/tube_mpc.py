@@ -1,0 +1,230 @@
+"""Tube-based robust MPC for tracking, condensed into one small dense QP per step.
+
+Two variants share Q, R, P, T, the sets and the horizon h; the only difference is the
+preview:
+
+* **RMPC-T** (the paper): a sequence of artificial references ``theta(j), j = 0..h``, each
+  penalised against the previewed reference ``r(k+j)`` with T; stage j is penalised
+  against ``x_s(j) = [theta(j); v_ff(j)]`` and ``u_s(j) = a_ff(j)``, where the feedforward
+  ``v_ff, a_ff`` is the previewed reference velocity and acceleration (``feedforward=True``,
+  the default) or zero (steady-state stage targets only). The terminal ingredient stays
+  steady-state based: cost ``|x(h) - [theta(h); 0]|_P`` and ``(x(h), theta(h)) in Omega``,
+  which keeps recursive feasibility.
+* **RMPC** (Limon/Alvarado): one ``theta`` for the whole horizon, penalised against
+  ``r(k)`` only; stage targets ``[theta; 0]`` and ``u_s = 0``.
+
+Constraints (paper eq. 3): ``x_hat - x(0) in Phi_K``, ``x(j) in Xbar``, ``u(j) in Ubar``,
+``(x(h), theta(h)) in Omega``, with the nominal dynamics ``x(j+1) = A x(j) + B u(j)``
+eliminated (condensed form). Decision vector ``z = [x(0), u(0..h-1), theta(...)]``; the
+cost is ``z'Hz/2 + (G p)'z + c(p)`` and the constraints ``A_c z <= b + E x_hat`` where
+``p`` stacks the preview ``[r, v_r, a_r](j)``. Only ``f = G p`` and the tube rows of the
+right-hand side change between steps, so the QP is set up once in DAQP (a dense dual
+active-set solver) and warm-started from the previous active set.
+
+The control is ``u = u(0) + K (x_hat - x(0))`` (paper eq. 4). If the QP fails, the shifted
+previous plan is used (``x(0) = A x_prev(0) + B u_prev(0)``, ``u(0) = u_prev(1)``), which the
+tube theory makes admissible while the disturbance stays in W; before any solution exists
+the fallback is ``u = K (x_hat - [r(0); 0])``. Every fallback is counted.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .design_data import ControllerDesign
+
+NX, NU, NTHETA = 4, 2, 2
+PREVIEW_ROWS = 6  # x, y, vx, vy, ax, ay
+
+STATUS_OPTIMAL = 1
+STATUS_FALLBACK_SHIFTED = -1
+STATUS_FALLBACK_LQR = -2
+
+
+@dataclass
+class MpcStep:
+    """Result of one control step."""
+
+    u: np.ndarray          # applied virtual input u* (2,)
+    x_bar0: np.ndarray     # nominal initial state x*(0) (4,)
+    u_bar0: np.ndarray     # nominal first input u*(0) (2,)
+    theta0: np.ndarray     # first artificial reference theta*(0) (2,)
+    status: int            # 1 optimal; negative: fallback used
+    solver_exitflag: int
+    iterations: int
+    solve_time: float      # seconds spent in the QP solver call
+    cost: float            # optimal cost including the constant term (nan on fallback)
+
+
+class CondensedTubeMpc:
+    """Condensed QP matrices of RMPC-T (``preview=True``) or RMPC (``preview=False``).
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        Offline design (matrices, sets, horizon).
+    preview : bool
+        RMPC-T (a theta per preview step) or RMPC (one theta).
+    feedforward : bool
+        RMPC-T only: use the previewed reference velocity/acceleration as stage targets.
+    """
+
+    def __init__(self, design: ControllerDesign, preview: bool, feedforward: bool = True) -> None:
+        self.design = design
+        self.preview = bool(preview)
+        self.feedforward = bool(feedforward) and self.preview
+        h = self.horizon = design.horizon
+        A, B = design.A, design.B
+        self.n_theta_blocks = h + 1 if self.preview else 1
+        nz = self.nz = NX + NU * h + NTHETA * self.n_theta_blocks
+        self.n_preview = PREVIEW_ROWS * (h + 1)
+        eye = np.eye(nz)
+        S_x0 = eye[:NX]
+        S_u = [eye[NX + NU * j: NX + NU * (j + 1)] for j in range(h)]
+        theta0 = NX + NU * h
+        S_theta = [eye[theta0 + NTHETA * (j if self.preview else 0): theta0 + NTHETA * ((j if self.preview else 0) + 1)]
+                   for j in range(h + 1)]
+        # nominal predictions x(j) = P_x[j] z
+        P_x = [S_x0]
+        for j in range(h):
+            P_x.append(A @ P_x[-1] + B @ S_u[j])
+        self.P_x, self.S_u, self.S_theta = P_x, S_u, S_theta
+
+        def pick(j, rows):  # rows of the preview vector p for step j
+            F = np.zeros((len(rows), self.n_preview))
+            for i, r in enumerate(rows):
+                F[i, PREVIEW_ROWS * j + r] = 1.0
+            return F
+
+        M_x = design.M_x
+        terms = []  # (E, F, W): residual E z - F p weighted by W
+        for j in range(h):
+            F_v = pick(j, [2, 3]) if self.feedforward else np.zeros((2, self.n_preview))
+            F_x = np.vstack([np.zeros((2, self.n_preview)), F_v])
+            terms.append((P_x[j] - M_x @ S_theta[j], F_x, design.Q))
+            F_a = pick(j, [4, 5]) if self.feedforward else np.zeros((2, self.n_preview))
+            terms.append((S_u[j], F_a, design.R))
+        terms.append((P_x[h] - M_x @ S_theta[h], np.zeros((NX, self.n_preview)), design.P))
+        for j in range(self.n_theta_blocks):
+            terms.append((S_theta[j], pick(j, [0, 1]), design.T))
+        self.H = 2.0 * sum(E.T @ W @ E for E, _, W in terms)
+        self.H = 0.5 * (self.H + self.H.T)
+        self.G = -2.0 * sum(E.T @ W @ F for E, F, W in terms)
+        self.C = sum(F.T @ W @ F for _, F, W in terms)  # constant term p' C p
+
+        sets = design.sets
+        rows, rhs = [], []
+        H_phi, h_phi = sets["Phi"].H, sets["Phi"].h
+        rows.append(-H_phi @ S_x0)
+        rhs.append(h_phi)
+        self.n_tube = H_phi.shape[0]
+        for j in range(h):
+            rows.append(sets["Xbar"].H @ P_x[j])
+            rhs.append(sets["Xbar"].h)
+        for j in range(h):
+            rows.append(sets["Ubar"].H @ S_u[j])
+            rhs.append(sets["Ubar"].h)
+        rows.append(sets["Omega"].H @ np.vstack([P_x[h], S_theta[h]]))
+        rhs.append(sets["Omega"].h)
+        self.A_c = np.vstack(rows)
+        self.b_c = np.concatenate(rhs)
+        self.H_phi = H_phi
+
+    def preview_vector(self, preview: np.ndarray) -> np.ndarray:
+        """Stack a ``(6, h+1)`` preview (rows x, y, vx, vy, ax, ay) into ``p``."""
+        return np.asarray(preview, dtype=float).T.reshape(-1)
+
+    def linear_cost(self, p: np.ndarray) -> np.ndarray:
+        """``f = G p`` of the QP for preview vector ``p``."""
+        return self.G @ p
+
+    def upper_bounds(self, x_hat: np.ndarray) -> np.ndarray:
+        """Right-hand side of ``A_c z <= b`` for the measured state ``x_hat``."""
+        b = self.b_c.copy()
+        b[:self.n_tube] -= self.H_phi @ x_hat
+        return b
+
+    def cost(self, z: np.ndarray, p: np.ndarray) -> float:
+        """Value of the MPC cost (paper eq. 3) at decision ``z``."""
+        return float(0.5 * z @ self.H @ z + (self.G @ p) @ z + p @ self.C @ p)
+
+    def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x(0), u(0..h-1) as (h, 2), theta blocks as (n, 2))`` from ``z``."""
+        h = self.horizon
+        return z[:NX], z[NX:NX + NU * h].reshape(h, NU), z[NX + NU * h:].reshape(-1, NTHETA)
+
+
+class TubeMpcController:
+    """Run-time RMPC-T / RMPC: one warm-started DAQP solve per :meth:`make_step`.
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        Offline design.
+    preview : bool
+        RMPC-T (True) or RMPC (False).
+    feedforward : bool
+        RMPC-T stage feedforward of the previewed velocity and acceleration.
+    primal_tol : float
+        DAQP primal feasibility tolerance.
+    """
+
+    def __init__(self, design: ControllerDesign, preview: bool, feedforward: bool = True,
+                 primal_tol: float = 1e-9) -> None:
+        import daqp  # imported here: the FMU builder instantiates slaves without solving
+
+        self.qp = CondensedTubeMpc(design, preview, feedforward)
+        self.design = design
+        self.K = design.K
+        self._model = daqp.Model()
+        self._blower = np.full(self.qp.A_c.shape[0], -1e30)
+        self._ready = False
+        self._primal_tol = primal_tol
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None  # (x(0), u(0..h-1))
+        self.fallback_count = 0
+
+    def _setup(self, f: np.ndarray, b: np.ndarray) -> None:
+        self._model.setup(self.qp.H, f, self.qp.A_c, b, self._blower)
+        settings = self._model.settings
+        settings.update(primal_tol=self._primal_tol, iter_limit=2000)
+        self._model.settings = settings
+        self._ready = True
+
+    def make_step(self, x_hat: np.ndarray, preview: np.ndarray) -> MpcStep:
+        """Solve the QP for measured state ``x_hat`` (4,) and preview (6, h+1); return the control."""
+        x_hat = np.asarray(x_hat, dtype=float)
+        p = self.qp.preview_vector(preview)
+        f = self.qp.G @ p
+        b = self.qp.upper_bounds(x_hat)
+        start = time.perf_counter()
+        if not self._ready:
+            self._setup(f, b)
+        else:
+            self._model.update(f=f, bupper=b)
+        z, _, exitflag, info = self._model.solve()
+        elapsed = time.perf_counter() - start
+        iterations = int(info.get("iterations", 0))
+        if exitflag == 1 and np.all(np.isfinite(z)):
+            x0, u_seq, thetas = self.qp.split(np.asarray(z))
+            self._previous = (x0.copy(), u_seq.copy())
+            u = u_seq[0] + self.K @ (x_hat - x0)
+            return MpcStep(u, x0, u_seq[0].copy(), thetas[0].copy(), STATUS_OPTIMAL, int(exitflag),
+                           iterations, elapsed, self.qp.cost(np.asarray(z), p))
+        self.fallback_count += 1
+        self._ready = False  # re-setup next time: the active set of a failed solve is no warm start
+        reference = np.asarray(preview, dtype=float)[:2, 0]
+        if self._previous is not None:
+            x_prev, u_prev = self._previous
+            x0 = self.design.A @ x_prev + self.design.B @ u_prev[0]
+            u_next = np.vstack([u_prev[1:], u_prev[-1:]])
+            self._previous = (x0, u_next)
+            u = u_next[0] + self.K @ (x_hat - x0)
+            return MpcStep(u, x0, u_next[0].copy(), reference.copy(), STATUS_FALLBACK_SHIFTED, int(exitflag),
+                           iterations, elapsed, float("nan"))
+        x_s = np.concatenate([reference, np.zeros(2)])
+        u = self.K @ (x_hat - x_s)
+        return MpcStep(u, x_s, np.zeros(2), reference.copy(), STATUS_FALLBACK_LQR, int(exitflag),
+                       iterations, elapsed, float("nan"))

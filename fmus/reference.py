@@ -1,0 +1,76 @@
+"""Reference trajectory with preview: a sinusoid (Lissajous figure) in the XY plane.
+
+``r(t) = c + s(t) * a * sin(2 pi f t + phi)`` per axis, with an optional smooth envelope
+``s(t)`` (quintic smoothstep from 0 to 1 over ``ramp_time``; 1 when ``ramp_time = 0``) so a
+robot at rest at ``c`` can start without a jump in the reference velocity. Position,
+velocity and acceleration are analytic. The preview is ``r(t + j Ts)`` for
+``j = 0 .. PREVIEW_STEPS`` (the MPC horizon h = 3 needs four points).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+#: Number of preview steps after the current point (= the MPC horizon).
+PREVIEW_STEPS = 3
+#: Names of the preview signals, per quantity: ``{q}_ref_{j}``.
+PREVIEW_QUANTITIES = ("x", "y", "vx", "vy", "ax", "ay")
+
+
+def preview_names(steps: int = PREVIEW_STEPS) -> list[str]:
+    """Signal names of the preview: ``x_ref_0 .. ay_ref_{steps}``, grouped by quantity."""
+    return [f"{q}_ref_{j}" for q in PREVIEW_QUANTITIES for j in range(steps + 1)]
+
+
+def _smoothstep(t: float, duration: float) -> tuple[float, float, float]:
+    """Quintic 0→1 envelope and its first two time derivatives."""
+    if duration <= 0.0 or t >= duration:
+        return 1.0, 0.0, 0.0
+    if t <= 0.0:
+        return 0.0, 0.0, 0.0
+    s = t / duration
+    value = s ** 3 * (10 - 15 * s + 6 * s * s)
+    d1 = 30 * s * s * (1 - s) ** 2 / duration
+    d2 = 60 * s * (1 - s) * (1 - 2 * s) / duration ** 2
+    return value, d1, d2
+
+
+@dataclass(frozen=True)
+class SinusoidalReference:
+    """Per-axis sinusoid about a centre, with an optional start-up envelope."""
+
+    center_x: float = 0.0
+    center_y: float = 0.95
+    amplitude_x: float = 0.2
+    amplitude_y: float = 0.15
+    frequency_x: float = 1.0
+    frequency_y: float = 2.0
+    phase_x: float = 0.0
+    phase_y: float = 0.0
+    ramp_time: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, value in self.__dict__.items():
+            if not math.isfinite(value):
+                raise ValueError(f"reference parameter {name} = {value} is not finite")
+        if self.ramp_time < 0:
+            raise ValueError(f"ramp_time must be >= 0, got {self.ramp_time}")
+
+    def sample(self, t: float) -> tuple[float, float, float, float, float, float]:
+        """``(x, y, vx, vy, ax, ay)`` of the reference at time ``t``."""
+        s, ds, dds = _smoothstep(t, self.ramp_time)
+        out = []
+        for c, a, f, phi in ((self.center_x, self.amplitude_x, self.frequency_x, self.phase_x),
+                             (self.center_y, self.amplitude_y, self.frequency_y, self.phase_y)):
+            w = 2.0 * math.pi * f
+            sn, cs = math.sin(w * t + phi), math.cos(w * t + phi)
+            pos, vel, acc = a * sn, a * w * cs, -a * w * w * sn
+            out.append((c + s * pos, s * vel + ds * pos, s * acc + 2 * ds * vel + dds * pos))
+        (x, vx, ax), (y, vy, ay) = out
+        return x, y, vx, vy, ax, ay
+
+    def preview(self, t: float, step: float, steps: int = PREVIEW_STEPS) -> list[float]:
+        """Samples at ``t + j*step``, ``j = 0..steps``, in the order of :func:`preview_names`."""
+        samples = [self.sample(t + j * step) for j in range(steps + 1)]
+        return [samples[j][q] for q in range(len(PREVIEW_QUANTITIES)) for j in range(steps + 1)]

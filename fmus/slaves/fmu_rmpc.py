@@ -1,0 +1,11 @@
+"""FMI slave ``Rmpc``: the baseline robust MPC for tracking (reference constant over the horizon)."""
+
+from fmus.controller_slave import TubeMpcSlave
+
+
+class Rmpc(TubeMpcSlave):
+    """Robust MPC for tracking of Limon/Alvarado: one artificial reference, penalised against r(k)."""
+
+    description = ("RMPC: tube-based robust MPC for tracking with the reference held constant over "
+                   "the horizon (h = 3), feedback-linearised with the identified 5R model")
+    uses_preview = False

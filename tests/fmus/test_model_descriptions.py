@@ -1,0 +1,28 @@
+"""Every FMU passes fmpy's validation and documents every variable with a unit."""
+
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from fmus.build import FMU_SPECS
+from fmus.model_description import UNIT_EXPONENTS
+
+MODELS = [spec.model_name for spec in FMU_SPECS]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmpy_validate_reports_no_problem(project_fmus, model):
+    problems = validate_fmu(str(project_fmus / f"{model}.fmu"))
+    assert problems == [], problems
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_every_variable_has_a_description_and_every_real_a_defined_unit(project_fmus, model):
+    md = read_model_description(str(project_fmus / f"{model}.fmu"))
+    units = {u.name for u in md.unitDefinitions}
+    assert md.defaultExperiment.stepSize == 0.01
+    assert "rmpct-5r" in md.generationTool
+    for var in md.modelVariables:
+        assert var.description, f"{model}.{var.name} has no description"
+        if var.type == "Real":
+            assert var.unit in units and var.unit in UNIT_EXPONENTS, f"{model}.{var.name}: unit {var.unit!r}"
