@@ -313,7 +313,7 @@ class Polytope:
         norms = np.linalg.norm(self.H, axis=1)
         nonzero = norms > 0.0
         H = self.H[nonzero] / norms[nonzero, None]
-        offsets = (self.h[nonzero] - H @ center) / radius
+        offsets = (self.h[nonzero] / norms[nonzero] - H @ center) / radius
         halfspaces = np.hstack([H, -offsets[:, None]])
         points = HalfspaceIntersection(halfspaces, np.zeros(2)).intersections
         hull = ConvexHull(points)

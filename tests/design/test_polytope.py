@@ -156,6 +156,8 @@ def test_vertices_2d_counter_clockwise():
     assert signed_area == pytest.approx(4.0)  # positive: counter-clockwise
     tiny = Polytope.box([1e-5, -2e-4], [3e-5, 2e-4]).vertices_2d()
     assert len(tiny) == 4 and Polytope.box([1e-5, -2e-4], [3e-5, 2e-4]).contains_all(tiny, tol=1e-15)
+    scaled = Polytope(box.H * np.array([[3.0], [0.5], [7.0], [2.0]]), box.h * np.array([3.0, 0.5, 7.0, 2.0]))
+    assert {tuple(np.round(v, 9)) for v in scaled.vertices_2d()} == {tuple(np.round(v, 9)) for v in vertices}
 
 
 # ---------------------------------------------------------------- Zonotope

@@ -1,0 +1,392 @@
+"""Performance and constraint metrics of one closed-loop run, and their comparison.
+
+:func:`summarise_run` turns a recorded run (:class:`orchestrator.results.SimulationResult`
+with the columns of :mod:`analysis.signals`) into a JSON-ready ``dict``. Schema
+``rmpct-5r.summary/1`` (units in brackets; ``null`` where a figure does not apply):
+
+=========================  ==========================================================
+key                        meaning
+=========================  ==========================================================
+``schema``                 ``"rmpct-5r.summary/1"``
+``controller``             controller name as given (``rmpct``, ``rmpc``, ``ctc``, ...)
+``mpc``                    true if the run has the MPC diagnostics columns
+``steps``                  number of rows (communication points) in the run
+``duration_s``             last minus first time [s]
+``skip_time_s``            rows with t < skip_time are left out of the error figures [s]
+``rows_evaluated``         rows with t ≥ skip_time
+``mse``                    mean over evaluated rows of |p − r|², p = TRUE TCP
+                           (``plant.x/y``), r = ``reference.x_ref_0/y_ref_0`` [m²]
+``mse_estimated``          the same with p = x̂ (``estimator.x_hat/y_hat``) [m²];
+                           null without estimator columns
+``rms_error``              sqrt(mse) [m]
+``rms_error_estimated``    sqrt(mse_estimated) [m]
+``max_error``              max |p − r| over evaluated rows (true TCP) [m]
+``mse_x``, ``mse_y``       per-axis mean squared errors (true TCP) [m²]
+``violations``             dict, counted over ALL rows (constraints hold from t = 0):
+  ``state_outside_X``      rows whose true state [x, y, vx, vy] violates X by > 1e-9
+                           (a row with a non-finite value counts as outside)
+  ``state_outside_X_max``  largest violation max(H z − h), 0 if none [m or m/s,
+                           as the rows of X are scaled]
+  ``torque_over_limit``    rows with |tau1| or |tau2| > tau_max + 1e-9
+  ``estimate_outside_X``   rows whose x̂ violates X by > 1e-9; null without x̂
+``infeasible_steps``       final value of ``controller.infeasible_steps`` (0 if absent)
+``qp_failures``            rows with ``qp_status != 1`` (MPC only, else null)
+``saturation_steps``       final value of the running ``controller.saturation_count``
+``tube_violations``        rows with x̂ − x̄*(0) ∉ Φ_K (H-rep, 1e-9 tolerance; MPC only)
+``solve_time_median_s``    median of ``controller.solve_time`` (MPC) or
+                           ``controller.compute_time`` (otherwise), all rows [s]
+``solve_time_p99_s``       99th percentile of the same (linear interpolation) [s]
+``solve_time_source``      the column the two figures above come from
+``compute_time_median_s``  median of ``controller.compute_time`` [s]
+``max_abs_tau``            max over rows and joints of |tau_i| [N.m]
+``max_speed``              max over rows of the true TCP speed sqrt(vx² + vy²) [m/s]
+``max_abs_vx``, ``max_abs_vy``  max |vx|, |vy| of the true TCP [m/s]
+``settings``               the ``settings`` argument, passed through
+=========================  ==========================================================
+
+Non-finite numbers are written to JSON as ``null`` by :func:`write_summary_json`.
+:func:`compare` makes the rows of the comparison table, with RMPC-T's MSE reduction
+``100·(1 − mse_rmpct / mse_other)`` [%] against every other controller.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from fmus.control.design_data import ControllerDesign, HalfSpaces
+from orchestrator.results import SimulationResult
+
+from . import signals as sig
+
+__all__ = ["SCHEMA", "SummaryError", "summarise_run", "compare", "write_summary_json",
+           "read_summary_json", "tracking_error"]
+
+SCHEMA = "rmpct-5r.summary/1"
+TOL = 1e-9
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
+class SummaryError(ValueError):
+    """A result cannot be summarised, or a summary file is malformed."""
+
+
+def _require(result: SimulationResult, names: tuple[str, ...] | list[str]) -> None:
+    missing = [n for n in names if n not in result]
+    if missing:
+        raise SummaryError(f"the result lacks the column(s) {', '.join(missing)}")
+
+
+def _stack(result: SimulationResult, names: tuple[str, ...]) -> np.ndarray:
+    return np.column_stack([result.column(n) for n in names])
+
+
+def _row_violations(hs: HalfSpaces, z: np.ndarray) -> np.ndarray:
+    """max(H z_k − h) per row; +inf for a row with a non-finite entry."""
+    if len(z) == 0:
+        return np.zeros(0)
+    with np.errstate(invalid="ignore"):
+        v = np.max(z @ hs.H.T - hs.h, axis=1)
+    return np.where(np.isfinite(v), v, np.inf)
+
+
+def _count_outside(v: np.ndarray) -> int:
+    return int(np.count_nonzero(v > TOL))
+
+
+def _max_violation(v: np.ndarray) -> float:
+    finite = v[np.isfinite(v)]
+    return float(max(0.0, float(np.max(finite)))) if finite.size else 0.0
+
+
+def _final_count(result: SimulationResult, name: str) -> int:
+    if name not in result or len(result) == 0:
+        return 0
+    last = result.column(name)[-1]
+    return int(round(float(last))) if math.isfinite(last) else 0
+
+
+def _stat(x: np.ndarray, fn: str) -> float | None:
+    x = x[np.isfinite(x)]
+    if not x.size:
+        return None
+    return float(np.median(x)) if fn == "median" else float(np.percentile(x, 99))
+
+
+def tracking_error(result: SimulationResult, *, estimated: bool = False) -> np.ndarray:
+    """Position error p − r per row, shape (rows, 2) [m].
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A recorded run.
+    estimated : bool
+        Use x̂ (``estimator.x_hat/y_hat``) instead of the true TCP (``plant.x/y``).
+
+    Returns
+    -------
+    np.ndarray
+        ``[x − x_ref_0, y − y_ref_0]`` per row.
+    """
+    position = sig.EST_POSITION if estimated else sig.TRUE_POSITION
+    _require(result, (*position, *sig.REF_POSITION))
+    return _stack(result, position) - _stack(result, sig.REF_POSITION)
+
+
+def summarise_run(result: SimulationResult, design: ControllerDesign, *, controller: str,
+                  settings: Mapping[str, Any], skip_time: float = 0.0) -> dict[str, Any]:
+    """Summary of one run (schema in the module docstring).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The recorded run; needs at least :data:`analysis.signals.REQUIRED`.
+    design : ControllerDesign
+        The design the controller used (X, Phi and tau_max come from it).
+    controller : str
+        Name recorded in the summary.
+    settings : mapping
+        Run settings, passed through into ``summary["settings"]``.
+    skip_time : float
+        Rows with ``t < skip_time`` are left out of the error figures (not out of the
+        constraint, timing and count figures).
+
+    Returns
+    -------
+    dict
+        The summary.
+
+    Raises
+    ------
+    SummaryError
+        If a required column is missing or no row has ``t >= skip_time``.
+    """
+    _require(result, sig.REQUIRED)
+    if len(result) == 0:
+        raise SummaryError("the result has no rows")
+    t = result.time
+    keep = t >= skip_time - 1e-12 * max(1.0, abs(skip_time))
+    if not np.any(keep):
+        raise SummaryError(f"no row has t >= skip_time = {skip_time} s (last t = {t[-1]} s)")
+    mpc = sig.is_mpc(result)
+    has_est = all(n in result for n in sig.EST_STATE)
+
+    e = tracking_error(result)[keep]
+    sq = np.sum(e ** 2, axis=1)
+    mse = float(np.mean(sq))
+    mse_est = float(np.mean(np.sum(tracking_error(result, estimated=True)[keep] ** 2, axis=1))) \
+        if has_est else None
+
+    X = design.sets["X"]
+    v_true = _row_violations(X, _stack(result, sig.TRUE_STATE))
+    taus = np.abs(_stack(result, sig.TAUS))
+    with np.errstate(invalid="ignore"):
+        over = np.any(~(taus <= design.tau_max + TOL), axis=1)
+    violations = {
+        "state_outside_X": _count_outside(v_true),
+        "state_outside_X_max": _max_violation(v_true),
+        "torque_over_limit": int(np.count_nonzero(over)),
+        "estimate_outside_X": _count_outside(_row_violations(X, _stack(result, sig.EST_STATE)))
+        if has_est else None,
+    }
+
+    qp_failures = tube_violations = None
+    if mpc:
+        status = result.column(sig.QP_STATUS)
+        qp_failures = int(np.count_nonzero(~(np.round(status) == sig.QP_SOLVED)))
+        if has_est and all(n in result for n in sig.XBAR_STATE):
+            dev = _stack(result, sig.EST_STATE) - _stack(result, sig.XBAR_STATE)
+            tube_violations = _count_outside(_row_violations(design.sets["Phi"], dev))
+    timing = sig.SOLVE_TIME if mpc and sig.SOLVE_TIME in result else sig.COMPUTE_TIME
+    times = result.column(timing) if timing in result else np.zeros(0)
+    compute = result.column(sig.COMPUTE_TIME) if sig.COMPUTE_TIME in result else np.zeros(0)
+    vel = _stack(result, (sig.TRUE_VX, sig.TRUE_VY))
+
+    def finite_max(x: np.ndarray) -> float | None:
+        x = x[np.isfinite(x)]
+        return float(np.max(x)) if x.size else None
+
+    return {
+        "schema": SCHEMA,
+        "controller": str(controller),
+        "mpc": bool(mpc),
+        "steps": int(len(result)),
+        "duration_s": float(t[-1] - t[0]),
+        "skip_time_s": float(skip_time),
+        "rows_evaluated": int(np.count_nonzero(keep)),
+        "mse": mse,
+        "mse_estimated": mse_est,
+        "rms_error": math.sqrt(mse) if math.isfinite(mse) else float("nan"),
+        "rms_error_estimated": math.sqrt(mse_est) if mse_est is not None and math.isfinite(mse_est) else mse_est,
+        "max_error": float(np.max(np.sqrt(sq))),
+        "mse_x": float(np.mean(e[:, 0] ** 2)),
+        "mse_y": float(np.mean(e[:, 1] ** 2)),
+        "violations": violations,
+        "infeasible_steps": _final_count(result, sig.INFEASIBLE_STEPS),
+        "qp_failures": qp_failures,
+        "saturation_steps": _final_count(result, sig.SATURATION_COUNT),
+        "tube_violations": tube_violations,
+        "solve_time_median_s": _stat(times, "median"),
+        "solve_time_p99_s": _stat(times, "p99"),
+        "solve_time_source": timing if timing in result else None,
+        "compute_time_median_s": _stat(compute, "median"),
+        "max_abs_tau": finite_max(taus.ravel()),
+        "max_speed": finite_max(np.hypot(vel[:, 0], vel[:, 1])),
+        "max_abs_vx": finite_max(np.abs(vel[:, 0])),
+        "max_abs_vy": finite_max(np.abs(vel[:, 1])),
+        "settings": dict(settings or {}),
+    }
+
+
+def _ordered(names: list[str], reference: str) -> list[str]:
+    known = [n for n in (reference, *sig.CONTROLLERS) if n in names]
+    known = list(dict.fromkeys(known))
+    return known + [n for n in names if n not in known]
+
+
+def _reduction(ref: Any, other: Any) -> float | None:
+    if not isinstance(ref, (int, float)) or not isinstance(other, (int, float)):
+        return None
+    if not (math.isfinite(ref) and math.isfinite(other)) or other <= 0.0:
+        return None
+    return 100.0 * (1.0 - ref / other)
+
+
+def _scaled(value: Any, factor: float) -> float | None:
+    return float(value) * factor if isinstance(value, (int, float)) else None
+
+
+def compare(summaries: Mapping[str, Mapping[str, Any]], reference: str = sig.REFERENCE_CONTROLLER
+            ) -> list[dict[str, Any]]:
+    """Rows of the comparison table, one per controller.
+
+    Parameters
+    ----------
+    summaries : mapping of str to dict
+        Controller name → summary (as :func:`summarise_run` returns).
+    reference : str
+        The controller whose MSE reduction is reported (RMPC-T).
+
+    Returns
+    -------
+    list of dict
+        Ordered reference first, then ``rmpc``, ``ctc``, then the others as given. Keys:
+        ``controller``, ``label``, ``mse``, ``mse_estimated`` [m²], ``rms_error_mm``,
+        ``max_error_mm`` [mm], ``state_outside_X``, ``torque_over_limit``,
+        ``tube_violations``, ``infeasible_steps``, ``solve_time_median_us``,
+        ``solve_time_p99_us`` [µs], ``mse_reduction_pct`` and
+        ``mse_estimated_reduction_pct`` = ``100·(1 − mse_ref / mse_other)`` [%] (None on the
+        reference's own row, when the reference is absent, or when a value is missing or
+        the other MSE is 0).
+    """
+    ref = summaries.get(reference)
+    rows = []
+    for name in _ordered(list(summaries), reference):
+        s = summaries[name]
+        viol = s.get("violations") or {}
+        is_other = ref is not None and name != reference
+        rows.append({
+            "controller": name,
+            "label": sig.label(name),
+            "mse": s.get("mse"),
+            "mse_estimated": s.get("mse_estimated"),
+            "rms_error_mm": _scaled(s.get("rms_error"), 1e3),
+            "max_error_mm": _scaled(s.get("max_error"), 1e3),
+            "state_outside_X": viol.get("state_outside_X"),
+            "torque_over_limit": viol.get("torque_over_limit"),
+            "tube_violations": s.get("tube_violations"),
+            "infeasible_steps": s.get("infeasible_steps"),
+            "solve_time_median_us": _scaled(s.get("solve_time_median_s"), 1e6),
+            "solve_time_p99_us": _scaled(s.get("solve_time_p99_s"), 1e6),
+            "mse_reduction_pct": _reduction(ref.get("mse"), s.get("mse")) if is_other else None,
+            "mse_estimated_reduction_pct":
+                _reduction(ref.get("mse_estimated"), s.get("mse_estimated")) if is_other else None,
+        })
+    return rows
+
+
+def _json_ready(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_summary_json(summary: Mapping[str, Any], path: str | os.PathLike) -> Path:
+    """Write ``summary`` to ``path`` atomically (temporary file + ``os.replace``).
+
+    Parameters
+    ----------
+    summary : mapping
+        A summary; numpy scalars and arrays are converted, non-finite floats become null.
+    path : path-like
+        Target file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = Path(path)
+    text = json.dumps(_json_ready(summary), indent=2, allow_nan=False) + "\n"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600 files; give the usual mode
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return path
+
+
+def read_summary_json(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a summary written by :func:`write_summary_json`.
+
+    Parameters
+    ----------
+    path : path-like
+        The file.
+
+    Returns
+    -------
+    dict
+        The summary.
+
+    Raises
+    ------
+    SummaryError
+        If the file is missing, not JSON, not an object, or has no ``mse``.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise SummaryError(f"{path} does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise SummaryError(f"{path} is not valid JSON: {exc}") from None
+    if not isinstance(data, dict) or "mse" not in data:
+        raise SummaryError(f"{path} is not a run summary (a JSON object with 'mse')")
+    return data

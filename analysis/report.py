@@ -1,0 +1,303 @@
+"""The run report: figures and a markdown summary regenerated from a run directory alone.
+
+Layout of a run directory::
+
+    RUN/
+      design.json              the design the controllers used
+      rmpct/signals.csv        one folder per controller (rmpct, rmpc, ctc, or any other
+      rmpct/summary.json       folder holding both files)
+      ...
+
+:func:`write_report` writes ``paths.png``, ``sets.png``, ``errors.png``, ``torques.png``,
+``speed.png`` and ``report.md`` into ``RUN/``. Everything is read and checked first, the
+figures are drawn into a temporary folder inside ``RUN/`` and only then moved into place
+(``os.replace``), ``report.md`` last: on any error nothing is left half-written.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping
+
+from fmus.control.design_data import ControllerDesign, DesignFileError, load_design
+from orchestrator.results import SimulationResult, read_csv
+
+from . import metrics, plots
+from . import signals as sig
+
+__all__ = ["ReportError", "FIGURES", "load_run", "write_report", "render_report", "format_comparison_table",
+           "markdown_comparison_table"]
+
+SIGNALS_FILE = "signals.csv"
+SUMMARY_FILE = "summary.json"
+DESIGN_FILE = "design.json"
+REPORT_FILE = "report.md"
+#: Figure files and their captions, in report order.
+FIGURES = {
+    "paths.png": "TCP paths, workspace X, tightened X̄ and the tube x̄*(t) ⊕ Φ_K (paper Fig. 2a).",
+    "sets.png": "Sets of the design per axis and the input sets (paper Fig. 2b).",
+    "errors.png": "TCP position error and MSE per controller (paper Fig. 3).",
+    "torques.png": "Actuator torques with the limit ±tau_max.",
+    "speed.png": "True TCP velocity with the bounds of X and X̄.",
+}
+_HEADER = ["controller", "MSE true [m²]", "MSE est. [m²]", "RMS err [mm]", "max err [mm]",
+           "viol. X/τ/tube", "infeasible", "solve med [µs]", "solve p99 [µs]",
+           "RMPC-T red. true [%]", "RMPC-T red. est. [%]"]
+
+
+class ReportError(RuntimeError):
+    """The run directory cannot be reported on (missing or malformed files)."""
+
+
+def _controller_dirs(run_dir: Path) -> list[Path]:
+    found = []
+    for name in sig.CONTROLLERS:
+        folder = run_dir / name
+        if folder.is_dir():
+            missing = [f for f in (SIGNALS_FILE, SUMMARY_FILE) if not (folder / f).is_file()]
+            if missing:
+                raise ReportError(f"{folder} lacks {' and '.join(missing)}")
+            found.append(folder)
+    for folder in sorted(p for p in run_dir.iterdir() if p.is_dir() and p.name not in sig.CONTROLLERS):
+        if (folder / SIGNALS_FILE).is_file() and (folder / SUMMARY_FILE).is_file():
+            found.append(folder)
+    return found
+
+
+def load_run(run_dir: str | os.PathLike) -> tuple[ControllerDesign, dict[str, SimulationResult],
+                                                  dict[str, dict[str, Any]]]:
+    """Read and check a run directory.
+
+    Parameters
+    ----------
+    run_dir : path-like
+        The run directory (layout in the module docstring).
+
+    Returns
+    -------
+    design : ControllerDesign
+        From ``design.json``.
+    results : dict of str to SimulationResult
+        Controller name → signals.
+    summaries : dict of str to dict
+        Controller name → summary.
+
+    Raises
+    ------
+    ReportError
+        If the folder, ``design.json`` or every controller folder is missing, or a file is
+        malformed or lacks a required column.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ReportError(f"run directory {run_dir} does not exist")
+    folders = _controller_dirs(run_dir)
+    if not folders:
+        raise ReportError(f"no results in {run_dir} (no controller folder with {SIGNALS_FILE} "
+                          f"and {SUMMARY_FILE})")
+    try:
+        design = load_design(run_dir / DESIGN_FILE)
+    except DesignFileError as exc:
+        raise ReportError(str(exc)) from None
+    except (OSError, ValueError, TypeError) as exc:
+        raise ReportError(f"{run_dir / DESIGN_FILE} is malformed: {exc}") from None
+    results, summaries = {}, {}
+    for folder in folders:
+        csv_path = folder / SIGNALS_FILE
+        try:
+            result = read_csv(csv_path)
+        except (OSError, ValueError, UnicodeDecodeError) as exc:
+            raise ReportError(f"{csv_path} is malformed: {exc}") from None
+        missing = [n for n in sig.REQUIRED if n not in result]
+        if missing:
+            raise ReportError(f"{csv_path} lacks the column(s) {', '.join(missing)}")
+        if len(result) == 0:
+            raise ReportError(f"{csv_path} has no rows")
+        try:
+            summaries[folder.name] = metrics.read_summary_json(folder / SUMMARY_FILE)
+        except metrics.SummaryError as exc:
+            raise ReportError(str(exc)) from None
+        results[folder.name] = result
+    return design, results, summaries
+
+
+def _fmt(value: Any, spec: str) -> str:
+    if value is None or (isinstance(value, float) and value != value):
+        return "–"
+    return format(value, spec)
+
+
+def _table_cells(summaries: Mapping[str, Mapping[str, Any]]) -> list[list[str]]:
+    cells = []
+    for row in metrics.compare(summaries):
+        viol = "/".join(_fmt(row[k], "d") for k in ("state_outside_X", "torque_over_limit", "tube_violations"))
+        cells.append([row["label"], _fmt(row["mse"], ".3e"), _fmt(row["mse_estimated"], ".3e"),
+                      _fmt(row["rms_error_mm"], ".3f"), _fmt(row["max_error_mm"], ".3f"), viol,
+                      _fmt(row["infeasible_steps"], "d"), _fmt(row["solve_time_median_us"], ".1f"),
+                      _fmt(row["solve_time_p99_us"], ".1f"), _fmt(row["mse_reduction_pct"], "+.1f"),
+                      _fmt(row["mse_estimated_reduction_pct"], "+.1f")])
+    return cells
+
+
+def format_comparison_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
+    """Plain-text comparison table (for a terminal), one line per controller.
+
+    Parameters
+    ----------
+    summaries : mapping of str to dict
+        Controller name → summary.
+
+    Returns
+    -------
+    str
+        Aligned columns (see :func:`analysis.metrics.compare`); ``–`` where not applicable.
+    """
+    rows = [_HEADER] + _table_cells(summaries)
+    widths = [max(len(r[j]) for r in rows) for j in range(len(_HEADER))]
+    lines = ["  ".join(c.ljust(w) if j == 0 else c.rjust(w) for j, (c, w) in enumerate(zip(r, widths)))
+             for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def markdown_comparison_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
+    """The comparison table as GitHub-flavoured markdown.
+
+    Parameters
+    ----------
+    summaries : mapping of str to dict
+        Controller name → summary.
+
+    Returns
+    -------
+    str
+        The table (header, alignment row, one row per controller).
+    """
+    lines = ["| " + " | ".join(_HEADER) + " |", "|" + "|".join([":---"] + ["---:"] * (len(_HEADER) - 1)) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in _table_cells(summaries)]
+    return "\n".join(lines)
+
+
+def _value(v: Any) -> str:
+    return f"`{v}`" if isinstance(v, (str, int, float, bool)) or v is None else \
+        f"`{json.dumps(v, sort_keys=True, default=str)}`"
+
+
+def _settings_section(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    settings = {name: dict(s.get("settings") or {}) for name, s in summaries.items()}
+    keys = list(dict.fromkeys(k for st in settings.values() for k in st))
+    common = [k for k in keys if all(k in st for st in settings.values())
+              and len({json.dumps(st[k], sort_keys=True, default=str) for st in settings.values()}) == 1]
+    lines = ["## Settings", ""]
+    if common:
+        lines += ["Common to every controller:", "", "| setting | value |", "|:---|:---|"]
+        first = next(iter(settings.values()))
+        lines += [f"| {k} | {_value(first[k])} |" for k in common]
+        lines.append("")
+    for name, st in settings.items():
+        own = {k: v for k, v in st.items() if k not in common}
+        if own:
+            lines.append(f"- **{sig.label(name)}**: " + ", ".join(f"{k} = {_value(v)}" for k, v in own.items()))
+    skips = {name: s.get("skip_time_s") for name, s in summaries.items()}
+    lines += ["", "MSE evaluated over t ≥ skip time: "
+              + ", ".join(f"{sig.label(n)} {_fmt(v, 'g')} s" for n, v in skips.items()) + ".", ""]
+    return lines
+
+
+def _design_section(design: ControllerDesign) -> list[str]:
+    workspace = design.raw.get("workspace") or {}
+    lines = ["## Design", "", f"- Ts = {design.Ts:g} s, horizon h = {design.horizon}, "
+             f"λ = {design.lam:g}, tau_max = {design.tau_max:g} N·m"
+             + (f", speed bound {workspace['speed_max']:g} m/s" if "speed_max" in workspace else ""),
+             "- rows per set: " + ", ".join(f"{n} {len(hs.h)}" for n, hs in design.sets.items())]
+    info = design.raw.get("info")
+    if isinstance(info, Mapping):
+        scalars = {k: v for k, v in info.items() if isinstance(v, (str, int, float, bool))}
+        if scalars:
+            lines.append("- design info: " + ", ".join(f"{k} = {_value(v)}" for k, v in scalars.items()))
+    return lines + [""]
+
+
+def _markdown(run_dir: Path, design: ControllerDesign, summaries: Mapping[str, Mapping[str, Any]]) -> str:
+    lines = [f"# Run report: {run_dir.resolve().name}", "",
+             "RMPC-T / RMPC / CTC on the 5R parallel robot (FMI co-simulation, 10 ms steps). "
+             "Regenerated from the files of this folder by `python -m analysis report`.", ""]
+    lines += _settings_section(summaries)
+    lines += _design_section(design)
+    lines += ["## Comparison", "", markdown_comparison_table(summaries), "",
+              "- MSE true: mean of |p − r|² with p the TRUE TCP (plant); MSE est.: the same with the "
+              "estimate x̂ the controllers see.",
+              "- viol. X/τ/tube: rows (over the whole run) with the true state outside X, a torque above "
+              "tau_max, and x̂ − x̄* outside Φ_K (MPC only); 1e-9 tolerance.",
+              "- RMPC-T red.: 100·(1 − MSE_RMPC-T / MSE_controller); positive means RMPC-T tracks better.",
+              "- solve times: QP solver call for the MPC controllers, whole control computation for "
+              "the others.", ""]
+    other = [(sig.label(n), s) for n, s in summaries.items()
+             if s.get("saturation_steps") or s.get("qp_failures")]
+    if other:
+        lines += ["Further counts: " + "; ".join(
+            f"{name}: {s.get('saturation_steps', 0)} saturated steps, QP failures {_fmt(s.get('qp_failures'), 'd')}"
+            for name, s in other) + ".", ""]
+    lines += ["## Figures", ""]
+    for file, caption in FIGURES.items():
+        lines += [f"![{caption}]({file})", "", f"*{caption}*", ""]
+    return "\n".join(lines)
+
+
+def write_report(run_dir: str | os.PathLike) -> Path:
+    """Regenerate every figure and ``report.md`` of a run directory.
+
+    Parameters
+    ----------
+    run_dir : path-like
+        The run directory (layout in the module docstring).
+
+    Returns
+    -------
+    Path
+        The path of ``report.md``.
+
+    Raises
+    ------
+    ReportError
+        If the directory cannot be read (see :func:`load_run`); nothing is written then.
+    """
+    return render_report(run_dir, *load_run(run_dir))
+
+
+def render_report(run_dir: str | os.PathLike, design: ControllerDesign,
+                  results: Mapping[str, SimulationResult], summaries: Mapping[str, Mapping[str, Any]]) -> Path:
+    """Write the figures and ``report.md`` of already loaded data into ``run_dir``.
+
+    Parameters
+    ----------
+    run_dir : path-like
+        Target folder (must exist).
+    design, results, summaries
+        As :func:`load_run` returns them.
+
+    Returns
+    -------
+    Path
+        The path of ``report.md``.
+    """
+    run_dir = Path(run_dir)
+    text = _markdown(run_dir, design, summaries)
+    staging = Path(tempfile.mkdtemp(dir=run_dir, prefix=".report."))
+    try:
+        plots.plot_paths(results, design, staging / "paths.png")
+        plots.plot_sets(design, staging / "sets.png")
+        plots.plot_errors(results, staging / "errors.png", summaries=summaries)
+        plots.plot_torques(results, design, staging / "torques.png")
+        plots.plot_speed(results, design, staging / "speed.png")
+        (staging / REPORT_FILE).write_text(text)
+        for file in FIGURES:
+            os.replace(staging / file, run_dir / file)
+        os.replace(staging / REPORT_FILE, run_dir / REPORT_FILE)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return run_dir / REPORT_FILE

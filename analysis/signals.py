@@ -1,0 +1,111 @@
+"""Column names of a result CSV, in one place.
+
+A result CSV (:func:`orchestrator.results.write_csv`) has a ``time`` column and one
+``component.variable`` column per recorded signal. The component names are fixed by the
+paper scenario: ``reference``, ``estimator``, ``controller`` and ``plant``. Every row
+belongs to the same communication point t_k.
+"""
+
+from __future__ import annotations
+
+#: Number of preview steps after r(t_k) (the MPC horizon h = 3 needs j = 0..3).
+PREVIEW_STEPS = 3
+#: Quantities of the reference preview.
+PREVIEW_QUANTITIES = ("x", "y", "vx", "vy", "ax", "ay")
+
+
+def reference(quantity: str, j: int = 0) -> str:
+    """Column of the reference preview: ``reference.{quantity}_ref_{j}``.
+
+    Parameters
+    ----------
+    quantity : str
+        One of :data:`PREVIEW_QUANTITIES`.
+    j : int
+        Preview step; ``j = 0`` is r(t_k).
+
+    Returns
+    -------
+    str
+        The column name.
+    """
+    if quantity not in PREVIEW_QUANTITIES or not 0 <= j <= PREVIEW_STEPS:
+        raise ValueError(f"no reference column for quantity {quantity!r}, step {j}")
+    return f"reference.{quantity}_ref_{j}"
+
+
+TIME = "time"
+
+# Reference at t_k (j = 0).
+REF_X = reference("x")
+REF_Y = reference("y")
+REF_VX = reference("vx")
+REF_VY = reference("vy")
+REF_AX = reference("ax")
+REF_AY = reference("ay")
+REF_POSITION = (REF_X, REF_Y)
+
+# Estimated TCP state x̂ (TcpEstimator, identified geometry).
+EST_X = "estimator.x_hat"
+EST_Y = "estimator.y_hat"
+EST_VX = "estimator.vx_hat"
+EST_VY = "estimator.vy_hat"
+EST_STATE = (EST_X, EST_Y, EST_VX, EST_VY)
+EST_POSITION = (EST_X, EST_Y)
+
+# Controller outputs shared by every controller.
+TAU1 = "controller.tau1"
+TAU2 = "controller.tau2"
+TAUS = (TAU1, TAU2)
+U_X = "controller.u_x"
+U_Y = "controller.u_y"
+SATURATION_COUNT = "controller.saturation_count"  # running count of clipped steps
+COMPUTE_TIME = "controller.compute_time"  # [s] wall time of the step's control computation
+
+# MPC-only controller outputs (RmpcT, Rmpc).
+XBAR_X = "controller.xbar_x"
+XBAR_Y = "controller.xbar_y"
+XBAR_VX = "controller.xbar_vx"
+XBAR_VY = "controller.xbar_vy"
+XBAR_STATE = (XBAR_X, XBAR_Y, XBAR_VX, XBAR_VY)
+UBAR_X = "controller.ubar_x"
+UBAR_Y = "controller.ubar_y"
+THETA_X = "controller.theta_x"
+THETA_Y = "controller.theta_y"
+QP_COST = "controller.qp_cost"
+SOLVE_TIME = "controller.solve_time"  # [s] wall time of the QP solver call
+QP_STATUS = "controller.qp_status"  # 1 = solved
+QP_ITERATIONS = "controller.qp_iterations"
+INFEASIBLE_STEPS = "controller.infeasible_steps"  # running count
+QP_SOLVED = 1
+
+# Plant: actuated joints and the TRUE TCP state (analysis only).
+Q1 = "plant.q1"
+Q2 = "plant.q2"
+DQ1 = "plant.dq1"
+DQ2 = "plant.dq2"
+TRUE_X = "plant.x"
+TRUE_Y = "plant.y"
+TRUE_VX = "plant.vx"
+TRUE_VY = "plant.vy"
+TRUE_STATE = (TRUE_X, TRUE_Y, TRUE_VX, TRUE_VY)
+TRUE_POSITION = (TRUE_X, TRUE_Y)
+
+#: Columns every result must have for :func:`analysis.metrics.summarise_run`.
+REQUIRED = (REF_X, REF_Y, *TRUE_STATE, *TAUS)
+
+#: Known controller folder names of a run directory, in report order, and their labels.
+CONTROLLERS = ("rmpct", "rmpc", "ctc")
+LABELS = {"rmpct": "RMPC-T", "rmpc": "RMPC", "ctc": "CTC"}
+#: The controller the others are compared against.
+REFERENCE_CONTROLLER = "rmpct"
+
+
+def label(controller: str) -> str:
+    """Display name of a controller folder name (``rmpct`` → ``RMPC-T``; others unchanged)."""
+    return LABELS.get(controller, controller)
+
+
+def is_mpc(result_names: object) -> bool:
+    """True if a result (anything supporting ``in``) has the MPC diagnostics columns."""
+    return QP_STATUS in result_names and XBAR_X in result_names  # type: ignore[operator]

@@ -1,0 +1,80 @@
+"""The run-time tube MPC: equal to the cvxpy statement, and recursively feasible."""
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from fmus.control.design_data import load_design
+from fmus.control.tube_mpc import STATUS_OPTIMAL, TubeMpcController
+from fmus.design.mpc_problem import tube_mpc_problem
+from fmus.reference import SinusoidalReference
+
+CLARABEL_TIGHT = dict(solver=cp.CLARABEL, tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11,
+                      tol_ktratio=1e-9, max_iter=400)
+
+
+@pytest.fixture(scope="module")
+def design(project_fmus):
+    return load_design(project_fmus / "design.json")
+
+
+def preview_at(reference, t, h=3, Ts=0.01):
+    return np.array([reference.sample(t + j * Ts) for j in range(h + 1)]).T
+
+
+def random_cases(design, rng, n):
+    """Estimated states near a reference point, scattered over the tube and beyond."""
+    reference = SinusoidalReference()
+    half = np.array([0.02, 0.02, 0.5, 0.5])  # about the size of the tube Phi_K
+    for _ in range(n):
+        t = rng.uniform(0, 2.0)
+        ref = preview_at(reference, t)
+        x_hat = ref[:4, 0] + rng.uniform(-1, 1, 4) * half
+        yield x_hat, ref
+
+
+@pytest.mark.parametrize("preview", [True, False], ids=["RmpcT", "Rmpc"])
+def test_runtime_qp_equals_cvxpy_statement(design, preview):
+    rng = np.random.default_rng(11)
+    statement = tube_mpc_problem(design, preview=preview)
+    compared = 0
+    worst = {"u": 0.0, "x": 0.0, "theta": 0.0, "cost": 0.0}
+    for x_hat, ref in random_cases(design, rng, 80):
+        controller = TubeMpcController(design, preview=preview)  # cold start each case
+        step = controller.make_step(x_hat, ref)
+        expected = statement.solve(x_hat, ref, **CLARABEL_TIGHT)
+        if step.status != STATUS_OPTIMAL:
+            assert expected["status"] not in (cp.OPTIMAL,), "DAQP failed on a problem cvxpy solved"
+            continue
+        assert expected["status"] == cp.OPTIMAL
+        compared += 1
+        for key, ours, theirs in (("u", step.u_bar0, expected["u_bar0"]), ("x", step.x_bar0, expected["x_bar0"]),
+                                  ("theta", step.theta0, expected["theta0"])):
+            worst[key] = max(worst[key], float(np.max(np.abs(ours - theirs) / (1 + np.abs(theirs)))))
+        worst["cost"] = max(worst["cost"], abs(step.cost - expected["cost"]) / (1 + abs(expected["cost"])))
+    assert compared >= 40, f"only {compared} feasible cases"
+    assert max(worst.values()) < 1e-6, worst
+
+
+@pytest.mark.parametrize("preview", [True, False], ids=["RmpcT", "Rmpc"])
+def test_recursive_feasibility_under_worst_case_disturbances(design, preview):
+    rng = np.random.default_rng(5)
+    W = design.sets["W"]
+    w_half = np.array([W.h[W.H[:, i] > 0.5].min() for i in range(4)])  # W is a box
+    reference = SinusoidalReference(ramp_time=0.5)
+    controller = TubeMpcController(design, preview=preview)
+    x_hat = np.array([*reference.sample(0.0)[:2], 0.0, 0.0])
+    X, U, Phi = design.sets["X"], design.sets["U"], design.sets["Phi"]
+    vertex = rng.choice([-1.0, 1.0], size=4)
+    worst = -np.inf
+    for k in range(2000):
+        step = controller.make_step(x_hat, preview_at(reference, 0.01 * k))
+        assert step.status == STATUS_OPTIMAL, f"QP infeasible at step {k}"
+        assert Phi.contains(x_hat - step.x_bar0, tol=1e-9)
+        assert U.contains(step.u, tol=1e-9), f"u = {step.u} outside U at step {k}"
+        if k % 25 == 0:  # switch between vertices of W, the worst case for the tube
+            vertex = rng.choice([-1.0, 1.0], size=4)
+        x_hat = design.A @ x_hat + design.B @ step.u + vertex * w_half
+        worst = max(worst, X.violation(x_hat))
+        assert X.contains(x_hat, tol=1e-9), f"state left X at step {k}: {x_hat}"
+    print(f"largest X row value over 2000 steps: {worst:.3g} (negative = inside)")
