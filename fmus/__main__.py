@@ -1,7 +1,11 @@
-"""Command line of the FMU package: ``python -m fmus build``.
+"""Command line of the FMU package.
 
-``build [--out DIR] [--force] [NAME ...]`` builds the FMUs (all by default) into DIR
-(default ``build/fmus``), skipping those whose inputs have not changed.
+``python -m fmus build [--out DIR] [--force] [--design-config FILE] [NAME ...]`` builds the
+FMUs (all by default) into DIR (default ``build/fmus``), running the offline design first
+when its inputs changed, and skipping every FMU whose inputs have not changed.
+
+``python -m fmus design [--config FILE] [--out PATH]`` runs the offline design alone, prints
+its summary and writes ``design.json`` (see :mod:`fmus.design.pipeline`).
 """
 
 from __future__ import annotations
@@ -15,18 +19,25 @@ from .build import DEFAULT_BUILD_DIR, FMU_SPECS, BuildError, build_fmus
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
-    parser = argparse.ArgumentParser(prog="python -m fmus", description=__doc__.splitlines()[0])
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["design"]:
+        from .design.pipeline import main_design
+
+        return main_design(argv[1:])
+    parser = argparse.ArgumentParser(prog="python -m fmus", description="Build the FMUs or run the design.")
     sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("design", help="run the offline design and write design.json (see --help there)")
     build = sub.add_parser("build", help="build the FMUs into one folder")
     build.add_argument("names", nargs="*", metavar="NAME",
                        help=f"FMUs to build (default: all of {', '.join(s.model_name for s in FMU_SPECS)})")
     build.add_argument("--out", type=Path, default=DEFAULT_BUILD_DIR, help="build folder (default: %(default)s)")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    build.add_argument("--design-config", type=Path, default=None,
+                       help="design configuration TOML overlaid on the defaults")
     args = parser.parse_args(argv)
     try:
-        if args.command == "build":
-            print(f"Building FMUs into {args.out}")
-            build_fmus(args.out, args.names or None, force=args.force)
+        print(f"Building FMUs into {args.out}")
+        build_fmus(args.out, args.names or None, force=args.force, design_config=args.design_config)
     except (BuildError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

@@ -38,6 +38,8 @@ RUNTIME_FILES: tuple[str, ...] = (
 )
 #: Build-time code whose changes must rebuild every FMU.
 BUILDER_FILES: tuple[str, ...] = ("build.py", "model_description.py")
+#: Everything the offline design depends on (besides a user configuration file).
+DESIGN_INPUTS: tuple[str, ...] = ("design", "robot", "plant.py", "estimator.py", "control/design_data.py")
 
 
 @dataclass(frozen=True)
@@ -148,6 +150,11 @@ def build_one(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) ->
         raw = FmuBuilder.build_FMU(script, dest=tmp / f"{spec.model_name}.fmu",
                                    project_files=[lib_dir, *(stage / Path(r).name for r in resources)])
         slave_class = getattr(sys.modules[script.stem], spec.model_name)
+        if "__init__" not in vars(slave_class):
+            # pythonfmu 0.7's loader over-releases the slave module when the class inherits
+            # its __init__: the second instance in a process then finds a freed module.
+            raise BuildError(f"{spec.script}: class {spec.model_name} must define its own __init__ "
+                             f"(pythonfmu 0.7 cannot load it twice in one process otherwise)")
         slave = slave_class(instance_name="modelDescription", resources=str(stage))
         guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rmpct-5r:{spec.model_name}:{digest}")) + "}"
         xml = model_description_xml(
@@ -167,6 +174,56 @@ def build_one(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) ->
     return target
 
 
+def design_inputs_hash(config: Path | None = None) -> str:
+    """SHA-256 over the design code, its default configuration and ``config``."""
+    digest = hashlib.sha256()
+    for name in DESIGN_INPUTS:
+        base = PACKAGE_DIR / name
+        files = list(_iter_files(base)) + (sorted(base.glob("*.toml")) if base.is_dir() else [])
+        for f in files:
+            digest.update(str(f.relative_to(PACKAGE_DIR)).encode())
+            digest.update(f.read_bytes())
+    if config is not None:
+        digest.update(Path(config).read_bytes())
+    return digest.hexdigest()
+
+
+def ensure_design(out_dir: Path, config: Path | None = None, force: bool = False, log=print) -> Path:
+    """Run the offline design into ``out_dir/design.json`` unless it is up to date.
+
+    The design runs in a subprocess (``python -m fmus design``) whose summary is shown only
+    when ``log`` is ``print``; a failing design raises :class:`BuildError` with its message.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / "design.json"
+    stamp = out_dir / ".stamps" / "design.sha256"
+    if config is not None and not Path(config).is_file():
+        raise BuildError(f"design configuration {config} does not exist")
+    digest = design_inputs_hash(config)
+    if not force and target.exists() and stamp.exists() and stamp.read_text().strip() == digest:
+        log(f"  {'design':<13} up to date   {target}")
+        return target
+    log(f"  {'design':<13} running the offline design (about 10 s) ...")
+    cmd = [sys.executable, "-m", "fmus", "design", "--out", str(target)]
+    if config is not None:
+        cmd += ["--config", str(config)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=_subprocess_env())
+    if proc.returncode != 0:
+        detail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+        raise BuildError(f"the offline design failed: {detail.removeprefix('error: ')}")
+    stamp.parent.mkdir(exist_ok=True)
+    stamp.write_text(digest + "\n")
+    log(f"  {'design':<13} written      {target}")
+    return target
+
+
+def _subprocess_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(PACKAGE_DIR.parent), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return env
+
+
 def spec_by_name(name: str) -> FmuSpec:
     """The spec of model ``name`` (``ValueError`` listing the known names otherwise)."""
     for spec in FMU_SPECS:
@@ -176,8 +233,11 @@ def spec_by_name(name: str) -> FmuSpec:
 
 
 def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None, force: bool = False,
-               design_file: Path | None = None, log=print) -> list[Path]:
+               design_config: Path | None = None, log=print) -> list[Path]:
     """Build the FMUs ``names`` (default: all) into ``out_dir``, skipping up-to-date ones.
+
+    The controller FMUs embed ``out_dir/design.json``, which :func:`ensure_design` first
+    (re)computes when the design code or configuration changed.
 
     Parameters
     ----------
@@ -187,8 +247,8 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
         Model names to build.
     force : bool
         Rebuild even if up to date.
-    design_file : Path, optional
-        ``design.json`` to embed in the controller FMUs.
+    design_config : Path, optional
+        A design configuration overlaid on the defaults.
     log : callable
         Receives one progress line per FMU.
 
@@ -199,12 +259,13 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
     """
     out_dir = Path(out_dir)
     specs = [spec_by_name(n) for n in names] if names else list(FMU_SPECS)
+    design_file = None
+    if any(spec.needs_design for spec in specs):
+        design_file = ensure_design(out_dir, design_config, force=force, log=log)
     paths = []
     for spec in specs:
         resources: tuple[Path, ...] = ()
         if spec.needs_design:
-            if design_file is None or not Path(design_file).exists():
-                raise BuildError(f"{spec.model_name} needs a design file; run 'python -m fmus design' first")
             resources = (Path(design_file).resolve(),)
         target = out_dir / f"{spec.model_name}.fmu"
         if not force and is_up_to_date(spec, out_dir, resources):
@@ -212,9 +273,7 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
             paths.append(target)
             continue
         cmd = [sys.executable, "-m", "fmus.build", spec.model_name, str(out_dir), *map(str, resources)]
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([str(PACKAGE_DIR.parent), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
-        proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=_subprocess_env())
         if proc.returncode != 0:
             detail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
             raise BuildError(f"building {spec.model_name} failed: {detail}")

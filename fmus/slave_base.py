@@ -7,6 +7,12 @@ is logged with status *error*, the step returns ``fmi2Discard``, the outputs kee
 valid values (never NaN) and every later step is refused the same way, since the instance
 can no longer be trusted. Errors during initialisation (bad parameters) raise, so
 ``fmi2ExitInitializationMode`` fails with the message in the log.
+
+Every FMU's slave class must define its own ``__init__`` (even one that only calls
+``super().__init__``): pythonfmu 0.7's loader releases the slave module once too often when
+the class inherits its constructor, and the next instance created in the same process then
+meets a freed module (a crash or "bad argument to internal function"). The builder refuses
+such a class.
 """
 
 from __future__ import annotations

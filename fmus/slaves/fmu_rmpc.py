@@ -9,3 +9,6 @@ class Rmpc(TubeMpcSlave):
     description = ("RMPC: tube-based robust MPC for tracking with the reference held constant over "
                    "the horizon (h = 3), feedback-linearised with the identified 5R model")
     uses_preview = False
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)

@@ -9,3 +9,6 @@ class RmpcT(TubeMpcSlave):
     description = ("RMPC-T: tube-based robust MPC for tracking with the previewed reference "
                    "(h = 3), feedback-linearised with the identified 5R model")
     uses_preview = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)

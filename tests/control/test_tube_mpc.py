@@ -3,14 +3,17 @@
 import cvxpy as cp
 import numpy as np
 import pytest
+import quadprog
 
 from fmus.control.design_data import load_design
 from fmus.control.tube_mpc import STATUS_OPTIMAL, TubeMpcController
 from fmus.design.mpc_problem import tube_mpc_problem
 from fmus.reference import SinusoidalReference
 
-CLARABEL_TIGHT = dict(solver=cp.CLARABEL, tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11,
-                      tol_ktratio=1e-9, max_iter=400)
+# the QP is ill-conditioned (cond(H) ~ 1e8): Clarabel needs tight tolerances and almost no
+# static regularisation to reach 1e-7 on the solution
+CLARABEL_TIGHT = dict(solver=cp.CLARABEL, tol_gap_abs=1e-13, tol_gap_rel=1e-13, tol_feas=1e-13,
+                      tol_ktratio=1e-11, max_iter=800, static_regularization_constant=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +57,32 @@ def test_runtime_qp_equals_cvxpy_statement(design, preview):
         worst["cost"] = max(worst["cost"], abs(step.cost - expected["cost"]) / (1 + abs(expected["cost"])))
     assert compared >= 40, f"only {compared} feasible cases"
     assert max(worst.values()) < 1e-6, worst
+
+
+@pytest.mark.parametrize("preview", [True, False], ids=["RmpcT", "Rmpc"])
+def test_daqp_solution_equals_quadprog_on_the_condensed_qp(design, preview):
+    """A second exact active-set solver on the same matrices.
+
+    Both stop at feasibility tolerances (DAQP's primal_tol is 1e-9); on this ill-conditioned
+    QP (cond(H) ~ 1e8, many nearly parallel facets of Phi) that moves the minimiser by up to
+    ~1e-5 while the optimal cost agrees to ~1e-8.
+    """
+    rng = np.random.default_rng(12)
+    worst, worst_cost, compared = 0.0, 0.0, 0
+    for x_hat, ref in random_cases(design, rng, 60):
+        controller = TubeMpcController(design, preview=preview)
+        step = controller.make_step(x_hat, ref)
+        if step.status != STATUS_OPTIMAL:
+            continue
+        qp = controller.qp
+        f = qp.linear_cost(qp.preview_vector(ref))
+        z = quadprog.solve_qp(qp.H, -f, -qp.A_c.T, -qp.upper_bounds(x_hat))[0]
+        x0, u, theta = qp.split(z)
+        worst = max(worst, np.max(np.abs(u[0] - step.u_bar0)), np.max(np.abs(x0 - step.x_bar0)))
+        cost = qp.cost(z, qp.preview_vector(ref))
+        worst_cost = max(worst_cost, abs(cost - step.cost) / (1 + abs(cost)))
+        compared += 1
+    assert compared >= 30 and worst < 1e-5 and worst_cost < 1e-7, (compared, worst, worst_cost)
 
 
 @pytest.mark.parametrize("preview", [True, False], ids=["RmpcT", "Rmpc"])

@@ -20,7 +20,7 @@ def test_fmpy_validate_reports_no_problem(project_fmus, model):
 def test_every_variable_has_a_description_and_every_real_a_defined_unit(project_fmus, model):
     md = read_model_description(str(project_fmus / f"{model}.fmu"))
     units = {u.name for u in md.unitDefinitions}
-    assert md.defaultExperiment.stepSize == 0.01
+    assert float(md.defaultExperiment.stepSize) == 0.01
     assert "rmpct-5r" in md.generationTool
     for var in md.modelVariables:
         assert var.description, f"{model}.{var.name} has no description"

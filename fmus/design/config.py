@@ -1,0 +1,293 @@
+"""Configuration of the offline robust design: loaded from TOML and validated.
+
+:func:`load_design_config` reads ``default_design.toml`` (beside this file; every default
+is documented there), overlays an optional user TOML file and an optional mapping of
+overrides, and returns a validated, immutable :class:`DesignConfig`. Any problem (unknown
+section or key, wrong type, value out of range, unreadable file) raises
+:class:`DesignError` naming the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+from ..robot import IDENTIFIED, REAL, RobotParameters
+
+#: The default configuration file.
+DEFAULT_CONFIG_PATH = Path(__file__).with_name("default_design.toml")
+
+#: Working modes by name: sign of beta_i per chain (DESIGN §2).
+WORKING_MODES: dict[str, tuple[int, int]] = {"elbows_out": (1, -1), "elbows_in": (-1, 1)}
+#: Assembly modes by name: +1 puts the TCP above the elbows (DESIGN §2).
+ASSEMBLY_MODES: dict[str, int] = {"tcp_up": 1, "tcp_down": -1}
+
+
+class DesignError(ValueError):
+    """The design cannot be made as configured (bad configuration or an infeasible set)."""
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    """Sampling densities of the sampled bounds (see ``default_design.toml``)."""
+
+    singularity_grid: tuple[int, int]
+    singularity_edge_points: int
+    estimation_grid: tuple[int, int]
+    estimation_velocity_grid: int
+    input_grid: tuple[int, int]
+    input_velocity_grid: int
+    disturbance_grid: tuple[int, int]
+    disturbance_velocity_grid: int
+    disturbance_input_directions: int
+    plant_substeps: int
+
+
+@dataclass(frozen=True)
+class DesignConfig:
+    """Validated design configuration (SI units; weights are diagonals).
+
+    Attributes mirror the TOML keys; ``Q_K``/``R_K`` are already resolved (an empty list
+    in the file means "same as Q/R"), ``real``/``identified`` are the parameter sets with
+    the overrides applied.
+    """
+
+    Ts: float
+    working_mode: str
+    assembly_mode: str
+    real: RobotParameters
+    identified: RobotParameters
+    polygon: tuple[tuple[float, float], ...]
+    speed_max: float
+    min_singularity_margin: float
+    tau_max: float
+    Q: tuple[float, ...]
+    R: tuple[float, ...]
+    T: tuple[float, ...]
+    horizon: int
+    Q_K: tuple[float, ...]
+    R_K: tuple[float, ...]
+    lam: float
+    epsilon: float
+    w_margin: float
+    sampling: SamplingConfig
+
+    @property
+    def working_mode_signs(self) -> tuple[int, int]:
+        """Signs of beta_i for :func:`fmus.robot.inverse_kinematics`."""
+        return WORKING_MODES[self.working_mode]
+
+    @property
+    def assembly_mode_sign(self) -> int:
+        """Sign for :func:`fmus.robot.forward_kinematics`."""
+        return ASSEMBLY_MODES[self.assembly_mode]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The configuration as plain TOML-like nested data (for the design file's echo)."""
+        s = self.sampling
+        return {
+            "model": {"Ts": self.Ts, "working_mode": self.working_mode, "assembly_mode": self.assembly_mode},
+            "robot": {"real": self.real.as_dict(), "identified": self.identified.as_dict()},
+            "workspace": {"polygon": [list(v) for v in self.polygon], "speed_max": self.speed_max,
+                          "min_singularity_margin": self.min_singularity_margin},
+            "limits": {"tau_max": self.tau_max},
+            "cost": {"Q": list(self.Q), "R": list(self.R), "T": list(self.T), "horizon": self.horizon},
+            "ancillary": {"Q_K": list(self.Q_K), "R_K": list(self.R_K)},
+            "sets": {"lambda": self.lam, "epsilon": self.epsilon, "w_margin": self.w_margin},
+            "sampling": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(s).items()},
+        }
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as stream:
+            return tomllib.load(stream)
+    except FileNotFoundError:
+        raise DesignError(f"configuration file {path} does not exist") from None
+    except OSError as exc:
+        raise DesignError(f"cannot read configuration file {path}: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignError(f"configuration file {path} is not valid TOML: {exc}") from None
+
+
+def _overlay(base: dict[str, Any], update: Mapping[str, Any], where: str, free: tuple[str, ...]) -> None:
+    """Deep-merge ``update`` into ``base``; keys not in ``base`` are errors unless under ``free``."""
+    for key, value in update.items():
+        name = f"{where}.{key}" if where else str(key)
+        if "." in str(key) and not where:  # dotted override "section.key"
+            head, rest = str(key).split(".", 1)
+            _overlay(base, {head: {rest: value}}, "", free)
+            continue
+        if key not in base and where not in free:
+            raise DesignError(f"unknown configuration key '{name}'")
+        if isinstance(base.get(key), dict) and name not in free:
+            if not isinstance(value, Mapping):
+                raise DesignError(f"configuration key '{name}' must be a table, got {value!r}")
+            _overlay(base[key], value, name, free)
+        elif isinstance(base.get(key), dict):  # a free table (robot overrides): merge as is
+            if not isinstance(value, Mapping):
+                raise DesignError(f"configuration key '{name}' must be a table, got {value!r}")
+            base[key].update(value)
+        else:
+            base[key] = value
+
+
+def _number(data: dict, section: str, key: str, low: float | None = None, high: float | None = None,
+            low_open: bool = False, high_open: bool = False) -> float:
+    value = data[section][key]
+    name = f"{section}.{key}"
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise DesignError(f"configuration key '{name}' must be a finite number, got {value!r}")
+    if low is not None and (value < low or (low_open and value == low)):
+        raise DesignError(f"configuration key '{name}' = {value} must be {'>' if low_open else '>='} {low}")
+    if high is not None and (value > high or (high_open and value == high)):
+        raise DesignError(f"configuration key '{name}' = {value} must be {'<' if high_open else '<='} {high}")
+    return float(value)
+
+
+def _integer(data: dict, section: str, key: str, low: int) -> int:
+    value = data[section][key]
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise DesignError(f"configuration key '{section}.{key}' must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def _vector(data: dict, section: str, key: str, size: int, positive: bool, allow_empty: bool = False):
+    value = data[section][key]
+    name = f"{section}.{key}"
+    if allow_empty and isinstance(value, list) and not value:
+        return None
+    if (not isinstance(value, list) or len(value) != size
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value)):
+        raise DesignError(f"configuration key '{name}' must be a list of {size} finite numbers "
+                          f"(the diagonal), got {value!r}")
+    if any(v < 0 or (positive and v == 0) for v in value):
+        raise DesignError(f"configuration key '{name}' must be {'positive' if positive else 'non-negative'}, "
+                          f"got {value!r}")
+    return tuple(float(v) for v in value)
+
+
+def _grid(data: dict, key: str) -> tuple[int, int]:
+    value = data["sampling"][key]
+    if (not isinstance(value, list) or len(value) != 2
+            or any(isinstance(v, bool) or not isinstance(v, int) or v < 2 for v in value)):
+        raise DesignError(f"configuration key 'sampling.{key}' must be two integers >= 2, got {value!r}")
+    return int(value[0]), int(value[1])
+
+
+def _parameters(base: RobotParameters, overrides: Mapping[str, Any], name: str) -> RobotParameters:
+    values = base.as_dict()
+    for key, value in overrides.items():
+        if key not in values:
+            raise DesignError(f"unknown configuration key 'robot.{name}.{key}' (not a robot parameter)")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise DesignError(f"configuration key 'robot.{name}.{key}' must be a number, got {value!r}")
+        values[key] = float(value)
+    try:
+        return RobotParameters(**values)
+    except ValueError as exc:
+        raise DesignError(f"robot.{name}: {exc}") from None
+
+
+def _polygon(value: Any) -> tuple[tuple[float, float], ...]:
+    if (not isinstance(value, list) or len(value) < 3
+            or any(not isinstance(v, list) or len(v) != 2 for v in value)
+            or any(isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c)
+                   for v in value for c in v)):
+        raise DesignError("configuration key 'workspace.polygon' must be a list of at least three "
+                          f"[x, y] vertices, got {value!r}")
+    vertices = tuple((float(x), float(y)) for x, y in value)
+    n = len(vertices)
+    edges = [(vertices[(i + 1) % n][0] - vertices[i][0], vertices[(i + 1) % n][1] - vertices[i][1])
+             for i in range(n)]
+    turning = 0.0
+    for i in range(n):
+        (ex, ey), (fx, fy) = edges[i], edges[(i + 1) % n]
+        cross, dot = ex * fy - ey * fx, ex * fx + ey * fy
+        if cross <= 0.0:
+            raise DesignError("configuration key 'workspace.polygon' must be a convex polygon with "
+                              f"counter-clockwise vertices; the turn at vertex {(i + 1) % n} "
+                              f"{vertices[(i + 1) % n]} is {'clockwise' if cross < 0 else 'straight'}")
+        turning += math.atan2(cross, dot)
+    if abs(turning - 2.0 * math.pi) > 1e-6:  # all turns left: simple iff they sum to 2 pi
+        raise DesignError("configuration key 'workspace.polygon' winds around more than once")
+    return vertices
+
+
+def _choice(data: dict, key: str, choices: Mapping[str, Any]) -> str:
+    value = data["model"][key]
+    if value not in choices:
+        raise DesignError(f"configuration key 'model.{key}' must be one of {', '.join(choices)}, got {value!r}")
+    return str(value)
+
+
+def load_design_config(path: str | Path | None = None,
+                       overrides: Mapping[str, Any] | None = None) -> DesignConfig:
+    """Load the default design configuration, overlay a user file and overrides, validate.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A TOML file with some of the sections and keys of ``default_design.toml``.
+    overrides : mapping, optional
+        Further values, applied last: nested (``{"limits": {"tau_max": 150.0}}``) or with
+        dotted keys (``{"limits.tau_max": 150.0}``).
+
+    Returns
+    -------
+    DesignConfig
+
+    Raises
+    ------
+    DesignError
+        For an unreadable file, an unknown key (named), a wrong type or a value out of range.
+    """
+    data = _read_toml(DEFAULT_CONFIG_PATH)
+    free = ("robot.real", "robot.identified")
+    if path is not None:
+        _overlay(data, _read_toml(Path(path)), "", free)
+    if overrides:
+        _overlay(data, copy.deepcopy(dict(overrides)), "", free)
+
+    Q = _vector(data, "cost", "Q", 4, positive=False)
+    R = _vector(data, "cost", "R", 2, positive=True)
+    Q_K = _vector(data, "ancillary", "Q_K", 4, positive=False, allow_empty=True) or Q
+    R_K = _vector(data, "ancillary", "R_K", 2, positive=True, allow_empty=True) or R
+    for name, weights in (("cost.Q", Q), ("ancillary.Q_K", Q_K)):
+        if weights[0] == 0.0 or weights[1] == 0.0:
+            raise DesignError(f"configuration key '{name}' must weight both positions (> 0): "
+                              "the LQR needs a detectable cost")
+    sampling = SamplingConfig(
+        singularity_grid=_grid(data, "singularity_grid"),
+        singularity_edge_points=_integer(data, "sampling", "singularity_edge_points", 2),
+        estimation_grid=_grid(data, "estimation_grid"),
+        estimation_velocity_grid=_integer(data, "sampling", "estimation_velocity_grid", 2),
+        input_grid=_grid(data, "input_grid"),
+        input_velocity_grid=_integer(data, "sampling", "input_velocity_grid", 2),
+        disturbance_grid=_grid(data, "disturbance_grid"),
+        disturbance_velocity_grid=_integer(data, "sampling", "disturbance_velocity_grid", 2),
+        disturbance_input_directions=_integer(data, "sampling", "disturbance_input_directions", 0),
+        plant_substeps=_integer(data, "sampling", "plant_substeps", 1),
+    )
+    return DesignConfig(
+        Ts=_number(data, "model", "Ts", 0.0, 1.0, low_open=True),
+        working_mode=_choice(data, "working_mode", WORKING_MODES),
+        assembly_mode=_choice(data, "assembly_mode", ASSEMBLY_MODES),
+        real=_parameters(REAL, data["robot"]["real"], "real"),
+        identified=_parameters(IDENTIFIED, data["robot"]["identified"], "identified"),
+        polygon=_polygon(data["workspace"]["polygon"]),
+        speed_max=_number(data, "workspace", "speed_max", 0.0, 100.0, low_open=True),
+        min_singularity_margin=_number(data, "workspace", "min_singularity_margin", 0.0, 1.0, high_open=True),
+        tau_max=_number(data, "limits", "tau_max", 0.0, low_open=True),
+        Q=Q, R=R, T=_vector(data, "cost", "T", 2, positive=True),
+        horizon=_integer(data, "cost", "horizon", 1),
+        Q_K=Q_K, R_K=R_K,
+        lam=_number(data, "sets", "lambda", 0.0, 1.0, low_open=True),
+        epsilon=_number(data, "sets", "epsilon", 0.0, low_open=True),
+        w_margin=_number(data, "sets", "w_margin", 1.0),
+        sampling=sampling,
+    )

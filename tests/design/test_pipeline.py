@@ -1,0 +1,167 @@
+"""Tests of the robot-specific offline design (fmus.design.pipeline, robot_sets, config).
+
+The default design runs once per module (~10 s); the error cases stop early or use coarse
+sampling.
+"""
+
+import itertools
+import json
+
+import control
+import numpy as np
+import pytest
+
+from fmus.design.config import DesignError, load_design_config
+from fmus.design.invariant_sets import augmented_dynamics, is_invariant_for_tracking, is_robust_positively_invariant
+from fmus.design.pipeline import (MATRIX_KEYS, SCHEMA, SET_NAMES, format_summary, load_design_json, main_design,
+                                  run_design, write_design_json)
+from fmus.design.polytope import Polytope, maximize_linear
+from fmus.reference import SinusoidalReference
+
+COARSE = {"sampling.disturbance_grid": [3, 3], "sampling.disturbance_velocity_grid": 3}
+
+
+@pytest.fixture(scope="module")
+def design():
+    return run_design(load_design_config())
+
+
+def plane(Phi: Polytope, index: list[int]) -> Polytope:
+    """The rows of a decoupled 4-D polytope that act on the coordinates ``index`` only."""
+    other = [i for i in range(4) if i not in index]
+    rows = np.all(Phi.H[:, other] == 0.0, axis=1)
+    return Polytope(Phi.H[rows][:, index], Phi.h[rows])
+
+
+def test_discretisation_matches_c2d(design):
+    continuous = control.ss(np.block([[np.zeros((2, 2)), np.eye(2)], [np.zeros((2, 4))]]),
+                            np.vstack([np.zeros((2, 2)), np.eye(2)]), np.eye(4), np.zeros((4, 2)))
+    discrete = control.c2d(continuous, design.config.Ts, method="zoh")
+    np.testing.assert_allclose(design.A, discrete.A, atol=1e-12, rtol=0)
+    np.testing.assert_allclose(design.B, discrete.B, atol=1e-12, rtol=0)
+    assert design.info["c2d_mismatch"] <= 1e-12
+
+
+def test_gain_is_stable_decoupled_and_matches_the_design_brief(design):
+    K = design.K
+    assert np.max(np.abs(np.linalg.eigvals(design.A + design.B @ K))) < 1.0
+    assert K[0, 1] == pytest.approx(0.0, abs=1e-9) and K[0, 3] == pytest.approx(0.0, abs=1e-9)
+    assert K[1, 0] == pytest.approx(0.0, abs=1e-9) and K[1, 2] == pytest.approx(0.0, abs=1e-9)
+    # DESIGN §7: Q_K = diag(1e4, 1), R_K = 1e-2 per axis gives K ≈ [-795.6, -40.7] (u = K x).
+    assert design.config.Q_K == (1e4, 1e4, 1.0, 1.0) and design.config.R_K == (1e-2, 1e-2)
+    np.testing.assert_allclose(K[0, [0, 2]], [-795.6, -40.7], atol=0.1)
+    np.testing.assert_allclose(K[1, [1, 3]], [-795.6, -40.7], atol=0.1)
+    P_dare, _, _ = control.dare(design.A, design.B, design.Q, design.R)
+    np.testing.assert_allclose(design.P, P_dare)
+
+
+def test_phi_is_robust_positively_invariant(design):
+    A_K = design.A + design.B @ design.K
+    w = design.disturbance.half_widths
+    W_vertices = np.array(list(itertools.product(*[(-v, v) for v in w])))
+    Phi = design.Phi
+    tol = 1e-12 * float(np.max(np.abs(Phi.h)))
+    px = plane(Phi, [0, 2]).vertices_2d()
+    py = plane(Phi, [1, 3]).vertices_2d()
+    n = max(len(px), len(py))
+    vertices = np.column_stack([px[np.arange(n) % len(px), 0], py[np.arange(n) % len(py), 0],
+                                px[np.arange(n) % len(px), 1], py[np.arange(n) % len(py), 1]])
+    rng = np.random.default_rng(0)
+    G = design.Phi_zonotope.generators
+    random_points = (G @ rng.uniform(-1.0, 1.0, (G.shape[1], 500))).T
+    points = np.vstack([vertices, random_points])
+    assert Phi.contains_all(points, tol=tol)
+    for w_vertex in W_vertices:
+        assert Phi.contains_all(points @ A_K.T + w_vertex, tol=tol)
+    invariant, margin = is_robust_positively_invariant(A_K, w, Phi, tol=1e-12)
+    assert invariant, margin
+
+
+def test_omega_is_admissible_and_invariant(design):
+    A_aug = augmented_dynamics(design.A, design.B, design.K, design.M_x, design.M_u)
+    Omega = design.Omega
+    input_map = np.hstack([design.K, design.M_u - design.K @ design.M_x])
+    rows = [(np.hstack([row, np.zeros(2)]), h) for row, h in zip(design.Xbar.H, design.Xbar.h)]
+    rows += [(row @ input_map, h) for row, h in zip(design.Ubar.H, design.Ubar.h)]
+    for row, bound in rows:
+        status, value, _ = maximize_linear(row, Omega.H, Omega.h)
+        assert status == "optimal" and value <= bound + 1e-9 * max(1.0, abs(bound))
+    invariant, margin = is_invariant_for_tracking(A_aug, Omega, tol=1e-9)
+    assert invariant, margin
+
+
+def test_reference_fits_the_tightened_sets(design):
+    assert not design.Xbar.is_empty() and not design.Ubar.is_empty()
+    reference = SinusoidalReference()
+    samples = np.array([reference.sample(t) for t in np.linspace(0.0, 2.0, 401)])
+    assert design.Xbar.contains_all(samples[:, :4], tol=0.0)
+    assert design.Ubar.contains_all(samples[:, 4:], tol=0.0)
+    theta = samples[:, :2]
+    steady = np.hstack([theta, np.zeros_like(theta), theta])  # (x_s(θ), θ) with x_s = [θ; 0]
+    assert design.Omega.contains_all(steady, tol=0.0)
+    assert np.all(np.array(design.info["Xbar_speed_bounds"]) > np.max(np.abs(samples[:, 2:4]), axis=0))
+
+
+def test_design_json_round_trip(design, tmp_path):
+    path = write_design_json(design, tmp_path / "out" / "design.json")
+    assert [p.name for p in path.parent.iterdir()] == ["design.json"]  # no temporary file left
+    raw = json.loads(path.read_text())
+    for key in ("schema", "Ts", "horizon", *MATRIX_KEYS, "lambda", "tau_max", "sets", "identified", "real",
+                "workspace", "working_mode", "assembly_mode", "convention", "info"):
+        assert key in raw, key
+    assert raw["schema"] == SCHEMA and sorted(raw["sets"]) == sorted(SET_NAMES)
+    data = load_design_json(path)
+    for key in MATRIX_KEYS:
+        np.testing.assert_array_equal(data[key], getattr(design, key))
+    for name, polytope in design.sets.items():
+        np.testing.assert_array_equal(data["sets"][name]["H"], polytope.H)
+        np.testing.assert_array_equal(data["sets"][name]["h"], polytope.h)
+    assert data["identified"] == design.config.identified.as_dict()
+    assert data["working_mode"] == [1, -1] and data["assembly_mode"] == 1
+    assert data["info"]["mRPI"]["s"] == design.rpi.s
+    summary = format_summary(design)
+    assert "Omega" in summary and "Ubar" in summary and "timings" in summary
+
+
+def test_tau_max_too_small_empties_u():
+    with pytest.raises(DesignError, match=r"U is empty for tau_max = 10 N\.m.*raise tau_max above"):
+        run_design(load_design_config(overrides={"limits.tau_max": 10.0}))
+
+
+def test_polygon_reaching_a_singularity_is_rejected():
+    polygon = [[-0.3, 0.7], [0.3, 0.7], [0.3, 1.45], [-0.3, 1.45]]
+    with pytest.raises(DesignError, match="singularit"):
+        run_design(load_design_config(overrides={"workspace.polygon": polygon}))
+
+
+def test_too_large_w_does_not_fit():
+    config = load_design_config(overrides={"sets.w_margin": 100.0, **COARSE})
+    with pytest.raises(DesignError, match=r"Phi_K does not fit in X.*speed_max"):
+        run_design(config)
+
+
+def test_config_errors_name_the_key(tmp_path):
+    with pytest.raises(DesignError, match="'limits.tau_mx'"):
+        load_design_config(overrides={"limits.tau_mx": 1.0})
+    with pytest.raises(DesignError, match="'robot.real.L3'"):
+        load_design_config(overrides={"robot": {"real": {"L3": 1.0}}})
+    with pytest.raises(DesignError, match="'cost.Q'"):
+        load_design_config(overrides={"cost.Q": [1.0, 2.0]})
+    with pytest.raises(DesignError, match="counter-clockwise"):
+        load_design_config(overrides={"workspace.polygon": [[0.3, 0.7], [-0.3, 0.7], [0.0, 1.0]]})
+    user = tmp_path / "user.toml"
+    user.write_text("[limits]\ntau_max = 150.0\n[robot.real]\ng = 9.81\n")
+    config = load_design_config(user)
+    assert config.tau_max == 150.0 and config.real.g == 9.81 and config.identified.g == 0.0
+
+
+@pytest.mark.parametrize("content", [None, "[limits]\ntau_max = 100.0\nbogus = 1\n", "[limits]\ntau_max = 5.0\n"])
+def test_cli_fails_with_one_line_and_no_file(tmp_path, capsys, content):
+    config = tmp_path / "config.toml"
+    if content is not None:
+        config.write_text(content)
+    out = tmp_path / "design.json"
+    assert main_design(["--config", str(config), "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: ") and "Traceback" not in "".join(err)
+    assert not out.exists() and list(tmp_path.iterdir()) == ([config] if content else [])

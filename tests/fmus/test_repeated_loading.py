@@ -1,0 +1,32 @@
+"""Every FMU can be loaded, run and freed many times in one process (as campaigns do)."""
+
+import subprocess
+import sys
+import textwrap
+
+from fmus.build import FMU_SPECS
+
+SCRIPT = textwrap.dedent("""
+    import gc, sys, tempfile
+    from pathlib import Path
+    from orchestrator.fmu import FMUInstance
+    fmu_dir = Path(sys.argv[1])
+    for round_ in range(3):
+        for model in sys.argv[2:]:
+            with tempfile.TemporaryDirectory() as tmp:
+                inst = FMUInstance(fmu_dir / f"{model}.fmu", model.lower(), Path(tmp) / "unzip")
+                inst.setup_experiment(0.0)
+                inst.enter_initialization_mode()
+                inst.exit_initialization_mode()
+                inst.close()
+            gc.collect()
+    print("loaded", 3 * (len(sys.argv) - 2), "instances")
+""")
+
+
+def test_each_fmu_loads_three_times_in_one_process(project_fmus):
+    models = [spec.model_name for spec in FMU_SPECS]
+    proc = subprocess.run([sys.executable, "-X", "faulthandler", "-c", SCRIPT, str(project_fmus), *models],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert f"loaded {3 * len(models)} instances" in proc.stdout
