@@ -7,9 +7,11 @@ preview:
   penalised against the previewed reference ``r(k+j)`` with T; stage j is penalised
   against ``x_s(j) = [theta(j); v_ff(j)]`` and ``u_s(j) = a_ff(j)``, where the feedforward
   ``v_ff, a_ff`` is the previewed reference velocity and acceleration (``feedforward=True``,
-  the default) or zero (steady-state stage targets only). The terminal ingredient stays
-  steady-state based: cost ``|x(h) - [theta(h); 0]|_P`` and ``(x(h), theta(h)) in Omega``,
-  which keeps recursive feasibility.
+  the default) or zero (steady-state stage targets only). The terminal cost is
+  ``|x(h) - [theta(h); v_ff(h)]|_P`` (a zero velocity target there would brake the nominal
+  plan every step and make the robot lag by about the tube's width); the terminal
+  *constraint* stays steady-state based, ``(x(h), theta(h)) in Omega``, which is what
+  recursive feasibility rests on.
 * **RMPC** (Limon/Alvarado): one ``theta`` for the whole horizon, penalised against
   ``r(k)`` only; stage targets ``[theta; 0]`` and ``u_s = 0``.
 
@@ -107,7 +109,8 @@ class CondensedTubeMpc:
             terms.append((P_x[j] - M_x @ S_theta[j], F_x, design.Q))
             F_a = pick(j, [4, 5]) if self.feedforward else np.zeros((2, self.n_preview))
             terms.append((S_u[j], F_a, design.R))
-        terms.append((P_x[h] - M_x @ S_theta[h], np.zeros((NX, self.n_preview)), design.P))
+        F_vh = pick(h, [2, 3]) if self.feedforward else np.zeros((2, self.n_preview))
+        terms.append((P_x[h] - M_x @ S_theta[h], np.vstack([np.zeros((2, self.n_preview)), F_vh]), design.P))
         for j in range(self.n_theta_blocks):
             terms.append((S_theta[j], pick(j, [0, 1]), design.T))
         self.H = 2.0 * sum(E.T @ W @ E for E, _, W in terms)

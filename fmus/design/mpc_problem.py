@@ -84,7 +84,8 @@ def tube_mpc_problem(design: ControllerDesign, preview: bool, feedforward: bool 
         constraints += [x[j + 1] == design.A @ x[j] + design.B @ u[j],
                         sets["Xbar"].H @ x[j] <= sets["Xbar"].h,
                         sets["Ubar"].H @ u[j] <= sets["Ubar"].h]
-    cost += cp.sum_squares(Lp @ (x[h] - design.M_x @ th(h)))
+    x_sh = cp.hstack([th(h), ref[2:4, h]]) if feedforward else design.M_x @ th(h)
+    cost += cp.sum_squares(Lp @ (x[h] - x_sh))
     for j in range(len(theta)):
         cost += cp.sum_squares(Lt @ (theta[j] - ref[0:2, j]))
     constraints.append(sets["Omega"].H @ cp.hstack([x[h], th(h)]) <= sets["Omega"].h)
