@@ -1,0 +1,85 @@
+"""``python -m orchestrator run`` end to end in a subprocess: the files it writes, and bad input."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from orchestrator.cli import default_scenario
+from orchestrator.results import read_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_cli(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", "orchestrator", "run", *map(str, args)],
+                          cwd=cwd, capture_output=True, text=True, timeout=600)
+
+
+def test_short_run_writes_signals_summaries_plots_and_report(project_fmus, tmp_path):
+    out = tmp_path / "results"
+    proc = run_cli("--stop-time", "0.3", "--controller", "rmpct,ctc", "--out", out,
+                   "--fmu-dir", project_fmus, "--no-build")
+    assert proc.returncode == 0, proc.stderr
+    for controller in ("rmpct", "ctc"):
+        result = read_csv(out / controller / "signals.csv")
+        assert result.names[0] != "time" and len(result.time) == 30
+        assert result.time[0] == 0.0 and abs(result.time[-1] - 0.29) < 1e-12
+        for column in ("plant.x", "estimator.x_hat", "controller.tau1", "reference.x_ref_3"):
+            assert column in result.names
+        summary = json.loads((out / controller / "summary.json").read_text())
+        for key in ("mse", "mse_estimated", "max_error", "violations", "infeasible_steps",
+                    "solve_time_median_s", "settings"):
+            assert key in summary, key
+        assert summary["violations"]["state_outside_X"] == 0
+        assert summary["violations"]["torque_over_limit"] == 0
+    assert json.loads((out / "rmpct" / "summary.json").read_text())["infeasible_steps"] == 0
+    header = (out / "rmpct" / "signals.csv").read_text().splitlines()[0]
+    assert header.startswith("time,")
+    for name in ("report.md", "paths.png", "sets.png", "errors.png", "torques.png", "speed.png", "design.json"):
+        assert (out / name).is_file(), name
+    assert "RMPC-T" in (out / "report.md").read_text()
+    assert not [p for p in out.iterdir() if p.name.startswith(".partial")]
+    assert "RMPC-T" in proc.stdout and "CTC" in proc.stdout
+
+
+def _scenario_text(**replacements):
+    text = default_scenario().read_text()
+    for old, new in replacements.items():
+        assert old in text
+        text = text.replace(old, new)
+    return text
+
+
+@pytest.mark.parametrize("case, words", [
+    ("missing", "does not exist"),
+    ("malformed", "not valid TOML"),
+    ("unknown-key", "stop_tme"),
+    ("missing-fmu", "Nothing.fmu"),
+    ("inadmissible", "leaves the admissible set"),
+    ("unknown-controller", "unknown controller"),
+])
+def test_bad_input_is_one_line_nonzero_and_leaves_results_alone(project_fmus, tmp_path, case, words):
+    scenario = tmp_path / "scenario.toml"
+    if case == "malformed":
+        scenario.write_text("[simulation\nstep_size = 0.01\n")
+    elif case == "unknown-key":
+        scenario.write_text(_scenario_text(**{"stop_time = 6.0": "stop_tme = 6.0"}))
+    elif case == "missing-fmu":
+        scenario.write_text(_scenario_text(**{'fmu = "TcpEstimator.fmu"': 'fmu = "Nothing.fmu"'}))
+    elif case == "inadmissible":
+        scenario.write_text(_scenario_text(**{"center_y = 0.95": "center_y = 1.25"}))
+    elif case == "unknown-controller":
+        scenario.write_text(_scenario_text())
+    out = tmp_path / "results"
+    out.mkdir()
+    (out / "previous.txt").write_text("kept")
+    extra = ["--controller", "mpc"] if case == "unknown-controller" else []
+    proc = run_cli(scenario, "--stop-time", "0.2", "--out", out, "--fmu-dir", project_fmus, "--no-build", *extra)
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and words in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["previous.txt"]
