@@ -192,6 +192,34 @@ def command_run(args: argparse.Namespace, log: Callable[[str], Any] = print) -> 
     return 0
 
 
+def command_bench(args: argparse.Namespace, log: Callable[[str], Any] = print) -> int:
+    """``bench``: per-block step cost through FMI and in-process, and whole co-simulations."""
+    from analysis.benchmark import format_benchmark, run_benchmark, write_benchmark
+    from fmus.build import BuildError, build_fmus
+    from fmus.control.design_data import DesignFileError, load_design
+
+    fmu_dir = Path(args.fmu_dir)
+    if not args.no_build:
+        try:
+            build_fmus(fmu_dir, log=lambda line: None)
+        except (BuildError, ValueError) as exc:
+            raise CommandError(str(exc)) from None
+    scenario = read_scenario(Path(args.scenario) if args.scenario else default_scenario(), fmu_dir, args.stop_time)
+    try:
+        design = load_design(fmu_dir / "design.json")
+    except DesignFileError as exc:
+        raise CommandError(str(exc)) from None
+    if args.repeats < 1:
+        raise CommandError(f"--repeats must be at least 1, got {args.repeats}")
+    log(f"Benchmark of {scenario.label} ({scenario.n_steps} steps per run, {args.repeats} passes):")
+    report = run_benchmark(scenario, design, repeats=args.repeats, log=log)
+    log("")
+    log(format_benchmark(report))
+    if args.out:
+        log(f"\nwrote {write_benchmark(report, Path(args.out))}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m orchestrator``."""
     parser = argparse.ArgumentParser(prog="python -m orchestrator",
@@ -207,6 +235,14 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-build", action="store_true", help="use the FMUs in --fmu-dir as they are")
     run.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time [s]")
     run.set_defaults(handler=command_run)
+    bench = sub.add_parser("bench", help="benchmark: per-block step cost through FMI and in-process, whole runs")
+    bench.add_argument("scenario", nargs="?", help="scenario TOML (default: the paper's scenario)")
+    bench.add_argument("--out", "-o", default=None, help="write the figures as JSON to this file")
+    bench.add_argument("--repeats", type=int, default=3, help="passes over the run per measurement (default: 3)")
+    bench.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="folder of the FMUs (default: %(default)s)")
+    bench.add_argument("--no-build", action="store_true", help="use the FMUs in --fmu-dir as they are")
+    bench.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time [s]")
+    bench.set_defaults(handler=command_bench)
     return parser
 
 
