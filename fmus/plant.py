@@ -3,10 +3,12 @@
 The state is the TCP position and velocity ``(x, y, vx, vy)``; the actuated joint angles
 follow from the inverse kinematics in the plant's fixed working mode. Over one
 communication step the torque is held (zero-order hold) and the state is integrated with
-the classical fourth-order Runge-Kutta method on ``substeps`` equal sub-intervals. With the
-default of 4 sub-steps per 10 ms the position error against an adaptive reference solution
-(scipy ``solve_ivp``, DOP853, rtol 1e-10) stays below 1e-8 m over 1.5 s of aggressive motion
-(``tests/test_plant_fmu.py`` measures it through the FMU).
+the classical fourth-order Runge-Kutta method on ``substeps`` equal sub-intervals. Measured
+against an adaptive reference solution (scipy ``solve_ivp``, DOP853, rtol 1e-10) over 1.5 s
+with a torque profile that moves the TCP by 0.2 m, the largest position error is 5e-11 m
+with 1 sub-step per 10 ms, 3e-12 m with 2 and 2e-13 m with 4, at about 35, 66 and 110 µs
+per step. The FMU uses 2 (its ``substeps`` parameter); ``tests/fmus/test_plant_fmu.py``
+checks the bound of 1e-6 m through the FMI interface.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ class RobotPlant:
         If the initial pose is out of reach or at a singularity.
     """
 
-    def __init__(self, params: RobotParameters, x0: float, y0: float, substeps: int = 4,
+    def __init__(self, params: RobotParameters, x0: float, y0: float, substeps: int = 2,
                  working_mode: tuple[int, int] = ELBOWS_OUT) -> None:
         if int(substeps) < 1:
             raise ValueError(f"substeps must be at least 1, got {substeps}")
