@@ -63,15 +63,21 @@ class RobotPlant:
     def step(self, tau1: float, tau2: float, dt: float) -> tuple[float, float, float, float]:
         """Advance the state by ``dt`` seconds with the torques held; returns the new state."""
         h = dt / self.substeps
-        s = self.state
+        x, y, vx, vy = self.state
         f = self.derivative
-        for _ in range(self.substeps):
-            k1 = f(s, tau1, tau2)
-            k2 = f(tuple(si + 0.5 * h * ki for si, ki in zip(s, k1)), tau1, tau2)
-            k3 = f(tuple(si + 0.5 * h * ki for si, ki in zip(s, k2)), tau1, tau2)
-            k4 = f(tuple(si + h * ki for si, ki in zip(s, k3)), tau1, tau2)
-            s = tuple(si + h / 6.0 * (a + 2.0 * b + 2.0 * c + d)
-                      for si, a, b, c, d in zip(s, k1, k2, k3, k4))
+        for _ in range(self.substeps):  # classical RK4, written out (it runs every 10 ms)
+            _, _, ax1, ay1 = f((x, y, vx, vy), tau1, tau2)
+            vx2, vy2 = vx + 0.5 * h * ax1, vy + 0.5 * h * ay1
+            _, _, ax2, ay2 = f((x + 0.5 * h * vx, y + 0.5 * h * vy, vx2, vy2), tau1, tau2)
+            vx3, vy3 = vx + 0.5 * h * ax2, vy + 0.5 * h * ay2
+            _, _, ax3, ay3 = f((x + 0.5 * h * vx2, y + 0.5 * h * vy2, vx3, vy3), tau1, tau2)
+            vx4, vy4 = vx + h * ax3, vy + h * ay3
+            _, _, ax4, ay4 = f((x + h * vx3, y + h * vy3, vx4, vy4), tau1, tau2)
+            x += h / 6.0 * (vx + 2.0 * vx2 + 2.0 * vx3 + vx4)
+            y += h / 6.0 * (vy + 2.0 * vy2 + 2.0 * vy3 + vy4)
+            vx += h / 6.0 * (ax1 + 2.0 * ax2 + 2.0 * ax3 + ax4)
+            vy += h / 6.0 * (ay1 + 2.0 * ay2 + 2.0 * ay3 + ay4)
+        s = (x, y, vx, vy)
         if not all(math.isfinite(v) for v in s):
             raise FloatingPointError("the plant state became non-finite")
         self.state = s
