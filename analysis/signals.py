@@ -95,8 +95,8 @@ TRUE_POSITION = (TRUE_X, TRUE_Y)
 REQUIRED = (REF_X, REF_Y, *TRUE_STATE, *TAUS)
 
 #: Known controller folder names of a run directory, in report order, and their labels.
-CONTROLLERS = ("rmpct", "rmpc", "ctc")
-LABELS = {"rmpct": "RMPC-T", "rmpc": "RMPC", "ctc": "CTC"}
+CONTROLLERS = ("rmpct", "rmpc", "ctc", "ctc-nff")
+LABELS = {"rmpct": "RMPC-T", "rmpc": "RMPC", "ctc": "CTC", "ctc-nff": "CTC w/o ff"}
 #: The controller the others are compared against.
 REFERENCE_CONTROLLER = "rmpct"
 
