@@ -10,10 +10,12 @@ from fmus.control.tube_mpc import STATUS_OPTIMAL, TubeMpcController
 from fmus.design.mpc_problem import tube_mpc_problem
 from fmus.reference import SinusoidalReference
 
-# the QP is ill-conditioned (cond(H) ~ 1e8): Clarabel needs tight tolerances and almost no
-# static regularisation to reach 1e-7 on the solution
+# the QP is ill-conditioned (cond(H) ~ 1e8) and Phi has nearly parallel facets: Clarabel needs
+# tight tolerances, almost no static regularisation and iterative refinement to reach 1e-10
 CLARABEL_TIGHT = dict(solver=cp.CLARABEL, tol_gap_abs=1e-13, tol_gap_rel=1e-13, tol_feas=1e-13,
-                      tol_ktratio=1e-11, max_iter=800, static_regularization_constant=1e-12)
+                      tol_ktratio=1e-11, max_iter=800, static_regularization_constant=1e-12,
+                      iterative_refinement_reltol=1e-15, iterative_refinement_abstol=1e-15,
+                      iterative_refinement_max_iter=40)
 
 
 @pytest.fixture(scope="module")
@@ -61,11 +63,11 @@ def test_runtime_qp_equals_cvxpy_statement(design, preview):
 
 @pytest.mark.parametrize("preview", [True, False], ids=["RmpcT", "Rmpc"])
 def test_daqp_solution_equals_quadprog_on_the_condensed_qp(design, preview):
-    """A second exact active-set solver on the same matrices.
+    """A second exact active-set solver (quadprog, Goldfarb-Idnani) on the same matrices.
 
-    Both stop at feasibility tolerances (DAQP's primal_tol is 1e-9); on this ill-conditioned
-    QP (cond(H) ~ 1e8, many nearly parallel facets of Phi) that moves the minimiser by up to
-    ~1e-5 while the optimal cost agrees to ~1e-8.
+    Phi has nearly parallel facets, so a feasibility tolerance moves the minimiser by orders of
+    magnitude more than itself: DAQP runs with primal_tol = 1e-12 (at 1e-9 the solutions
+    differed by up to 7e-5 for the same cost to 3e-8).
     """
     rng = np.random.default_rng(12)
     worst, worst_cost, compared = 0.0, 0.0, 0
@@ -82,7 +84,7 @@ def test_daqp_solution_equals_quadprog_on_the_condensed_qp(design, preview):
         cost = qp.cost(z, qp.preview_vector(ref))
         worst_cost = max(worst_cost, abs(cost - step.cost) / (1 + abs(cost)))
         compared += 1
-    assert compared >= 30 and worst < 1e-5 and worst_cost < 1e-7, (compared, worst, worst_cost)
+    assert compared >= 30 and worst < 1e-8 and worst_cost < 1e-9, (compared, worst, worst_cost)
 
 
 @pytest.mark.parametrize("preview", [True, False], ids=["RmpcT", "Rmpc"])
