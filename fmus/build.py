@@ -42,22 +42,29 @@ BUILDER_FILES: tuple[str, ...] = ("build.py", "model_description.py")
 DESIGN_INPUTS: tuple[str, ...] = ("design", "robot", "plant.py", "estimator.py", "control/design_data.py")
 
 
+#: CoSimulation flags of an FMU whose slave saves and restores its whole state
+#: (``SlaveBase._get_fmu_state`` and the slave's ``get_internal_state``).
+FMU_STATE = (("canGetAndSetFMUstate", True), ("canSerializeFMUstate", True))
+
+
 @dataclass(frozen=True)
 class FmuSpec:
-    """One FMU: its model name (= class name), slave script, and embedded resources."""
+    """One FMU: its model name (= class name), slave script, embedded resources, and the
+    CoSimulation capability flags written into its modelDescription.xml."""
 
     model_name: str
     script: str
     needs_design: bool = False
+    capabilities: tuple[tuple[str, bool], ...] = ()
 
 
 FMU_SPECS: tuple[FmuSpec, ...] = (
-    FmuSpec("Plant5R", "fmu_plant5r.py"),
-    FmuSpec("TcpEstimator", "fmu_tcp_estimator.py"),
-    FmuSpec("Reference", "fmu_reference.py"),
-    FmuSpec("RmpcT", "fmu_rmpct.py", needs_design=True),
-    FmuSpec("Rmpc", "fmu_rmpc.py", needs_design=True),
-    FmuSpec("Ctc", "fmu_ctc.py", needs_design=True),
+    FmuSpec("Plant5R", "fmu_plant5r.py", capabilities=FMU_STATE),
+    FmuSpec("TcpEstimator", "fmu_tcp_estimator.py", capabilities=FMU_STATE),
+    FmuSpec("Reference", "fmu_reference.py", capabilities=FMU_STATE),
+    FmuSpec("RmpcT", "fmu_rmpct.py", needs_design=True, capabilities=FMU_STATE),
+    FmuSpec("Rmpc", "fmu_rmpc.py", needs_design=True, capabilities=FMU_STATE),
+    FmuSpec("Ctc", "fmu_ctc.py", needs_design=True, capabilities=FMU_STATE),
 )
 
 
@@ -158,7 +165,8 @@ def build_one(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) ->
         slave = slave_class(instance_name="modelDescription", resources=str(stage))
         guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rmpct-5r:{spec.model_name}:{digest}")) + "}"
         xml = model_description_xml(
-            slave, guid, f"rmpct-5r {PROJECT_VERSION} (pythonfmu {pythonfmu_version})")
+            slave, guid, f"rmpct-5r {PROJECT_VERSION} (pythonfmu {pythonfmu_version})",
+            capabilities=dict(spec.capabilities))
         final_tmp = tmp / "final.fmu"
         with zipfile.ZipFile(raw) as src, zipfile.ZipFile(final_tmp, "w", zipfile.ZIP_DEFLATED) as dst:
             for item in src.infolist():

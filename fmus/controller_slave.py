@@ -117,6 +117,23 @@ class TubeMpcSlave(ControllerSlave):
         self.controller = TubeMpcController(self.design, preview=self.uses_preview,
                                             feedforward=bool(getattr(self, "feedforward", 0)))
 
+    def get_internal_state(self):
+        """The MPC's dynamic state (previous plan, DAQP working set, fallback count); ``None``
+        before initialisation. Counters and diagnostics are variables and restored as such."""
+        return {"controller": None if self.controller is None else self.controller.get_state()}
+
+    def set_internal_state(self, internal):
+        state = internal["controller"]
+        if state is None:
+            self.controller = self.linearisation = None
+            return
+        self.linearisation = self.build_linearisation()  # from the restored parameters
+        feedforward = bool(getattr(self, "feedforward", 0)) and self.uses_preview
+        if self.controller is None or self.controller.feedforward != feedforward:
+            self.controller = TubeMpcController(self.design, preview=self.uses_preview,
+                                                feedforward=feedforward)
+        self.controller.set_state(state)
+
     def step(self, current_time, step_size):
         started = time.perf_counter()
         x_hat = self.read_state()

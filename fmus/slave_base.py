@@ -13,16 +13,33 @@ Every FMU's slave class must define its own ``__init__`` (even one that only cal
 the class inherits its constructor, and the next instance created in the same process then
 meets a freed module (a crash or "bad argument to internal function"). The builder refuses
 such a class.
+
+FMU state (``fmi2GetFMUstate``/``fmi2SetFMUstate``/``fmi2SerializeFMUstate``): pythonfmu
+0.7 keeps whatever ``_get_fmu_state`` returns as the FMU state and serialises it with the
+class's ``_fmu_state_to_bytes``; its default covers the registered variables only. This base
+class overrides all four so that a state is the WHOLE instance: every registered variable
+(inputs, outputs, parameters), the failure flag and the slave's internal state from
+:meth:`SlaveBase.get_internal_state` (e.g. the plant's integrated state, the MPC's previous
+plan and working set). A state is a plain ``dict`` of JSON types (schema
+:data:`STATE_SCHEMA`), a snapshot independent of later steps; serialised it is compact JSON
+(floats written with ``repr``, so a round trip is exact; NaN/Infinity as JSON extensions).
+Restoring sets the variables, then calls :meth:`SlaveBase.set_internal_state`, which
+rebuilds the parameter-dependent objects from the restored parameters (so a state can be
+restored into a fresh instance of the same FMU) and puts the dynamic state back.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from abc import abstractmethod
-from typing import Iterable, Optional
+from typing import Any, Iterable, Optional
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
+
+#: Identifies the layout of the FMU states written by :meth:`SlaveBase._get_fmu_state`.
+STATE_SCHEMA = "rmpct-5r.fmu-state/1"
 
 _CAUSALITY = {
     "parameter": Fmi2Causality.parameter,
@@ -88,3 +105,50 @@ class SlaveBase(Fmi2Slave):
     @abstractmethod
     def step(self, current_time: float, step_size: float) -> None:
         """Compute one communication step; raise on any problem (it becomes ``fmi2Discard``)."""
+
+    # ----------------------------------------------------------------------------------
+    # FMU state (see the module docstring)
+
+    def get_internal_state(self) -> dict[str, Any]:
+        """The slave's state beyond its registered variables, as fresh JSON-type objects.
+
+        Override in slaves that keep state in Python objects; the default has none.
+        """
+        return {}
+
+    def set_internal_state(self, internal: dict[str, Any]) -> None:
+        """Restore :meth:`get_internal_state`'s output; called after the variables are set."""
+
+    def _get_fmu_state(self) -> dict[str, Any]:
+        variables = {var.name: var.getter() for var in self.vars.values()}
+        return {"schema": STATE_SCHEMA, "model": self.modelName, "variables": variables,
+                "failure": self.failure, "internal": self.get_internal_state()}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        if not isinstance(state, dict) or state.get("schema") != STATE_SCHEMA:
+            raise ValueError(f"{self.modelName}: not an FMU state of this FMU "
+                             f"(expected schema {STATE_SCHEMA})")
+        if state.get("model") != self.modelName:
+            raise ValueError(f"{self.modelName}: the FMU state belongs to {state.get('model')!r}")
+        by_name = {var.name: var for var in self.vars.values()}
+        variables = state["variables"]
+        unknown = [name for name in variables if name not in by_name]
+        if unknown:
+            raise ValueError(f"{self.modelName}: the FMU state names unknown variables {unknown}")
+        for name, value in variables.items():
+            var = by_name[name]
+            if isinstance(var, Real):
+                value = float(value)
+            elif isinstance(var, Integer):
+                value = int(value)
+            setattr(self, name, value)
+        self.failure = state["failure"]
+        self.set_internal_state(state["internal"])
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+        return json.dumps(state, separators=(",", ":"), allow_nan=True).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
+        return json.loads(bytes(state).decode("utf-8"))

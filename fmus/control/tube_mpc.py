@@ -27,6 +27,16 @@ The control is ``u = u(0) + K (x_hat - x(0))`` (paper eq. 4). If the QP fails, t
 previous plan is used (``x(0) = A x_prev(0) + B u_prev(0)``, ``u(0) = u_prev(1)``), which the
 tube theory makes admissible while the disturbance stays in W; before any solution exists
 the fallback is ``u = K (x_hat - [r(0); 0])``. Every fallback is counted.
+
+Warm start and state. DAQP's warm start is its working set (the constraints flagged active
+in its ``sense`` array); each solve rebuilds its factorisation from those flags, so a solve
+is a function of the QP data and the flags it starts from. The controller therefore keeps
+the working set itself (``sense`` = the constraints with a non-zero multiplier after the last
+successful solve, none after a failure) and hands it to DAQP explicitly on every update.
+:meth:`TubeMpcController.get_state` / :meth:`TubeMpcController.set_state` save and restore
+the whole dynamic state (previous plan for the fallback, working set, fallback count, whether
+a solution exists); after a restore DAQP is set up afresh from H, A and the stored working
+set, which reproduces the continuation bit for bit (``tests/export/test_fmu_state.py``).
 """
 
 from __future__ import annotations
@@ -176,7 +186,7 @@ class TubeMpcController:
     """
 
     def __init__(self, design: ControllerDesign, preview: bool, feedforward: bool = True,
-                 primal_tol: float = 1e-9) -> None:
+                 primal_tol: float = 1e-12) -> None:
         import daqp  # imported here: the FMU builder instantiates slaves without solving
 
         self.qp = CondensedTubeMpc(design, preview, feedforward)
@@ -187,14 +197,47 @@ class TubeMpcController:
         self._ready = False
         self._primal_tol = primal_tol
         self._previous: tuple[np.ndarray, np.ndarray] | None = None  # (x(0), u(0..h-1))
+        self._sense = np.zeros(self.qp.A_c.shape[0], dtype=np.intc)  # DAQP working set (warm start)
         self.fallback_count = 0
 
     def _setup(self, f: np.ndarray, b: np.ndarray) -> None:
-        self._model.setup(self.qp.H, f, self.qp.A_c, b, self._blower)
+        self._model.setup(self.qp.H, f, self.qp.A_c, b, self._blower, sense=self._sense.copy())
         settings = self._model.settings
         settings.update(primal_tol=self._primal_tol, iter_limit=2000)
         self._model.settings = settings
         self._ready = True
+
+    @property
+    def feedforward(self) -> bool:
+        """Whether the stage targets use the previewed velocity/acceleration."""
+        return self.qp.feedforward
+
+    def get_state(self) -> dict:
+        """The dynamic state as JSON types (see the module docstring)."""
+        previous = None
+        if self._previous is not None:
+            previous = [self._previous[0].tolist(), self._previous[1].tolist()]
+        return {"previous": previous, "active_set": np.flatnonzero(self._sense).tolist(),
+                "solved": self._ready, "fallback_count": int(self.fallback_count)}
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state`'s output; DAQP is set up afresh at the next step."""
+        previous = state["previous"]
+        if previous is None:
+            self._previous = None
+        else:
+            self._previous = (np.array(previous[0], dtype=float),
+                              np.array(previous[1], dtype=float).reshape(-1, NU))
+        sense = np.zeros(self.qp.A_c.shape[0], dtype=np.intc)
+        active = np.asarray(state["active_set"], dtype=int)
+        if active.size and (active.min() < 0 or active.max() >= sense.size):
+            raise ValueError("the stored working set does not fit this QP")
+        sense[active] = 1
+        self._sense = sense
+        self.fallback_count = int(state["fallback_count"])
+        # a solve depends only on the data and the working set it starts from, so a fresh
+        # setup with the stored working set continues exactly as the saved controller would
+        self._ready = False
 
     def make_step(self, x_hat: np.ndarray, preview: np.ndarray) -> MpcStep:
         """Solve the QP for measured state ``x_hat`` (4,) and preview (6, h+1); return the control."""
@@ -206,18 +249,20 @@ class TubeMpcController:
         if not self._ready:
             self._setup(f, b)
         else:
-            self._model.update(f=f, bupper=b)
+            self._model.update(f=f, bupper=b, sense=self._sense.copy())
         z, _, exitflag, info = self._model.solve()
         elapsed = time.perf_counter() - start
         iterations = int(info.get("iterations", 0))
         if exitflag == 1 and np.all(np.isfinite(z)):
             x0, u_seq, thetas = self.qp.split(np.asarray(z))
             self._previous = (x0.copy(), u_seq.copy())
+            self._sense = (np.asarray(info["lam"]) != 0).astype(np.intc)
             u = u_seq[0] + self.K @ (x_hat - x0)
             return MpcStep(u, x0, u_seq[0].copy(), thetas[0].copy(), STATUS_OPTIMAL, int(exitflag),
                            iterations, elapsed, self.qp.cost(np.asarray(z), p))
         self.fallback_count += 1
         self._ready = False  # re-setup next time: the active set of a failed solve is no warm start
+        self._sense = np.zeros_like(self._sense)
         reference = np.asarray(preview, dtype=float)[:2, 0]
         if self._previous is not None:
             x_prev, u_prev = self._previous

@@ -26,6 +26,15 @@ class Ctc(ControllerSlave):
         self.linearisation = self.build_linearisation()
         self.controller = ComputedTorqueController(self.linearisation, self.kp, self.kd, bool(self.feedforward))
 
+    def get_internal_state(self):
+        """Stateless between steps (the saturation count is a variable): only whether it was built."""
+        return {"initialised": self.controller is not None}
+
+    def set_internal_state(self, internal):
+        self.controller = self.linearisation = None
+        if internal["initialised"]:
+            self.exit_initialization_mode()  # rebuilt from the restored parameters
+
     def step(self, current_time, step_size):
         started = time.perf_counter()
         x_hat = self.read_state()

@@ -52,6 +52,20 @@ class Plant5R(SlaveBase):
         self.x, self.y, self.vx, self.vy = self.plant.state
         self.q1, self.q2, self.dq1, self.dq2 = self.plant.joint_measurements()
 
+    def get_internal_state(self):
+        """The integrated TCP state (x, y, vx, vy); ``None`` before initialisation."""
+        return {"plant_state": None if self.plant is None else [float(v) for v in self.plant.state]}
+
+    def set_internal_state(self, internal):
+        state = internal["plant_state"]
+        if state is None:
+            self.plant = None
+            return
+        # rebuilt from the restored parameters (cheap), so a fresh instance can take the state
+        params = RobotParameters.from_mapping({n: getattr(self, n) for n in REAL.as_dict()})
+        self.plant = RobotPlant(params, self.x0, self.y0, substeps=self.substeps)
+        self.plant.state = tuple(float(v) for v in state)
+
     def step(self, current_time, step_size):
         self.require_finite(("tau1", "tau2"))
         self.plant.step(self.tau1, self.tau2, step_size)

@@ -34,10 +34,22 @@ class Reference(SlaveBase):
         self.reference = None
 
     def exit_initialization_mode(self):
+        self._configure()
+        self._publish(0.0)
+
+    def _configure(self):
         self.reference = SinusoidalReference(**{n: getattr(self, n) for n, _, _ in _PARAMETERS})
         if not self.preview_step > 0:
             raise ValueError(f"preview_step must be positive, got {self.preview_step}")
-        self._publish(0.0)
+
+    def get_internal_state(self):
+        """Stateless between steps (the preview is a function of time): only whether it was built."""
+        return {"initialised": self.reference is not None}
+
+    def set_internal_state(self, internal):
+        self.reference = None
+        if internal["initialised"]:
+            self._configure()  # rebuilt from the restored parameters; outputs were restored
 
     def _publish(self, t):
         for name, value in zip(self.names, self.reference.preview(t, self.preview_step, PREVIEW_STEPS)):

@@ -1,0 +1,161 @@
+"""FMU state through fmpy's FMU2Slave: get/set and (de)serialise reproduce a run bit for bit.
+
+For every FMU: initialise, step, save the state, step N more, restore, step the same N
+again: identical outputs, bit for bit. Then serialise the saved state, deserialise it into a
+fresh instance (initialised with other parameters) and continue: identical again. Only the
+wall-time diagnostics (``compute_time``, ``solve_time``) are left out: they measure the
+machine, not the model.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+
+from fmus.reference import SinusoidalReference, preview_names
+from fmus.robot import REAL, inverse_kinematics, joint_rates
+from tests.export.conftest import WALL_TIME
+
+TS = 0.01
+START, AFTER = 13, 40  # steps before the snapshot (the MPCs' working sets are not empty
+                       # there), steps compared after it
+
+
+@contextlib.contextmanager
+def slave(fmu: Path, name: str, parameters: dict | None = None):
+    """An initialised ``FMU2Slave`` of ``fmu`` and its variables by name (freed on exit)."""
+    md = read_model_description(str(fmu))
+    unzipdir = Path(tempfile.mkdtemp(prefix=f"state_{name}_"))
+    path_before = list(sys.path)
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), str(unzipdir)),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    try:
+        s.instantiate(loggingOn=False)
+        s.setupExperiment(startTime=0.0)
+        variables = {v.name: v for v in md.modelVariables}
+        for pname, value in (parameters or {}).items():
+            var = variables[pname]
+            (s.setReal if var.type == "Real" else s.setInteger)([var.valueReference], [value])
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        yield s, md, variables
+    finally:
+        with contextlib.suppress(Exception):
+            s.terminate()
+        with contextlib.suppress(Exception):
+            s.freeInstance()
+        sys.path[:] = path_before  # pythonfmu adds the FMU's resources folder
+        shutil.rmtree(unzipdir, ignore_errors=True)
+
+
+def plant_inputs(k):
+    return {"tau1": 1.2 * math.sin(7 * k * TS), "tau2": 1.0 * math.sin(9 * k * TS + 1.0)}
+
+
+def estimator_inputs(k):
+    x, y, vx, vy = 0.1 * math.sin(3 * k * TS), 0.95 + 0.05 * math.cos(2 * k * TS), 0.3, -0.1
+    q = inverse_kinematics(REAL, x, y)
+    return dict(zip(("q1", "q2", "dq1", "dq2"), (*q, *joint_rates(REAL, x, y, vx, vy, *q))))
+
+
+REF = SinusoidalReference(amplitude_x=0.25, amplitude_y=0.18, ramp_time=0.5)
+_RNG = np.random.default_rng(5)
+# estimated states scattered about the reference by about a tube: the MPC's constraints
+# become active and its working set changes from step to step
+_NOISE = [_RNG.uniform(-1, 1, 4) * np.array([0.01, 0.01, 0.3, 0.3]) for _ in range(START + AFTER)]
+
+
+def controller_inputs(k):
+    preview = np.array([REF.sample((k + j) * TS) for j in range(4)]).T
+    x_hat = preview[:4, 0] + _NOISE[k]
+    return {**dict(zip(("x_hat", "y_hat", "vx_hat", "vy_hat"), x_hat)),
+            **dict(zip(preview_names(), preview.reshape(-1)))}
+
+
+CASES = {
+    "Plant5R": (plant_inputs, {"x0": 0.05, "y0": 0.95}, {"x0": -0.1, "y0": 1.0}),
+    "TcpEstimator": (estimator_inputs, {"counts_per_revolution": 4096}, {}),
+    "Reference": (lambda k: {}, {"amplitude_x": 0.25, "ramp_time": 0.5}, {}),
+    "RmpcT": (controller_inputs, {}, {"feedforward": 0}),
+    "Rmpc": (controller_inputs, {}, {}),
+    "Ctc": (controller_inputs, {"kp": 400.0, "kd": 40.0, "feedforward": 0}, {"feedforward": 1}),
+}
+
+
+def stepper(s, variables, inputs):
+    outputs = [v for v in variables.values() if v.causality == "output" and v.name not in WALL_TIME]
+    reals = [v.valueReference for v in outputs if v.type == "Real"]
+    integers = [v.valueReference for v in outputs if v.type == "Integer"]
+
+    def step(k):
+        values = inputs(k)
+        if values:
+            s.setReal([variables[n].valueReference for n in values], list(values.values()))
+        s.doStep(k * TS, TS)
+        return tuple(s.getReal(reals)) + tuple(s.getInteger(integers))
+    return step, [v.name for v in outputs if v.type == "Real"] + [v.name for v in outputs if v.type == "Integer"]
+
+
+@pytest.mark.parametrize("model", list(CASES))
+def test_restore_and_deserialise_continue_bit_for_bit(project_fmus, model):
+    inputs, parameters, other_parameters = CASES[model]
+    fmu = project_fmus / f"{model}.fmu"
+    with slave(fmu, f"{model}_a", parameters) as (s, md, variables):
+        assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+        step, names = stepper(s, variables, inputs)
+        for k in range(START):
+            step(k)
+        state = s.getFMUstate()
+        first = [step(k) for k in range(START, START + AFTER)]
+        s.setFMUstate(state)
+        again = [step(k) for k in range(START, START + AFTER)]
+        blob = s.serializeFMUstate(state)
+        s.freeFMUstate(state)
+    assert again == first  # tuples of floats: bit for bit
+    assert len(set(first)) > 1, "the outputs do not change: nothing is tested"
+    saved = json.loads(blob)
+    assert saved["model"] == model and saved["failure"] is None
+    if model in ("RmpcT", "Rmpc"):
+        assert saved["internal"]["controller"]["active_set"], "snapshot with an empty working set"
+        assert saved["internal"]["controller"]["previous"] is not None
+        iterations = [row[names.index("qp_iterations")] for row in first]
+        assert max(iterations) > 0, "the warm start was never exercised"
+        assert {row[names.index("qp_status")] for row in first} == {1}
+    with slave(fmu, f"{model}_b", other_parameters) as (s, _, variables):
+        restored = s.deSerializeFMUstate(blob)
+        s.setFMUstate(restored)
+        s.freeFMUstate(restored)
+        step, _ = stepper(s, variables, inputs)
+        fresh = [step(k) for k in range(START, START + AFTER)]
+    assert fresh == first
+
+
+def test_plant_state_includes_the_failure_flag(project_fmus):
+    with slave(project_fmus / "Plant5R.fmu", "plant_fail") as (s, _, variables):
+        tau = [variables["tau1"].valueReference, variables["tau2"].valueReference]
+        s.setReal(tau, [1.0, 0.0])
+        s.doStep(0.0, TS)
+        healthy = s.getFMUstate()
+        s.setReal(tau, [float("nan"), 0.0])
+        with pytest.raises(FMICallException):
+            s.doStep(TS, TS)
+        failed = s.getFMUstate()
+        s.setFMUstate(healthy)  # rolled back before the bad step: steps again
+        s.setReal(tau, [1.0, 0.0])
+        s.doStep(TS, TS)
+        s.setFMUstate(failed)   # the failed instance stays failed
+        with pytest.raises(FMICallException):
+            s.doStep(TS, TS)
+        s.freeFMUstate(healthy)
+        s.freeFMUstate(failed)
