@@ -64,15 +64,18 @@ class ControllerSlave(SlaveBase):
 
     def read_state(self) -> np.ndarray:
         """The estimated state input as an array (raises on NaN/inf)."""
-        self.require_finite(STATE_INPUTS)
-        return np.array([self.x_hat, self.y_hat, self.vx_hat, self.vy_hat])
+        x_hat = np.array([self.x_hat, self.y_hat, self.vx_hat, self.vy_hat])
+        if not np.isfinite(x_hat).all():
+            self.require_finite(STATE_INPUTS)
+        return x_hat
 
     def read_preview(self) -> np.ndarray:
         """The preview input as a ``(6, h+1)`` array, rows x, y, vx, vy, ax, ay."""
-        values = [getattr(self, n) for n in self.preview_inputs]
-        if not all(math.isfinite(v) for v in values):
+        attributes = self.__dict__
+        preview = np.array([attributes[n] for n in self.preview_inputs]).reshape(6, PREVIEW_STEPS + 1)
+        if not np.isfinite(preview).all():
             self.require_finite(self.preview_inputs)
-        return np.array(values).reshape(6, PREVIEW_STEPS + 1)
+        return preview
 
     def apply_torque(self, x_hat: np.ndarray, ux: float, uy: float, started: float) -> None:
         """Feedback-linearise ``(ux, uy)`` at ``x_hat`` and publish torques and diagnostics."""

@@ -54,3 +54,52 @@ class TcpStateEstimator:
         x, y = forward_kinematics(self.geometry, q1, q2, self.assembly_mode)
         vx, vy = tcp_velocity(self.geometry, x, y, q1, q2, dq1, dq2)
         return x, y, vx, vy
+
+
+class MeasurementFaults:
+    """Fault injection on the encoder measurements of the estimator (off by default).
+
+    Parameters
+    ----------
+    stuck_after : float
+        Time [s] from which the encoder of joint 1 is stuck: from the first communication
+        point ``t_k >= stuck_after`` on, the q1 reading keeps the value read at that point
+        (dq1, the drive's rate signal, stays live). Negative: never.
+    drop_every : int
+        Every ``drop_every``-th measurement is lost: at steps ``k = N, 2N, ...`` (never at
+        ``k = 0``, when there is no previous estimate) the estimator holds its previous
+        estimate, a stale measurement one step old. 0: never.
+    """
+
+    def __init__(self, stuck_after: float = -1.0, drop_every: int = 0) -> None:
+        if not math.isfinite(stuck_after):
+            raise ValueError(f"fault_stuck_after must be finite (negative: off), got {stuck_after}")
+        if int(drop_every) < 0:
+            raise ValueError(f"fault_drop_every must be >= 0 (0: off), got {drop_every}")
+        self.stuck_after = float(stuck_after)
+        self.drop_every = int(drop_every)
+        self.steps = 0
+        self.stuck_value: float | None = None
+
+    def measure(self, t: float, q1: float) -> float | None:
+        """The q1 reading at step time ``t``, or ``None`` if this step's measurement is lost.
+
+        Call once per step, in order.
+        """
+        k, self.steps = self.steps, self.steps + 1
+        if self.drop_every and k > 0 and k % self.drop_every == 0:
+            return None
+        if self.stuck_after >= 0.0 and t >= self.stuck_after - 1e-9 * max(1.0, abs(self.stuck_after)):
+            if self.stuck_value is None:
+                self.stuck_value = q1
+            return self.stuck_value
+        return q1
+
+    def get_state(self) -> dict:
+        """The dynamic fault state (JSON types)."""
+        return {"steps": self.steps, "stuck_value": self.stuck_value}
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state`'s output."""
+        self.steps = int(state["steps"])
+        self.stuck_value = None if state["stuck_value"] is None else float(state["stuck_value"])

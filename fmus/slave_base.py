@@ -60,6 +60,9 @@ class SlaveBase(Fmi2Slave):
         super().__init__(**kwargs)
         self.variable_units: dict[str, str] = {}
         self.failure: Optional[str] = None
+        # value reference -> attribute name, per type: the fast paths of get/set below
+        self._real_attributes: dict[int, str] = {}
+        self._integer_attributes: dict[int, str] = {}
 
     def add_real(self, name: str, causality: str, unit: str, description: str,
                  start: float = 0.0) -> None:
@@ -68,6 +71,7 @@ class SlaveBase(Fmi2Slave):
         variability = Fmi2Variability.fixed if causality == "parameter" else Fmi2Variability.continuous
         self.register_variable(Real(name, causality=_CAUSALITY[causality], description=description,
                                     variability=variability))
+        self._real_attributes[len(self.vars) - 1] = name
         self.variable_units[name] = unit
 
     def add_integer(self, name: str, causality: str, unit: str, description: str,
@@ -77,7 +81,33 @@ class SlaveBase(Fmi2Slave):
         variability = Fmi2Variability.fixed if causality == "parameter" else Fmi2Variability.discrete
         self.register_variable(Integer(name, causality=_CAUSALITY[causality], description=description,
                                        variability=variability))
+        self._integer_attributes[len(self.vars) - 1] = name
         self.variable_units[name] = unit
+
+    # pythonfmu's get/set go through a lambda and a type check per variable; these read and
+    # write the attributes directly (a value reference of another type falls back to
+    # pythonfmu, which raises its TypeError). Every call of the 10 ms loop passes here.
+    def get_real(self, vrs):
+        attributes, values = self._real_attributes, self.__dict__
+        try:
+            return [values[attributes[vr]] for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)
+
+    def set_real(self, vrs, values):
+        attributes, target = self._real_attributes, self.__dict__
+        try:
+            for vr, value in zip(vrs, values):
+                target[attributes[vr]] = value
+        except KeyError:
+            super().set_real(vrs, values)
+
+    def get_integer(self, vrs):
+        attributes, values = self._integer_attributes, self.__dict__
+        try:
+            return [values[attributes[vr]] for vr in vrs]
+        except KeyError:
+            return super().get_integer(vrs)
 
     def require_finite(self, names: Iterable[str], what: str = "input") -> None:
         """Raise ``ValueError`` naming the first of ``names`` whose value is NaN or infinite."""

@@ -41,6 +41,9 @@ __all__ = ["FMUError", "FMUInstance", "Port", "STATUS_LABELS"]
 
 _log = logging.getLogger("orchestrator.fmu")
 
+#: FMU libraries loaded by this process; never unloaded (see FMUInstance.close).
+_KEPT_LIBRARIES: list[Any] = []
+
 STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _LOG_LEVELS = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
                logging.INFO)
@@ -193,10 +196,13 @@ class FMUInstance:
             except Exception as exc:  # noqa: BLE001
                 _log.debug("%s: fmi2FreeInstance failed while closing: %s", self.name, exc)
         if fmu is not None:
-            try:
-                fmu.freeLibrary()
-            except Exception as exc:  # noqa: BLE001
-                _log.debug("%s: unloading the library failed: %s", self.name, exc)
+            # The shared library is deliberately NOT unloaded. Python objects that a pythonfmu
+            # FMU creates (its slave, whose variables form reference cycles, and objects the
+            # C++ layer keeps) can outlive fmi2FreeInstance and be collected at any later time;
+            # once the library is unmapped the collector runs into freed code and the process
+            # crashes (seen with pythonfmu 0.7). A loaded library costs ~0.4 MB; campaigns load
+            # each FMU once per worker and reset it between samples.
+            _KEPT_LIBRARIES.append(fmu.dll)
         self._fmu = None
         for attr in ("raw_set_real", "raw_get_real", "raw_get_integer", "raw_get_boolean",
                      "raw_do_step"):

@@ -1,0 +1,625 @@
+"""Monte-Carlo campaigns: many perturbed runs of one scenario, on a Dask cluster.
+
+The machinery knows scenarios and FMI, nothing of the models (the robot-specific part,
+what to perturb and what to measure, comes in as two callables):
+
+``perturb(sample_id, seed) -> {component: {parameter: value}}``
+    The parameter overrides of one sample (deterministic in its arguments).
+``evaluate(result, context) -> {name: value}``
+    The flat metrics of one run. ``result`` is the recorded
+    :class:`~orchestrator.results.SimulationResult` (the rows up to the failure when the
+    co-simulation failed; ``None`` if it has no row), ``context`` holds ``sample_id``,
+    ``variant``, ``seed``, ``parameters`` (the overrides), ``scenario`` (the variant's
+    :class:`~orchestrator.scenario.Scenario`), ``completed`` (ran to the stop time) and
+    ``error`` (the failure message or ``None``).
+
+Both must be picklable (module-level functions or instances of module-level classes):
+they travel to the workers.
+
+Execution
+    One task per (variant, sample). The tasks run on Dask workers (:func:`open_client`: a
+    ``LocalCluster`` of worker processes with one thread each, or any running scheduler).
+    Each worker process opens a co-simulation once per (scenario, variant) and keeps it
+    (:func:`run_sample`, a module-level cache); between samples it is reset
+    (``fmi2Reset`` + re-initialisation, :meth:`CoSimulation.reset`) with the sample's
+    overrides; a parameter an earlier sample overrode and this one does not goes back to
+    its scenario value (or the FMU's start value). A lock keeps one co-simulation running
+    per process at a time (FMUs share the interpreter). A sample whose co-simulation fails
+    is a result (``status = "failed"``, the message in ``error``, metrics over the rows
+    recorded), not an error of the campaign.
+
+Result file (``DIR/campaign.csv``)
+    One row per (variant, sample): ``sample_id``, ``controller`` (the variant), ``seed``,
+    ``status``, ``error``, ``wall_time_s``, every override as ``component.parameter``, then
+    the metrics. The header is written once; rows are appended by the client as the tasks
+    finish (``as_completed``), each followed by flush and ``fsync``, so a crash of the
+    client, a worker or the machine loses at most the row being written. Re-running the
+    same command resumes: complete rows are read and their samples skipped; a truncated
+    last line (no newline, or too few fields) is cut off before appending. A worker killed
+    mid-campaign loses only its running task, which the scheduler re-runs elsewhere (and a
+    task that raised is retried ``retries`` times); a sample that still could not be run
+    has no row and is re-run by the next invocation.
+    ``DIR/campaign.json`` records what the rows depend on (``identity``: scenario, seed,
+    perturbation model, FMU and design hashes, ...); resuming with a different identity is
+    refused, so one file never mixes two campaigns. More samples or other variants extend
+    a campaign. A lock file (``DIR/.campaign.lock``, ``flock``) keeps a second sweep from
+    appending to the same file at the same time.
+
+Errors are :class:`CampaignError` (one line).
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import csv
+import hashlib
+import io
+import json
+import logging
+import math
+import os
+import tempfile
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+from .master import CoSimulation, SimulationError
+from .results import SimulationResult
+from .scenario import (Scenario, ScenarioError, parameter_problem, read_model_descriptions,
+                       validate_against_fmus)
+
+__all__ = ["Campaign", "CampaignError", "CampaignOutcome", "CSV_NAME", "META_NAME", "FIXED_COLUMNS",
+           "read_rows", "run_campaign", "run_sample", "rerun_sample", "open_client", "file_digest",
+           "validate_campaign", "check_resume"]
+
+CSV_NAME = "campaign.csv"
+META_NAME = "campaign.json"
+META_SCHEMA = "rmpct-5r.campaign/1"
+#: The first columns of every row, in this order.
+FIXED_COLUMNS = ("sample_id", "controller", "seed", "status", "error", "wall_time_s")
+
+Perturb = Callable[[int, int], Mapping[str, Mapping[str, Any]]]
+Evaluate = Callable[[SimulationResult | None, Mapping[str, Any]], Mapping[str, Any]]
+
+
+class CampaignError(Exception):
+    """A campaign that cannot be run or resumed (one-line message)."""
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """What to run: ``samples`` samples of ``scenario`` for each of ``variants``.
+
+    ``identity`` is everything the rows depend on beyond the sample id and variant; it is
+    stored in ``campaign.json`` and must match when a campaign is resumed.
+    """
+
+    scenario: Scenario
+    variants: tuple[str | None, ...]
+    samples: int
+    seed: int
+    perturb: Perturb
+    evaluate: Evaluate
+    identity: Mapping[str, Any] = field(default_factory=dict)
+    retries: int = 2
+
+
+@dataclass
+class CampaignOutcome:
+    """What :func:`run_campaign` did."""
+
+    rows: list[dict[str, str]]
+    """Every complete row of the file after the run (old and new), as read back."""
+    new_rows: int
+    skipped: int
+    """Samples that already had a row."""
+    lost: list[tuple[str, int, str]]
+    """(variant, sample_id, reason) of the tasks that could not be run this time."""
+    csv_path: Path
+    wall_time_s: float
+
+
+# --------------------------------------------------------------------------------------
+# the result file
+
+
+def _label(variant: str | None) -> str:
+    return variant if variant is not None else "run"
+
+
+def read_rows(path: str | os.PathLike) -> tuple[list[str] | None, list[dict[str, str]], int]:
+    """Read a campaign CSV: ``(header, complete rows, bytes of the complete part)``.
+
+    A missing or empty file gives ``(None, [], 0)``. The last line is dropped when it has
+    no newline or the wrong number of fields (a write cut short); any other malformed line
+    raises :class:`CampaignError`. Duplicate (controller, sample_id) rows keep the first.
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None, [], 0
+    except OSError as exc:
+        raise CampaignError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if not data:
+        return None, [], 0
+    end = data.rfind(b"\n") + 1  # everything after the last newline is a truncated line
+    lines = data[:end].split(b"\n")[:-1]
+    if not lines:
+        return None, [], 0
+    try:
+        text_lines = [line.decode("utf-8") for line in lines]
+    except UnicodeDecodeError:
+        raise CampaignError(f"{path} is not a campaign file (not UTF-8 text)") from None
+    header = next(csv.reader([text_lines[0]]))
+    if tuple(header[:len(FIXED_COLUMNS)]) != FIXED_COLUMNS:
+        raise CampaignError(f"{path} is not a campaign file (its header does not start with "
+                            f"{', '.join(FIXED_COLUMNS)})")
+    rows, seen, valid = [], set(), len(lines[0]) + 1
+    for i, line in enumerate(text_lines[1:], start=2):
+        fields = next(csv.reader([line]), [])
+        if len(fields) != len(header):
+            if i == len(text_lines):  # a last line cut short inside the data
+                break
+            raise CampaignError(f"{path}: line {i} has {len(fields)} fields, the header {len(header)}; "
+                                f"the file is damaged (move it away to start afresh)")
+        valid += len(lines[i - 1]) + 1
+        row = dict(zip(header, fields))
+        key = (row["controller"], row["sample_id"])
+        if key not in seen:
+            seen.add(key)
+            rows.append(row)
+    return header, rows, valid
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else
+                                                         ("inf" if value > 0 else "-inf"))
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):  # numpy scalars
+        return _cell(value.item())
+    return " ".join(str(value).split())  # one line
+
+
+class _RowWriter:
+    """Appends rows to the campaign CSV, one ``write`` + ``flush`` + ``fsync`` each."""
+
+    def __init__(self, path: Path, header: list[str] | None, valid_bytes: int) -> None:
+        self.path = path
+        self.header = header
+        self.pending: list[dict[str, Any]] = []
+        self.file = open(path, "ab")
+        if self.file.tell() != valid_bytes:  # drop a truncated last line
+            self.file.truncate(valid_bytes)
+            self.file.seek(valid_bytes)
+
+    def _line(self, values: Sequence[Any]) -> bytes:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow([_cell(v) for v in values])
+        return buf.getvalue().encode("utf-8")
+
+    def _append(self, data: bytes) -> None:
+        self.file.write(data)
+        self.file.flush()
+        os.fsync(self.file.fileno())
+
+    def write(self, row: Mapping[str, Any], *, has_metrics: bool) -> None:
+        if self.header is None:
+            if not has_metrics:  # wait for a row with the full set of columns
+                self.pending.append(dict(row))
+                return
+            self.header = list(row)
+            self._append(self._line(self.header))
+            for pending in self.pending:
+                self._write(pending)
+            self.pending = []
+        self._write(row)
+
+    def _write(self, row: Mapping[str, Any]) -> None:
+        unknown = [k for k in row if k not in self.header]
+        if unknown:
+            raise CampaignError(f"{self.path}: this run produces columns the file does not have "
+                                f"({', '.join(unknown[:5])}); write the campaign to another folder")
+        self._append(self._line([row.get(k) for k in self.header]))
+
+    def close(self) -> None:
+        if self.header is None and self.pending:  # no row had metrics: use what there is
+            keys = list(dict.fromkeys(k for row in self.pending for k in row))
+            self.header = keys
+            self._append(self._line(keys))
+            for pending in self.pending:
+                self._write(pending)
+            self.pending = []
+        self.file.close()
+
+
+def _write_json_atomic(data: Mapping[str, Any], path: Path) -> None:
+    text = json.dumps(data, indent=2, sort_keys=False, default=str) + "\n"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def file_digest(paths: Sequence[str | os.PathLike]) -> str:
+    """sha256 over the contents of ``paths`` (in the given order)."""
+    digest = hashlib.sha256()
+    for p in paths:
+        with open(p, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                digest.update(chunk)
+    return digest.hexdigest()
+
+
+def _plain(value: Any) -> Any:
+    return json.loads(json.dumps(value, default=str))
+
+
+def check_resume(out_dir: Path, identity: Mapping[str, Any]) -> bool:
+    """Raise :class:`CampaignError` if ``out_dir`` holds another campaign; True if it holds this one."""
+    meta_path = out_dir / META_NAME
+    csv_path = out_dir / CSV_NAME
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CampaignError(f"--out {out_dir} is a file, not a folder")
+    if not meta_path.exists():
+        if csv_path.exists() and csv_path.stat().st_size > 0:
+            raise CampaignError(f"{csv_path} exists without {META_NAME}: not a campaign folder of this "
+                                f"tool; choose another --out")
+        return False
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise CampaignError(f"{meta_path} is unreadable ({exc}); move it away or choose another --out") from None
+    if not isinstance(meta, dict) or meta.get("schema") != META_SCHEMA:
+        raise CampaignError(f"{meta_path} is not a campaign description of this tool")
+    old, new = meta.get("identity", {}), _plain(identity)
+    for key in sorted(set(old) | set(new)):
+        if old.get(key) != new.get(key):
+            raise CampaignError(f"{out_dir} holds a campaign with another {key} "
+                                f"({_short(old.get(key))} there, {_short(new.get(key))} now); resume it "
+                                f"with the same settings or choose another --out")
+    return True
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(value, default=str)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+# --------------------------------------------------------------------------------------
+# worker side
+
+_LOCK = threading.Lock()
+_CACHE: dict[tuple[str, str | None], CoSimulation] = {}
+_APPLIED: dict[tuple[str, str | None], set[tuple[str, str]]] = {}
+
+
+def _scenario_key(scenario: Scenario) -> str:
+    raw = json.dumps(scenario.raw, sort_keys=True, default=str)
+    return hashlib.sha256(f"{scenario.base_dir}\0{raw}".encode()).hexdigest()
+
+
+def _close_all() -> None:
+    for cs in list(_CACHE.values()):
+        with contextlib.suppress(Exception):
+            cs.close()
+    _CACHE.clear()
+    _APPLIED.clear()
+
+
+atexit.register(_close_all)
+
+
+def _workdir() -> str | None:
+    """The Dask worker's local directory (cleaned by Dask even if the worker is killed)."""
+    try:
+        from distributed import get_worker
+        return get_worker().local_directory
+    except (ImportError, ValueError):
+        return None
+
+
+def _start_value(variable: Any) -> Any:
+    start = variable.start
+    if variable.type == "Real":
+        return float(start) if start is not None else 0.0
+    if variable.type in ("Integer", "Enumeration"):
+        return int(start) if start is not None else 0
+    if variable.type == "Boolean":
+        return str(start).lower() in ("true", "1") if start is not None else False
+    return start if start is not None else ""
+
+
+def _with_defaults(cs: CoSimulation, key: tuple[str, str | None],
+                   overrides: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """``overrides`` plus, for what an earlier sample set and this one does not, the defaults."""
+    params = {c: dict(v) for c, v in overrides.items()}
+    previous = _APPLIED.get(key, set())
+    for comp, name in previous:
+        if name in params.get(comp, {}):
+            continue
+        scenario_value = cs.scenario.components[comp].parameters.get(name)
+        if scenario_value is None:
+            variable = next(v for v in cs.model_descriptions[comp].modelVariables if v.name == name)
+            scenario_value = _start_value(variable)
+        params.setdefault(comp, {})[name] = scenario_value
+    _APPLIED[key] = previous | {(c, n) for c, v in overrides.items() for n in v}
+    return params
+
+
+def _cosimulation(scenario: Scenario, variant: str | None) -> tuple[tuple[str, str | None], CoSimulation]:
+    key = (_scenario_key(scenario), variant)
+    cs = _CACHE.get(key)
+    if cs is None or cs.state == "closed":
+        cs = CoSimulation(scenario, variant=variant, workdir=_workdir())
+        cs.open()
+        _CACHE[key] = cs
+        _APPLIED[key] = set()
+    return key, cs
+
+
+def _drop(key: tuple[str, str | None], cs: CoSimulation) -> None:
+    _CACHE.pop(key, None)
+    _APPLIED.pop(key, None)
+    with contextlib.suppress(Exception):
+        cs.close()
+
+
+def _flatten_overrides(overrides: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    return {f"{c}.{n}": overrides[c][n] for c in sorted(overrides) for n in sorted(overrides[c])}
+
+
+def _check_overrides(overrides: Any, sample_id: int) -> Mapping[str, Mapping[str, Any]]:
+    if not isinstance(overrides, Mapping) or not all(isinstance(v, Mapping) for v in overrides.values()):
+        raise CampaignError(f"the perturbation of sample {sample_id} is not a mapping "
+                            f"component -> {{parameter: value}}")
+    return overrides
+
+
+def run_sample(scenario: Scenario, variant: str | None, sample_id: int, seed: int,
+               perturb: Perturb, evaluate: Evaluate) -> dict[str, Any]:
+    """Run one sample (on a worker) and return its row.
+
+    The co-simulation of (scenario, variant) is opened once per process and reset for each
+    sample. A failing co-simulation gives a row with ``status = "failed"``.
+    """
+    with _LOCK:
+        started = time.perf_counter()
+        overrides = _check_overrides(perturb(sample_id, seed), sample_id)
+        key, cs = _cosimulation(scenario, variant)
+        error, result = None, None
+        try:
+            params = _with_defaults(cs, key, overrides)
+            if cs.state == "open":  # freshly opened
+                for comp, values in params.items():
+                    cs.set_parameters(comp, values)
+                cs.initialise()
+            else:
+                cs.reset(parameters=params)
+            result = cs.run()
+        except SimulationError as exc:
+            error, result = str(exc), exc.result
+            _drop(key, cs)  # a failed instance is not reused: the next sample opens afresh
+        except ScenarioError as exc:
+            _drop(key, cs)
+            raise CampaignError(f"sample {sample_id}: {exc}") from None
+        except BaseException:
+            _drop(key, cs)  # the instance cannot be trusted: the retry opens a fresh one
+            raise
+        if result is not None and len(result) == 0:
+            result = None
+        completed = error is None
+        context = {"sample_id": sample_id, "variant": variant, "seed": seed, "parameters": overrides,
+                   "scenario": cs.scenario, "completed": completed, "error": error}
+        metrics = dict(evaluate(result, context)) if result is not None else {}
+        row: dict[str, Any] = {"sample_id": sample_id, "controller": _label(variant), "seed": seed,
+                               "status": "ok" if completed else "failed", "error": error,
+                               "wall_time_s": time.perf_counter() - started}
+        row.update(_flatten_overrides(overrides))
+        clash = [k for k in metrics if k in row]
+        if clash:
+            raise CampaignError(f"metric names clash with the row's columns: {', '.join(clash)}")
+        row.update(metrics)
+        row["_has_metrics"] = bool(metrics)
+        return row
+
+
+def rerun_sample(scenario: Scenario, variant: str | None, sample_id: int, seed: int,
+                 perturb: Perturb) -> tuple[SimulationResult | None, str | None]:
+    """Run one sample again in this process (fresh FMUs): ``(result or None, error or None)``."""
+    overrides = _check_overrides(perturb(sample_id, seed), sample_id)
+    with CoSimulation(scenario, variant=variant) as cs:
+        for comp, values in overrides.items():
+            cs.set_parameters(comp, values)
+        try:
+            cs.initialise()
+            return cs.run(), None
+        except SimulationError as exc:
+            result = exc.result
+            return (result if result is not None and len(result) else None), str(exc)
+
+
+# --------------------------------------------------------------------------------------
+# client side
+
+
+@contextlib.contextmanager
+def open_client(workers: int | None = None, scheduler: str | None = None,
+                timeout: float = 10.0) -> Iterator[Any]:
+    """A ``distributed.Client``: to ``scheduler`` if given, else to a new ``LocalCluster``
+    of ``workers`` worker processes (one thread each, no dashboard), closed on exit."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise CampaignError("the sweep needs dask.distributed: pip install 'dask[distributed]'") from None
+    for name in ("distributed", "distributed.nanny", "distributed.scheduler", "distributed.worker",
+                 "distributed.core", "distributed.comm"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=timeout)
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
+            text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise CampaignError(f"cannot connect to the Dask scheduler at {scheduler}: {text}") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    if n < 1:
+        raise CampaignError(f"--workers must be at least 1, got {n}")
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    try:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+
+
+def validate_campaign(campaign: Campaign) -> None:
+    """Check the scenario of every variant against its FMUs and the perturbation of sample 0
+    against the FMUs' parameters; raise :class:`CampaignError` naming the first problem."""
+    if campaign.samples < 1:
+        raise CampaignError(f"--samples must be at least 1, got {campaign.samples}")
+    if not campaign.variants:
+        raise CampaignError("the campaign has no variant to run")
+    overrides = _check_overrides(campaign.perturb(0, campaign.seed), 0)
+    for variant in campaign.variants:
+        sc = campaign.scenario.with_variant(variant)
+        mds, problems = read_model_descriptions(sc)
+        problems = problems or validate_against_fmus(sc, mds)
+        if problems:
+            raise CampaignError(f"{sc.label}" + (f" (variant '{variant}')" if variant else "") + f": {problems[0]}")
+        for comp, values in overrides.items():
+            if comp not in sc.components:
+                raise CampaignError(f"the perturbation names the component '{comp}', which the scenario "
+                                    f"does not have")
+            variables = {v.name: v for v in mds[comp].modelVariables}
+            for name, value in values.items():
+                problem = parameter_problem(comp, variables, name, value, sc.components[comp].fmu.name)
+                if problem:
+                    raise CampaignError(f"perturbation: {problem}")
+
+
+LOCK_NAME = ".campaign.lock"
+
+
+def _lock(out_dir: Path) -> Any:
+    """An exclusive lock on the campaign folder (two sweeps must not append to one file)."""
+    import fcntl
+
+    f = open(out_dir / LOCK_NAME, "a")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        raise CampaignError(f"another sweep is writing to {out_dir}; wait for it or choose another --out") from None
+    return f
+
+
+def _prepare(campaign: Campaign, out_dir: Path) -> tuple[list[str] | None, list[dict[str, str]], int, Any]:
+    validate_campaign(campaign)
+    check_resume(out_dir, campaign.identity)  # before anything is created
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lock = _lock(out_dir)
+    try:
+        resuming = check_resume(out_dir, campaign.identity)  # again, under the lock
+        header, rows, valid = read_rows(out_dir / CSV_NAME) if resuming else (None, [], 0)
+    except BaseException:
+        lock.close()
+        raise
+    if not resuming:
+        _write_json_atomic({"schema": META_SCHEMA, "identity": _plain(campaign.identity),
+                            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}, out_dir / META_NAME)
+        with contextlib.suppress(FileNotFoundError):
+            (out_dir / CSV_NAME).unlink()  # an empty leftover
+    return header, rows, valid, lock
+
+
+def run_campaign(campaign: Campaign, out_dir: str | os.PathLike, client: Any, *,
+                 progress: Callable[[int, int], Any] | None = None,
+                 on_row: Callable[[dict[str, Any]], Any] | None = None,
+                 log: Callable[[str], Any] = lambda message: None) -> CampaignOutcome:
+    """Run (or resume) ``campaign`` on ``client``, writing ``out_dir/campaign.csv``.
+
+    ``progress(k, n)`` is called after each finished task (n = tasks of this invocation);
+    ``on_row(row)`` after each row is on disk (tests use it to kill workers mid-campaign).
+    """
+    from distributed import as_completed
+
+    started = time.perf_counter()
+    out_dir = Path(out_dir)
+    header, rows, valid, lock = _prepare(campaign, out_dir)
+    done = {(r["controller"], r["sample_id"]) for r in rows}
+    todo = [(v, s) for v in campaign.variants for s in range(campaign.samples)
+            if (_label(v), str(s)) not in done]
+    skipped = len(campaign.variants) * campaign.samples - len(todo)
+    if skipped:
+        log(f"resuming: {skipped} sample(s) already in {out_dir / CSV_NAME}, {len(todo)} to run")
+    try:
+        writer = _RowWriter(out_dir / CSV_NAME, header, valid)
+    except BaseException:
+        lock.close()
+        raise
+    lost: list[tuple[str, int, str]] = []
+    new_rows = 0
+    token = uuid.uuid4().hex[:8]
+    futures = {}
+    try:
+        for variant, sid in todo:  # grouped by variant: a worker rarely switches co-simulations
+            fut = client.submit(run_sample, campaign.scenario, variant, sid, campaign.seed, campaign.perturb,
+                                campaign.evaluate, key=f"sample-{_label(variant)}-{sid}-{token}",
+                                retries=campaign.retries, pure=False)
+            futures[fut] = (variant, sid)
+        finished = 0
+        if progress is not None and todo:
+            progress(0, len(todo))
+        for fut in as_completed(list(futures)):
+            variant, sid = futures[fut]
+            try:
+                row = fut.result()
+            except CampaignError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - a task that could not be run
+                text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                lost.append((_label(variant), sid, f"{type(exc).__name__}: {text}"))
+            else:
+                has_metrics = bool(row.pop("_has_metrics", True))
+                writer.write(row, has_metrics=has_metrics)
+                new_rows += 1
+                if on_row is not None:
+                    on_row(row)
+            finished += 1
+            if progress is not None:
+                progress(finished, len(todo))
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
+        raise
+    finally:
+        writer.close()
+        lock.close()
+    _, rows, _ = read_rows(out_dir / CSV_NAME)
+    return CampaignOutcome(rows=rows, new_rows=new_rows, skipped=skipped, lost=lost,
+                           csv_path=out_dir / CSV_NAME, wall_time_s=time.perf_counter() - started)
