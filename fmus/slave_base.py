@@ -1,12 +1,15 @@
 """Common FMI plumbing of every slave: variables with units, input checks, error state.
 
 pythonfmu 0.7 maps a Python exception to ``fmi2Fatal`` and a ``False`` return of
-``do_step`` to ``fmi2Discard``; it offers no way to return ``fmi2Error``. The slaves
-therefore never let an exception escape ``do_step``: a bad input or a failing computation
-is logged with status *error*, the step returns ``fmi2Discard``, the outputs keep their last
-valid values (never NaN) and every later step is refused the same way, since the instance
-can no longer be trusted. Errors during initialisation (bad parameters) raise, so
-``fmi2ExitInitializationMode`` fails with the message in the log.
+``do_step`` to ``fmi2Discard``; it offers no way to return ``fmi2Error``, and its handling of
+a Python exception corrupts the interpreter's heap (a process that sees a few dozen of them
+crashes). So no exception ever leaves a slave: in ``do_step`` a bad input or a failing
+computation is logged with status *error* and the step returns ``fmi2Discard``; in the
+life-cycle calls (setup, initialisation, terminate, reset) the error is logged with status
+*error* and the call returns, leaving the instance failed. A failed instance keeps its
+outputs at their last valid values (never NaN) and refuses every later step the same way.
+Hosts should treat an error logged during initialisation as a failed initialisation (the
+project's orchestrator does).
 
 Every FMU's slave class must define its own ``__init__`` (even one that only calls
 ``super().__init__``): pythonfmu 0.7's loader releases the slave module once too often when
@@ -30,6 +33,7 @@ restored into a fresh instance of the same FMU) and puts the dynamic state back.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from abc import abstractmethod
@@ -48,6 +52,24 @@ _CAUSALITY = {
 }
 
 
+_GUARDED_CALLS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode",
+                  "terminate", "reset")
+
+
+def _guarded(method, name: str):
+    """``method`` with every exception turned into a logged error (see the module docstring)."""
+    @functools.wraps(method)
+    def call(self, *args, **kwargs):
+        if self.failure is not None:
+            return None
+        try:
+            return method(self, *args, **kwargs)
+        except Exception as exc:  # noqa: BLE001 - nothing may reach pythonfmu's C++ layer
+            self.fail(f"{name}: {exc}")
+            return None
+    return call
+
+
 class SlaveBase(Fmi2Slave):
     """Base class of the project's slaves.
 
@@ -55,6 +77,12 @@ class SlaveBase(Fmi2Slave):
     SI unit and a description, which the builder writes into modelDescription.xml), build
     their model in :meth:`exit_initialization_mode` and implement :meth:`step`.
     """
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        for name in _GUARDED_CALLS:
+            if name in cls.__dict__:
+                setattr(cls, name, _guarded(cls.__dict__[name], name))
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

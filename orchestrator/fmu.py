@@ -110,6 +110,7 @@ class FMUInstance:
         self.name = name
         self.unzipdir = Path(unzipdir)
         self.messages: collections.deque[str] = collections.deque(maxlen=log_size)
+        self.errors_logged = 0
         self.state = "new"
         self._fmu = None
         self._closed = False
@@ -245,6 +246,8 @@ class FMUInstance:
             label = status_label(status).upper()
             one_line = " ".join(part.strip() for part in text.splitlines() if part.strip())
             self.messages.append(f"[{label}] {one_line}")
+            if status >= 3:
+                self.errors_logged += 1
             level = _LOG_LEVELS[status] if 0 <= status < len(_LOG_LEVELS) else logging.ERROR
             _log.log(level, "%s: %s", self.name, text)
         except Exception:  # noqa: BLE001 - never raise into the FMU
@@ -281,14 +284,24 @@ class FMUInstance:
         self._call_fmpy("fmi2SetupExperiment", self._fmu.setupExperiment if self._fmu else None,
                         tolerance=tolerance, startTime=start_time, stopTime=stop_time)
 
+    def _initialisation_call(self, function: str, call: Any) -> None:
+        # An FMU that logs an error (or worse) during initialisation has failed, whatever
+        # status it returns: pythonfmu slaves can only report errors there by logging them
+        # (a Python exception would become fmi2Fatal, and pythonfmu 0.7's handling of it
+        # corrupts the interpreter's heap).
+        before = self.errors_logged
+        self._call_fmpy(function, call)
+        if self.errors_logged > before:
+            raise self.error(function, 3, detail="the FMU logged an error")
+
     def enter_initialization_mode(self) -> None:
-        self._call_fmpy("fmi2EnterInitializationMode",
-                        self._fmu.enterInitializationMode if self._fmu else None)
+        self._initialisation_call("fmi2EnterInitializationMode",
+                                  self._fmu.enterInitializationMode if self._fmu else None)
         self.state = "initialization"
 
     def exit_initialization_mode(self) -> None:
-        self._call_fmpy("fmi2ExitInitializationMode",
-                        self._fmu.exitInitializationMode if self._fmu else None)
+        self._initialisation_call("fmi2ExitInitializationMode",
+                                  self._fmu.exitInitializationMode if self._fmu else None)
         self.state = "initialized"
 
     def do_step(self, t: float, h: float) -> None:

@@ -44,3 +44,25 @@ def fmu_instance(fmu_dir: Path, model: str, tmp_path: Path, parameters: dict | N
         yield inst
     finally:
         inst.close()
+
+
+# pythonfmu 0.7's native layer leaves the interpreter's heap in a state that glibc's free()
+# may reject while the interpreter tears down ("corrupted double-linked list" and the like,
+# after every test has passed and been reported; seen more often after FMUs logged errors
+# during initialisation). The results are complete by then, so the test process ends
+# without the teardown, keeping pytest's exit status. docs/other-tools.md and the README's
+# "Known limits" describe the native issue.
+@pytest.hookimpl(trylast=True)
+def pytest_sessionfinish(session, exitstatus):
+    session.config._final_exit_status = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    status = getattr(config, "_final_exit_status", None)
+    if status is not None and not hasattr(config, "workerinput"):
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
