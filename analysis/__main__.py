@@ -71,4 +71,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # tune-ctc loads FMUs: end without the interpreter's teardown (see orchestrator/__main__.py)
+    import os
+
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

@@ -94,7 +94,7 @@ def _direct_block(kind: str, design: ControllerDesign, parameters: dict, step: f
                                        feedforward=bool(parameters.get("feedforward", 1)))
 
         def mpc(k, row):
-            x_hat, preview = row[:4], row[4:].reshape(6, PREVIEW_STEPS + 1)
+            x_hat, preview = np.array(row[:4]), np.array(row[4:]).reshape(6, PREVIEW_STEPS + 1)
             s = controller.make_step(x_hat, preview)
             return linearisation.torque(*x_hat, *s.u)
         return mpc
@@ -103,7 +103,7 @@ def _direct_block(kind: str, design: ControllerDesign, parameters: dict, step: f
                                        bool(parameters.get("feedforward", 1)))
 
         def ctc_step(k, row):
-            preview = row[4:].reshape(6, PREVIEW_STEPS + 1)
+            preview = np.array(row[4:]).reshape(6, PREVIEW_STEPS + 1)
             return ctc.make_step(tuple(row[:4]), tuple(preview[:, 0]))
         return ctc_step
     if kind == "Plant5R":
@@ -124,6 +124,7 @@ def time_direct(make_block: Callable[[], Callable[[int, np.ndarray], object]], r
                 repeats: int) -> np.ndarray:
     """Seconds per call over ``repeats`` passes, each pass with a fresh block from ``make_block``."""
     times, clock = [], time.perf_counter
+    rows = rows.tolist()  # Python floats, as the slaves see them
     for _ in range(repeats):
         fn = make_block()
         for k, row in enumerate(rows):
@@ -136,7 +137,7 @@ def time_direct(make_block: Callable[[], Callable[[int, np.ndarray], object]], r
 def run_benchmark(scenario, design: ControllerDesign, repeats: int = 3,
                   log: Callable[[str], object] = print) -> dict:
     """Measure every block and every variant of ``scenario``; returns the report dict."""
-    from orchestrator.master import simulate
+    from orchestrator.master import CoSimulation, simulate
 
     report = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                           "cpus": os.cpu_count(), "python": platform.python_version()},
@@ -145,17 +146,24 @@ def run_benchmark(scenario, design: ControllerDesign, repeats: int = 3,
     variants = scenario.variants or [None]
     for variant in variants:
         sc = scenario.with_variant(variant)
-        walls = []
+        walls, loops = [], []
         for _ in range(repeats):
             t0 = time.perf_counter()
             result = simulate(sc, record_inputs=True)
             walls.append(time.perf_counter() - t0)
-        wall = float(np.median(walls))
+            with CoSimulation(sc) as cs:  # the stepping loop alone, FMUs loaded and initialised
+                cs.initialise()
+                t1 = time.perf_counter()
+                cs.run()
+                loops.append(time.perf_counter() - t1)
+        wall, loop = float(np.median(walls)), float(np.median(loops))
         simulated = sc.stop_time - sc.start_time
-        report["cosimulation"][variant or "run"] = {"wall_s_median": wall, "real_time_factor": simulated / wall,
-                                                    "simulated_s": simulated}
-        log(f"  co-simulation {variant or 'run':<8} {wall:6.3f} s wall for {simulated:g} s "
-            f"(real-time factor {simulated / wall:5.1f})")
+        report["cosimulation"][variant or "run"] = {
+            "wall_s_median": wall, "real_time_factor": simulated / wall,
+            "stepping_s_median": loop, "stepping_real_time_factor": simulated / loop,
+            "step_us_median_of_runs": loop / sc.n_steps * 1e6, "simulated_s": simulated}
+        log(f"  co-simulation {variant or 'run':<8} {wall:6.3f} s wall incl. loading (real-time factor "
+            f"{simulated / wall:5.1f}); stepping {loop:6.3f} s (real-time factor {simulated / loop:5.1f})")
         for comp in sc.components.values():
             kind = comp.fmu.stem
             key = kind if kind not in ("Ctc",) else f"Ctc[{variant}]"
@@ -174,6 +182,46 @@ def run_benchmark(scenario, design: ControllerDesign, repeats: int = 3,
     return report
 
 
+def time_sweep(scenario_path: Path, fmu_dir: Path, workers: int, samples: int, stop_time: float,
+               variant: str = "rmpct") -> dict:
+    """Wall time of ``python -m orchestrator sweep`` with ``workers`` Dask worker processes."""
+    import subprocess
+    import sys
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "orchestrator", "sweep", str(scenario_path), "--samples", str(samples),
+               "--controller", variant, "--workers", str(workers), "--stop-time", str(stop_time),
+               "--out", str(Path(tmp) / "campaign"), "--fmu-dir", str(fmu_dir), "--no-build"]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        detail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+        raise RuntimeError(f"sweep with {workers} worker(s) failed: {detail}")
+    return {"workers": workers, "samples": samples, "stop_time_s": stop_time, "wall_s": wall,
+            "samples_per_s": samples / wall}
+
+
+def add_sweep_throughput(report: dict, scenario_path: Path, fmu_dir: Path, samples: int = 80,
+                         stop_time: float = 2.0, log: Callable[[str], object] = print) -> dict:
+    """Campaign throughput with 1 and with 2 workers (cluster start-up included) and the ratio."""
+    one = time_sweep(scenario_path, fmu_dir, 1, samples, stop_time)
+    log(f"  sweep, 1 worker   {one['wall_s']:6.2f} s for {samples} samples ({one['samples_per_s']:.2f}/s)")
+    two = time_sweep(scenario_path, fmu_dir, 2, samples, stop_time)
+    log(f"  sweep, 2 workers  {two['wall_s']:6.2f} s for {samples} samples ({two['samples_per_s']:.2f}/s)")
+    report["sweep"] = {"one_worker": one, "two_workers": two,
+                       "throughput_ratio": two["samples_per_s"] / one["samples_per_s"]}
+    loop = [name for name in ("Reference", "TcpEstimator", "RmpcT", "Plant5R") if name in report["blocks"]]
+    if loop:
+        fmi = sum(report["blocks"][n]["fmi"]["median_us"] for n in loop)
+        direct = sum(report["blocks"][n]["in_process"]["median_us"] for n in loop)
+        report["rmpct_loop"] = {"blocks": loop, "fmi_median_sum_us": fmi, "in_process_median_sum_us": direct,
+                                "fmi_overhead_ratio": fmi / direct}
+        log(f"  RMPC-T loop ({' + '.join(loop)}): {fmi:.1f} µs through FMI, {direct:.1f} µs in-process, "
+            f"ratio {fmi / direct:.2f}")
+    return report
+
+
 def format_benchmark(report: dict) -> str:
     """Markdown tables of a benchmark report."""
     m = report["machine"]
@@ -184,9 +232,24 @@ def format_benchmark(report: dict) -> str:
     for name, e in report["blocks"].items():
         lines.append(f"| {name} | {e['fmi']['median_us']:.1f} | {e['fmi']['p99_us']:.1f} | "
                      f"{e['in_process']['median_us']:.1f} | {e['in_process']['p99_us']:.1f} | {e['fmi_overhead_ratio']:.2f} |")
-    lines += ["", "| co-simulation | wall time [s] | real-time factor |", "|---|---|---|"]
+    if "rmpct_loop" in report:
+        e = report["rmpct_loop"]
+        lines.append(f"| RMPC-T loop ({' + '.join(e['blocks'])}) | {e['fmi_median_sum_us']:.1f} | | "
+                     f"{e['in_process_median_sum_us']:.1f} | | {e['fmi_overhead_ratio']:.2f} |")
+    lines += ["", "| co-simulation | wall time incl. loading [s] | real-time factor | stepping only [s] "
+              "| real-time factor | µs per 10 ms step |", "|---|---|---|---|---|---|"]
     for name, e in report["cosimulation"].items():
-        lines.append(f"| {name} | {e['wall_s_median']:.3f} | {e['real_time_factor']:.1f} |")
+        lines.append(f"| {name} | {e['wall_s_median']:.3f} | {e['real_time_factor']:.1f} | "
+                     f"{e['stepping_s_median']:.3f} | {e['stepping_real_time_factor']:.1f} | "
+                     f"{e['step_us_median_of_runs']:.0f} |")
+    if "sweep" in report:
+        sw = report["sweep"]
+        lines += ["", "| sweep | samples | wall time [s] | samples/s |", "|---|---|---|---|"]
+        for key in ("one_worker", "two_workers"):
+            e = sw[key]
+            lines.append(f"| {e['workers']} worker(s) | {e['samples']} × {e['stop_time_s']:g} s | "
+                         f"{e['wall_s']:.2f} | {e['samples_per_s']:.2f} |")
+        lines.append(f"| ratio 2/1 | | | {sw['throughput_ratio']:.2f} |")
     return "\n".join(lines)
 
 

@@ -238,6 +238,10 @@ def command_bench(args: argparse.Namespace, log: Callable[[str], Any] = print) -
         raise CommandError(f"--repeats must be at least 1, got {args.repeats}")
     log(f"Benchmark of {scenario.label} ({scenario.n_steps} steps per run, {args.repeats} passes):")
     report = run_benchmark(scenario, design, repeats=args.repeats, log=log)
+    if args.sweep_samples > 0:
+        from analysis.benchmark import add_sweep_throughput
+
+        add_sweep_throughput(report, scenario.path, fmu_dir, samples=args.sweep_samples, log=log)
     log("")
     log(format_benchmark(report))
     if args.out:
@@ -574,6 +578,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="folder of the FMUs (default: %(default)s)")
     bench.add_argument("--no-build", action="store_true", help="use the FMUs in --fmu-dir as they are")
     bench.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time [s]")
+    bench.add_argument("--sweep-samples", type=int, default=80,
+                       help="samples of the 1- and 2-worker sweep throughput runs (0: skip; default 80)")
     bench.set_defaults(handler=command_bench)
     _add_sweep_parser(sub)
     return parser
