@@ -149,18 +149,13 @@ def _publish(stage: Path, out: Path) -> None:
     stage.rmdir()
 
 
-def command_run(args: argparse.Namespace, log: Callable[[str], Any] = print) -> int:
-    """``run``: co-simulate, summarise, plot, report."""
-    if getattr(args, "ssp", None):
-        return command_run_ssp(args, log)
-    from analysis.metrics import summarise_run, write_summary_json
-    from analysis.report import format_comparison_table, write_report
+def _prepare_robot_system(args: argparse.Namespace, log: Callable[[str], Any], master: str | None = None):
+    """Build the FMUs (unless ``--no-build``), read the scenario, select the variants, load the
+    design and check every variant's reference; returns
+    ``(scenario_path, fmu_dir, scenario, variants, design, design_path)``."""
     from analysis.preflight import InadmissibleReference, check_reference
     from fmus.build import BuildError, build_fmus
     from fmus.control.design_data import DesignFileError, load_design
-
-    from .master import simulate
-    from .results import write_csv
 
     scenario_path = Path(args.scenario) if args.scenario else default_scenario()
     fmu_dir = Path(args.fmu_dir)
@@ -170,7 +165,7 @@ def command_run(args: argparse.Namespace, log: Callable[[str], Any] = print) -> 
             build_fmus(fmu_dir, log=log)
         except (BuildError, ValueError) as exc:
             raise CommandError(str(exc)) from None
-    scenario = read_scenario(scenario_path, fmu_dir, args.stop_time, getattr(args, "master", None))
+    scenario = read_scenario(scenario_path, fmu_dir, args.stop_time, master)
     variants = _select_variants(scenario, args.controller)
     design_path = fmu_dir / "design.json"
     try:
@@ -182,6 +177,21 @@ def command_run(args: argparse.Namespace, log: Callable[[str], Any] = print) -> 
             check_reference(scenario.with_variant(variant), design)
         except InadmissibleReference as exc:
             raise CommandError(str(exc)) from None
+    return scenario_path, fmu_dir, scenario, variants, design, design_path
+
+
+def command_run(args: argparse.Namespace, log: Callable[[str], Any] = print) -> int:
+    """``run``: co-simulate, summarise, plot, report."""
+    if getattr(args, "ssp", None):
+        return command_run_ssp(args, log)
+    from analysis.metrics import summarise_run, write_summary_json
+    from analysis.report import format_comparison_table, write_report
+
+    from .master import simulate
+    from .results import write_csv
+
+    scenario_path, fmu_dir, scenario, variants, design, design_path = _prepare_robot_system(
+        args, log, master=getattr(args, "master", None))
 
     out = Path(args.out)
     stage = _stage_dir(out)
@@ -424,9 +434,6 @@ def command_sweep(args: argparse.Namespace, log: Callable[[str], Any] = print) -
                                    worst_sample)
     from analysis.metrics import write_summary_json
     from analysis.plots import plot_paths
-    from analysis.preflight import InadmissibleReference, check_reference
-    from fmus.build import BuildError, build_fmus
-    from fmus.control.design_data import DesignFileError, load_design
 
     from . import sweep
 
@@ -441,26 +448,7 @@ def command_sweep(args: argparse.Namespace, log: Callable[[str], Any] = print) -
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CommandError(f"--out {out} is a file, not a folder")
-    scenario_path = Path(args.scenario) if args.scenario else default_scenario()
-    fmu_dir = Path(args.fmu_dir)
-    if not args.no_build:
-        log(f"FMUs in {fmu_dir}:")
-        try:
-            build_fmus(fmu_dir, log=log)
-        except (BuildError, ValueError) as exc:
-            raise CommandError(str(exc)) from None
-    scenario = read_scenario(scenario_path, fmu_dir, args.stop_time)
-    variants = _select_variants(scenario, args.controller)
-    design_path = fmu_dir / "design.json"
-    try:
-        design = load_design(design_path)
-    except DesignFileError as exc:
-        raise CommandError(str(exc)) from None
-    for variant in variants:
-        try:
-            check_reference(scenario.with_variant(variant), design)
-        except InadmissibleReference as exc:
-            raise CommandError(str(exc)) from None
+    scenario_path, fmu_dir, scenario, variants, design, design_path = _prepare_robot_system(args, log)
     try:
         perturb = perturbation_for(scenario, args.perturbation)
     except CampaignSetupError as exc:

@@ -471,8 +471,8 @@ def _extract(archive_path: Path, workdir: Path, label: str) -> Path:
 
 
 def _annotation(root: ET.Element, type_name: str) -> ET.Element | None:
-    for annotations in _children(root, "ssd", "Annotations"):
-        for annotation in _children(annotations, "ssc", "Annotation"):
+    for group in _children(root, "ssd", "Annotations"):
+        for annotation in _children(group, "ssc", "Annotation"):
             if annotation.get("type") == type_name:
                 return annotation
     return None

@@ -1,6 +1,6 @@
 """FMI slave ``Reference``: the trajectory generator with preview (thin wrapper of :mod:`fmus.reference`)."""
 
-from fmus.reference import PREVIEW_QUANTITIES, PREVIEW_STEPS, SinusoidalReference, preview_names
+from fmus.reference import PREVIEW_STEPS, SinusoidalReference, preview_names
 from fmus.slave_base import SlaveBase
 
 _UNITS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s2", "ay": "m/s2"}

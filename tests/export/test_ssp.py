@@ -233,7 +233,7 @@ def test_libcosim_runs_the_exported_ssp_like_our_jacobi_master(exported, tmp_pat
         assert compared == len([c for c in ours.names if c.rsplit(".", 1)[1] not in WALL_TIME]) > 40
         outcomes[variant] = "ran" if failed is None else f"failed at step {failed}"
     assert "ran" in outcomes.values(), outcomes  # at least one whole run compared
-    print(f"libcosim vs orchestrator (Jacobi), largest difference relative to max(1, max |signal|): "
+    print("libcosim vs orchestrator (Jacobi), largest difference relative to max(1, max |signal|): "
           + ", ".join(f"{v} {w:.3g} ({n}; {outcomes[v]})" for v, (w, n) in per_variant.items()))
 
 
