@@ -52,12 +52,12 @@ def fmu_instance(fmu_dir: Path, model: str, tmp_path: Path, parameters: dict | N
 # during initialisation). The results are complete by then, so the test process ends
 # without the teardown, keeping pytest's exit status. docs/other-tools.md and the README's
 # "Known limits" describe the native issue.
-@pytest.hookimpl(trylast=True)
+@pytest.hookimpl(tryfirst=True)
 def pytest_sessionfinish(session, exitstatus):
     session.config._final_exit_status = int(exitstatus)
 
 
-@pytest.hookimpl(trylast=True)
+@pytest.hookimpl(tryfirst=True)
 def pytest_unconfigure(config):
     status = getattr(config, "_final_exit_status", None)
     if status is not None and not hasattr(config, "workerinput"):
