@@ -255,9 +255,7 @@ def format_benchmark(report: dict) -> str:
 
 def write_benchmark(report: dict, path: Path) -> Path:
     """Write the report as JSON atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(report, indent=2))
-    os.replace(tmp, path)
-    return path
+    from orchestrator.results import write_text_atomic
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return write_text_atomic(path, json.dumps(report, indent=2) + "\n")

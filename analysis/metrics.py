@@ -54,7 +54,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -70,8 +69,6 @@ __all__ = ["SCHEMA", "SummaryError", "summarise_run", "compare", "write_summary_
 
 SCHEMA = "rmpct-5r.summary/1"
 TOL = 1e-9
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
 
 
 class SummaryError(ValueError):
@@ -343,23 +340,9 @@ def write_summary_json(summary: Mapping[str, Any], path: str | os.PathLike) -> P
     Path
         ``path``.
     """
-    path = Path(path)
-    text = json.dumps(_json_ready(summary), indent=2, allow_nan=False) + "\n"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600 files; give the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
+    from orchestrator.results import write_text_atomic
+
+    return write_text_atomic(path, json.dumps(_json_ready(summary), indent=2, allow_nan=False) + "\n")
 
 
 def read_summary_json(path: str | os.PathLike) -> dict[str, Any]:

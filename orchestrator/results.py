@@ -17,7 +17,7 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -70,22 +70,23 @@ class SimulationResult:
         return out
 
 
-def write_csv(result: SimulationResult, path: str | os.PathLike) -> Path:
-    """Write ``result`` to ``path`` atomically (see the module docstring); returns the path."""
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+def write_atomic(path: str | os.PathLike, write: Callable[[Any], None], *, newline: str | None = None) -> Path:
+    """Write a text file atomically: ``write(f)`` fills a temporary file in the target folder,
+    which is synced and moved over ``path`` (``os.replace``); on any error nothing is left
+    behind. The file gets the usual permissions (not ``mkstemp``'s 0600). Returns the path."""
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
-    header = io.StringIO()
-    csv.writer(header, lineterminator="\n").writerow(["time"] + list(result.names))
-    data = np.column_stack([result.time, result.values]) if len(result.names) else \
-        result.time.reshape(-1, 1)
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(header.getvalue())
-            if len(data):
-                np.savetxt(f, data, fmt="%.17g", delimiter=",")
+        with os.fdopen(fd, "w", newline=newline) as f:
+            write(f)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -94,6 +95,25 @@ def write_csv(result: SimulationResult, path: str | os.PathLike) -> Path:
             pass
         raise
     return path
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """:func:`write_atomic` of a string."""
+    return write_atomic(path, lambda f: f.write(text))
+
+
+def write_csv(result: SimulationResult, path: str | os.PathLike) -> Path:
+    """Write ``result`` to ``path`` atomically (see the module docstring); returns the path."""
+    header = io.StringIO()
+    csv.writer(header, lineterminator="\n").writerow(["time"] + list(result.names))
+    data = np.column_stack([result.time, result.values]) if len(result.names) else \
+        result.time.reshape(-1, 1)
+
+    def write(f):
+        f.write(header.getvalue())
+        if len(data):
+            np.savetxt(f, data, fmt="%.17g", delimiter=",")
+    return write_atomic(path, write, newline="")
 
 
 def read_csv(path: str | os.PathLike) -> SimulationResult:

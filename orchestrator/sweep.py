@@ -59,7 +59,6 @@ import json
 import logging
 import math
 import os
-import tempfile
 import threading
 import time
 import uuid
@@ -68,7 +67,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from .master import CoSimulation, SimulationError
-from .results import SimulationResult
+from .results import SimulationResult, write_text_atomic
 from .scenario import (Scenario, ScenarioError, parameter_problem, read_model_descriptions,
                        validate_against_fmus)
 
@@ -242,19 +241,7 @@ class _RowWriter:
 
 
 def _write_json_atomic(data: Mapping[str, Any], path: Path) -> None:
-    text = json.dumps(data, indent=2, sort_keys=False, default=str) + "\n"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
 
 
 def file_digest(paths: Sequence[str | os.PathLike]) -> str:
