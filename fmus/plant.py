@@ -7,8 +7,9 @@ the classical fourth-order Runge-Kutta method on ``substeps`` equal sub-interval
 against an adaptive reference solution (scipy ``solve_ivp``, DOP853, rtol 1e-10) over 1.5 s
 with a torque profile that moves the TCP by 0.2 m, the largest position error is 5e-11 m
 with 1 sub-step per 10 ms, 3e-12 m with 2 and 2e-13 m with 4, at about 35, 66 and 110 µs
-per step. The FMU uses 2 (its ``substeps`` parameter); ``tests/fmus/test_plant_fmu.py``
-checks the bound of 1e-6 m through the FMI interface.
+per step. The FMU uses 1 by default (its ``substeps`` parameter; the co-simulation's
+real-time factor depends on it); ``tests/fmus/test_plant_fmu.py`` checks the bound of
+1e-6 m and the energy balance through the FMI interface.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ class RobotPlant:
         If the initial pose is out of reach or at a singularity.
     """
 
-    def __init__(self, params: RobotParameters, x0: float, y0: float, substeps: int = 2,
+    def __init__(self, params: RobotParameters, x0: float, y0: float, substeps: int = 1,
                  working_mode: tuple[int, int] = ELBOWS_OUT) -> None:
         if int(substeps) < 1:
             raise ValueError(f"substeps must be at least 1, got {substeps}")

@@ -33,7 +33,7 @@ class Plant5R(SlaveBase):
         for name, value in REAL.as_dict().items():
             unit, text = PARAMETER_INFO[name]
             self.add_real(name, "parameter", unit, f"real robot: {text}", value)
-        self.add_integer("substeps", "parameter", "1", "RK4 sub-steps per communication step", 2)
+        self.add_integer("substeps", "parameter", "1", "RK4 sub-steps per communication step", 1)
         self.plant = None
 
     def enter_initialization_mode(self):
