@@ -149,22 +149,29 @@ def _publish(stage: Path, out: Path) -> None:
     stage.rmdir()
 
 
+def _build(fmu_dir: Path, log: Callable[[str], Any] | None) -> None:
+    """Build the FMUs and the design into ``fmu_dir`` when stale; a failure is a CommandError."""
+    from fmus.build import BuildError, build_fmus
+
+    if log is not None:
+        log(f"FMUs in {fmu_dir}:")
+    try:
+        build_fmus(fmu_dir, log=log or (lambda line: None))
+    except (BuildError, ValueError) as exc:
+        raise CommandError(str(exc)) from None
+
+
 def _prepare_robot_system(args: argparse.Namespace, log: Callable[[str], Any], master: str | None = None):
     """Build the FMUs (unless ``--no-build``), read the scenario, select the variants, load the
     design and check every variant's reference; returns
     ``(scenario_path, fmu_dir, scenario, variants, design, design_path)``."""
     from analysis.preflight import InadmissibleReference, check_reference
-    from fmus.build import BuildError, build_fmus
     from fmus.control.design_data import DesignFileError, load_design
 
     scenario_path = Path(args.scenario) if args.scenario else default_scenario()
     fmu_dir = Path(args.fmu_dir)
     if not args.no_build:
-        log(f"FMUs in {fmu_dir}:")
-        try:
-            build_fmus(fmu_dir, log=log)
-        except (BuildError, ValueError) as exc:
-            raise CommandError(str(exc)) from None
+        _build(fmu_dir, log)
     scenario = read_scenario(scenario_path, fmu_dir, args.stop_time, master)
     variants = _select_variants(scenario, args.controller)
     design_path = fmu_dir / "design.json"
@@ -230,15 +237,11 @@ def command_run(args: argparse.Namespace, log: Callable[[str], Any] = print) -> 
 def command_bench(args: argparse.Namespace, log: Callable[[str], Any] = print) -> int:
     """``bench``: per-block step cost through FMI and in-process, and whole co-simulations."""
     from analysis.benchmark import format_benchmark, run_benchmark, write_benchmark
-    from fmus.build import BuildError, build_fmus
     from fmus.control.design_data import DesignFileError, load_design
 
     fmu_dir = Path(args.fmu_dir)
     if not args.no_build:
-        try:
-            build_fmus(fmu_dir, log=lambda line: None)
-        except (BuildError, ValueError) as exc:
-            raise CommandError(str(exc)) from None
+        _build(fmu_dir, None)
     scenario = read_scenario(Path(args.scenario) if args.scenario else default_scenario(), fmu_dir, args.stop_time)
     try:
         design = load_design(fmu_dir / "design.json")
@@ -349,18 +352,13 @@ def command_run_ssp(args: argparse.Namespace, log: Callable[[str], Any] = print)
 
 def command_export(args: argparse.Namespace, log: Callable[[str], Any] = print) -> int:
     """``export``: the FMUs and one SSP 1.0 archive per variant of a scenario."""
-    from fmus.build import BuildError, build_fmus
 
     from .ssp import write_ssp
 
     scenario_path = Path(args.scenario) if args.scenario else default_scenario()
     fmu_dir = Path(args.fmu_dir)
     if not args.no_build:
-        log(f"FMUs in {fmu_dir}:")
-        try:
-            build_fmus(fmu_dir, log=log)
-        except (BuildError, ValueError) as exc:
-            raise CommandError(str(exc)) from None
+        _build(fmu_dir, log)
     scenario = read_scenario(scenario_path, fmu_dir, args.stop_time)
     variants = _select_variants(scenario, args.controller)
     out = Path(args.out)
