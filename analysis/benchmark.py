@@ -7,8 +7,16 @@ machine it runs on, with medians and 99th percentiles over every step of several
   its outputs) for every block of the scenario, each controller variant included, fed with
   the inputs recorded from a real co-simulation of the scenario (so the QPs see the states
   and references of the closed loop);
-* the same blocks' logic called in-process without FMI, on the same inputs, and the ratio;
-* the whole co-simulation per controller: wall time and real-time factor.
+* the same step of the FMU's own slave object driven by Python calls (``set_real``,
+  ``do_step``, ``get_real``, what pythonfmu's C layer calls): the ratio to it is the FMI
+  overhead proper (fmpy's ctypes calls and pythonfmu's C++/Python crossing);
+* the block's model called directly (``RobotPlant.step``, ``TubeMpcController.make_step`` +
+  feedback linearisation, ...): the ratio to it adds the slave's own marshalling;
+* the whole co-simulation per controller: wall time and real-time factor;
+* optionally (:func:`add_sweep_throughput`) the campaign throughput with 1 and 2 workers.
+
+All of it on the same inputs in the same process, so the ratios compare like with like
+even when the machine's speed drifts between runs.
 
 It is a benchmark, not a test: nothing here asserts a time.
 """
@@ -85,6 +93,62 @@ def time_fmu_steps(fmu: Path, parameters: dict, inputs: list[str], rows: np.ndar
     return np.array(times)
 
 
+def _slave_in_process(fmu: Path, kind: str, parameters: dict, resources: Path):
+    """The FMU's own slave object, created and initialised by Python calls in FMI order
+    (what pythonfmu's C layer does), with its parameters set through ``set_real`` /
+    ``set_integer``; returns ``(slave, vr_of)``."""
+    import importlib.util
+
+    from fmpy import read_model_description
+
+    from fmus.build import FMU_SPECS, PACKAGE_DIR
+
+    spec = next(sp for sp in FMU_SPECS if sp.model_name == kind)
+    module_spec = importlib.util.spec_from_file_location(f"_bench_{spec.script[:-3]}",
+                                                         PACKAGE_DIR / "slaves" / spec.script)
+    module = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(module)
+    slave = getattr(module, kind)(instance_name="bench", resources=str(resources))
+    md = read_model_description(str(fmu), validate=False)
+    variables = {v.name: v for v in md.modelVariables}
+    for name, value in parameters.items():
+        v = variables[name]
+        if v.type == "Real":
+            slave.set_real([v.valueReference], [float(value)])
+        else:
+            slave.set_integer([v.valueReference], [int(value)])
+    slave.setup_experiment(0.0, None, None)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    if slave.failure is not None:
+        raise RuntimeError(f"{kind} in-process: {slave.failure}")
+    return slave, {name: v.valueReference for name, v in variables.items()}
+
+
+def time_slave_steps(fmu: Path, kind: str, parameters: dict, inputs: list[str], rows: np.ndarray,
+                     step: float, repeats: int, resources: Path) -> np.ndarray:
+    """Seconds per step of the FMU's slave driven in-process: ``set_real`` of the inputs,
+    ``do_step``, ``get_real`` of the Real outputs (the Python side of an FMI step)."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu), validate=False)
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    times, clock = [], time.perf_counter
+    values = rows.tolist()
+    for _ in range(repeats):
+        slave, vr_of = _slave_in_process(fmu, kind, parameters, resources)
+        in_vrs = [vr_of[n] for n in inputs]
+        for k, row in enumerate(values):
+            t0 = clock()
+            slave.set_real(in_vrs, row)
+            ok = slave.do_step(k * step, step)
+            slave.get_real(outputs)
+            times.append(clock() - t0)
+            if not ok:
+                raise RuntimeError(f"{kind} in-process: {slave.failure}")
+    return np.array(times)
+
+
 def _direct_block(kind: str, design: ControllerDesign, parameters: dict, step: float) -> Callable[[int, np.ndarray], object]:
     """The in-process logic of a block as ``f(k, input_row)``, inputs in the FMU's order."""
     model = RobotParameters.from_mapping({**IDENTIFIED.as_dict(), **design.identified})
@@ -134,9 +198,13 @@ def time_direct(make_block: Callable[[], Callable[[int, np.ndarray], object]], r
     return np.array(times)
 
 
-def run_benchmark(scenario, design: ControllerDesign, repeats: int = 3,
+def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats: int = 3,
                   log: Callable[[str], object] = print) -> dict:
-    """Measure every block and every variant of ``scenario``; returns the report dict."""
+    """Measure every block and every variant of ``scenario``; returns the report dict.
+
+    ``design_path`` is the ``design.json`` the FMUs embed (the in-process slaves read it).
+    """
+    resources = Path(design_path).parent
     from orchestrator.master import CoSimulation, simulate
 
     report = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
@@ -147,9 +215,12 @@ def run_benchmark(scenario, design: ControllerDesign, repeats: int = 3,
     for variant in variants:
         sc = scenario.with_variant(variant)
         walls, loops = [], []
+        t0 = time.perf_counter()  # also the first load of the variant's FMUs in this process
+        result = simulate(sc, record_inputs=True)  # the blocks' inputs, recorded
+        first = time.perf_counter() - t0
         for _ in range(repeats):
             t0 = time.perf_counter()
-            result = simulate(sc, record_inputs=True)
+            simulate(sc)
             walls.append(time.perf_counter() - t0)
             with CoSimulation(sc) as cs:  # the stepping loop alone, FMUs loaded and initialised
                 cs.initialise()
@@ -161,9 +232,11 @@ def run_benchmark(scenario, design: ControllerDesign, repeats: int = 3,
         report["cosimulation"][variant or "run"] = {
             "wall_s_median": wall, "real_time_factor": simulated / wall,
             "stepping_s_median": loop, "stepping_real_time_factor": simulated / loop,
-            "step_us_median_of_runs": loop / sc.n_steps * 1e6, "simulated_s": simulated}
+            "step_us_median_of_runs": loop / sc.n_steps * 1e6, "simulated_s": simulated,
+            "first_run_s": first}
         log(f"  co-simulation {variant or 'run':<8} {wall:6.3f} s wall incl. loading (real-time factor "
-            f"{simulated / wall:5.1f}); stepping {loop:6.3f} s (real-time factor {simulated / loop:5.1f})")
+            f"{simulated / wall:5.1f}); stepping {loop:6.3f} s (real-time factor {simulated / loop:5.1f}); "
+            f"first run in this process {first:6.3f} s")
         for comp in sc.components.values():
             kind = comp.fmu.stem
             key = kind if kind not in ("Ctc",) else f"Ctc[{variant}]"
@@ -171,54 +244,93 @@ def run_benchmark(scenario, design: ControllerDesign, repeats: int = 3,
                                            any(k == kind for k in report["blocks"])):
                 continue
             inputs, rows = _inputs_of(result, comp.name, comp.fmu)
-            fmi = time_fmu_steps(comp.fmu, dict(comp.parameters), inputs, rows, sc.step_size, repeats)
-            direct = time_direct(lambda: _direct_block(kind, design, dict(comp.parameters), sc.step_size),
-                                 rows, repeats)
-            entry = {"fmi": _stats(fmi), "in_process": _stats(direct)}
-            entry["fmi_overhead_ratio"] = entry["fmi"]["median_us"] / entry["in_process"]["median_us"]
+            fmi, slave, direct = [], [], []
+            for _ in range(repeats):  # interleaved, so a drift of the machine's speed hits all three
+                fmi.append(time_fmu_steps(comp.fmu, dict(comp.parameters), inputs, rows, sc.step_size, 1))
+                slave.append(time_slave_steps(comp.fmu, kind, dict(comp.parameters), inputs, rows,
+                                              sc.step_size, 1, resources))
+                direct.append(time_direct(lambda: _direct_block(kind, design, dict(comp.parameters), sc.step_size),
+                                          rows, 1))
+            fmi, slave, direct = np.concatenate(fmi), np.concatenate(slave), np.concatenate(direct)
+            entry = {"fmi": _stats(fmi), "slave_in_process": _stats(slave), "in_process": _stats(direct)}
+            entry["fmi_overhead_ratio"] = entry["fmi"]["median_us"] / entry["slave_in_process"]["median_us"]
+            entry["fmi_and_slave_ratio"] = entry["fmi"]["median_us"] / entry["in_process"]["median_us"]
             report["blocks"][key] = entry
-            log(f"  {key:<14} through FMI {entry['fmi']['median_us']:8.1f} µs median, {entry['fmi']['p99_us']:8.1f} µs p99"
-                f" | in-process {entry['in_process']['median_us']:8.1f} µs median | ratio {entry['fmi_overhead_ratio']:.2f}")
+            log(f"  {key:<14} through FMI {entry['fmi']['median_us']:6.1f} µs median, {entry['fmi']['p99_us']:6.1f} µs p99"
+                f" | slave in-process {entry['slave_in_process']['median_us']:6.1f} µs (ratio "
+                f"{entry['fmi_overhead_ratio']:.2f}) | model in-process {entry['in_process']['median_us']:6.1f} µs "
+                f"(ratio {entry['fmi_and_slave_ratio']:.2f})")
+    loop = [name for name in ("Reference", "TcpEstimator", "RmpcT", "Plant5R") if name in report["blocks"]]
+    if len(loop) == 4:
+        sums = {kind: sum(report["blocks"][n][kind]["median_us"] for n in loop)
+                for kind in ("fmi", "slave_in_process", "in_process")}
+        report["rmpct_loop"] = {"blocks": loop, "fmi_median_sum_us": sums["fmi"],
+                                "slave_in_process_median_sum_us": sums["slave_in_process"],
+                                "in_process_median_sum_us": sums["in_process"],
+                                "fmi_overhead_ratio": sums["fmi"] / sums["slave_in_process"],
+                                "fmi_and_slave_ratio": sums["fmi"] / sums["in_process"]}
+        log(f"  RMPC-T loop ({' + '.join(loop)}): {sums['fmi']:.1f} µs through FMI, "
+            f"{sums['slave_in_process']:.1f} µs slaves in-process (ratio {sums['fmi'] / sums['slave_in_process']:.2f}), "
+            f"{sums['in_process']:.1f} µs models in-process (ratio {sums['fmi'] / sums['in_process']:.2f})")
     return report
 
 
 def time_sweep(scenario_path: Path, fmu_dir: Path, workers: int, samples: int, stop_time: float,
                variant: str = "rmpct") -> dict:
-    """Wall time of ``python -m orchestrator sweep`` with ``workers`` Dask worker processes."""
+    """Run ``python -m orchestrator sweep`` with ``workers`` Dask worker processes.
+
+    Returns the command's wall time and the phases it reports in ``summary.json``: cluster
+    start-up, the workers' warm-up (loading the FMUs) and the samples' phase, whose rate is
+    the campaign's throughput.
+    """
     import subprocess
     import sys
 
     with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "campaign"
         cmd = [sys.executable, "-m", "orchestrator", "sweep", str(scenario_path), "--samples", str(samples),
                "--controller", variant, "--workers", str(workers), "--stop-time", str(stop_time),
-               "--out", str(Path(tmp) / "campaign"), "--fmu-dir", str(fmu_dir), "--no-build"]
+               "--out", str(out), "--fmu-dir", str(fmu_dir), "--no-build"]
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, capture_output=True, text=True)
         wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        detail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
-        raise RuntimeError(f"sweep with {workers} worker(s) failed: {detail}")
+        if proc.returncode != 0:
+            detail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+            raise RuntimeError(f"sweep with {workers} worker(s) failed: {detail}")
+        timing = json.loads((out / "summary.json").read_text())["settings"]["timing"]
     return {"workers": workers, "samples": samples, "stop_time_s": stop_time, "wall_s": wall,
-            "samples_per_s": samples / wall}
+            "end_to_end_samples_per_s": samples / wall, "cluster_start_s": timing["cluster_start_s"],
+            "warmup_s": timing["warmup_s"], "samples_s": timing["samples_s"],
+            "samples_per_s": timing["samples_per_s"]}
 
 
-def add_sweep_throughput(report: dict, scenario_path: Path, fmu_dir: Path, samples: int = 80,
-                         stop_time: float = 2.0, log: Callable[[str], object] = print) -> dict:
-    """Campaign throughput with 1 and with 2 workers (cluster start-up included) and the ratio."""
-    one = time_sweep(scenario_path, fmu_dir, 1, samples, stop_time)
-    log(f"  sweep, 1 worker   {one['wall_s']:6.2f} s for {samples} samples ({one['samples_per_s']:.2f}/s)")
-    two = time_sweep(scenario_path, fmu_dir, 2, samples, stop_time)
-    log(f"  sweep, 2 workers  {two['wall_s']:6.2f} s for {samples} samples ({two['samples_per_s']:.2f}/s)")
-    report["sweep"] = {"one_worker": one, "two_workers": two,
-                       "throughput_ratio": two["samples_per_s"] / one["samples_per_s"]}
-    loop = [name for name in ("Reference", "TcpEstimator", "RmpcT", "Plant5R") if name in report["blocks"]]
-    if loop:
-        fmi = sum(report["blocks"][n]["fmi"]["median_us"] for n in loop)
-        direct = sum(report["blocks"][n]["in_process"]["median_us"] for n in loop)
-        report["rmpct_loop"] = {"blocks": loop, "fmi_median_sum_us": fmi, "in_process_median_sum_us": direct,
-                                "fmi_overhead_ratio": fmi / direct}
-        log(f"  RMPC-T loop ({' + '.join(loop)}): {fmi:.1f} µs through FMI, {direct:.1f} µs in-process, "
-            f"ratio {fmi / direct:.2f}")
+def add_sweep_throughput(report: dict, scenario_path: Path, fmu_dir: Path, samples: int = 120,
+                         stop_time: float = 2.0, pairs: int = 3, log: Callable[[str], object] = print) -> dict:
+    """Campaign throughput with 1 and with 2 workers and the ratios (samples' phase, and end
+    to end with the command's start-up and analysis).
+
+    The two configurations run alternately ``pairs`` times (1, 2, 1, 2, ...) and each
+    figure is the median over its runs, so a drift of the machine's speed does not fall on
+    one configuration only.
+    """
+    runs: dict[str, list[dict]] = {"one_worker": [], "two_workers": []}
+    for _ in range(pairs):
+        for key, workers in (("one_worker", 1), ("two_workers", 2)):
+            e = time_sweep(scenario_path, fmu_dir, workers, samples, stop_time)
+            runs[key].append(e)
+            log(f"  sweep, {workers} worker(s): {e['samples_per_s']:.2f} samples/s over the samples' phase "
+                f"({e['samples_s']:.2f} s); command {e['wall_s']:.2f} s end to end (cluster start "
+                f"{e['cluster_start_s']:.2f} s, warm-up {e['warmup_s']:.2f} s)")
+    summary = {}
+    for key, entries in runs.items():
+        summary[key] = {k: (float(np.median([e[k] for e in entries])) if isinstance(entries[0][k], float) else entries[0][k])
+                        for k in entries[0]}
+        summary[key]["each"] = entries
+    one, two = summary["one_worker"], summary["two_workers"]
+    report["sweep"] = {**summary, "throughput_ratio": two["samples_per_s"] / one["samples_per_s"],
+                       "end_to_end_ratio": two["end_to_end_samples_per_s"] / one["end_to_end_samples_per_s"]}
+    log(f"  sweep throughput 2 workers / 1 worker: {report['sweep']['throughput_ratio']:.2f} "
+        f"(end to end {report['sweep']['end_to_end_ratio']:.2f})")
     return report
 
 
@@ -227,29 +339,36 @@ def format_benchmark(report: dict) -> str:
     m = report["machine"]
     lines = [f"Machine: {m['processor']}, {m['cpus']} CPUs, {m['platform']}, Python {m['python']}; "
              f"{report['repeats']} passes of {report['steps_per_run']} steps.", "",
-             "| block | through FMI median [µs] | p99 [µs] | in-process median [µs] | p99 [µs] | FMI/in-process |",
+             "| block | through FMI median / p99 [µs] | slave in-process median / p99 [µs] | FMI overhead ratio "
+             "| model in-process median / p99 [µs] | FMI + slave ratio |",
              "|---|---|---|---|---|---|"]
     for name, e in report["blocks"].items():
-        lines.append(f"| {name} | {e['fmi']['median_us']:.1f} | {e['fmi']['p99_us']:.1f} | "
-                     f"{e['in_process']['median_us']:.1f} | {e['in_process']['p99_us']:.1f} | {e['fmi_overhead_ratio']:.2f} |")
+        lines.append(f"| {name} | {e['fmi']['median_us']:.1f} / {e['fmi']['p99_us']:.1f} | "
+                     f"{e['slave_in_process']['median_us']:.1f} / {e['slave_in_process']['p99_us']:.1f} | "
+                     f"{e['fmi_overhead_ratio']:.2f} | {e['in_process']['median_us']:.1f} / "
+                     f"{e['in_process']['p99_us']:.1f} | {e['fmi_and_slave_ratio']:.2f} |")
     if "rmpct_loop" in report:
         e = report["rmpct_loop"]
-        lines.append(f"| RMPC-T loop ({' + '.join(e['blocks'])}) | {e['fmi_median_sum_us']:.1f} | | "
-                     f"{e['in_process_median_sum_us']:.1f} | | {e['fmi_overhead_ratio']:.2f} |")
+        lines.append(f"| RMPC-T loop ({' + '.join(e['blocks'])}) | {e['fmi_median_sum_us']:.1f} | "
+                     f"{e['slave_in_process_median_sum_us']:.1f} | {e['fmi_overhead_ratio']:.2f} | "
+                     f"{e['in_process_median_sum_us']:.1f} | {e['fmi_and_slave_ratio']:.2f} |")
     lines += ["", "| co-simulation | wall time incl. loading [s] | real-time factor | stepping only [s] "
-              "| real-time factor | µs per 10 ms step |", "|---|---|---|---|---|---|"]
+              "| real-time factor | µs per 10 ms step | first run in the process [s] |",
+              "|---|---|---|---|---|---|---|"]
     for name, e in report["cosimulation"].items():
         lines.append(f"| {name} | {e['wall_s_median']:.3f} | {e['real_time_factor']:.1f} | "
                      f"{e['stepping_s_median']:.3f} | {e['stepping_real_time_factor']:.1f} | "
-                     f"{e['step_us_median_of_runs']:.0f} |")
+                     f"{e['step_us_median_of_runs']:.0f} | {e['first_run_s']:.3f} |")
     if "sweep" in report:
         sw = report["sweep"]
-        lines += ["", "| sweep | samples | wall time [s] | samples/s |", "|---|---|---|---|"]
+        lines += ["", "| sweep | samples | samples' phase [s] | samples/s | command end to end [s] "
+                  "| cluster start [s] | warm-up [s] | samples/s end to end |", "|---|---|---|---|---|---|---|---|"]
         for key in ("one_worker", "two_workers"):
             e = sw[key]
             lines.append(f"| {e['workers']} worker(s) | {e['samples']} × {e['stop_time_s']:g} s | "
-                         f"{e['wall_s']:.2f} | {e['samples_per_s']:.2f} |")
-        lines.append(f"| ratio 2/1 | | | {sw['throughput_ratio']:.2f} |")
+                         f"{e['samples_s']:.2f} | {e['samples_per_s']:.2f} | {e['wall_s']:.2f} | "
+                         f"{e['cluster_start_s']:.2f} | {e['warmup_s']:.2f} | {e['end_to_end_samples_per_s']:.2f} |")
+        lines.append(f"| ratio 2/1 | | | {sw['throughput_ratio']:.2f} | | | | {sw['end_to_end_ratio']:.2f} |")
     return "\n".join(lines)
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from typing import Sequence
 
 import numpy as np
 
@@ -48,8 +49,8 @@ class ControllerSlave(SlaveBase):
         self.add_integer("saturation_count", "output", "1", "steps whose torque had to be clipped at tau_max")
         self.add_real("compute_time", "output", "s", "wall time of this step's control computation")
         self.add_real("tau_max", "parameter", "N.m", "torque limit of each actuator", self.design.tau_max)
-        identified = IDENTIFIED.with_values(**{k: v for k, v in self.design.identified.items()
-                                               if k in IDENTIFIED.as_dict()})
+        names = IDENTIFIED.as_dict()
+        identified = IDENTIFIED.with_values(**{k: v for k, v in self.design.identified.items() if k in names})
         for name, value in identified.as_dict().items():
             unit, text = PARAMETER_INFO[name]
             self.add_real(f"model_{name}", "parameter", unit, f"identified model: {text}", value)
@@ -62,22 +63,24 @@ class ControllerSlave(SlaveBase):
         model = RobotParameters.from_mapping({n: getattr(self, f"model_{n}") for n in names})
         return FeedbackLinearisation(model, self.tau_max)
 
-    def read_state(self) -> np.ndarray:
-        """The estimated state input as an array (raises on NaN/inf)."""
-        x_hat = np.array([self.x_hat, self.y_hat, self.vx_hat, self.vy_hat])
-        if not np.isfinite(x_hat).all():
+    def read_state(self) -> tuple[float, float, float, float]:
+        """The estimated state input ``(x, y, vx, vy)`` (raises on NaN/inf)."""
+        x_hat = (self.x_hat, self.y_hat, self.vx_hat, self.vy_hat)
+        total = sum(x_hat)
+        if total - total != 0.0:  # NaN or inf somewhere (or an overflowing sum: then checked one by one)
             self.require_finite(STATE_INPUTS)
         return x_hat
 
     def read_preview(self) -> np.ndarray:
-        """The preview input as a ``(6, h+1)`` array, rows x, y, vx, vy, ax, ay."""
+        """The preview input as a ``(6, h+1)`` array, rows x, y, vx, vy, ax, ay (raises on NaN/inf)."""
         attributes = self.__dict__
-        preview = np.array([attributes[n] for n in self.preview_inputs]).reshape(6, PREVIEW_STEPS + 1)
-        if not np.isfinite(preview).all():
+        values = [attributes[n] for n in self.preview_inputs]
+        total = sum(values)
+        if total - total != 0.0:
             self.require_finite(self.preview_inputs)
-        return preview
+        return np.array(values).reshape(6, PREVIEW_STEPS + 1)
 
-    def apply_torque(self, x_hat: np.ndarray, ux: float, uy: float, started: float) -> None:
+    def apply_torque(self, x_hat: Sequence[float], ux: float, uy: float, started: float) -> None:
         """Feedback-linearise ``(ux, uy)`` at ``x_hat`` and publish torques and diagnostics."""
         tau1, tau2, clipped = self.linearisation.torque(*x_hat, ux, uy)
         if not (math.isfinite(tau1) and math.isfinite(tau2)):
@@ -151,4 +154,4 @@ class TubeMpcSlave(ControllerSlave):
             self.infeasible_steps += 1
             self.log(f"t = {current_time:.6g} s: QP failed (DAQP exit flag {result.solver_exitflag}); "
                      f"fallback {result.status} used")
-        self.apply_torque(x_hat, float(result.u[0]), float(result.u[1]), started)
+        self.apply_torque(x_hat, result.u[0], result.u[1], started)

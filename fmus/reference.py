@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+_TWO_PI = 2.0 * math.pi
+
 #: Number of preview steps after the current point (= the MPC horizon).
 PREVIEW_STEPS = 3
 #: Names of the preview signals, per quantity: ``{q}_ref_{j}``.
@@ -60,17 +62,17 @@ class SinusoidalReference:
     def sample(self, t: float) -> tuple[float, float, float, float, float, float]:
         """``(x, y, vx, vy, ax, ay)`` of the reference at time ``t``."""
         s, ds, dds = _smoothstep(t, self.ramp_time)
-        out = []
-        for c, a, f, phi in ((self.center_x, self.amplitude_x, self.frequency_x, self.phase_x),
-                             (self.center_y, self.amplitude_y, self.frequency_y, self.phase_y)):
-            w = 2.0 * math.pi * f
-            sn, cs = math.sin(w * t + phi), math.cos(w * t + phi)
-            pos, vel, acc = a * sn, a * w * cs, -a * w * w * sn
-            out.append((c + s * pos, s * vel + ds * pos, s * acc + 2 * ds * vel + dds * pos))
-        (x, vx, ax), (y, vy, ay) = out
-        return x, y, vx, vy, ax, ay
+        wx, wy = _TWO_PI * self.frequency_x, _TWO_PI * self.frequency_y
+        ax_, ay_ = self.amplitude_x, self.amplitude_y
+        sx, cx = math.sin(wx * t + self.phase_x), math.cos(wx * t + self.phase_x)
+        sy, cy = math.sin(wy * t + self.phase_y), math.cos(wy * t + self.phase_y)
+        px, vx, acx = ax_ * sx, ax_ * wx * cx, -ax_ * wx * wx * sx
+        py, vy, acy = ay_ * sy, ay_ * wy * cy, -ay_ * wy * wy * sy
+        return (self.center_x + s * px, self.center_y + s * py,
+                s * vx + ds * px, s * vy + ds * py,
+                s * acx + 2 * ds * vx + dds * px, s * acy + 2 * ds * vy + dds * py)
 
     def preview(self, t: float, step: float, steps: int = PREVIEW_STEPS) -> list[float]:
         """Samples at ``t + j*step``, ``j = 0..steps``, in the order of :func:`preview_names`."""
         samples = [self.sample(t + j * step) for j in range(steps + 1)]
-        return [samples[j][q] for q in range(len(PREVIEW_QUANTITIES)) for j in range(steps + 1)]
+        return [value for quantity in zip(*samples) for value in quantity]

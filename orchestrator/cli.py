@@ -239,6 +239,12 @@ def command_bench(args: argparse.Namespace, log: Callable[[str], Any] = print) -
     from analysis.benchmark import format_benchmark, run_benchmark, write_benchmark
     from fmus.control.design_data import DesignFileError, load_design
 
+    if args.repeats < 1:
+        raise CommandError(f"--repeats must be at least 1, got {args.repeats}")
+    if args.sweep_samples < 0:
+        raise CommandError(f"--sweep-samples must be 0 (skip) or more, got {args.sweep_samples}")
+    if args.sweep_pairs < 1:
+        raise CommandError(f"--sweep-pairs must be at least 1, got {args.sweep_pairs}")
     fmu_dir = Path(args.fmu_dir)
     if not args.no_build:
         _build(fmu_dir, None)
@@ -247,14 +253,13 @@ def command_bench(args: argparse.Namespace, log: Callable[[str], Any] = print) -
         design = load_design(fmu_dir / "design.json")
     except DesignFileError as exc:
         raise CommandError(str(exc)) from None
-    if args.repeats < 1:
-        raise CommandError(f"--repeats must be at least 1, got {args.repeats}")
     log(f"Benchmark of {scenario.label} ({scenario.n_steps} steps per run, {args.repeats} passes):")
-    report = run_benchmark(scenario, design, repeats=args.repeats, log=log)
+    report = run_benchmark(scenario, design, fmu_dir / "design.json", repeats=args.repeats, log=log)
     if args.sweep_samples > 0:
         from analysis.benchmark import add_sweep_throughput
 
-        add_sweep_throughput(report, scenario.path, fmu_dir, samples=args.sweep_samples, log=log)
+        add_sweep_throughput(report, scenario.path, fmu_dir, samples=args.sweep_samples,
+                             pairs=args.sweep_pairs, log=log)
     log("")
     log(format_benchmark(report))
     if args.out:
@@ -484,6 +489,7 @@ def command_sweep(args: argparse.Namespace, log: Callable[[str], Any] = print) -
     progress = Progress("sweep")
     try:
         with sweep.open_client(args.workers, args.scheduler) as client:
+            connected = time.perf_counter()
             outcome = sweep.run_campaign(campaign, out, client, progress=progress, log=log)
         if progress.tty:
             progress.stream.write("\n")
@@ -491,7 +497,9 @@ def command_sweep(args: argparse.Namespace, log: Callable[[str], Any] = print) -
             "csv": str(outcome.csv_path), "identity": identity,
             "samples_requested": args.samples, "controllers_requested": [v or "run" for v in variants],
             "new_rows": outcome.new_rows, "skipped": outcome.skipped,
-            "wall_time_s": time.perf_counter() - started, "lost": [list(x) for x in outcome.lost]})
+            "wall_time_s": time.perf_counter() - started, "lost": [list(x) for x in outcome.lost],
+            "timing": {"cluster_start_s": connected - started, "warmup_s": outcome.warmup_s,
+                       "samples_s": outcome.samples_s, "samples_per_s": outcome.samples_per_s}})
         write_summary_json(summary, out / "summary.json")
         plot_mse_distribution(outcome.rows, out / "mse_distribution.png")
         for variant in variants:
@@ -505,8 +513,10 @@ def command_sweep(args: argparse.Namespace, log: Callable[[str], Any] = print) -
                 plot_paths({f"{label} (worst: sample {sid})": result}, design, out / f"worst_{label}.png")
     except sweep.CampaignError as exc:
         raise CommandError(str(exc)) from None
+    rate = f" ({outcome.samples_per_s:.1f} samples/s)" if outcome.samples_per_s else ""
     log(f"  sweep    {outcome.new_rows} new row(s), {outcome.skipped} already done, "
-        f"{time.perf_counter() - started:.1f} s")
+        f"{time.perf_counter() - started:.1f} s: cluster start {connected - started:.1f} s, "
+        f"warm-up {outcome.warmup_s:.1f} s, samples {outcome.samples_s:.1f} s{rate}")
     log("")
     log(format_campaign_table(summary))
     log(f"\nCampaign in {out}/ ({sweep.CSV_NAME}, summary.json, mse_distribution.png, worst_*.png)")
@@ -564,8 +574,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="folder of the FMUs (default: %(default)s)")
     bench.add_argument("--no-build", action="store_true", help="use the FMUs in --fmu-dir as they are")
     bench.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time [s]")
-    bench.add_argument("--sweep-samples", type=int, default=80,
-                       help="samples of the 1- and 2-worker sweep throughput runs (0: skip; default 80)")
+    bench.add_argument("--sweep-samples", type=int, default=120,
+                       help="samples of the 1- and 2-worker sweep throughput runs (0: skip; default 120)")
+    bench.add_argument("--sweep-pairs", type=int, default=3,
+                       help="alternating 1-worker / 2-worker sweep runs, medians reported (default 3)")
     bench.set_defaults(handler=command_bench)
     _add_sweep_parser(sub)
     return parser

@@ -52,6 +52,50 @@ _ArrayCall = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
 _DoStepCall = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_int)
 
 
+_SLAVE_CLASS: Any = None
+
+
+def _slave_class() -> Any:
+    """``fmpy.fmi2.FMU2Slave`` whose FMI function signatures are worked out once per process.
+
+    fmpy derives the ctypes signature of every FMI function from its Python annotations
+    (``inspect``) each time an FMU is loaded, ~3 ms per load; the signatures are the same
+    for every FMU, so the first load records them and later loads only apply them. Should
+    fmpy's internals differ from what this expects, every load takes fmpy's own path.
+    """
+    global _SLAVE_CLASS
+    if _SLAVE_CLASS is not None:
+        return _SLAVE_CLASS
+    from fmpy.fmi2 import FMU2Slave
+
+    class FMU2SlaveWithCachedSignatures(FMU2Slave):  # fmpy keys on the "FMU2" prefix
+        _signatures: dict[str, tuple] | None = None
+
+        def _loadFunctions(self) -> None:  # noqa: N802 - fmpy's name
+            cls = type(self)
+            functions = getattr(self, "_functions", None)
+            if cls._signatures is None or not isinstance(functions, dict):
+                super()._loadFunctions()
+                functions = getattr(self, "_functions", None)
+                if isinstance(functions, dict) and functions:
+                    cls._signatures = {name: (f.argnames, f.argtypes, f.restype) for name, f in functions.items()}
+                return
+            for name, (argnames, argtypes, restype) in cls._signatures.items():
+                c_fun = getattr(self.dll, name)
+                c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
+                functions[name] = c_fun
+
+    _SLAVE_CLASS = FMU2SlaveWithCachedSignatures
+    return _SLAVE_CLASS
+
+
+def _for_this_platform(member: str) -> bool:
+    """Whether to extract an archive member: all but other platforms' binaries."""
+    from fmpy import platform
+
+    return not member.startswith("binaries/") or member.startswith(f"binaries/{platform}/")
+
+
 def status_label(status: int | None) -> str:
     if status is None:
         return "failure"
@@ -126,9 +170,8 @@ class FMUInstance:
 
     def _open(self, model_description: Any, visible: bool) -> None:
         from fmpy import calloc, extract, free, read_model_description
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
         try:
             md = model_description or read_model_description(str(self.path), validate=False)
@@ -144,13 +187,13 @@ class FMUInstance:
         self.unzipdir.mkdir(parents=True, exist_ok=True)
         self.state = "extracted"
         try:
-            extract(str(self.path), str(self.unzipdir))
+            extract(str(self.path), str(self.unzipdir), include=_for_this_platform)
         except Exception as exc:  # noqa: BLE001
             raise FMUError(self.name, "extracting", None, detail=f"{self.path}: {exc}") from exc
 
         cwd = os.getcwd()  # fmpy changes into the library folder and may not change back
         try:
-            self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(self.unzipdir),
+            self._fmu = _slave_class()(guid=md.guid, unzipDirectory=str(self.unzipdir),
                                   modelIdentifier=md.coSimulation.modelIdentifier,
                                   instanceName=self.name)
         except Exception as exc:  # noqa: BLE001

@@ -442,14 +442,14 @@ class CoSimulation:
             status = rt.inst.raw_get_real(rt.inst.handle, port.vr_addr, port.n, port.buf_addr)
             if status > 1:
                 raise rt.inst.error("fmi2GetReal", status)
-            self._bus[rt.bus_a:rt.bus_b] = port.buf
+            self._bus[rt.bus_a:rt.bus_b] = port.buf[:port.n]
             if guard:
                 self._guard_outputs(rt, t, f"during {phase}")
         for fname, fn, p, a, b in rt.extras:
             status = fn(rt.inst.handle, p.vr_addr, p.n, p.buf_addr)
             if status > 1:
                 raise rt.inst.error(fname, status)
-            self._bus[a:b] = p.buf
+            self._bus[a:b] = p.buf[:p.n]
 
     def _guard_outputs(self, rt: _Runtime, t: float, when: str) -> None:
         for i in rt.checked:
@@ -525,16 +525,17 @@ class CoSimulation:
                         status = get_real(handle, out_vr, n_out, out_addr)
                         if status > 1:
                             self._fail(i, "fmi2GetReal", t, status)
-                        bus[a:b] = out_buf
+                        values = out_buf[:n_out]  # a list at C speed (iterating the array is ~4x slower)
+                        bus[a:b] = values
                         if chk is not None:
-                            s = sum(chk(out_buf))
+                            s = sum(chk(values))
                             if s - s != 0.0:
                                 self._guard_outputs(self._rt[i], t, "after fmi2DoStep")
                     for fn, n, vr, buf, addr, a2, b2, fname in extras:
                         status = fn(handle, vr, n, addr)
                         if status > 1:
                             self._fail(i, fname, t, status)
-                        bus[a2:b2] = buf
+                        bus[a2:b2] = buf[:n]
                 if E:
                     rec[k, :E] = bus[:E]
                 k += 1

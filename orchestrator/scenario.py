@@ -500,22 +500,22 @@ def read_model_descriptions(scenario: Scenario) -> tuple[dict[str, Any], list[st
     Returns ``(descriptions, problems)``; a component whose FMU is missing or unreadable is
     absent from ``descriptions`` and named in ``problems``.
     """
-    from fmpy import read_model_description
-
-    cache: dict[Path, Any] = {}
     descriptions: dict[str, Any] = {}
     problems: list[str] = []
     for name, comp in scenario.components.items():
-        if comp.fmu in cache:
-            descriptions[name] = cache[comp.fmu]
-            continue
-        if not comp.fmu.is_file():
+        try:
+            stat = comp.fmu.stat()
+        except OSError:
+            stat = None
+        if stat is None or not comp.fmu.is_file():
             problems.append(f"component '{name}': FMU file not found: {comp.fmu}")
             continue
+        key = (str(comp.fmu.resolve()), stat.st_mtime_ns, stat.st_size)
+        if key in _DESCRIPTIONS:
+            descriptions[name] = _DESCRIPTIONS[key]
+            continue
         try:
-            # validate=False: the FMU's own conformance is `fmpy validate`'s business;
-            # pythonfmu's defaults would otherwise make perfectly usable FMUs unloadable.
-            md = read_model_description(str(comp.fmu), validate=False)
+            md = read_model_description_of(comp.fmu)
         except Exception as exc:  # noqa: BLE001 - any unreadable archive is a problem
             problems.append(f"component '{name}': cannot read the modelDescription of "
                             f"{comp.fmu}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
@@ -523,8 +523,21 @@ def read_model_descriptions(scenario: Scenario) -> tuple[dict[str, Any], list[st
         if md.fmiVersion != "2.0" or md.coSimulation is None:
             problems.append(f"component '{name}': {comp.fmu} is not an FMI 2.0 Co-Simulation FMU")
             continue
-        cache[comp.fmu] = descriptions[name] = md
+        _DESCRIPTIONS[key] = descriptions[name] = md
     return descriptions, problems
+
+
+#: Model descriptions read by this process, by (FMU path, modification time, size).
+_DESCRIPTIONS: dict[tuple[str, int, int], Any] = {}
+
+
+def read_model_description_of(fmu: Path) -> Any:
+    """``fmpy.read_model_description`` of ``fmu`` without fmpy's schema validation (the
+    FMU's own conformance is ``fmpy validate``'s business; pythonfmu's defaults would
+    otherwise make perfectly usable FMUs unloadable)."""
+    from fmpy import read_model_description
+
+    return read_model_description(str(fmu), validate=False)
 
 
 def expand_connections(scenario: Scenario, model_descriptions: Mapping[str, Any]

@@ -17,9 +17,12 @@ Both must be picklable (module-level functions or instances of module-level clas
 they travel to the workers.
 
 Execution
-    One task per (variant, sample). The tasks run on Dask workers (:func:`open_client`: a
+    Tasks of one variant and a few samples (up to :data:`MAX_SAMPLES_PER_TASK`, about
+    :data:`TASKS_PER_WORKER` tasks per worker; :func:`run_samples`). The tasks run on Dask workers (:func:`open_client`: a
     ``LocalCluster`` of worker processes with one thread each, or any running scheduler).
-    Each worker process opens a co-simulation once per (scenario, variant) and keeps it
+    Before the samples, every worker opens the co-simulation of each variant (the
+    warm-up: loading the FMUs once per process); the samples' phase is timed apart from
+    it (:class:`CampaignOutcome`). Each worker process keeps one co-simulation per (scenario, variant)
     (:func:`run_sample`, a module-level cache); between samples it is reset
     (``fmi2Reset`` + re-initialisation, :meth:`CoSimulation.reset`) with the sample's
     overrides; a parameter an earlier sample overrode and this one does not goes back to
@@ -32,8 +35,9 @@ Result file (``DIR/campaign.csv``)
     One row per (variant, sample): ``sample_id``, ``controller`` (the variant), ``seed``,
     ``status``, ``error``, ``wall_time_s``, every override as ``component.parameter``, then
     the metrics. The header is written once; rows are appended by the client as the tasks
-    finish (``as_completed``), each followed by flush and ``fsync``, so a crash of the
-    client, a worker or the machine loses at most the row being written. Re-running the
+    finish (``as_completed``), each flushed to the operating system at once (a crash of
+    the client or a worker loses at most the row being written) and ``fsync``-ed at least
+    once a second and at the end (a crash of the machine loses at most the last second). Re-running the
     same command resumes: complete rows are read and their samples skipped; a truncated
     last line (no newline, or too few fields) is cut off before appending. A worker killed
     mid-campaign loses only its running task, which the scheduler re-runs elsewhere (and a
@@ -52,12 +56,9 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import csv
 import hashlib
-import io
 import json
 import logging
-import math
 import os
 import threading
 import time
@@ -66,27 +67,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
+from .campaign_file import (CSV_NAME, FIXED_COLUMNS, META_NAME, META_SCHEMA, CampaignError,
+                            RowWriter, check_resume, file_digest, label, lock_folder, plain, read_rows,
+                            write_json_atomic)
 from .master import CoSimulation, SimulationError
-from .results import SimulationResult, write_text_atomic
+from .results import SimulationResult
 from .scenario import (Scenario, ScenarioError, parameter_problem, read_model_descriptions,
                        validate_against_fmus)
 
 __all__ = ["Campaign", "CampaignError", "CampaignOutcome", "CSV_NAME", "META_NAME", "FIXED_COLUMNS",
-           "read_rows", "run_campaign", "run_sample", "rerun_sample", "open_client", "file_digest",
+           "read_rows", "run_campaign", "run_sample", "run_samples", "rerun_sample", "warm_up", "open_client", "file_digest",
            "validate_campaign", "check_resume"]
-
-CSV_NAME = "campaign.csv"
-META_NAME = "campaign.json"
-META_SCHEMA = "rmpct-5r.campaign/1"
-#: The first columns of every row, in this order.
-FIXED_COLUMNS = ("sample_id", "controller", "seed", "status", "error", "wall_time_s")
 
 Perturb = Callable[[int, int], Mapping[str, Mapping[str, Any]]]
 Evaluate = Callable[[SimulationResult | None, Mapping[str, Any]], Mapping[str, Any]]
-
-
-class CampaignError(Exception):
-    """A campaign that cannot be run or resumed (one-line message)."""
 
 
 @dataclass(frozen=True)
@@ -120,173 +114,16 @@ class CampaignOutcome:
     """(variant, sample_id, reason) of the tasks that could not be run this time."""
     csv_path: Path
     wall_time_s: float
+    """Wall time of :func:`run_campaign` (preparation, warm-up and samples)."""
+    warmup_s: float = 0.0
+    """Wall time of the workers' warm-up (opening the co-simulations)."""
+    samples_s: float = 0.0
+    """Wall time of the samples' phase: first submission to the last row on disk."""
 
-
-# --------------------------------------------------------------------------------------
-# the result file
-
-
-def _label(variant: str | None) -> str:
-    return variant if variant is not None else "run"
-
-
-def read_rows(path: str | os.PathLike) -> tuple[list[str] | None, list[dict[str, str]], int]:
-    """Read a campaign CSV: ``(header, complete rows, bytes of the complete part)``.
-
-    A missing or empty file gives ``(None, [], 0)``. The last line is dropped when it has
-    no newline or the wrong number of fields (a write cut short); any other malformed line
-    raises :class:`CampaignError`. Duplicate (controller, sample_id) rows keep the first.
-    """
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        return None, [], 0
-    except OSError as exc:
-        raise CampaignError(f"cannot read {path}: {exc.strerror or exc}") from None
-    if not data:
-        return None, [], 0
-    end = data.rfind(b"\n") + 1  # everything after the last newline is a truncated line
-    lines = data[:end].split(b"\n")[:-1]
-    if not lines:
-        return None, [], 0
-    try:
-        text_lines = [line.decode("utf-8") for line in lines]
-    except UnicodeDecodeError:
-        raise CampaignError(f"{path} is not a campaign file (not UTF-8 text)") from None
-    header = next(csv.reader([text_lines[0]]))
-    if tuple(header[:len(FIXED_COLUMNS)]) != FIXED_COLUMNS:
-        raise CampaignError(f"{path} is not a campaign file (its header does not start with "
-                            f"{', '.join(FIXED_COLUMNS)})")
-    rows, seen, valid = [], set(), len(lines[0]) + 1
-    for i, line in enumerate(text_lines[1:], start=2):
-        fields = next(csv.reader([line]), [])
-        if len(fields) != len(header):
-            if i == len(text_lines):  # a last line cut short inside the data
-                break
-            raise CampaignError(f"{path}: line {i} has {len(fields)} fields, the header {len(header)}; "
-                                f"the file is damaged (move it away to start afresh)")
-        valid += len(lines[i - 1]) + 1
-        row = dict(zip(header, fields))
-        key = (row["controller"], row["sample_id"])
-        if key not in seen:
-            seen.add(key)
-            rows.append(row)
-    return header, rows, valid
-
-
-def _cell(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "1" if value else "0"
-    if isinstance(value, float):
-        return repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else
-                                                         ("inf" if value > 0 else "-inf"))
-    if hasattr(value, "item") and not isinstance(value, (str, bytes)):  # numpy scalars
-        return _cell(value.item())
-    return " ".join(str(value).split())  # one line
-
-
-class _RowWriter:
-    """Appends rows to the campaign CSV, one ``write`` + ``flush`` + ``fsync`` each."""
-
-    def __init__(self, path: Path, header: list[str] | None, valid_bytes: int) -> None:
-        self.path = path
-        self.header = header
-        self.pending: list[dict[str, Any]] = []
-        self.file = open(path, "ab")
-        if self.file.tell() != valid_bytes:  # drop a truncated last line
-            self.file.truncate(valid_bytes)
-            self.file.seek(valid_bytes)
-
-    def _line(self, values: Sequence[Any]) -> bytes:
-        buf = io.StringIO()
-        csv.writer(buf, lineterminator="\n").writerow([_cell(v) for v in values])
-        return buf.getvalue().encode("utf-8")
-
-    def _append(self, data: bytes) -> None:
-        self.file.write(data)
-        self.file.flush()
-        os.fsync(self.file.fileno())
-
-    def write(self, row: Mapping[str, Any], *, has_metrics: bool) -> None:
-        if self.header is None:
-            if not has_metrics:  # wait for a row with the full set of columns
-                self.pending.append(dict(row))
-                return
-            self.header = list(row)
-            self._append(self._line(self.header))
-            for pending in self.pending:
-                self._write(pending)
-            self.pending = []
-        self._write(row)
-
-    def _write(self, row: Mapping[str, Any]) -> None:
-        unknown = [k for k in row if k not in self.header]
-        if unknown:
-            raise CampaignError(f"{self.path}: this run produces columns the file does not have "
-                                f"({', '.join(unknown[:5])}); write the campaign to another folder")
-        self._append(self._line([row.get(k) for k in self.header]))
-
-    def close(self) -> None:
-        if self.header is None and self.pending:  # no row had metrics: use what there is
-            keys = list(dict.fromkeys(k for row in self.pending for k in row))
-            self.header = keys
-            self._append(self._line(keys))
-            for pending in self.pending:
-                self._write(pending)
-            self.pending = []
-        self.file.close()
-
-
-def _write_json_atomic(data: Mapping[str, Any], path: Path) -> None:
-    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
-
-
-def file_digest(paths: Sequence[str | os.PathLike]) -> str:
-    """sha256 over the contents of ``paths`` (in the given order)."""
-    digest = hashlib.sha256()
-    for p in paths:
-        with open(p, "rb") as f:
-            for chunk in iter(lambda: f.read(1 << 20), b""):
-                digest.update(chunk)
-    return digest.hexdigest()
-
-
-def _plain(value: Any) -> Any:
-    return json.loads(json.dumps(value, default=str))
-
-
-def check_resume(out_dir: Path, identity: Mapping[str, Any]) -> bool:
-    """Raise :class:`CampaignError` if ``out_dir`` holds another campaign; True if it holds this one."""
-    meta_path = out_dir / META_NAME
-    csv_path = out_dir / CSV_NAME
-    if out_dir.exists() and not out_dir.is_dir():
-        raise CampaignError(f"--out {out_dir} is a file, not a folder")
-    if not meta_path.exists():
-        if csv_path.exists() and csv_path.stat().st_size > 0:
-            raise CampaignError(f"{csv_path} exists without {META_NAME}: not a campaign folder of this "
-                                f"tool; choose another --out")
-        return False
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise CampaignError(f"{meta_path} is unreadable ({exc}); move it away or choose another --out") from None
-    if not isinstance(meta, dict) or meta.get("schema") != META_SCHEMA:
-        raise CampaignError(f"{meta_path} is not a campaign description of this tool")
-    old, new = meta.get("identity", {}), _plain(identity)
-    for key in sorted(set(old) | set(new)):
-        if old.get(key) != new.get(key):
-            raise CampaignError(f"{out_dir} holds a campaign with another {key} "
-                                f"({_short(old.get(key))} there, {_short(new.get(key))} now); resume it "
-                                f"with the same settings or choose another --out")
-    return True
-
-
-def _short(value: Any) -> str:
-    text = json.dumps(value, default=str)
-    return text if len(text) <= 60 else text[:57] + "..."
+    @property
+    def samples_per_s(self) -> float | None:
+        """Throughput of the samples' phase (new rows per second), ``None`` without rows."""
+        return self.new_rows / self.samples_s if self.new_rows and self.samples_s > 0 else None
 
 
 # --------------------------------------------------------------------------------------
@@ -415,7 +252,7 @@ def run_sample(scenario: Scenario, variant: str | None, sample_id: int, seed: in
         context = {"sample_id": sample_id, "variant": variant, "seed": seed, "parameters": overrides,
                    "scenario": cs.scenario, "completed": completed, "error": error}
         metrics = dict(evaluate(result, context)) if result is not None else {}
-        row: dict[str, Any] = {"sample_id": sample_id, "controller": _label(variant), "seed": seed,
+        row: dict[str, Any] = {"sample_id": sample_id, "controller": label(variant), "seed": seed,
                                "status": "ok" if completed else "failed", "error": error,
                                "wall_time_s": time.perf_counter() - started}
         row.update(_flatten_overrides(overrides))
@@ -425,6 +262,70 @@ def run_sample(scenario: Scenario, variant: str | None, sample_id: int, seed: in
         row.update(metrics)
         row["_has_metrics"] = bool(metrics)
         return row
+
+
+def run_samples(scenario: Scenario, variant: str | None, sample_ids: Sequence[int], seed: int,
+                perturb: Perturb, evaluate: Evaluate) -> list[dict[str, Any]]:
+    """:func:`run_sample` for each of ``sample_ids`` (one task of a campaign); their rows."""
+    return [run_sample(scenario, variant, sid, seed, perturb, evaluate) for sid in sample_ids]
+
+
+#: Most samples in one task, and the fewest tasks per worker a campaign aims at.
+MAX_SAMPLES_PER_TASK = 8
+TASKS_PER_WORKER = 16
+
+
+def _worker_count(client: Any) -> int:
+    try:
+        return max(1, len(client.scheduler_info().get("workers", {})))
+    except Exception:  # noqa: BLE001 - unknown: assume one
+        return 1
+
+
+def _tasks(todo: Sequence[tuple[str | None, int]], workers: int) -> list[tuple[str | None, list[int]]]:
+    """Group the (variant, sample) pairs into tasks of up to :data:`MAX_SAMPLES_PER_TASK`
+    samples of one variant, small enough that every worker gets about
+    :data:`TASKS_PER_WORKER` of them (fewer, larger tasks cut the per-task cost of the
+    scheduler and the client; enough of them keep the workers evenly loaded to the end)."""
+    tasks: list[tuple[str | None, list[int]]] = []
+    variants = list(dict.fromkeys(v for v, _ in todo))
+    for variant in variants:
+        sids = [s for v, s in todo if v == variant]
+        size = max(1, min(MAX_SAMPLES_PER_TASK, len(sids) // (TASKS_PER_WORKER * workers)))
+        tasks += [(variant, sids[i:i + size]) for i in range(0, len(sids), size)]
+    return tasks
+
+
+def warm_up(scenario: Scenario, variants: Sequence[str | None]) -> list[str]:
+    """Open (on a worker) the co-simulation of each variant, as :func:`run_sample` would;
+    returns the problems met (one line each; the samples then report them as failures)."""
+    problems = []
+    with _LOCK:
+        for variant in variants:
+            try:
+                _cosimulation(scenario, variant)
+            except Exception as exc:  # noqa: BLE001 - reported, and met again by the samples
+                text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                problems.append(f"{label(variant)}: {text}")
+    return problems
+
+
+def _warm_up_workers(client: Any, campaign: Campaign, variants: Sequence[str | None],
+                     log: Callable[[str], Any]) -> None:
+    try:
+        workers = list(client.scheduler_info().get("workers", {}))
+    except Exception:  # noqa: BLE001 - no worker list: the samples open lazily
+        return
+    futures = [client.submit(warm_up, campaign.scenario, tuple(variants), workers=[w],
+                             allow_other_workers=False, pure=False, key=f"warm-up-{uuid.uuid4().hex[:8]}")
+               for w in workers]
+    for fut in futures:
+        try:
+            problems = fut.result()
+        except Exception as exc:  # noqa: BLE001 - e.g. the worker died: the samples open lazily
+            problems = [str(exc).splitlines()[0] if str(exc) else type(exc).__name__]
+        for problem in problems:
+            log(f"warm-up of a worker: {problem}")
 
 
 def rerun_sample(scenario: Scenario, variant: str | None, sample_id: int, seed: int,
@@ -509,27 +410,11 @@ def validate_campaign(campaign: Campaign) -> None:
                     raise CampaignError(f"perturbation: {problem}")
 
 
-LOCK_NAME = ".campaign.lock"
-
-
-def _lock(out_dir: Path) -> Any:
-    """An exclusive lock on the campaign folder (two sweeps must not append to one file)."""
-    import fcntl
-
-    f = open(out_dir / LOCK_NAME, "a")
-    try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        f.close()
-        raise CampaignError(f"another sweep is writing to {out_dir}; wait for it or choose another --out") from None
-    return f
-
-
 def _prepare(campaign: Campaign, out_dir: Path) -> tuple[list[str] | None, list[dict[str, str]], int, Any]:
     validate_campaign(campaign)
     check_resume(out_dir, campaign.identity)  # before anything is created
     out_dir.mkdir(parents=True, exist_ok=True)
-    lock = _lock(out_dir)
+    lock = lock_folder(out_dir)
     try:
         resuming = check_resume(out_dir, campaign.identity)  # again, under the lock
         header, rows, valid = read_rows(out_dir / CSV_NAME) if resuming else (None, [], 0)
@@ -537,7 +422,7 @@ def _prepare(campaign: Campaign, out_dir: Path) -> tuple[list[str] | None, list[
         lock.close()
         raise
     if not resuming:
-        _write_json_atomic({"schema": META_SCHEMA, "identity": _plain(campaign.identity),
+        write_json_atomic({"schema": META_SCHEMA, "identity": plain(campaign.identity),
                             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}, out_dir / META_NAME)
         with contextlib.suppress(FileNotFoundError):
             (out_dir / CSV_NAME).unlink()  # an empty leftover
@@ -560,12 +445,12 @@ def run_campaign(campaign: Campaign, out_dir: str | os.PathLike, client: Any, *,
     header, rows, valid, lock = _prepare(campaign, out_dir)
     done = {(r["controller"], r["sample_id"]) for r in rows}
     todo = [(v, s) for v in campaign.variants for s in range(campaign.samples)
-            if (_label(v), str(s)) not in done]
+            if (label(v), str(s)) not in done]
     skipped = len(campaign.variants) * campaign.samples - len(todo)
     if skipped:
         log(f"resuming: {skipped} sample(s) already in {out_dir / CSV_NAME}, {len(todo)} to run")
     try:
-        writer = _RowWriter(out_dir / CSV_NAME, header, valid)
+        writer = RowWriter(out_dir / CSV_NAME, header, valid)
     except BaseException:
         lock.close()
         raise
@@ -573,33 +458,41 @@ def run_campaign(campaign: Campaign, out_dir: str | os.PathLike, client: Any, *,
     new_rows = 0
     token = uuid.uuid4().hex[:8]
     futures = {}
+    warmup_s = samples_s = 0.0
     try:
-        for variant, sid in todo:  # grouped by variant: a worker rarely switches co-simulations
-            fut = client.submit(run_sample, campaign.scenario, variant, sid, campaign.seed, campaign.perturb,
-                                campaign.evaluate, key=f"sample-{_label(variant)}-{sid}-{token}",
+        if todo:
+            t_warm = time.perf_counter()
+            _warm_up_workers(client, campaign, [v for v in campaign.variants if any(t[0] == v for t in todo)], log)
+            warmup_s = time.perf_counter() - t_warm
+        t_samples = time.perf_counter()
+        for variant, sids in _tasks(todo, _worker_count(client)):  # grouped by variant
+            fut = client.submit(run_samples, campaign.scenario, variant, sids, campaign.seed, campaign.perturb,
+                                campaign.evaluate, key=f"samples-{label(variant)}-{sids[0]}-{sids[-1]}-{token}",
                                 retries=campaign.retries, pure=False)
-            futures[fut] = (variant, sid)
+            futures[fut] = (variant, sids)
         finished = 0
         if progress is not None and todo:
             progress(0, len(todo))
         for fut in as_completed(list(futures)):
-            variant, sid = futures[fut]
+            variant, sids = futures[fut]
             try:
-                row = fut.result()
+                task_rows = fut.result()
             except CampaignError:
                 raise
             except Exception as exc:  # noqa: BLE001 - a task that could not be run
                 text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-                lost.append((_label(variant), sid, f"{type(exc).__name__}: {text}"))
+                lost.extend((label(variant), sid, f"{type(exc).__name__}: {text}") for sid in sids)
             else:
-                has_metrics = bool(row.pop("_has_metrics", True))
-                writer.write(row, has_metrics=has_metrics)
-                new_rows += 1
-                if on_row is not None:
-                    on_row(row)
-            finished += 1
+                for row in task_rows:
+                    has_metrics = bool(row.pop("_has_metrics", True))
+                    writer.write(row, has_metrics=has_metrics)
+                    new_rows += 1
+                    if on_row is not None:
+                        on_row(row)
+            finished += len(sids)
             if progress is not None:
                 progress(finished, len(todo))
+        samples_s = time.perf_counter() - t_samples
     except BaseException:
         for fut in futures:
             fut.cancel()
@@ -609,4 +502,5 @@ def run_campaign(campaign: Campaign, out_dir: str | os.PathLike, client: Any, *,
         lock.close()
     _, rows, _ = read_rows(out_dir / CSV_NAME)
     return CampaignOutcome(rows=rows, new_rows=new_rows, skipped=skipped, lost=lost,
-                           csv_path=out_dir / CSV_NAME, wall_time_s=time.perf_counter() - started)
+                           csv_path=out_dir / CSV_NAME, wall_time_s=time.perf_counter() - started,
+                           warmup_s=warmup_s, samples_s=samples_s)

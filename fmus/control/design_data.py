@@ -7,6 +7,7 @@ package and the tests.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,13 +78,29 @@ def design_from_dict(data: Mapping[str, Any]) -> ControllerDesign:
         raise DesignFileError(f"design file lacks the key {exc.args[0]!r}") from None
 
 
+#: Designs read by this process, by the SHA-256 of the file's bytes (see :func:`load_design`).
+_LOADED: dict[str, ControllerDesign] = {}
+
+
 def load_design(path: str | Path) -> ControllerDesign:
-    """Read ``design.json`` at ``path``."""
+    """Read ``design.json`` at ``path``.
+
+    A file with the same bytes as one read before gives the same (shared, read-only)
+    :class:`ControllerDesign`: FMU instances re-created by ``fmi2Reset`` or re-loaded from
+    a fresh extraction then skip parsing it again.
+    """
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise DesignFileError(f"design file {path} does not exist; run 'python -m fmus design'") from None
-    except json.JSONDecodeError as exc:
+    key = hashlib.sha256(raw).hexdigest()
+    design = _LOADED.get(key)
+    if design is not None:
+        return design
+    try:
+        data = json.loads(raw)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise DesignFileError(f"design file {path} is not valid JSON: {exc}") from None
-    return design_from_dict(data)
+    design = _LOADED[key] = design_from_dict(data)
+    return design

@@ -18,7 +18,7 @@ preview:
 Constraints (paper eq. 3): ``x_hat - x(0) in Phi_K``, ``x(j) in Xbar``, ``u(j) in Ubar``,
 ``(x(h), theta(h)) in Omega``, with the nominal dynamics ``x(j+1) = A x(j) + B u(j)``
 eliminated (condensed form). Decision vector ``z = [x(0), u(0..h-1), theta(...)]``; the
-cost is ``z'Hz/2 + (G p)'z + c(p)`` and the constraints ``A_c z <= b + E x_hat`` where
+cost is ``z'Hz/2 + (G p)'z + c(p)`` and the constraints ``A_c z <= b_c - E x_hat`` where
 ``p`` stacks the preview ``[r, v_r, a_r](j)``. Only ``f = G p`` and the tube rows of the
 right-hand side change between steps, so the QP is set up once in DAQP (a dense dual
 active-set solver) and warm-started from the previous active set.
@@ -41,8 +41,10 @@ set, which reproduces the continuation bit for bit (``tests/export/test_fmu_stat
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 
@@ -58,12 +60,12 @@ STATUS_FALLBACK_LQR = -2
 
 @dataclass
 class MpcStep:
-    """Result of one control step."""
+    """Result of one control step (vectors as tuples of floats)."""
 
-    u: np.ndarray          # applied virtual input u* (2,)
-    x_bar0: np.ndarray     # nominal initial state x*(0) (4,)
-    u_bar0: np.ndarray     # nominal first input u*(0) (2,)
-    theta0: np.ndarray     # first artificial reference theta*(0) (2,)
+    u: tuple[float, ...]       # applied virtual input u* (2,)
+    x_bar0: tuple[float, ...]  # nominal initial state x*(0) (4,)
+    u_bar0: tuple[float, ...]  # nominal first input u*(0) (2,)
+    theta0: tuple[float, ...]  # first artificial reference theta*(0) (2,)
     status: int            # 1 optimal; negative: fallback used
     solver_exitflag: int
     iterations: int
@@ -145,6 +147,9 @@ class CondensedTubeMpc:
         self.A_c = np.vstack(rows)
         self.b_c = np.concatenate(rhs)
         self.H_phi = H_phi
+        self._E_x_hat = np.zeros((self.A_c.shape[0], NX))  # b(x_hat) = b_c - E x_hat: the tube rows
+        self._E_x_hat[:self.n_tube] = H_phi
+        self._half_H = 0.5 * self.H
 
     def preview_vector(self, preview: np.ndarray) -> np.ndarray:
         """Stack a ``(6, h+1)`` preview (rows x, y, vx, vy, ax, ay) into ``p``."""
@@ -156,13 +161,13 @@ class CondensedTubeMpc:
 
     def upper_bounds(self, x_hat: np.ndarray) -> np.ndarray:
         """Right-hand side of ``A_c z <= b`` for the measured state ``x_hat``."""
-        b = self.b_c.copy()
-        b[:self.n_tube] -= self.H_phi @ x_hat
-        return b
+        return self.b_c - self._E_x_hat.dot(x_hat)
 
-    def cost(self, z: np.ndarray, p: np.ndarray) -> float:
-        """Value of the MPC cost (paper eq. 3) at decision ``z``."""
-        return float(0.5 * z @ self.H @ z + (self.G @ p) @ z + p @ self.C @ p)
+    def cost(self, z: np.ndarray, p: np.ndarray, f: np.ndarray | None = None) -> float:
+        """Value of the MPC cost (paper eq. 3) at decision ``z`` (``f = G p`` if known)."""
+        if f is None:
+            f = self.G @ p
+        return float(z.dot(self._half_H.dot(z) + f) + p.dot(self.C.dot(p)))
 
     def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x(0), u(0..h-1) as (h, 2), theta blocks as (n, 2))`` from ``z``."""
@@ -192,6 +197,7 @@ class TubeMpcController:
         self.qp = CondensedTubeMpc(design, preview, feedforward)
         self.design = design
         self.K = design.K
+        self._K_rows = tuple(tuple(row) for row in np.asarray(design.K, dtype=float).tolist())
         self._model = daqp.Model()
         self._blower = np.full(self.qp.A_c.shape[0], -1e30)
         self._ready = False
@@ -239,27 +245,33 @@ class TubeMpcController:
         # setup with the stored working set continues exactly as the saved controller would
         self._ready = False
 
-    def make_step(self, x_hat: np.ndarray, preview: np.ndarray) -> MpcStep:
+    def make_step(self, x_hat: Sequence[float], preview: np.ndarray) -> MpcStep:
         """Solve the QP for measured state ``x_hat`` (4,) and preview (6, h+1); return the control."""
+        qp = self.qp
         x_hat = np.asarray(x_hat, dtype=float)
-        p = self.qp.preview_vector(preview)
-        f = self.qp.G @ p
-        b = self.qp.upper_bounds(x_hat)
+        p = qp.preview_vector(preview)
+        f = qp.G @ p
+        b = qp.upper_bounds(x_hat)
         start = time.perf_counter()
         if not self._ready:
             self._setup(f, b)
         else:
             self._model.update(f=f, bupper=b, sense=self._sense.copy())
-        z, _, exitflag, info = self._model.solve()
+        z, fval, exitflag, info = self._model.solve()
         elapsed = time.perf_counter() - start
         iterations = int(info.get("iterations", 0))
-        if exitflag == 1 and np.all(np.isfinite(z)):
-            x0, u_seq, thetas = self.qp.split(np.asarray(z))
-            self._previous = (x0.copy(), u_seq.copy())
-            self._sense = (np.asarray(info["lam"]) != 0).astype(np.intc)
-            u = u_seq[0] + self.K @ (x_hat - x0)
-            return MpcStep(u, x0, u_seq[0].copy(), thetas[0].copy(), STATUS_OPTIMAL, int(exitflag),
-                           iterations, elapsed, self.qp.cost(np.asarray(z), p))
+        if exitflag == 1 and math.isfinite(fval):  # a NaN anywhere in z would make fval NaN
+            z = np.array(z, dtype=float)  # the plan outlives the solver's buffers
+            h = qp.horizon
+            self._previous = (z[:NX], z[NX:NX + NU * h].reshape(h, NU))
+            self._sense = (info["lam"] != 0).astype(np.intc)
+            zl = z.tolist()
+            x0, u0 = zl[:NX], zl[NX:NX + NU]
+            theta0 = zl[NX + NU * h:NX + NU * h + NTHETA]
+            dx = [a - c for a, c in zip(x_hat.tolist(), x0)]
+            u = tuple(u0[i] + sum(k * d for k, d in zip(row, dx)) for i, row in enumerate(self._K_rows))
+            return MpcStep(u, tuple(x0), tuple(u0), tuple(theta0), STATUS_OPTIMAL, int(exitflag),
+                           iterations, elapsed, qp.cost(z, p, f))
         self.fallback_count += 1
         self._ready = False  # re-setup next time: the active set of a failed solve is no warm start
         self._sense = np.zeros_like(self._sense)
@@ -270,9 +282,10 @@ class TubeMpcController:
             u_next = np.vstack([u_prev[1:], u_prev[-1:]])
             self._previous = (x0, u_next)
             u = u_next[0] + self.K @ (x_hat - x0)
-            return MpcStep(u, x0, u_next[0].copy(), reference.copy(), STATUS_FALLBACK_SHIFTED, int(exitflag),
+            return MpcStep(tuple(u.tolist()), tuple(x0.tolist()), tuple(u_next[0].tolist()),
+                           tuple(reference.tolist()), STATUS_FALLBACK_SHIFTED, int(exitflag),
                            iterations, elapsed, float("nan"))
         x_s = np.concatenate([reference, np.zeros(2)])
         u = self.K @ (x_hat - x_s)
-        return MpcStep(u, x_s, np.zeros(2), reference.copy(), STATUS_FALLBACK_LQR, int(exitflag),
-                       iterations, elapsed, float("nan"))
+        return MpcStep(tuple(u.tolist()), tuple(x_s.tolist()), (0.0, 0.0), tuple(reference.tolist()),
+                       STATUS_FALLBACK_LQR, int(exitflag), iterations, elapsed, float("nan"))

@@ -39,5 +39,5 @@ class Ctc(ControllerSlave):
         started = time.perf_counter()
         x_hat = self.read_state()
         preview = self.read_preview()
-        ux, uy = self.controller.virtual_input(tuple(x_hat), tuple(preview[:, 0]))
+        ux, uy = self.controller.virtual_input(x_hat, tuple(preview[:, 0].tolist()))
         self.apply_torque(x_hat, ux, uy, started)

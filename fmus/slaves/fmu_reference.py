@@ -52,8 +52,7 @@ class Reference(SlaveBase):
             self._configure()  # rebuilt from the restored parameters; outputs were restored
 
     def _publish(self, t):
-        for name, value in zip(self.names, self.reference.preview(t, self.preview_step, PREVIEW_STEPS)):
-            setattr(self, name, value)
+        self.__dict__.update(zip(self.names, self.reference.preview(t, self.preview_step, PREVIEW_STEPS)))
 
     def step(self, current_time, step_size):
         self._publish(current_time)

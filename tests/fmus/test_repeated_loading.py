@@ -30,3 +30,14 @@ def test_each_fmu_loads_three_times_in_one_process(project_fmus):
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert f"loaded {3 * len(models)} instances" in proc.stdout
+
+
+def test_only_this_platforms_binaries_are_extracted(project_fmus, tmp_path):
+    from fmpy import platform
+
+    from tests.conftest import fmu_instance
+
+    for model in ("Reference", "RmpcT"):
+        with fmu_instance(project_fmus, model, tmp_path) as inst:
+            assert sorted(p.name for p in (inst.unzipdir / "binaries").iterdir()) == [platform]
+            assert (inst.unzipdir / "resources").is_dir()

@@ -18,6 +18,7 @@ from analysis.campaign import (INERTIA_NAMES, LENGTH_NAMES, MASS_NAMES, MODELS, 
                                SampleMetrics, perturbation_for, summarise_campaign)
 from fmus.robot import REAL
 from orchestrator import sweep
+from orchestrator.campaign_file import lock_folder
 from orchestrator.cli import main as orchestrator_main
 
 from .conftest import paper_scenario
@@ -164,6 +165,10 @@ def test_sweep_command_writes_the_campaign_and_resumes(project_fmus, tmp_path):
     assert rmpct["samples"] == 3 and rmpct["violation_rate"] == 0 and rmpct["feasibility_rate"] == 1
     assert summary["controllers"]["ctc-nff"]["feasibility_rate"] is None
     assert set(rmpct["mse"]) >= {"p5", "p50", "p95", "mean"}
+    timing = summary["settings"]["timing"]  # the phases the benchmark's throughput comes from
+    assert timing["cluster_start_s"] > 0 and timing["warmup_s"] > 0 and timing["samples_s"] > 0
+    assert math.isclose(timing["samples_per_s"], 6 / timing["samples_s"])
+    assert summary["settings"]["wall_time_s"] > timing["cluster_start_s"] + timing["samples_s"]
     for name in ("mse_distribution.png", "worst_rmpct.png", "worst_ctc-nff.png", "campaign.json"):
         assert (out / name).stat().st_size > 0, name
     assert "violations" in proc.stdout and "RMPC-T" in proc.stdout
@@ -172,6 +177,8 @@ def test_sweep_command_writes_the_campaign_and_resumes(project_fmus, tmp_path):
     again = _run(cmd)  # resumes: nothing left to do
     assert again.returncode == 0, again.stderr[-3000:]
     assert "6 already done" in again.stderr + again.stdout
+    timing = json.loads((out / "summary.json").read_text())["settings"]["timing"]
+    assert timing["samples_per_s"] is None and timing["warmup_s"] == 0.0  # nothing to run, no warm-up
     assert (out / sweep.CSV_NAME).read_bytes() == before
 
     other = _run(cmd[:-2] + ["--seed", "6"])  # another campaign in the same folder: refused
@@ -285,7 +292,7 @@ def test_a_second_sweep_on_the_same_folder_is_refused(project_fmus, tmp_path):
                               SampleMetrics(str(project_fmus / "design.json")))
     out = tmp_path / "campaign"
     out.mkdir()
-    held = sweep._lock(out)  # what a running sweep holds
+    held = lock_folder(out)  # what a running sweep holds
     try:
         with pytest.raises(sweep.CampaignError, match="another sweep is writing"):
             sweep.run_campaign(campaign, out, client=None)
