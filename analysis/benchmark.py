@@ -43,6 +43,22 @@ from fmus.reference import PREVIEW_STEPS, SinusoidalReference
 from fmus.robot import IDENTIFIED, REAL, RobotParameters
 
 
+def machine_probe_ms(repeats: int = 5) -> float:
+    """Median wall time [ms] of a fixed pure-Python loop: the machine's momentary speed.
+
+    Shared machines drift (the same step measured 50-80 µs in runs minutes apart here); the
+    report gives this figure at its start and end so runs can be compared.
+    """
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        acc = 0.0
+        for i in range(200_000):
+            acc += i * 0.5
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3)
+
+
 def _stats(samples_s: np.ndarray) -> dict[str, float]:
     us = np.asarray(samples_s) * 1e6
     return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
@@ -210,33 +226,42 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
     report = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                           "cpus": os.cpu_count(), "python": platform.python_version()},
               "scenario": str(scenario.path), "step_size": scenario.step_size,
-              "steps_per_run": scenario.n_steps, "repeats": repeats, "blocks": {}, "cosimulation": {}}
+              "steps_per_run": scenario.n_steps, "repeats": repeats, "blocks": {}, "cosimulation": {},
+              "machine_probe_ms": {"start": machine_probe_ms()}}
+    log(f"  machine probe (fixed pure-Python loop): {report['machine_probe_ms']['start']:.1f} ms")
     variants = scenario.variants or [None]
-    for variant in variants:
-        sc = scenario.with_variant(variant)
-        walls, loops = [], []
-        t0 = time.perf_counter()  # also the first load of the variant's FMUs in this process
-        result = simulate(sc, record_inputs=True)  # the blocks' inputs, recorded
-        first = time.perf_counter() - t0
-        for _ in range(repeats):
+    recorded, first = {}, {}
+    for variant in variants:  # the first load of each variant's FMUs in this process; the blocks' inputs
+        t0 = time.perf_counter()
+        recorded[variant] = simulate(scenario.with_variant(variant), record_inputs=True)
+        first[variant] = time.perf_counter() - t0
+    walls: dict = {v: [] for v in variants}
+    loops: dict = {v: [] for v in variants}
+    for _ in range(repeats):  # the variants interleaved, so a drift of the machine's speed hits all
+        for variant in variants:
+            sc = scenario.with_variant(variant)
             t0 = time.perf_counter()
             simulate(sc)
-            walls.append(time.perf_counter() - t0)
+            walls[variant].append(time.perf_counter() - t0)
             with CoSimulation(sc) as cs:  # the stepping loop alone, FMUs loaded and initialised
                 cs.initialise()
                 t1 = time.perf_counter()
                 cs.run()
-                loops.append(time.perf_counter() - t1)
-        wall, loop = float(np.median(walls)), float(np.median(loops))
+                loops[variant].append(time.perf_counter() - t1)
+    for variant in variants:
+        sc = scenario.with_variant(variant)
+        wall, loop = float(np.median(walls[variant])), float(np.median(loops[variant]))
         simulated = sc.stop_time - sc.start_time
         report["cosimulation"][variant or "run"] = {
             "wall_s_median": wall, "real_time_factor": simulated / wall,
             "stepping_s_median": loop, "stepping_real_time_factor": simulated / loop,
             "step_us_median_of_runs": loop / sc.n_steps * 1e6, "simulated_s": simulated,
-            "first_run_s": first}
+            "first_run_s": first[variant]}
         log(f"  co-simulation {variant or 'run':<8} {wall:6.3f} s wall incl. loading (real-time factor "
             f"{simulated / wall:5.1f}); stepping {loop:6.3f} s (real-time factor {simulated / loop:5.1f}); "
-            f"first run in this process {first:6.3f} s")
+            f"first run in this process {first[variant]:6.3f} s")
+    for variant in variants:
+        sc, result = scenario.with_variant(variant), recorded[variant]
         for comp in sc.components.values():
             kind = comp.fmu.stem
             key = kind if kind not in ("Ctc",) else f"Ctc[{variant}]"
@@ -272,6 +297,8 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
         log(f"  RMPC-T loop ({' + '.join(loop)}): {sums['fmi']:.1f} µs through FMI, "
             f"{sums['slave_in_process']:.1f} µs slaves in-process (ratio {sums['fmi'] / sums['slave_in_process']:.2f}), "
             f"{sums['in_process']:.1f} µs models in-process (ratio {sums['fmi'] / sums['in_process']:.2f})")
+    report["machine_probe_ms"]["end"] = machine_probe_ms()
+    log(f"  machine probe at the end: {report['machine_probe_ms']['end']:.1f} ms")
     return report
 
 
@@ -337,8 +364,11 @@ def add_sweep_throughput(report: dict, scenario_path: Path, fmu_dir: Path, sampl
 def format_benchmark(report: dict) -> str:
     """Markdown tables of a benchmark report."""
     m = report["machine"]
+    probe = report.get("machine_probe_ms", {})
     lines = [f"Machine: {m['processor']}, {m['cpus']} CPUs, {m['platform']}, Python {m['python']}; "
-             f"{report['repeats']} passes of {report['steps_per_run']} steps.", "",
+             f"{report['repeats']} passes of {report['steps_per_run']} steps; machine probe "
+             f"{probe.get('start', float('nan')):.1f} ms at the start, {probe.get('end', float('nan')):.1f} ms "
+             f"at the end of the block measurements.", "",
              "| block | through FMI median / p99 [µs] | slave in-process median / p99 [µs] | FMI overhead ratio "
              "| model in-process median / p99 [µs] | FMI + slave ratio |",
              "|---|---|---|---|---|---|"]

@@ -570,7 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="benchmark: per-block step cost through FMI and in-process, whole runs")
     bench.add_argument("scenario", nargs="?", help="scenario TOML (default: the paper's scenario)")
     bench.add_argument("--out", "-o", default=None, help="write the figures as JSON to this file")
-    bench.add_argument("--repeats", type=int, default=3, help="passes over the run per measurement (default: 3)")
+    bench.add_argument("--repeats", type=int, default=5, help="passes over the run per measurement (default: 5)")
     bench.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="folder of the FMUs (default: %(default)s)")
     bench.add_argument("--no-build", action="store_true", help="use the FMUs in --fmu-dir as they are")
     bench.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time [s]")

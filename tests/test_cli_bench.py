@@ -25,6 +25,7 @@ def test_bench_reports_every_block_run_and_sweep(project_fmus, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(out.read_text())
     assert report["steps_per_run"] == 10 and report["repeats"] == 2 and report["machine"]["cpus"] >= 1
+    assert _positive(report["machine_probe_ms"]["start"]) and _positive(report["machine_probe_ms"]["end"])
     expected = {"Reference", "TcpEstimator", "Plant5R", "RmpcT", "Rmpc", "Ctc[ctc]", "Ctc[ctc-nff]"}
     assert set(report["blocks"]) == expected
     for name, entry in report["blocks"].items():
