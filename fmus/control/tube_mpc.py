@@ -257,11 +257,14 @@ class TubeMpcController:
             self._setup(f, b)
         else:
             self._model.update(f=f, bupper=b, sense=self._sense.copy())
-        z, fval, exitflag, info = self._model.solve()
+        z, _, exitflag, info = self._model.solve()
         elapsed = time.perf_counter() - start
         iterations = int(info.get("iterations", 0))
-        if exitflag == 1 and math.isfinite(fval):  # a NaN anywhere in z would make fval NaN
+        cost = float("nan")
+        if exitflag == 1:
             z = np.array(z, dtype=float)  # the plan outlives the solver's buffers
+            cost = qp.cost(z, p, f)  # not finite if any entry of z is not
+        if math.isfinite(cost):
             h = qp.horizon
             self._previous = (z[:NX], z[NX:NX + NU * h].reshape(h, NU))
             self._sense = (info["lam"] != 0).astype(np.intc)
@@ -271,7 +274,7 @@ class TubeMpcController:
             dx = [a - c for a, c in zip(x_hat.tolist(), x0)]
             u = tuple(u0[i] + sum(k * d for k, d in zip(row, dx)) for i, row in enumerate(self._K_rows))
             return MpcStep(u, tuple(x0), tuple(u0), tuple(theta0), STATUS_OPTIMAL, int(exitflag),
-                           iterations, elapsed, qp.cost(z, p, f))
+                           iterations, elapsed, cost)
         self.fallback_count += 1
         self._ready = False  # re-setup next time: the active set of a failed solve is no warm start
         self._sense = np.zeros_like(self._sense)

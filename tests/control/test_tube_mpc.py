@@ -6,7 +6,8 @@ import pytest
 import quadprog
 
 from fmus.control.design_data import load_design
-from fmus.control.tube_mpc import STATUS_OPTIMAL, TubeMpcController
+from fmus.control.tube_mpc import (STATUS_FALLBACK_LQR, STATUS_FALLBACK_SHIFTED, STATUS_OPTIMAL,
+                                   TubeMpcController)
 from fmus.design.mpc_problem import tube_mpc_problem
 from fmus.reference import SinusoidalReference
 
@@ -109,3 +110,33 @@ def test_recursive_feasibility_under_worst_case_disturbances(design, preview):
         worst = max(worst, X.violation(x_hat))
         assert X.contains(x_hat, tol=1e-9), f"state left X at step {k}: {x_hat}"
     print(f"largest X row value over 2000 steps: {worst:.3g} (negative = inside)")
+
+
+@pytest.mark.parametrize("preview", [True, False], ids=["RmpcT", "Rmpc"])
+def test_infeasible_qps_fall_back_to_lqr_then_to_the_shifted_plan(design, preview):
+    """An estimate no tube can reach (vx far beyond Xbar ⊕ Phi) makes the QP infeasible."""
+    reference = SinusoidalReference()
+    ref = preview_at(reference, 0.3)
+    unreachable = np.array([*ref[:2, 0], 10.0, 0.0])
+    controller = TubeMpcController(design, preview=preview)
+
+    first = controller.make_step(unreachable, ref)  # no plan yet: LQR towards [r(0); 0]
+    assert first.status == STATUS_FALLBACK_LQR and controller.fallback_count == 1
+    target = np.array([*ref[:2, 0], 0.0, 0.0])
+    assert np.allclose(first.u, design.K @ (unreachable - target), rtol=1e-12, atol=0.0)
+    assert np.isnan(first.cost)
+
+    x_hat = ref[:4, 0].copy()
+    solved = controller.make_step(x_hat, ref)  # feasible again: the model is set up afresh
+    assert solved.status == STATUS_OPTIMAL and np.isfinite(solved.cost)
+    plan_u = controller._previous[1].copy()
+    shifted = controller.make_step(unreachable, preview_at(reference, 0.31))
+    assert shifted.status == STATUS_FALLBACK_SHIFTED and controller.fallback_count == 2
+    expected_x0 = design.A @ np.array(solved.x_bar0) + design.B @ np.array(solved.u_bar0)
+    assert np.allclose(shifted.x_bar0, expected_x0, rtol=1e-12, atol=1e-15)
+    assert np.allclose(shifted.u_bar0, plan_u[1], rtol=0, atol=0)
+    assert np.allclose(shifted.u, plan_u[1] + design.K @ (unreachable - expected_x0), rtol=1e-12)
+
+    recovered = controller.make_step(x_hat, ref)
+    assert recovered.status == STATUS_OPTIMAL
+    assert np.allclose(recovered.u_bar0, solved.u_bar0, rtol=1e-9, atol=1e-9)
