@@ -41,6 +41,7 @@ from fmus.estimator import TcpStateEstimator
 from fmus.plant import RobotPlant
 from fmus.reference import PREVIEW_STEPS, SinusoidalReference
 from fmus.robot import IDENTIFIED, REAL, RobotParameters
+from orchestrator.scenario import model_description
 
 
 def machine_probe_ms(repeats: int = 5) -> float:
@@ -67,9 +68,7 @@ def _stats(samples_s: np.ndarray) -> dict[str, float]:
 
 def _inputs_of(result, component: str, fmu: Path) -> tuple[list[str], np.ndarray]:
     """The recorded connected inputs of ``component``, in the FMU's declaration order."""
-    from fmpy import read_model_description
-
-    md = read_model_description(str(fmu), validate=False)
+    md = model_description(fmu)
     names = [v.name for v in md.modelVariables if v.causality == "input" and f"{component}.{v.name}" in result.names]
     if not names:
         return [], np.zeros((len(result.time), 0))
@@ -79,11 +78,9 @@ def _inputs_of(result, component: str, fmu: Path) -> tuple[list[str], np.ndarray
 def time_fmu_steps(fmu: Path, parameters: dict, inputs: list[str], rows: np.ndarray, step: float,
                    repeats: int) -> np.ndarray:
     """Seconds per step (set inputs, doStep, get outputs) over ``repeats`` passes of ``rows``."""
-    from fmpy import read_model_description
-
     from orchestrator.fmu import FMUInstance
 
-    md = read_model_description(str(fmu), validate=False)
+    md = model_description(fmu)
     outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     times = []
     for _ in range(repeats):
@@ -115,8 +112,6 @@ def _slave_in_process(fmu: Path, kind: str, parameters: dict, resources: Path):
     ``set_integer``; returns ``(slave, vr_of)``."""
     import importlib.util
 
-    from fmpy import read_model_description
-
     from fmus.build import FMU_SPECS, PACKAGE_DIR
 
     spec = next(sp for sp in FMU_SPECS if sp.model_name == kind)
@@ -125,8 +120,7 @@ def _slave_in_process(fmu: Path, kind: str, parameters: dict, resources: Path):
     module = importlib.util.module_from_spec(module_spec)
     module_spec.loader.exec_module(module)
     slave = getattr(module, kind)(instance_name="bench", resources=str(resources))
-    md = read_model_description(str(fmu), validate=False)
-    variables = {v.name: v for v in md.modelVariables}
+    variables = {v.name: v for v in model_description(fmu).modelVariables}
     for name, value in parameters.items():
         v = variables[name]
         if v.type == "Real":
@@ -145,9 +139,7 @@ def time_slave_steps(fmu: Path, kind: str, parameters: dict, inputs: list[str], 
                      step: float, repeats: int, resources: Path) -> np.ndarray:
     """Seconds per step of the FMU's slave driven in-process: ``set_real`` of the inputs,
     ``do_step``, ``get_real`` of the Real outputs (the Python side of an FMI step)."""
-    from fmpy import read_model_description
-
-    md = read_model_description(str(fmu), validate=False)
+    md = model_description(fmu)
     outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     times, clock = [], time.perf_counter
     values = rows.tolist()
@@ -220,8 +212,9 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
 
     ``design_path`` is the ``design.json`` the FMUs embed (the in-process slaves read it).
     """
-    resources = Path(design_path).parent
     from orchestrator.master import CoSimulation, simulate
+
+    resources = Path(design_path).parent
 
     report = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                           "cpus": os.cpu_count(), "python": platform.python_version()},

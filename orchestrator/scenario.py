@@ -79,6 +79,7 @@ __all__ = [
     "validate_scenario",
     "validate_against_fmus",
     "read_model_descriptions",
+    "model_description",
     "expand_connections",
     "parameter_problem",
     "MASTERS",
@@ -503,19 +504,11 @@ def read_model_descriptions(scenario: Scenario) -> tuple[dict[str, Any], list[st
     descriptions: dict[str, Any] = {}
     problems: list[str] = []
     for name, comp in scenario.components.items():
-        try:
-            stat = comp.fmu.stat()
-        except OSError:
-            stat = None
-        if stat is None or not comp.fmu.is_file():
+        if not comp.fmu.is_file():
             problems.append(f"component '{name}': FMU file not found: {comp.fmu}")
             continue
-        key = (str(comp.fmu.resolve()), stat.st_mtime_ns, stat.st_size)
-        if key in _DESCRIPTIONS:
-            descriptions[name] = _DESCRIPTIONS[key]
-            continue
         try:
-            md = read_model_description_of(comp.fmu)
+            md = model_description(comp.fmu)
         except Exception as exc:  # noqa: BLE001 - any unreadable archive is a problem
             problems.append(f"component '{name}': cannot read the modelDescription of "
                             f"{comp.fmu}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
@@ -523,7 +516,7 @@ def read_model_descriptions(scenario: Scenario) -> tuple[dict[str, Any], list[st
         if md.fmiVersion != "2.0" or md.coSimulation is None:
             problems.append(f"component '{name}': {comp.fmu} is not an FMI 2.0 Co-Simulation FMU")
             continue
-        _DESCRIPTIONS[key] = descriptions[name] = md
+        descriptions[name] = md
     return descriptions, problems
 
 
@@ -531,13 +524,20 @@ def read_model_descriptions(scenario: Scenario) -> tuple[dict[str, Any], list[st
 _DESCRIPTIONS: dict[tuple[str, int, int], Any] = {}
 
 
-def read_model_description_of(fmu: Path) -> Any:
-    """``fmpy.read_model_description`` of ``fmu`` without fmpy's schema validation (the
-    FMU's own conformance is ``fmpy validate``'s business; pythonfmu's defaults would
-    otherwise make perfectly usable FMUs unloadable)."""
+def model_description(fmu: str | os.PathLike) -> Any:
+    """``fmpy.read_model_description`` of ``fmu``, read once per process while the file is
+    unchanged, without fmpy's schema validation (the FMU's own conformance is ``fmpy
+    validate``'s business; pythonfmu's defaults would otherwise make perfectly usable FMUs
+    unloadable). The result is shared: treat it as read-only."""
     from fmpy import read_model_description
 
-    return read_model_description(str(fmu), validate=False)
+    path = Path(fmu).resolve()
+    stat = path.stat()
+    key = (str(path), stat.st_mtime_ns, stat.st_size)
+    md = _DESCRIPTIONS.get(key)
+    if md is None:
+        md = _DESCRIPTIONS[key] = read_model_description(str(path), validate=False)
+    return md
 
 
 def expand_connections(scenario: Scenario, model_descriptions: Mapping[str, Any]

@@ -275,11 +275,16 @@ MAX_SAMPLES_PER_TASK = 8
 TASKS_PER_WORKER = 16
 
 
-def _worker_count(client: Any) -> int:
+def _one_line(exc: BaseException) -> str:
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
+def _workers(client: Any) -> list[str]:
+    """The addresses of the scheduler's workers (none if it cannot tell)."""
     try:
-        return max(1, len(client.scheduler_info().get("workers", {})))
-    except Exception:  # noqa: BLE001 - unknown: assume one
-        return 1
+        return list(client.scheduler_info().get("workers", {}))
+    except Exception:  # noqa: BLE001 - unknown: the samples open their co-simulations lazily
+        return []
 
 
 def _tasks(todo: Sequence[tuple[str | None, int]], workers: int) -> list[tuple[str | None, list[int]]]:
@@ -305,17 +310,13 @@ def warm_up(scenario: Scenario, variants: Sequence[str | None]) -> list[str]:
             try:
                 _cosimulation(scenario, variant)
             except Exception as exc:  # noqa: BLE001 - reported, and met again by the samples
-                text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                text = _one_line(exc)
                 problems.append(f"{label(variant)}: {text}")
     return problems
 
 
-def _warm_up_workers(client: Any, campaign: Campaign, variants: Sequence[str | None],
-                     log: Callable[[str], Any]) -> None:
-    try:
-        workers = list(client.scheduler_info().get("workers", {}))
-    except Exception:  # noqa: BLE001 - no worker list: the samples open lazily
-        return
+def _warm_up_workers(client: Any, workers: Sequence[str], campaign: Campaign,
+                     variants: Sequence[str | None], log: Callable[[str], Any]) -> None:
     futures = [client.submit(warm_up, campaign.scenario, tuple(variants), workers=[w],
                              allow_other_workers=False, pure=False, key=f"warm-up-{uuid.uuid4().hex[:8]}")
                for w in workers]
@@ -323,7 +324,7 @@ def _warm_up_workers(client: Any, campaign: Campaign, variants: Sequence[str | N
         try:
             problems = fut.result()
         except Exception as exc:  # noqa: BLE001 - e.g. the worker died: the samples open lazily
-            problems = [str(exc).splitlines()[0] if str(exc) else type(exc).__name__]
+            problems = [_one_line(exc)]
         for problem in problems:
             log(f"warm-up of a worker: {problem}")
 
@@ -363,7 +364,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
         try:
             client = Client(scheduler, timeout=timeout)
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
-            text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            text = _one_line(exc)
             raise CampaignError(f"cannot connect to the Dask scheduler at {scheduler}: {text}") from None
         try:
             yield client
@@ -460,12 +461,14 @@ def run_campaign(campaign: Campaign, out_dir: str | os.PathLike, client: Any, *,
     futures = {}
     warmup_s = samples_s = 0.0
     try:
+        workers = _workers(client)
         if todo:
             t_warm = time.perf_counter()
-            _warm_up_workers(client, campaign, [v for v in campaign.variants if any(t[0] == v for t in todo)], log)
+            pending = {v for v, _ in todo}
+            _warm_up_workers(client, workers, campaign, [v for v in campaign.variants if v in pending], log)
             warmup_s = time.perf_counter() - t_warm
         t_samples = time.perf_counter()
-        for variant, sids in _tasks(todo, _worker_count(client)):  # grouped by variant
+        for variant, sids in _tasks(todo, max(1, len(workers))):  # grouped by variant
             fut = client.submit(run_samples, campaign.scenario, variant, sids, campaign.seed, campaign.perturb,
                                 campaign.evaluate, key=f"samples-{label(variant)}-{sids[0]}-{sids[-1]}-{token}",
                                 retries=campaign.retries, pure=False)
@@ -480,7 +483,7 @@ def run_campaign(campaign: Campaign, out_dir: str | os.PathLike, client: Any, *,
             except CampaignError:
                 raise
             except Exception as exc:  # noqa: BLE001 - a task that could not be run
-                text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                text = _one_line(exc)
                 lost.extend((label(variant), sid, f"{type(exc).__name__}: {text}") for sid in sids)
             else:
                 for row in task_rows:

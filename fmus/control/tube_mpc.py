@@ -146,7 +146,6 @@ class CondensedTubeMpc:
         rhs.append(sets["Omega"].h)
         self.A_c = np.vstack(rows)
         self.b_c = np.concatenate(rhs)
-        self.H_phi = H_phi
         self._E_x_hat = np.zeros((self.A_c.shape[0], NX))  # b(x_hat) = b_c - E x_hat: the tube rows
         self._E_x_hat[:self.n_tube] = H_phi
         self._half_H = 0.5 * self.H
