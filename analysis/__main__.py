@@ -1,4 +1,4 @@
-"""Command line: ``python -m analysis report DIR`` and ``python -m analysis tune-ctc``.
+"""Command line: ``python -m analysis report DIR``.
 
 Regenerates the figures and ``report.md`` of a run directory from its files alone, then
 prints the path of the report and the comparison table. Any error is one line
@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 
 def _one_line(text: str) -> str:
@@ -24,10 +24,6 @@ def _parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="regenerate the figures and report.md of a run directory")
     report.add_argument("run_dir", type=Path, metavar="DIR",
                         help="run directory: design.json and <controller>/{signals.csv,summary.json}")
-    tune = sub.add_parser("tune-ctc", help="search the CTC gains: best MSE that respects the limits")
-    tune.add_argument("scenario", nargs="?", help="scenario TOML (default: the paper's scenario)")
-    tune.add_argument("--fmu-dir", default=None, help="folder of the built FMUs (default: build/fmus)")
-    tune.add_argument("--omega", type=float, nargs="+", help="natural frequencies to try [1/s]")
     return parser
 
 
@@ -45,15 +41,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         Exit status: 0 on success, 1 on error (2 for a usage error, from argparse).
     """
     args = _parser().parse_args(argv)
-    if args.command == "tune-ctc":
-        from orchestrator import ScenarioError, SimulationError
-
-        from .ctc_tuning import main_tune
-        try:
-            return main_tune(args)
-        except (ScenarioError, SimulationError, OSError, ValueError) as exc:
-            print(f"error: {_one_line(str(exc))}", file=sys.stderr)
-            return 1
     try:
         from .report import ReportError, format_comparison_table, load_run, render_report
 
@@ -71,10 +58,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    # tune-ctc loads FMUs: end without the interpreter's teardown (see orchestrator/__main__.py)
-    import os
-
-    code = main()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    sys.exit(main())

@@ -54,15 +54,17 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
-from fmus.control.design_data import ControllerDesign, HalfSpaces
+from fmus.runtime.control.design_data import ControllerDesign, HalfSpaces
 from orchestrator.results import SimulationResult
 
 from . import signals as sig
+from .errors import AnalysisError
 
 __all__ = ["SCHEMA", "SummaryError", "summarise_run", "compare", "write_summary_json",
            "read_summary_json", "tracking_error"]
@@ -71,7 +73,7 @@ SCHEMA = "rmpct-5r.summary/1"
 TOL = 1e-9
 
 
-class SummaryError(ValueError):
+class SummaryError(AnalysisError, ValueError):
     """A result cannot be summarised, or a summary file is malformed."""
 
 
@@ -340,9 +342,9 @@ def write_summary_json(summary: Mapping[str, Any], path: str | os.PathLike) -> P
     Path
         ``path``.
     """
-    from orchestrator.results import write_text_atomic
+    from orchestrator.files import write_atomic
 
-    return write_text_atomic(path, json.dumps(_json_ready(summary), indent=2, allow_nan=False) + "\n")
+    return write_atomic(path, json.dumps(_json_ready(summary), indent=2, allow_nan=False) + "\n")
 
 
 def read_summary_json(path: str | os.PathLike) -> dict[str, Any]:

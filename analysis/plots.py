@@ -27,9 +27,9 @@ X̄'s half-width along the plotted axis.
 from __future__ import annotations
 
 import os
-import tempfile
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import matplotlib
 
@@ -38,8 +38,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon as PolygonPatch  # noqa: E402
 
-from fmus.control.design_data import ControllerDesign, HalfSpaces  # noqa: E402
 from fmus.design.polytope import Polytope, maximize_linear  # noqa: E402
+from fmus.runtime.control.design_data import ControllerDesign, HalfSpaces  # noqa: E402
+from orchestrator.files import write_atomic  # noqa: E402
 from orchestrator.results import SimulationResult  # noqa: E402
 
 from . import metrics  # noqa: E402
@@ -49,8 +50,6 @@ __all__ = ["plot_paths", "plot_sets", "plot_errors", "plot_torques", "plot_speed
            "section_2d", "projection_2d", "DPI"]
 
 DPI = 120
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
 _SET_STYLE = {"X": ("black", "-"), "Xbar": ("tab:gray", "--"), "Phi": ("tab:purple", "-"),
               "Omega": ("tab:green", "-"), "Omega2": ("tab:olive", ":"), "U": ("black", "-"),
               "Ubar": ("tab:red", "--")}
@@ -152,23 +151,12 @@ def _draw(ax: Any, vertices: np.ndarray | None, label: str, style: str, fill: bo
 
 
 def _save(fig: Any, path: str | os.PathLike) -> Path:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp.png")
-    os.close(fd)
+    """Lay out ``fig``, write it atomically to ``path`` as PNG and close it."""
     try:
         fig.tight_layout()
-        fig.savefig(tmp, dpi=DPI, format="png")
-        os.chmod(tmp, 0o666 & ~_UMASK)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+        return write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png"))
     finally:
         plt.close(fig)
-    return path
 
 
 def _workspace(design: ControllerDesign) -> np.ndarray | None:

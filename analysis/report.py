@@ -10,24 +10,26 @@ Layout of a run directory::
 
 :func:`write_report` writes ``paths.png``, ``sets.png``, ``errors.png``, ``torques.png``,
 ``speed.png`` and ``report.md`` into ``RUN/``. Everything is read and checked first, the
-figures are drawn into a temporary folder inside ``RUN/`` and only then moved into place
-(``os.replace``), ``report.md`` last: on any error nothing is left half-written.
+figures are drawn into a staging folder inside ``RUN/`` and only then moved into place
+(:func:`orchestrator.files.staged_output`), ``report.md`` last: on any error nothing is left
+half-written.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
-from fmus.control.design_data import ControllerDesign, DesignFileError, load_design
+from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, load_design
+from orchestrator.files import staged_output
 from orchestrator.results import SimulationResult, read_csv
 
 from . import metrics, plots
 from . import signals as sig
+from .errors import AnalysisError
 
 __all__ = ["ReportError", "FIGURES", "load_run", "write_report", "render_report", "format_comparison_table",
            "markdown_comparison_table"]
@@ -49,7 +51,7 @@ _HEADER = ["controller", "MSE true [m²]", "MSE est. [m²]", "RMS err [mm]", "ma
            "RMPC-T red. true [%]", "RMPC-T red. est. [%]"]
 
 
-class ReportError(RuntimeError):
+class ReportError(AnalysisError, RuntimeError):
     """The run directory cannot be reported on (missing or malformed files)."""
 
 
@@ -222,8 +224,8 @@ def _design_section(design: ControllerDesign) -> list[str]:
     return lines + [""]
 
 
-def _markdown(run_dir: Path, design: ControllerDesign, summaries: Mapping[str, Mapping[str, Any]]) -> str:
-    lines = [f"# Run report: {run_dir.resolve().name}", "",
+def _markdown(title: str, design: ControllerDesign, summaries: Mapping[str, Mapping[str, Any]]) -> str:
+    lines = [f"# Run report: {title}", "",
              "RMPC-T / RMPC / CTC on the 5R parallel robot (FMI co-simulation, 10 ms steps). "
              "Regenerated from the files of this folder by `python -m analysis report`.", ""]
     lines += _settings_section(summaries)
@@ -248,13 +250,16 @@ def _markdown(run_dir: Path, design: ControllerDesign, summaries: Mapping[str, M
     return "\n".join(lines)
 
 
-def write_report(run_dir: str | os.PathLike) -> Path:
+def write_report(run_dir: str | os.PathLike, title: str | None = None) -> Path:
     """Regenerate every figure and ``report.md`` of a run directory.
 
     Parameters
     ----------
     run_dir : path-like
         The run directory (layout in the module docstring).
+    title : str, optional
+        The report's title (default: the run directory's name; a command that writes the run
+        in a staging folder passes the name of the folder it publishes to).
 
     Returns
     -------
@@ -266,11 +271,12 @@ def write_report(run_dir: str | os.PathLike) -> Path:
     ReportError
         If the directory cannot be read (see :func:`load_run`); nothing is written then.
     """
-    return render_report(run_dir, *load_run(run_dir))
+    return render_report(run_dir, *load_run(run_dir), title=title)
 
 
 def render_report(run_dir: str | os.PathLike, design: ControllerDesign,
-                  results: Mapping[str, SimulationResult], summaries: Mapping[str, Mapping[str, Any]]) -> Path:
+                  results: Mapping[str, SimulationResult], summaries: Mapping[str, Mapping[str, Any]],
+                  title: str | None = None) -> Path:
     """Write the figures and ``report.md`` of already loaded data into ``run_dir``.
 
     Parameters
@@ -279,6 +285,8 @@ def render_report(run_dir: str | os.PathLike, design: ControllerDesign,
         Target folder (must exist).
     design, results, summaries
         As :func:`load_run` returns them.
+    title : str, optional
+        As for :func:`write_report`.
 
     Returns
     -------
@@ -286,18 +294,12 @@ def render_report(run_dir: str | os.PathLike, design: ControllerDesign,
         The path of ``report.md``.
     """
     run_dir = Path(run_dir)
-    text = _markdown(run_dir, design, summaries)
-    staging = Path(tempfile.mkdtemp(dir=run_dir, prefix=".report."))
-    try:
+    text = _markdown(title or run_dir.resolve().name, design, summaries)
+    with staged_output(run_dir) as staging:
         plots.plot_paths(results, design, staging / "paths.png")
         plots.plot_sets(design, staging / "sets.png")
         plots.plot_errors(results, staging / "errors.png", summaries=summaries)
         plots.plot_torques(results, design, staging / "torques.png")
         plots.plot_speed(results, design, staging / "speed.png")
         (staging / REPORT_FILE).write_text(text)
-        for file in FIGURES:
-            os.replace(staging / file, run_dir / file)
-        os.replace(staging / REPORT_FILE, run_dir / REPORT_FILE)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
     return run_dir / REPORT_FILE

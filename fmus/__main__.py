@@ -5,7 +5,7 @@ FMUs (all by default) into DIR (default ``build/fmus``), running the offline des
 when its inputs changed, and skipping every FMU whose inputs have not changed.
 
 ``python -m fmus design [--config FILE] [--out PATH]`` runs the offline design alone, prints
-its summary and writes ``design.json`` (see :mod:`fmus.design.pipeline`).
+its summary and writes ``design.json`` (:func:`fmus.builder.design_step.main_design`).
 """
 
 from __future__ import annotations
@@ -14,14 +14,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from .build import DEFAULT_BUILD_DIR, FMU_SPECS, BuildError, build_fmus
+from .builder import DEFAULT_BUILD_DIR, FMU_SPECS, build_fmus
+from .runtime.errors import FmusError
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["design"]:
-        from .design.pipeline import main_design
+        from .builder.design_step import main_design
 
         return main_design(argv[1:])
     parser = argparse.ArgumentParser(prog="python -m fmus", description="Build the FMUs or run the design.")
@@ -38,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         print(f"Building FMUs into {args.out}")
         build_fmus(args.out, args.names or None, force=args.force, design_config=args.design_config)
-    except (BuildError, ValueError) as exc:
+    except FmusError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     return 0

@@ -23,9 +23,18 @@ import logging as _logging
 from .fmu import FMUError, FMUInstance
 from .master import CoSimulation, SimulationError, simulate
 from .results import SimulationResult, read_csv, write_csv
-from .scenario import (Component, Connection, Scenario, ScenarioError, expand_connections,
-                       load_scenario, read_model_descriptions, scenario_from_dict,
-                       validate_against_fmus, validate_scenario)
+from .scenario import (
+                       Component,
+                       Connection,
+                       Scenario,
+                       ScenarioError,
+                       expand_connections,
+                       load_scenario,
+                       read_model_descriptions,
+                       scenario_from_dict,
+                       validate_against_fmus,
+                       validate_scenario,
+)
 
 # FMU log messages go to the logger "orchestrator.fmu"; silent unless the application
 # configures logging (errors also appear in the exceptions).

@@ -1,17 +1,10 @@
-"""``python -m orchestrator``: see :mod:`orchestrator.cli`.
+"""``python -m orchestrator``: the command line of the robot application (:mod:`robot_cosim.cli`).
 
-The process ends with ``os._exit`` once the command has finished and flushed its output:
-pythonfmu 0.7's native layer can leave the heap in a state that glibc rejects during the
-interpreter's teardown (an abort *after* all results are written), which would turn a
-successful command into a crash (see the README's "Known limits").
+The generic master has no command line of its own; this hands over to the application that
+is installed with it. This file is the one place in ``orchestrator/`` that imports another
+package of the project.
 """
 
-import os
-import sys
+from robot_cosim.cli import run_and_exit
 
-from .cli import main
-
-code = main()
-sys.stdout.flush()
-sys.stderr.flush()
-os._exit(code)
+run_and_exit()

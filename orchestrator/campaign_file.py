@@ -13,10 +13,12 @@ import json
 import math
 import os
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
-from .results import write_text_atomic
+from .errors import OrchestratorError
+from .files import write_atomic
 
 __all__ = ["CSV_NAME", "META_NAME", "META_SCHEMA", "LOCK_NAME", "FIXED_COLUMNS", "CampaignError", "RowWriter",
            "read_rows", "check_resume", "file_digest", "label", "lock_folder", "plain", "write_json_atomic"]
@@ -25,11 +27,11 @@ CSV_NAME = "campaign.csv"
 META_NAME = "campaign.json"
 META_SCHEMA = "rmpct-5r.campaign/1"
 #: The first columns of every row, in this order.
-FIXED_COLUMNS = ("sample_id", "controller", "seed", "status", "error", "wall_time_s")
+FIXED_COLUMNS = ("sample_id", "variant", "seed", "status", "error", "wall_time_s")
 LOCK_NAME = ".campaign.lock"
 
 
-class CampaignError(Exception):
+class CampaignError(OrchestratorError):
     """A campaign that cannot be run or resumed (one-line message)."""
 
 
@@ -42,7 +44,7 @@ def read_rows(path: str | os.PathLike) -> tuple[list[str] | None, list[dict[str,
 
     A missing or empty file gives ``(None, [], 0)``. The last line is dropped when it has
     no newline or the wrong number of fields (a write cut short); any other malformed line
-    raises :class:`CampaignError`. Duplicate (controller, sample_id) rows keep the first.
+    raises :class:`CampaignError`. Duplicate (variant, sample_id) rows keep the first.
     """
     path = Path(path)
     try:
@@ -75,7 +77,7 @@ def read_rows(path: str | os.PathLike) -> tuple[list[str] | None, list[dict[str,
                                 f"the file is damaged (move it away to start afresh)")
         valid += len(lines[i - 1]) + 1
         row = dict(zip(header, fields))
-        key = (row["controller"], row["sample_id"])
+        key = (row["variant"], row["sample_id"])
         if key not in seen:
             seen.add(key)
             rows.append(row)
@@ -97,7 +99,8 @@ def _cell(value: Any) -> str:
 
 class RowWriter:
     """Appends rows to the campaign CSV: ``write`` + ``flush`` each, ``fsync`` at least every
-    ``sync_interval`` seconds and on :meth:`close`."""
+    ``sync_interval`` seconds and on :meth:`close`.
+    """
 
     def __init__(self, path: Path, header: list[str] | None, valid_bytes: int,
                  sync_interval: float = 1.0) -> None:
@@ -157,7 +160,7 @@ class RowWriter:
 
 
 def write_json_atomic(data: Mapping[str, Any], path: Path) -> None:
-    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
+    write_atomic(path, json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
 
 
 def file_digest(paths: Sequence[str | os.PathLike]) -> str:

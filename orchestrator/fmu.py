@@ -33,9 +33,12 @@ import logging
 import os
 import shutil
 import sys
+from collections.abc import Iterable, Mapping, Sequence
 from ctypes import CFUNCTYPE, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
+
+from .errors import OrchestratorError
 
 __all__ = ["FMUError", "FMUInstance", "Port", "STATUS_LABELS"]
 
@@ -102,7 +105,7 @@ def status_label(status: int | None) -> str:
     return STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else f"illegal status {status}"
 
 
-class FMUError(Exception):
+class FMUError(OrchestratorError):
     """A failed FMI call (or a failure to load/instantiate an FMU)."""
 
     def __init__(self, instance: str, function: str, status: int | None,
@@ -139,7 +142,8 @@ class Port:
 class FMUInstance:
     """One instance of an FMI 2.0 Co-Simulation FMU (see the module docstring).
 
-    Parameters:
+    Parameters
+    ----------
         path: the ``.fmu`` file.
         name: the instance name (used in every message).
         unzipdir: the folder to extract into (created if missing); always removed by
@@ -170,8 +174,12 @@ class FMUInstance:
 
     def _open(self, model_description: Any, visible: bool) -> None:
         from fmpy import calloc, extract, free, read_model_description
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
 
         try:
             md = model_description or read_model_description(str(self.path), validate=False)
@@ -267,7 +275,7 @@ class FMUInstance:
                 keep.append(entry)
         sys.path[:] = keep
 
-    def __enter__(self) -> "FMUInstance":
+    def __enter__(self) -> FMUInstance:
         return self
 
     def __exit__(self, *exc_info: Any) -> None:

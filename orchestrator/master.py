@@ -76,23 +76,32 @@ import operator
 import os
 import shutil
 import tempfile
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+from .errors import OrchestratorError
 from .fmu import FMUError, FMUInstance, status_label
 from .results import SimulationResult
-from .scenario import (Scenario, ScenarioError, expand_connections, load_scenario,
-                       parameter_problem, read_model_descriptions, validate_against_fmus)
+from .scenario import (
+    Scenario,
+    ScenarioError,
+    expand_connections,
+    load_scenario,
+    parameter_problem,
+    read_model_descriptions,
+    validate_against_fmus,
+)
 
 __all__ = ["SimulationError", "CoSimulation", "simulate"]
 
 _RECORDED_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
 
 
-class SimulationError(Exception):
+class SimulationError(OrchestratorError):
     """A co-simulation that failed at run time (an FMU call or the NaN guard)."""
 
     def __init__(self, message: str, *, component: str | None = None, function: str | None = None,
@@ -181,7 +190,7 @@ class CoSimulation:
     # ----------------------------------------------------------------------------------
     # context manager
 
-    def __enter__(self) -> "CoSimulation":
+    def __enter__(self) -> CoSimulation:
         if self.state == "new":
             self.open()
         return self
@@ -228,7 +237,7 @@ class CoSimulation:
     # ----------------------------------------------------------------------------------
     # open / close
 
-    def open(self) -> "CoSimulation":
+    def open(self) -> CoSimulation:
         """Check the scenario against its FMUs, extract and instantiate every component."""
         if self.state != "new":
             raise RuntimeError(f"open() in state '{self.state}'")
@@ -562,7 +571,8 @@ class CoSimulation:
     def reset(self, parameters: Mapping[str, Mapping[str, Any]] | None = None,
               *, initialise: bool = True) -> None:
         """fmi2Reset every instance, apply ``{component: {name: value}}`` overrides (kept for
-        later resets too) and, by default, initialise again. Recording restarts at t_0."""
+        later resets too) and, by default, initialise again. Recording restarts at t_0.
+        """
         if self.state not in ("initialized", "open", "failed"):
             raise RuntimeError(f"reset() in state '{self.state}'")
         for rt in self._rt:

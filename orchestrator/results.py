@@ -3,8 +3,8 @@
 CSV layout: one header line ``time,<name>,<name>,...`` (names quoted by the ``csv``
 module only where needed), then one line per communication point with every value
 written with ``%.17g`` (round-trips a float64 exactly; NaN as ``nan``). The file is written
-to a temporary file in the target folder and moved into place with ``os.replace``, so a
-reader never sees a half-written file and nothing is left behind on error. Metadata is
+atomically (:func:`orchestrator.files.write_atomic`): a reader never sees a half-written
+file and nothing is left behind on error. Metadata is
 not written to the CSV (it stays a plain table that ``fmpy.util.read_csv``, numpy and
 pandas read); keep it beside the file if needed.
 """
@@ -14,12 +14,13 @@ from __future__ import annotations
 import csv
 import io
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
+
+from .files import write_atomic
 
 __all__ = ["SimulationResult", "write_csv", "read_csv"]
 
@@ -70,38 +71,6 @@ class SimulationResult:
         return out
 
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-
-
-def write_atomic(path: str | os.PathLike, write: Callable[[Any], None], *, newline: str | None = None) -> Path:
-    """Write a text file atomically: ``write(f)`` fills a temporary file in the target folder,
-    which is synced and moved over ``path`` (``os.replace``); on any error nothing is left
-    behind. The file gets the usual permissions (not ``mkstemp``'s 0600). Returns the path."""
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline=newline) as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_UMASK)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
-
-
-def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
-    """:func:`write_atomic` of a string."""
-    return write_atomic(path, lambda f: f.write(text))
-
-
 def write_csv(result: SimulationResult, path: str | os.PathLike) -> Path:
     """Write ``result`` to ``path`` atomically (see the module docstring); returns the path."""
     header = io.StringIO()
@@ -109,11 +78,10 @@ def write_csv(result: SimulationResult, path: str | os.PathLike) -> Path:
     data = np.column_stack([result.time, result.values]) if len(result.names) else \
         result.time.reshape(-1, 1)
 
-    def write(f):
-        f.write(header.getvalue())
-        if len(data):
-            np.savetxt(f, data, fmt="%.17g", delimiter=",")
-    return write_atomic(path, write, newline="")
+    text = header
+    if len(data):
+        np.savetxt(text, data, fmt="%.17g", delimiter=",")
+    return write_atomic(path, text.getvalue(), newline="")
 
 
 def read_csv(path: str | os.PathLike) -> SimulationResult:

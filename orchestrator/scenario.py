@@ -65,9 +65,12 @@ import copy
 import math
 import os
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
+
+from .errors import OrchestratorError
 
 __all__ = [
     "ScenarioError",
@@ -99,7 +102,7 @@ _CONNECTION_KEYS = {"from", "to"}
 _VARIANT_KEYS = {"simulation", "components"}
 
 
-class ScenarioError(Exception):
+class ScenarioError(OrchestratorError):
     """A scenario that cannot be read or is not valid (one-line message naming the file)."""
 
 
@@ -172,7 +175,7 @@ class Scenario:
         """The scenario file (or ``<scenario>``), for messages."""
         return str(self.path) if self.path is not None else "<scenario>"
 
-    def with_variant(self, name: str | None) -> "Scenario":
+    def with_variant(self, name: str | None) -> Scenario:
         """The scenario with the variant ``name`` deep-merged in (``None``: unchanged)."""
         if name is None:
             return self
@@ -285,7 +288,7 @@ def _type_name(v: Any) -> str:
             dict: "table"}.get(type(v), type(v).__name__)
 
 
-def validate_scenario(scenario: "Scenario | Mapping[str, Any]") -> list[str]:
+def validate_scenario(scenario: Scenario | Mapping[str, Any]) -> list[str]:
     """Problems of a scenario (a :class:`Scenario` or the parsed TOML data); ``[]`` = fine."""
     data = scenario.raw if isinstance(scenario, Scenario) else scenario
     problems: list[str] = []
@@ -528,7 +531,8 @@ def model_description(fmu: str | os.PathLike) -> Any:
     """``fmpy.read_model_description`` of ``fmu``, read once per process while the file is
     unchanged, without fmpy's schema validation (the FMU's own conformance is ``fmpy
     validate``'s business; pythonfmu's defaults would otherwise make perfectly usable FMUs
-    unloadable). The result is shared: treat it as read-only."""
+    unloadable). The result is shared: treat it as read-only.
+    """
     from fmpy import read_model_description
 
     path = Path(fmu).resolve()

@@ -32,7 +32,7 @@ Execution
     recorded), not an error of the campaign.
 
 Result file (``DIR/campaign.csv``)
-    One row per (variant, sample): ``sample_id``, ``controller`` (the variant), ``seed``,
+    One row per (variant, sample): ``sample_id``, ``variant``, ``seed``,
     ``status``, ``error``, ``wall_time_s``, every override as ``component.parameter``, then
     the metrics. The header is written once; rows are appended by the client as the tasks
     finish (``as_completed``), each flushed to the operating system at once (a crash of
@@ -63,17 +63,29 @@ import os
 import threading
 import time
 import uuid
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator, Mapping, Sequence
+from typing import Any
 
-from .campaign_file import (CSV_NAME, FIXED_COLUMNS, META_NAME, META_SCHEMA, CampaignError,
-                            RowWriter, check_resume, file_digest, label, lock_folder, plain, read_rows,
-                            write_json_atomic)
+from .campaign_file import (
+    CSV_NAME,
+    FIXED_COLUMNS,
+    META_NAME,
+    META_SCHEMA,
+    CampaignError,
+    RowWriter,
+    check_resume,
+    file_digest,
+    label,
+    lock_folder,
+    plain,
+    read_rows,
+    write_json_atomic,
+)
 from .master import CoSimulation, SimulationError
 from .results import SimulationResult
-from .scenario import (Scenario, ScenarioError, parameter_problem, read_model_descriptions,
-                       validate_against_fmus)
+from .scenario import Scenario, ScenarioError, parameter_problem, read_model_descriptions, validate_against_fmus
 
 __all__ = ["Campaign", "CampaignError", "CampaignOutcome", "CSV_NAME", "META_NAME", "FIXED_COLUMNS",
            "read_rows", "run_campaign", "run_sample", "run_samples", "rerun_sample", "warm_up", "open_client", "file_digest",
@@ -252,7 +264,7 @@ def run_sample(scenario: Scenario, variant: str | None, sample_id: int, seed: in
         context = {"sample_id": sample_id, "variant": variant, "seed": seed, "parameters": overrides,
                    "scenario": cs.scenario, "completed": completed, "error": error}
         metrics = dict(evaluate(result, context)) if result is not None else {}
-        row: dict[str, Any] = {"sample_id": sample_id, "controller": label(variant), "seed": seed,
+        row: dict[str, Any] = {"sample_id": sample_id, "variant": label(variant), "seed": seed,
                                "status": "ok" if completed else "failed", "error": error,
                                "wall_time_s": time.perf_counter() - started}
         row.update(_flatten_overrides(overrides))
@@ -291,7 +303,8 @@ def _tasks(todo: Sequence[tuple[str | None, int]], workers: int) -> list[tuple[s
     """Group the (variant, sample) pairs into tasks of up to :data:`MAX_SAMPLES_PER_TASK`
     samples of one variant, small enough that every worker gets about
     :data:`TASKS_PER_WORKER` of them (fewer, larger tasks cut the per-task cost of the
-    scheduler and the client; enough of them keep the workers evenly loaded to the end)."""
+    scheduler and the client; enough of them keep the workers evenly loaded to the end).
+    """
     tasks: list[tuple[str | None, list[int]]] = []
     variants = list(dict.fromkeys(v for v, _ in todo))
     for variant in variants:
@@ -303,7 +316,8 @@ def _tasks(todo: Sequence[tuple[str | None, int]], workers: int) -> list[tuple[s
 
 def warm_up(scenario: Scenario, variants: Sequence[str | None]) -> list[str]:
     """Open (on a worker) the co-simulation of each variant, as :func:`run_sample` would;
-    returns the problems met (one line each; the samples then report them as failures)."""
+    returns the problems met (one line each; the samples then report them as failures).
+    """
     problems = []
     with _LOCK:
         for variant in variants:
@@ -352,7 +366,8 @@ def rerun_sample(scenario: Scenario, variant: str | None, sample_id: int, seed: 
 def open_client(workers: int | None = None, scheduler: str | None = None,
                 timeout: float = 10.0) -> Iterator[Any]:
     """A ``distributed.Client``: to ``scheduler`` if given, else to a new ``LocalCluster``
-    of ``workers`` worker processes (one thread each, no dashboard), closed on exit."""
+    of ``workers`` worker processes (one thread each, no dashboard), closed on exit.
+    """
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -388,7 +403,8 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
 
 def validate_campaign(campaign: Campaign) -> None:
     """Check the scenario of every variant against its FMUs and the perturbation of sample 0
-    against the FMUs' parameters; raise :class:`CampaignError` naming the first problem."""
+    against the FMUs' parameters; raise :class:`CampaignError` naming the first problem.
+    """
     if campaign.samples < 1:
         raise CampaignError(f"--samples must be at least 1, got {campaign.samples}")
     if not campaign.variants:
@@ -444,7 +460,7 @@ def run_campaign(campaign: Campaign, out_dir: str | os.PathLike, client: Any, *,
     started = time.perf_counter()
     out_dir = Path(out_dir)
     header, rows, valid, lock = _prepare(campaign, out_dir)
-    done = {(r["controller"], r["sample_id"]) for r in rows}
+    done = {(r["variant"], r["sample_id"]) for r in rows}
     todo = [(v, s) for v in campaign.variants for s in range(campaign.samples)
             if (label(v), str(s)) not in done]
     skipped = len(campaign.variants) * campaign.samples - len(todo)

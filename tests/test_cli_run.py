@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cli import default_scenario
 from orchestrator.results import read_csv
+from robot_cosim.system import default_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,11 +12,13 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
-from ..robot import IDENTIFIED, REAL, RobotParameters
+from ..runtime.errors import FmusError
+from ..runtime.robot import IDENTIFIED, REAL, RobotParameters
 
 #: The default configuration file.
 DEFAULT_CONFIG_PATH = Path(__file__).with_name("default_design.toml")
@@ -27,7 +29,7 @@ WORKING_MODES: dict[str, tuple[int, int]] = {"elbows_out": (1, -1), "elbows_in":
 ASSEMBLY_MODES: dict[str, int] = {"tcp_up": 1, "tcp_down": -1}
 
 
-class DesignError(ValueError):
+class DesignError(FmusError, ValueError):
     """The design cannot be made as configured (bad configuration or an infeasible set)."""
 
 
@@ -78,12 +80,12 @@ class DesignConfig:
 
     @property
     def working_mode_signs(self) -> tuple[int, int]:
-        """Signs of beta_i for :func:`fmus.robot.inverse_kinematics`."""
+        """Signs of beta_i for :func:`fmus.runtime.robot.inverse_kinematics`."""
         return WORKING_MODES[self.working_mode]
 
     @property
     def assembly_mode_sign(self) -> int:
-        """Sign for :func:`fmus.robot.forward_kinematics`."""
+        """Sign for :func:`fmus.runtime.robot.forward_kinematics`."""
         return ASSEMBLY_MODES[self.assembly_mode]
 
     def to_dict(self) -> dict[str, Any]:

@@ -1,7 +1,7 @@
 """The MPC problems of RMPC-T and RMPC stated in cvxpy, as written in the paper (eq. 3).
 
 This is the readable statement of what the run-time controller
-(:mod:`fmus.control.tube_mpc`) solves in condensed form with DAQP; the tests and the
+(:mod:`fmus.runtime.control.tube_mpc`) solves in condensed form with DAQP; the tests and the
 benchmark solve both and compare. Variables: the nominal trajectory ``x(0..h)``, inputs
 ``u(0..h-1)`` and artificial references ``theta`` (``h+1`` of them for RMPC-T, one for
 RMPC); parameters: the estimated state ``x_hat`` and the preview. The problem is DPP, so
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
-from ..control.design_data import ControllerDesign
+from ..runtime.control.design_data import ControllerDesign
 
 
 def _sqrt_psd(W: np.ndarray) -> np.ndarray:

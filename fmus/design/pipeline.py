@@ -7,39 +7,45 @@ gain K and the terminal weight P; the sets X, V, U, W (:mod:`.robot_sets`); Φ_K
 **u = K x** (so K = −K_dlqr); state x = [x, y, vx, vy], input u = [ax, ay], θ = [x_ref, y_ref]
 with x_s = M_x θ = [θ; 0], u_s = M_u θ = 0.
 
-:func:`write_design_json` writes the file atomically; :func:`load_design_json` reads it back;
-:func:`main_design` is the ``python -m fmus design`` command.
+:func:`design_document` is the content of ``design.json`` (the builder writes it,
+:mod:`fmus.runtime.control.design_data` reads it); :func:`format_summary` the summary that
+``python -m fmus design`` prints.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import sys
-import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import control
 import numpy as np
 
+from ..runtime.control.design_data import MATRIX_NAMES, SCHEMA, SET_NAMES
 from .config import DesignConfig, DesignError, load_design_config
-from .invariant_sets import (RpiResult, TrackingSetResult, decoupled_zonotope_halfspaces,
-                             invariant_set_for_tracking, is_robust_positively_invariant,
-                             minimal_rpi_outer_approximation)
+from .invariant_sets import (
+    RpiResult,
+    TrackingSetResult,
+    decoupled_zonotope_halfspaces,
+    invariant_set_for_tracking,
+    is_robust_positively_invariant,
+    minimal_rpi_outer_approximation,
+)
 from .polytope import Polytope, Zonotope
-from .robot_sets import (DisturbanceSetResult, EstimationErrorResult, InputSetResult, StateSetResult,
-                         disturbance_set, double_integrator_matrices, estimation_error_set, input_set,
-                         state_set)
+from .robot_sets import (
+    DisturbanceSetResult,
+    EstimationErrorResult,
+    InputSetResult,
+    StateSetResult,
+    disturbance_set,
+    double_integrator_matrices,
+    estimation_error_set,
+    input_set,
+    state_set,
+)
 
-SCHEMA = "rmpct-5r.design/1"
 CONVENTION = "u = K x; state [x, y, vx, vy]; Omega over [x, y, vx, vy, theta_x, theta_y]"
-DEFAULT_OUT = Path("build") / "design.json"
-SET_NAMES = ("X", "V", "W", "U", "Phi", "Xbar", "Ubar", "Omega")
-MATRIX_KEYS = ("A", "B", "K", "Q", "R", "P", "T", "M_x", "M_u")
 AXIS_GROUPS = [(0, 2), (1, 3)]
 STATE_NAMES = ("x", "y", "vx", "vy")
 
@@ -82,7 +88,7 @@ class Design:
 
 
 def _plain(value: Any) -> Any:
-    """numpy scalars and arrays (also nested in dicts, lists, tuples) as plain JSON data."""
+    """Numpy scalars and arrays (also nested in dicts, lists, tuples) as plain JSON data."""
     if isinstance(value, dict):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -308,7 +314,7 @@ def design_document(design: Design) -> dict[str, Any]:
         "convention": CONVENTION,
         "Ts": c.Ts,
         "horizon": c.horizon,
-        **{key: getattr(design, key) for key in MATRIX_KEYS},
+        **{key: getattr(design, key) for key in MATRIX_NAMES},
         "lambda": c.lam,
         "tau_max": c.tau_max,
         "sets": {name: s.to_dict() for name, s in design.sets.items()},
@@ -319,56 +325,6 @@ def design_document(design: Design) -> dict[str, Any]:
         "assembly_mode": c.assembly_mode_sign,
         "info": design.info,
     })
-
-
-def write_design_json(design: Design, path: str | Path) -> Path:
-    """Write ``design.json`` atomically (a temporary file in the same folder, then ``os.replace``).
-
-    Returns
-    -------
-    Path
-        The written file.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(design_document(design), indent=1, allow_nan=False)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as stream:
-            stream.write(text + "\n")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes it private; give it the usual mode
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def load_design_json(path: str | Path) -> dict[str, Any]:
-    """Read a design file; matrices and the sets' H, h come back as numpy arrays.
-
-    Raises
-    ------
-    DesignError
-        If the file is unreadable, not JSON, of another schema or lacks a key.
-    """
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise DesignError(f"cannot read design file {path}: {exc}") from None
-    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
-        raise DesignError(f"{path} is not a {SCHEMA} design file")
-    missing = [k for k in ("Ts", "horizon", *MATRIX_KEYS, "lambda", "tau_max", "sets") if k not in data]
-    missing += [f"sets.{name}" for name in SET_NAMES if name not in data.get("sets", {})]
-    if missing:
-        raise DesignError(f"design file {path} lacks {', '.join(missing)}")
-    for key in MATRIX_KEYS:
-        data[key] = np.asarray(data[key], dtype=float)
-    data["sets"] = {name: {"H": np.asarray(s["H"], dtype=float), "h": np.asarray(s["h"], dtype=float)}
-                    for name, s in data["sets"].items()}
-    return data
 
 
 def _vector(values, digits: int = 4) -> str:
@@ -412,28 +368,3 @@ def format_summary(design: Design) -> str:
         + f" (total {sum(info['timings_s'].values()):.1f} s)",
     ]
     return "\n".join(lines)
-
-
-def main_design(argv: list[str] | None = None) -> int:
-    """``python -m fmus design [--config FILE] [--out PATH]``; returns the exit code.
-
-    Runs the design (progress on stderr), prints the summary, writes the design file
-    atomically. On a bad configuration or an infeasible design: one ``error: ...`` line on
-    stderr, exit code 1, and no output file written.
-    """
-    parser = argparse.ArgumentParser(prog="python -m fmus design",
-                                     description="run the offline robust design and write design.json")
-    parser.add_argument("--config", type=Path, default=None, help="TOML file overlaid on the defaults")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="design file (default: %(default)s)")
-    args = parser.parse_args(argv)
-    try:
-        config = load_design_config(args.config)
-        start = time.perf_counter()
-        design = run_design(config, progress=lambda m: print(f"design: {m} ...", file=sys.stderr, flush=True))
-        print(format_summary(design))
-        write_design_json(design, args.out)
-    except (DesignError, OSError) as exc:
-        print("error: " + " ".join(str(exc).split()), file=sys.stderr)
-        return 1
-    print(f"wrote {args.out} ({time.perf_counter() - start:.1f} s)")
-    return 0

@@ -21,10 +21,17 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import HalfspaceIntersection
 
-from ..estimator import TcpStateEstimator
-from ..plant import RobotPlant
-from ..robot import (KinematicsError, dynamics_matrices, forward_kinematics, inverse_kinematics,
-                     joint_rates, singularity_margins, tcp_velocity)
+from ..runtime.estimator import TcpStateEstimator
+from ..runtime.plant import RobotPlant
+from ..runtime.robot import (
+    KinematicsError,
+    dynamics_matrices,
+    forward_kinematics,
+    inverse_kinematics,
+    joint_rates,
+    singularity_margins,
+    tcp_velocity,
+)
 from .config import DesignConfig, DesignError
 from .polytope import Polytope, maximize_linear
 
@@ -155,7 +162,7 @@ def estimation_error_set(config: DesignConfig) -> EstimationErrorResult:
     ``sampling.estimation_grid`` and velocities on an n × n grid of the speed box
     (n = ``sampling.estimation_velocity_grid``, corners included: v is linear in the
     velocity at a fixed position, so the corners give the exact bound); x̂ from
-    :class:`~fmus.estimator.TcpStateEstimator` with the IDENTIFIED geometry.
+    :class:`~fmus.runtime.estimator.TcpStateEstimator` with the IDENTIFIED geometry.
     """
     estimator = TcpStateEstimator(config.identified, assembly_mode=config.assembly_mode_sign)
     velocities = _speed_grid(config.speed_max, config.sampling.estimation_velocity_grid)

@@ -5,11 +5,15 @@ import numpy as np
 import pytest
 import quadprog
 
-from fmus.control.design_data import load_design
-from fmus.control.tube_mpc import (STATUS_FALLBACK_LQR, STATUS_FALLBACK_SHIFTED, STATUS_OPTIMAL,
-                                   TubeMpcController)
 from fmus.design.mpc_problem import tube_mpc_problem
-from fmus.reference import SinusoidalReference
+from fmus.runtime.control.design_data import load_design
+from fmus.runtime.control.tube_mpc import (
+    STATUS_FALLBACK_LQR,
+    STATUS_FALLBACK_SHIFTED,
+    STATUS_OPTIMAL,
+    TubeMpcController,
+)
+from fmus.runtime.reference import SinusoidalReference
 
 # the QP is ill-conditioned (cond(H) ~ 1e8) and Phi has nearly parallel facets: Clarabel needs
 # tight tolerances, almost no static regularisation and iterative refinement to reach 1e-10

@@ -11,12 +11,13 @@ import control
 import numpy as np
 import pytest
 
+from fmus.builder.design_step import main_design, write_design_json
 from fmus.design.config import DesignError, load_design_config
 from fmus.design.invariant_sets import augmented_dynamics, is_invariant_for_tracking, is_robust_positively_invariant
-from fmus.design.pipeline import (MATRIX_KEYS, SCHEMA, SET_NAMES, format_summary, load_design_json, main_design,
-                                  run_design, write_design_json)
+from fmus.design.pipeline import format_summary, run_design
 from fmus.design.polytope import Polytope, maximize_linear
-from fmus.reference import SinusoidalReference
+from fmus.runtime.control.design_data import MATRIX_NAMES, SCHEMA, SET_NAMES, load_design
+from fmus.runtime.reference import SinusoidalReference
 
 COARSE = {"sampling.disturbance_grid": [3, 3], "sampling.disturbance_velocity_grid": 3}
 
@@ -109,19 +110,19 @@ def test_design_json_round_trip(design, tmp_path):
     path = write_design_json(design, tmp_path / "out" / "design.json")
     assert [p.name for p in path.parent.iterdir()] == ["design.json"]  # no temporary file left
     raw = json.loads(path.read_text())
-    for key in ("schema", "Ts", "horizon", *MATRIX_KEYS, "lambda", "tau_max", "sets", "identified", "real",
+    for key in ("schema", "Ts", "horizon", *MATRIX_NAMES, "lambda", "tau_max", "sets", "identified", "real",
                 "workspace", "working_mode", "assembly_mode", "convention", "info"):
         assert key in raw, key
     assert raw["schema"] == SCHEMA and sorted(raw["sets"]) == sorted(SET_NAMES)
-    data = load_design_json(path)
-    for key in MATRIX_KEYS:
-        np.testing.assert_array_equal(data[key], getattr(design, key))
+    loaded = load_design(path)
+    for key in MATRIX_NAMES:
+        np.testing.assert_array_equal(getattr(loaded, key), getattr(design, key))
     for name, polytope in design.sets.items():
-        np.testing.assert_array_equal(data["sets"][name]["H"], polytope.H)
-        np.testing.assert_array_equal(data["sets"][name]["h"], polytope.h)
-    assert data["identified"] == design.config.identified.as_dict()
-    assert data["working_mode"] == [1, -1] and data["assembly_mode"] == 1
-    assert data["info"]["mRPI"]["s"] == design.rpi.s
+        np.testing.assert_array_equal(loaded.sets[name].H, polytope.H)
+        np.testing.assert_array_equal(loaded.sets[name].h, polytope.h)
+    assert loaded.identified == design.config.identified.as_dict()
+    assert raw["working_mode"] == [1, -1] and raw["assembly_mode"] == 1
+    assert raw["info"]["mRPI"]["s"] == design.rpi.s
     summary = format_summary(design)
     assert "Omega" in summary and "Ubar" in summary and "timings" in summary
 

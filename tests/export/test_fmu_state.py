@@ -23,8 +23,8 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from fmus.reference import SinusoidalReference, preview_names
-from fmus.robot import REAL, inverse_kinematics, joint_rates
+from fmus.runtime.reference import SinusoidalReference, preview_names
+from fmus.runtime.robot import REAL, inverse_kinematics, joint_rates
 from tests.export.conftest import WALL_TIME
 
 TS = 0.01

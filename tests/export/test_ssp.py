@@ -15,13 +15,13 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from fmus.build import FMU_SPECS
-from fmus.model_description import UNIT_EXPONENTS
-from orchestrator.cli import default_scenario, read_scenario
+from fmus.builder import FMU_SPECS
+from fmus.builder.model_description import UNIT_EXPONENTS
 from orchestrator.master import SimulationError, simulate
 from orchestrator.results import read_csv
 from orchestrator.scenario import expand_connections, read_model_descriptions, scenario_from_dict
 from orchestrator.ssp import ANNOTATION_TYPE, NS, SSD_NAME, SspError, read_ssp, write_ssp
+from robot_cosim.system import default_scenario, read_scenario
 from tests.export.conftest import ROOT, STOP_TIME, WALL_TIME, run_cli
 
 VARIANTS = ("rmpct", "rmpc", "ctc", "ctc-nff")

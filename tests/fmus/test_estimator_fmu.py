@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fmus.robot import GEOMETRY_NAMES, REAL, inverse_kinematics, joint_rates
+from fmus.runtime.robot import GEOMETRY_NAMES, REAL, inverse_kinematics, joint_rates
 from orchestrator.fmu import FMUError
 from tests.conftest import fmu_instance
 

@@ -4,8 +4,8 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from fmus.build import FMU_SPECS
-from fmus.model_description import UNIT_EXPONENTS
+from fmus.builder import FMU_SPECS
+from fmus.builder.model_description import UNIT_EXPONENTS
 
 MODELS = [spec.model_name for spec in FMU_SPECS]
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fmus.robot import REAL, forward_dynamics, inverse_kinematics, kinetic_energy
+from fmus.runtime.robot import REAL, forward_dynamics, inverse_kinematics, kinetic_energy
 from orchestrator.fmu import FMUError
 from tests.conftest import fmu_instance
 

@@ -4,7 +4,7 @@ import subprocess
 import sys
 import textwrap
 
-from fmus.build import FMU_SPECS
+from fmus.builder import FMU_SPECS
 
 SCRIPT = textwrap.dedent("""
     import gc, sys, tempfile

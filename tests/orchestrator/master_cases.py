@@ -10,8 +10,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import (CoSimulation, FMUError, FMUInstance, ScenarioError, SimulationError,
-                          SimulationResult, read_csv, scenario_from_dict, simulate, write_csv)
+from orchestrator import (
+    CoSimulation,
+    FMUError,
+    FMUInstance,
+    ScenarioError,
+    SimulationError,
+    SimulationResult,
+    read_csv,
+    scenario_from_dict,
+    simulate,
+    write_csv,
+)
 
 OUTPUTS = ["source.u", "source.diag", "source.ticks", "gain.y", "integrator.x"]
 

@@ -7,8 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import (ScenarioError, load_scenario, scenario_from_dict, validate_against_fmus,
-                          validate_scenario)
+from orchestrator import ScenarioError, load_scenario, scenario_from_dict, validate_against_fmus, validate_scenario
 from orchestrator.scenario import expand_connections, read_model_descriptions
 
 BASE = {

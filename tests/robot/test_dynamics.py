@@ -4,8 +4,17 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fmus.robot import (IDENTIFIED, REAL, forward_dynamics, inverse_dynamics, inverse_kinematics,
-                        joint_rates, kinetic_energy, potential_energy, task_space_dynamics)
+from fmus.runtime.robot import (
+    IDENTIFIED,
+    REAL,
+    forward_dynamics,
+    inverse_dynamics,
+    inverse_kinematics,
+    joint_rates,
+    kinetic_energy,
+    potential_energy,
+    task_space_dynamics,
+)
 
 from .closed_chain_lagrangian import torques_closed_chain
 
@@ -41,7 +50,7 @@ def test_forward_dynamics_inverts_inverse_dynamics_and_matrices_agree():
 def test_task_space_mass_matrix_matches_design_brief():
     D, H = task_space_dynamics(REAL, 0.0, 1.0, 0.0, 0.0)
     q = inverse_kinematics(REAL, 0.0, 1.0)
-    from fmus.robot import ik_jacobian
+    from fmus.runtime.robot import ik_jacobian
     M = np.array(ik_jacobian(REAL, 0.0, 1.0, *q)).T @ D
     assert np.allclose(np.diag(M), [1.97, 1.57], atol=0.01) and np.allclose(H, 0.0)
 

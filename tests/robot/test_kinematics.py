@@ -5,8 +5,17 @@ import math
 import numpy as np
 import pytest
 
-from fmus.robot import (IDENTIFIED, REAL, KinematicsError, forward_kinematics, ik_jacobian,
-                        inverse_kinematics, joint_rates, singularity_margins, tcp_velocity)
+from fmus.runtime.robot import (
+    IDENTIFIED,
+    REAL,
+    KinematicsError,
+    forward_kinematics,
+    ik_jacobian,
+    inverse_kinematics,
+    joint_rates,
+    singularity_margins,
+    tcp_velocity,
+)
 
 WORKSPACE = [(x, y) for x in np.linspace(-0.3, 0.3, 13) for y in np.linspace(0.7, 1.2, 11)]
 

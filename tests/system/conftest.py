@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from fmus.control.design_data import load_design
-from orchestrator.cli import default_scenario, read_scenario
+from fmus.runtime.control.design_data import load_design
+from robot_cosim.system import default_scenario, read_scenario
 
 
 def paper_scenario(fmu_dir: Path, stop_time: float | None = None):

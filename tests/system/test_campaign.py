@@ -14,12 +14,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.campaign import (INERTIA_NAMES, LENGTH_NAMES, MASS_NAMES, MODELS, PerturbationModel,
-                               SampleMetrics, perturbation_for, summarise_campaign)
-from fmus.robot import REAL
+from analysis.campaign import summarise_campaign
+from fmus.runtime.robot import REAL
 from orchestrator import sweep
 from orchestrator.campaign_file import lock_folder
-from orchestrator.cli import main as orchestrator_main
+from robot_cosim.campaign import (
+    INERTIA_NAMES,
+    LENGTH_NAMES,
+    MASS_NAMES,
+    MODELS,
+    PerturbationModel,
+    SampleMetrics,
+    perturbation_for,
+)
+from robot_cosim.cli import main as orchestrator_main
 
 from .conftest import paper_scenario
 
@@ -152,12 +160,12 @@ def test_sweep_command_writes_the_campaign_and_resumes(project_fmus, tmp_path):
     proc = _run(cmd)
     assert proc.returncode == 0, proc.stderr[-3000:]
     rows = _raw_rows(out / sweep.CSV_NAME)
-    assert sorted((r["controller"], r["sample_id"]) for r in rows) == sorted(
+    assert sorted((r["variant"], r["sample_id"]) for r in rows) == sorted(
         (c, str(s)) for c in ("rmpct", "ctc-nff") for s in range(3))
     for r in rows:  # perturbed values and metrics are in the row
         assert r["seed"] == "5" and r["status"] == "ok" and float(r["plant.m_c"]) > 0
         assert r["mse"] and r["violations.torque_over_limit"] == "0"
-        if r["controller"] == "rmpct":  # (the high-gain CTC may overshoot X from the offset start)
+        if r["variant"] == "rmpct":  # (the high-gain CTC may overshoot X from the offset start)
             assert r["violations.state_outside_X"] == "0" and r["within_design"] == "1"
             assert r["infeasible_steps"] == "0" and r["tube_violations"] == "0"
     summary = json.loads((out / "summary.json").read_text())

@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 from analysis import signals as sig
-from analysis.campaign import INERTIA_NAMES, MASS_NAMES, guarantee_checks
 from analysis.metrics import summarise_run
-from fmus.robot import REAL, inverse_kinematics, joint_rates
+from fmus.runtime.robot import REAL, inverse_kinematics, joint_rates
 from orchestrator.master import CoSimulation, SimulationError
+from robot_cosim.campaign import INERTIA_NAMES, MASS_NAMES, guarantee_checks
 from tests.conftest import fmu_instance
 
 from .conftest import paper_scenario

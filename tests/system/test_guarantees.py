@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from analysis import signals as sig
-from analysis.campaign import SampleMetrics, gauge, guarantee_checks, phi_plus_v
 from analysis.metrics import summarise_run
-from orchestrator.cli import main as orchestrator_main
 from orchestrator.master import simulate
+from robot_cosim.campaign import SampleMetrics, gauge, guarantee_checks, phi_plus_v
+from robot_cosim.cli import main as orchestrator_main
 
 from .conftest import paper_scenario
 

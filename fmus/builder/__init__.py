@@ -1,0 +1,74 @@
+"""The FMU builder: the pythonfmu FMUs of ``fmus/runtime/`` and the design they embed.
+
+- :mod:`.specs`: which FMUs there are (:data:`FMU_SPECS`) and where their code lives;
+- :mod:`.pythonfmu_fmu`: one pythonfmu FMU, staged under module names of its own;
+- :mod:`.model_description`: a complete modelDescription.xml written from the slave;
+- :mod:`.design_step`: ``design.json`` as a build step.
+
+:func:`build_fmus` is what ``python -m fmus build`` and the application call.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from .design_step import ensure_design
+from .pythonfmu_fmu import build_in_subprocess, is_up_to_date
+from .specs import FMU_SPECS, RUNTIME_DIR, SLAVES_DIR, BuildError, FmuSpec, spec_by_name
+
+__all__ = ["DEFAULT_BUILD_DIR", "FMU_SPECS", "RUNTIME_DIR", "SLAVES_DIR", "BuildError", "FmuSpec",
+           "build_fmus", "ensure_design", "spec_by_name"]
+
+DEFAULT_BUILD_DIR = Path("build") / "fmus"
+
+
+def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None, force: bool = False,
+               design_config: Path | None = None, log: Callable[[str], object] = print) -> list[Path]:
+    """Build the FMUs ``names`` (default: all) into ``out_dir``, skipping up-to-date ones.
+
+    The controller FMUs embed ``out_dir/design.json``, which :func:`ensure_design` first
+    (re)computes when the design code or configuration changed.
+
+    Parameters
+    ----------
+    out_dir : Path
+        Build folder (created if missing).
+    names : list of str, optional
+        Model names to build.
+    force : bool
+        Rebuild even if up to date.
+    design_config : Path, optional
+        A design configuration overlaid on the defaults.
+    log : callable
+        Receives one progress line per FMU.
+
+    Returns
+    -------
+    list of Path
+        The FMU files.
+
+    Raises
+    ------
+    BuildError
+        If a name is unknown, the design fails or an FMU cannot be built.
+    """
+    out_dir = Path(out_dir)
+    try:
+        specs = [spec_by_name(n) for n in names] if names else list(FMU_SPECS)
+    except ValueError as exc:
+        raise BuildError(str(exc)) from None
+    design_file = None
+    if any(spec.needs_design for spec in specs):
+        design_file = ensure_design(out_dir, design_config, force=force, log=log)
+    paths = []
+    for spec in specs:
+        resources = (Path(design_file).resolve(),) if spec.needs_design else ()
+        target = out_dir / f"{spec.model_name}.fmu"
+        if not force and is_up_to_date(spec, out_dir, resources):
+            log(f"  {spec.model_name:<13} up to date   {target}")
+        else:
+            build_in_subprocess(spec, out_dir, resources)
+            log(f"  {spec.model_name:<13} built        {target}")
+        paths.append(target)
+    return paths

@@ -1,0 +1,155 @@
+"""modelDescription.xml written from a slave instance, fit for other tools.
+
+pythonfmu's own description fails ``fmpy validate`` (Integer variables declared continuous,
+outputs without ``initial`` or InitialUnknowns) and carries no units. This module writes a
+complete FMI 2.0 Co-Simulation description instead: a unit and a description on every
+variable, UnitDefinitions in SI base units, InitialUnknowns, a DefaultExperiment with the
+10 ms step, the generation tool and a GUID that the builder derives from the build inputs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from xml.dom.minidom import parseString
+from xml.etree.ElementTree import Element, SubElement, tostring
+
+from pythonfmu import Fmi2Causality, Integer, Real
+
+#: SI base-unit exponents of every unit the project uses.
+UNIT_EXPONENTS: dict[str, dict[str, int]] = {
+    "1": {},
+    "s": {"s": 1},
+    "m": {"m": 1},
+    "rad": {"rad": 1},
+    "kg": {"kg": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad/s": {"rad": 1, "s": -1},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "kg.m2": {"kg": 1, "m": 2},
+    "1/s": {"s": -1},
+    "1/s2": {"s": -2},
+    "Hz": {"s": -1},
+}
+
+DEFAULT_STEP_SIZE = 0.01
+
+
+def _format_start(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"start value {value} is not finite")
+    return repr(value)
+
+
+def model_description_xml(slave, guid: str, generation_tool: str,
+                          capabilities: Mapping[str, bool] | None = None,
+                          step_size: float = DEFAULT_STEP_SIZE) -> bytes:
+    """Return the modelDescription.xml of ``slave`` (an instantiated :class:`SlaveBase`).
+
+    Parameters
+    ----------
+    slave : SlaveBase
+        Instance whose registered variables (value reference = registration index, as
+        pythonfmu's binary expects) and ``variable_units`` describe the interface.
+    guid : str
+        GUID to write.
+    generation_tool : str
+        Name and version of the generator.
+    capabilities : mapping, optional
+        Extra CoSimulation capability flags (e.g. ``canGetAndSetFMUstate``).
+    step_size : float
+        DefaultExperiment step size [s].
+
+    Raises
+    ------
+    ValueError
+        If a variable has no description or a unit not in :data:`UNIT_EXPONENTS`.
+    """
+    root = Element("fmiModelDescription", {
+        "fmiVersion": "2.0",
+        "modelName": slave.modelName,
+        "guid": guid,
+        "description": slave.description or slave.modelName,
+        "generationTool": generation_tool,
+        "variableNamingConvention": "flat",
+        "numberOfEventIndicators": "0",
+    })
+    flags = {
+        "modelIdentifier": slave.modelName,
+        "needsExecutionTool": "true",
+        "canHandleVariableCommunicationStepSize": "true",
+        "canInterpolateInputs": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "true",
+        "canGetAndSetFMUstate": "false",
+        "canSerializeFMUstate": "false",
+    }
+    for key, value in (capabilities or {}).items():
+        flags[key] = "true" if value else "false"
+    SubElement(root, "CoSimulation", flags)
+
+    variables = list(slave.vars.values())
+    used_units = []
+    for var in variables:
+        unit = slave.variable_units.get(var.name)
+        if unit is None or unit not in UNIT_EXPONENTS:
+            raise ValueError(f"{slave.modelName}.{var.name}: unit {unit!r} is not defined")
+        if not var.description:
+            raise ValueError(f"{slave.modelName}.{var.name}: no description")
+        if unit not in used_units:
+            used_units.append(unit)
+    units = SubElement(root, "UnitDefinitions")
+    for unit in used_units:
+        SubElement(SubElement(units, "Unit", {"name": unit}), "BaseUnit",
+                   {k: str(v) for k, v in UNIT_EXPONENTS[unit].items()})
+
+    categories = SubElement(root, "LogCategories")
+    for name, text in slave.log_categories.items():
+        SubElement(categories, "Category", {"name": name, "description": text})
+    SubElement(root, "DefaultExperiment", {"startTime": "0.0", "stepSize": repr(step_size)})
+
+    model_variables = SubElement(root, "ModelVariables")
+    outputs = []
+    for index, var in enumerate(variables, start=1):
+        if var.value_reference != index - 1:
+            raise ValueError(f"{var.name}: value reference {var.value_reference} is not its index")
+        causality = var.causality
+        attrs = {"name": var.name, "valueReference": str(var.value_reference),
+                 "description": var.description, "causality": causality.name,
+                 "variability": var.variability.name}
+        type_attrs = {}
+        if isinstance(var, Real):
+            type_name = "Real"
+            type_attrs["unit"] = slave.variable_units[var.name]
+            value = slave.get_real([var.value_reference])[0]
+        elif isinstance(var, Integer):
+            type_name = "Integer"
+            value = slave.get_integer([var.value_reference])[0]
+        else:
+            raise ValueError(f"{var.name}: only Real and Integer variables are supported")
+        if causality == Fmi2Causality.output:
+            attrs["initial"] = "calculated"
+            outputs.append(index)
+        elif causality == Fmi2Causality.parameter:
+            attrs["initial"] = "exact"
+            type_attrs["start"] = _format_start(value)
+        elif causality == Fmi2Causality.input:
+            type_attrs["start"] = _format_start(value)
+        sv = SubElement(model_variables, "ScalarVariable", attrs)
+        SubElement(sv, type_name, type_attrs)
+
+    structure = SubElement(root, "ModelStructure")
+    if outputs:
+        out = SubElement(structure, "Outputs")
+        for index in outputs:
+            SubElement(out, "Unknown", {"index": str(index)})
+        init = SubElement(structure, "InitialUnknowns")
+        for index in outputs:
+            SubElement(init, "Unknown", {"index": str(index)})
+    return parseString(tostring(root, "UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")

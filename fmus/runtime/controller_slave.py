@@ -1,0 +1,158 @@
+"""The interface every controller FMU shares: estimated state and preview in, torques out.
+
+Inputs: ``x_hat, y_hat, vx_hat, vy_hat`` and the reference preview (``x_ref_0 ..
+ay_ref_3``, see :mod:`fmus.runtime.reference`). Outputs: ``tau1, tau2``, the virtual input ``u_x,
+u_y`` and diagnostics. The design file embedded as a resource supplies the defaults of the
+torque limit and the identified model.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from .control.design_data import load_design
+from .control.linearisation import FeedbackLinearisation
+from .control.tube_mpc import TubeMpcController
+from .reference import PREVIEW_STEPS, preview_names
+from .robot import IDENTIFIED, PARAMETER_INFO, RobotParameters
+from .slave_base import SlaveBase
+
+STATE_INPUTS = ("x_hat", "y_hat", "vx_hat", "vy_hat")
+_STATE_TEXT = {"x_hat": ("m", "estimated TCP x position"), "y_hat": ("m", "estimated TCP y position"),
+               "vx_hat": ("m/s", "estimated TCP x velocity"), "vy_hat": ("m/s", "estimated TCP y velocity")}
+_PREVIEW_UNITS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s2", "ay": "m/s2"}
+
+
+class ControllerSlave(SlaveBase):
+    """Common variables and helpers of RmpcT, Rmpc and Ctc."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.design_path = os.path.join(self.resources or ".", "design.json")
+        self.design = load_design(self.design_path)
+        for name in STATE_INPUTS:
+            unit, text = _STATE_TEXT[name]
+            self.add_real(name, "input", unit, text)
+        self.preview_inputs = preview_names(PREVIEW_STEPS)
+        for name in self.preview_inputs:
+            quantity, _, j = name.rsplit("_", 2)
+            self.add_real(name, "input", _PREVIEW_UNITS[quantity], f"reference {quantity} at t + {j} steps")
+        self.add_real("tau1", "output", "N.m", "torque command of joint 1 (saturated at tau_max)")
+        self.add_real("tau2", "output", "N.m", "torque command of joint 2 (saturated at tau_max)")
+        self.add_real("u_x", "output", "m/s2", "applied virtual input (TCP acceleration) along x")
+        self.add_real("u_y", "output", "m/s2", "applied virtual input (TCP acceleration) along y")
+        self.add_integer("saturation_count", "output", "1", "steps whose torque had to be clipped at tau_max")
+        self.add_real("compute_time", "output", "s", "wall time of this step's control computation")
+        self.add_real("tau_max", "parameter", "N.m", "torque limit of each actuator", self.design.tau_max)
+        names = IDENTIFIED.as_dict()
+        identified = IDENTIFIED.with_values(**{k: v for k, v in self.design.identified.items() if k in names})
+        for name, value in identified.as_dict().items():
+            unit, text = PARAMETER_INFO[name]
+            self.add_real(f"model_{name}", "parameter", unit, f"identified model: {text}", value)
+        self.linearisation = None
+
+    def build_linearisation(self) -> FeedbackLinearisation:
+        """Feedback linearisation from the current parameter values."""
+        names = IDENTIFIED.as_dict()
+        self.require_finite([f"model_{n}" for n in names] + ["tau_max"], what="parameter")
+        model = RobotParameters.from_mapping({n: getattr(self, f"model_{n}") for n in names})
+        return FeedbackLinearisation(model, self.tau_max)
+
+    def read_state(self) -> tuple[float, float, float, float]:
+        """The estimated state input ``(x, y, vx, vy)`` (raises on NaN/inf)."""
+        x_hat = (self.x_hat, self.y_hat, self.vx_hat, self.vy_hat)
+        total = sum(x_hat)
+        if total - total != 0.0:  # NaN or inf somewhere (or an overflowing sum: then checked one by one)
+            self.require_finite(STATE_INPUTS)
+        return x_hat
+
+    def read_preview(self) -> np.ndarray:
+        """The preview input as a ``(6, h+1)`` array, rows x, y, vx, vy, ax, ay (raises on NaN/inf)."""
+        attributes = self.__dict__
+        values = [attributes[n] for n in self.preview_inputs]
+        total = sum(values)
+        if total - total != 0.0:
+            self.require_finite(self.preview_inputs)
+        return np.array(values).reshape(6, PREVIEW_STEPS + 1)
+
+    def apply_torque(self, x_hat: Sequence[float], ux: float, uy: float, started: float) -> None:
+        """Feedback-linearise ``(ux, uy)`` at ``x_hat`` and publish torques and diagnostics."""
+        tau1, tau2, clipped = self.linearisation.torque(*x_hat, ux, uy)
+        if not (math.isfinite(tau1) and math.isfinite(tau2)):
+            raise FloatingPointError(f"torque command ({tau1}, {tau2}) is not finite")
+        self.tau1, self.tau2, self.u_x, self.u_y = tau1, tau2, ux, uy
+        self.saturation_count += int(clipped)
+        self.compute_time = time.perf_counter() - started
+
+
+_MPC_OUTPUTS = (
+    ("xbar_x", "m", "nominal initial state x*(0): x"), ("xbar_y", "m", "nominal initial state x*(0): y"),
+    ("xbar_vx", "m/s", "nominal initial state x*(0): vx"), ("xbar_vy", "m/s", "nominal initial state x*(0): vy"),
+    ("ubar_x", "m/s2", "nominal input u*(0): x"), ("ubar_y", "m/s2", "nominal input u*(0): y"),
+    ("theta_x", "m", "artificial reference theta*(0): x"), ("theta_y", "m", "artificial reference theta*(0): y"),
+    ("qp_cost", "1", "optimal value of the MPC cost (NaN-free: 0 on fallback)"),
+    ("solve_time", "s", "wall time of the QP solver call"),
+)
+
+
+class TubeMpcSlave(ControllerSlave):
+    """Common slave of RmpcT (``uses_preview = True``) and Rmpc (``False``)."""
+
+    uses_preview = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for name, unit, text in _MPC_OUTPUTS:
+            self.add_real(name, "output", unit, text)
+        self.add_integer("qp_status", "output", "1",
+                         "1: QP solved; -1: infeasible/failed, shifted previous plan used; -2: no plan yet, LQR used")
+        self.add_integer("qp_iterations", "output", "1", "active-set iterations of the QP solver")
+        self.add_integer("infeasible_steps", "output", "1", "steps on which the QP failed and a fallback was used")
+        if self.uses_preview:
+            self.add_integer("feedforward", "parameter", "1",
+                             "1: previewed velocity/acceleration as stage targets; 0: steady-state targets only", 1)
+        self.controller = None
+
+    def exit_initialization_mode(self):
+        self.linearisation = self.build_linearisation()
+        self.controller = TubeMpcController(self.design, preview=self.uses_preview,
+                                            feedforward=bool(getattr(self, "feedforward", 0)))
+
+    def get_internal_state(self):
+        """The MPC's dynamic state (previous plan, DAQP working set, fallback count); ``None``
+        before initialisation. Counters and diagnostics are variables and restored as such.
+        """
+        return {"controller": None if self.controller is None else self.controller.get_state()}
+
+    def set_internal_state(self, internal):
+        state = internal["controller"]
+        if state is None:
+            self.controller = self.linearisation = None
+            return
+        self.linearisation = self.build_linearisation()  # from the restored parameters
+        feedforward = bool(getattr(self, "feedforward", 0)) and self.uses_preview
+        if self.controller is None or self.controller.feedforward != feedforward:
+            self.controller = TubeMpcController(self.design, preview=self.uses_preview,
+                                                feedforward=feedforward)
+        self.controller.set_state(state)
+
+    def step(self, current_time, step_size):
+        started = time.perf_counter()
+        x_hat = self.read_state()
+        result = self.controller.make_step(x_hat, self.read_preview())
+        self.xbar_x, self.xbar_y, self.xbar_vx, self.xbar_vy = result.x_bar0
+        self.ubar_x, self.ubar_y = result.u_bar0
+        self.theta_x, self.theta_y = result.theta0
+        self.qp_cost = result.cost if result.status == 1 else 0.0
+        self.solve_time = result.solve_time
+        self.qp_status, self.qp_iterations = result.status, result.iterations
+        if result.status != 1:
+            self.infeasible_steps += 1
+            self.log(f"t = {current_time:.6g} s: QP failed (DAQP exit flag {result.solver_exitflag}); "
+                     f"fallback {result.status} used")
+        self.apply_torque(x_hat, result.u[0], result.u[1], started)

@@ -1,0 +1,72 @@
+"""FMI slave ``Plant5R``: the real 5R robot (thin wrapper of :mod:`fmus.runtime.plant`)."""
+
+from fmus.runtime.plant import RobotPlant
+from fmus.runtime.robot import PARAMETER_INFO, REAL, RobotParameters
+from fmus.runtime.slave_base import SlaveBase
+
+_OUTPUTS = (
+    ("q1", "rad", "actuated angle of joint 1 (encoder 1)"),
+    ("q2", "rad", "actuated angle of joint 2 (encoder 2)"),
+    ("dq1", "rad/s", "angular rate of joint 1"),
+    ("dq2", "rad/s", "angular rate of joint 2"),
+    ("x", "m", "true TCP x position (for analysis only)"),
+    ("y", "m", "true TCP y position (for analysis only)"),
+    ("vx", "m/s", "true TCP x velocity (for analysis only)"),
+    ("vy", "m/s", "true TCP y velocity (for analysis only)"),
+)
+
+
+class Plant5R(SlaveBase):
+    """The real 5R parallel robot: task-space dynamics integrated by RK4, torque held per step."""
+
+    description = ("5R parallel robot with the real parameters of Table 1; "
+                   "tau = D(q) q'' + H(q, q') integrated by RK4 with the torque held over each step")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.add_real("tau1", "input", "N.m", "torque of actuated joint 1")
+        self.add_real("tau2", "input", "N.m", "torque of actuated joint 2")
+        for name, unit, text in _OUTPUTS:
+            self.add_real(name, "output", unit, text)
+        self.add_real("x0", "parameter", "m", "initial TCP x position (robot at rest)", 0.0)
+        self.add_real("y0", "parameter", "m", "initial TCP y position (robot at rest)", 0.95)
+        for name, value in REAL.as_dict().items():
+            unit, text = PARAMETER_INFO[name]
+            self.add_real(name, "parameter", unit, f"real robot: {text}", value)
+        self.add_integer("substeps", "parameter", "1", "RK4 sub-steps per communication step", 1)
+        self.plant = None
+
+    def enter_initialization_mode(self):
+        self._build()
+
+    def exit_initialization_mode(self):
+        self._build()
+
+    def _build(self):
+        self.require_finite(("x0", "y0"), what="parameter")
+        params = RobotParameters.from_mapping({n: getattr(self, n) for n in REAL.as_dict()})
+        self.plant = RobotPlant(params, self.x0, self.y0, substeps=self.substeps)
+        self._publish()
+
+    def _publish(self):
+        self.x, self.y, self.vx, self.vy = self.plant.state
+        self.q1, self.q2, self.dq1, self.dq2 = self.plant.joint_measurements()
+
+    def get_internal_state(self):
+        """The integrated TCP state (x, y, vx, vy); ``None`` before initialisation."""
+        return {"plant_state": None if self.plant is None else [float(v) for v in self.plant.state]}
+
+    def set_internal_state(self, internal):
+        state = internal["plant_state"]
+        if state is None:
+            self.plant = None
+            return
+        # rebuilt from the restored parameters (cheap), so a fresh instance can take the state
+        params = RobotParameters.from_mapping({n: getattr(self, n) for n in REAL.as_dict()})
+        self.plant = RobotPlant(params, self.x0, self.y0, substeps=self.substeps)
+        self.plant.state = tuple(float(v) for v in state)
+
+    def step(self, current_time, step_size):
+        self.require_finite(("tau1", "tau2"))
+        self.plant.step(self.tau1, self.tau2, step_size)
+        self._publish()

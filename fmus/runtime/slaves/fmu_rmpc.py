@@ -1,0 +1,14 @@
+"""FMI slave ``Rmpc``: the baseline robust MPC for tracking (reference constant over the horizon)."""
+
+from fmus.runtime.controller_slave import TubeMpcSlave
+
+
+class Rmpc(TubeMpcSlave):
+    """Robust MPC for tracking of Limon/Alvarado: one artificial reference, penalised against r(k)."""
+
+    description = ("RMPC: tube-based robust MPC for tracking with the reference held constant over "
+                   "the horizon (h = 3), feedback-linearised with the identified 5R model")
+    uses_preview = False
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)

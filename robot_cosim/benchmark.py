@@ -1,0 +1,404 @@
+"""Benchmark of the 10 ms loop: per-block step cost through FMI and in-process, and whole runs.
+
+``python -m orchestrator bench [SCENARIO] [--out FILE.json] [--repeats N]`` measures, on the
+machine it runs on, with medians and 99th percentiles over every step of several passes:
+
+* per FMU step (``fmi2SetReal`` of the block's inputs + ``fmi2DoStep`` + ``fmi2GetReal`` of
+  its outputs) for every block of the scenario, each controller variant included, fed with
+  the inputs recorded from a real co-simulation of the scenario (so the QPs see the states
+  and references of the closed loop);
+* the same step of the FMU's own slave object driven by Python calls (``set_real``,
+  ``do_step``, ``get_real``, what pythonfmu's C layer calls): the ratio to it is the FMI
+  overhead proper (fmpy's ctypes calls and pythonfmu's C++/Python crossing);
+* the block's model called directly (``RobotPlant.step``, ``TubeMpcController.make_step`` +
+  feedback linearisation, ...): the ratio to it adds the slave's own marshalling;
+* the whole co-simulation per controller: wall time and real-time factor;
+* optionally (:func:`add_sweep_throughput`) the campaign throughput with 1 and 2 workers.
+
+All of it on the same inputs in the same process, so the ratios compare like with like
+even when the machine's speed drifts between runs.
+
+It is a benchmark, not a test: nothing here asserts a time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from fmus.runtime.control.ctc import ComputedTorqueController
+from fmus.runtime.control.design_data import ControllerDesign
+from fmus.runtime.control.linearisation import FeedbackLinearisation
+from fmus.runtime.control.tube_mpc import TubeMpcController
+from fmus.runtime.estimator import TcpStateEstimator
+from fmus.runtime.plant import RobotPlant
+from fmus.runtime.reference import PREVIEW_STEPS, SinusoidalReference
+from fmus.runtime.robot import IDENTIFIED, REAL, RobotParameters
+from orchestrator.scenario import model_description
+
+
+def machine_probe_ms(repeats: int = 5) -> float:
+    """Median wall time [ms] of a fixed pure-Python loop: the machine's momentary speed.
+
+    Shared machines drift (the same step measured 50-80 µs in runs minutes apart here); the
+    report gives this figure at its start and end so runs can be compared.
+    """
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        acc = 0.0
+        for i in range(200_000):
+            acc += i * 0.5
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3)
+
+
+def _stats(samples_s: np.ndarray) -> dict[str, float]:
+    us = np.asarray(samples_s) * 1e6
+    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
+            "mean_us": float(np.mean(us)), "samples": int(us.size)}
+
+
+def _inputs_of(result, component: str, fmu: Path) -> tuple[list[str], np.ndarray]:
+    """The recorded connected inputs of ``component``, in the FMU's declaration order."""
+    md = model_description(fmu)
+    names = [v.name for v in md.modelVariables if v.causality == "input" and f"{component}.{v.name}" in result.names]
+    if not names:
+        return [], np.zeros((len(result.time), 0))
+    return names, np.column_stack([result.column(f"{component}.{n}") for n in names])
+
+
+def time_fmu_steps(fmu: Path, parameters: dict, inputs: list[str], rows: np.ndarray, step: float,
+                   repeats: int) -> np.ndarray:
+    """Seconds per step (set inputs, doStep, get outputs) over ``repeats`` passes of ``rows``."""
+    from orchestrator.fmu import FMUInstance
+
+    md = model_description(fmu)
+    outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    times = []
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as tmp:
+            inst = FMUInstance(fmu, "bench", Path(tmp) / "unzip", model_description=md)
+            try:
+                inst.setup_experiment(0.0)
+                inst.set_parameters(parameters)
+                inst.enter_initialization_mode()
+                inst.exit_initialization_mode()
+                port_in, port_out = inst.real_port(inputs), inst.real_port(outputs)
+                set_real, get_real, do_step, handle = inst.raw_set_real, inst.raw_get_real, inst.raw_do_step, inst.handle
+                clock = time.perf_counter
+                for k, row in enumerate(rows):
+                    port_in.buf[:port_in.n] = row.tolist()
+                    t0 = clock()
+                    set_real(handle, port_in.vr_addr, port_in.n, port_in.buf_addr)
+                    do_step(handle, k * step, step, 1)
+                    get_real(handle, port_out.vr_addr, port_out.n, port_out.buf_addr)
+                    times.append(clock() - t0)
+            finally:
+                inst.close()
+    return np.array(times)
+
+
+def _slave_in_process(fmu: Path, kind: str, parameters: dict, resources: Path):
+    """The FMU's own slave object, created and initialised by Python calls in FMI order
+    (what pythonfmu's C layer does), with its parameters set through ``set_real`` /
+    ``set_integer``; returns ``(slave, vr_of)``.
+    """
+    import importlib.util
+
+    from fmus.builder import spec_by_name
+
+    spec = spec_by_name(kind)
+    module_spec = importlib.util.spec_from_file_location(f"_bench_{spec.script[:-3]}", spec.script_path)
+    module = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(module)
+    slave = getattr(module, kind)(instance_name="bench", resources=str(resources))
+    variables = {v.name: v for v in model_description(fmu).modelVariables}
+    for name, value in parameters.items():
+        v = variables[name]
+        if v.type == "Real":
+            slave.set_real([v.valueReference], [float(value)])
+        else:
+            slave.set_integer([v.valueReference], [int(value)])
+    slave.setup_experiment(0.0, None, None)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    if slave.failure is not None:
+        raise RuntimeError(f"{kind} in-process: {slave.failure}")
+    return slave, {name: v.valueReference for name, v in variables.items()}
+
+
+def time_slave_steps(fmu: Path, kind: str, parameters: dict, inputs: list[str], rows: np.ndarray,
+                     step: float, repeats: int, resources: Path) -> np.ndarray:
+    """Seconds per step of the FMU's slave driven in-process: ``set_real`` of the inputs,
+    ``do_step``, ``get_real`` of the Real outputs (the Python side of an FMI step).
+    """
+    md = model_description(fmu)
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    times, clock = [], time.perf_counter
+    values = rows.tolist()
+    for _ in range(repeats):
+        slave, vr_of = _slave_in_process(fmu, kind, parameters, resources)
+        in_vrs = [vr_of[n] for n in inputs]
+        for k, row in enumerate(values):
+            t0 = clock()
+            slave.set_real(in_vrs, row)
+            ok = slave.do_step(k * step, step)
+            slave.get_real(outputs)
+            times.append(clock() - t0)
+            if not ok:
+                raise RuntimeError(f"{kind} in-process: {slave.failure}")
+    return np.array(times)
+
+
+def _direct_block(kind: str, design: ControllerDesign, parameters: dict, step: float) -> Callable[[int, np.ndarray], object]:
+    """The in-process logic of a block as ``f(k, input_row)``, inputs in the FMU's order."""
+    model = RobotParameters.from_mapping({**IDENTIFIED.as_dict(), **design.identified})
+    linearisation = FeedbackLinearisation(model, design.tau_max)
+    if kind in ("RmpcT", "Rmpc"):
+        controller = TubeMpcController(design, preview=kind == "RmpcT",
+                                       feedforward=bool(parameters.get("feedforward", 1)))
+
+        def mpc(k, row):
+            x_hat, preview = np.array(row[:4]), np.array(row[4:]).reshape(6, PREVIEW_STEPS + 1)
+            s = controller.make_step(x_hat, preview)
+            return linearisation.torque(*x_hat, *s.u)
+        return mpc
+    if kind == "Ctc":
+        ctc = ComputedTorqueController(linearisation, parameters.get("kp", 784.0), parameters.get("kd", 56.0),
+                                       bool(parameters.get("feedforward", 1)))
+
+        def ctc_step(k, row):
+            preview = np.array(row[4:]).reshape(6, PREVIEW_STEPS + 1)
+            return ctc.make_step(tuple(row[:4]), tuple(preview[:, 0]))
+        return ctc_step
+    if kind == "Plant5R":
+        plant = RobotPlant(REAL.with_values(**{k: v for k, v in parameters.items() if k in REAL.as_dict()}),
+                           parameters.get("x0", 0.0), parameters.get("y0", 0.95))
+        return lambda k, row: plant.step(row[0], row[1], step)
+    if kind == "TcpEstimator":
+        estimator = TcpStateEstimator(IDENTIFIED)
+        return lambda k, row: estimator.estimate(*row)
+    if kind == "Reference":
+        reference = SinusoidalReference(**{k: float(v) for k, v in parameters.items()
+                                           if k in SinusoidalReference.__dataclass_fields__})
+        return lambda k, row: reference.preview(k * step, step)
+    raise ValueError(f"no in-process model of {kind}")
+
+
+def time_direct(make_block: Callable[[], Callable[[int, np.ndarray], object]], rows: np.ndarray,
+                repeats: int) -> np.ndarray:
+    """Seconds per call over ``repeats`` passes, each pass with a fresh block from ``make_block``."""
+    times, clock = [], time.perf_counter
+    rows = rows.tolist()  # Python floats, as the slaves see them
+    for _ in range(repeats):
+        fn = make_block()
+        for k, row in enumerate(rows):
+            t0 = clock()
+            fn(k, row)
+            times.append(clock() - t0)
+    return np.array(times)
+
+
+def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats: int = 3,
+                  log: Callable[[str], object] = print) -> dict:
+    """Measure every block and every variant of ``scenario``; returns the report dict.
+
+    ``design_path`` is the ``design.json`` the FMUs embed (the in-process slaves read it).
+    """
+    from orchestrator.master import CoSimulation, simulate
+
+    resources = Path(design_path).parent
+
+    report = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+                          "cpus": os.cpu_count(), "python": platform.python_version()},
+              "scenario": str(scenario.path), "step_size": scenario.step_size,
+              "steps_per_run": scenario.n_steps, "repeats": repeats, "blocks": {}, "cosimulation": {},
+              "machine_probe_ms": {"start": machine_probe_ms()}}
+    log(f"  machine probe (fixed pure-Python loop): {report['machine_probe_ms']['start']:.1f} ms")
+    variants = scenario.variants or [None]
+    recorded, first = {}, {}
+    for variant in variants:  # the first load of each variant's FMUs in this process; the blocks' inputs
+        t0 = time.perf_counter()
+        recorded[variant] = simulate(scenario.with_variant(variant), record_inputs=True)
+        first[variant] = time.perf_counter() - t0
+    walls: dict = {v: [] for v in variants}
+    loops: dict = {v: [] for v in variants}
+    for _ in range(repeats):  # the variants interleaved, so a drift of the machine's speed hits all
+        for variant in variants:
+            sc = scenario.with_variant(variant)
+            t0 = time.perf_counter()
+            simulate(sc)
+            walls[variant].append(time.perf_counter() - t0)
+            with CoSimulation(sc) as cs:  # the stepping loop alone, FMUs loaded and initialised
+                cs.initialise()
+                t1 = time.perf_counter()
+                cs.run()
+                loops[variant].append(time.perf_counter() - t1)
+    for variant in variants:
+        sc = scenario.with_variant(variant)
+        wall, loop = float(np.median(walls[variant])), float(np.median(loops[variant]))
+        simulated = sc.stop_time - sc.start_time
+        report["cosimulation"][variant or "run"] = {
+            "wall_s_median": wall, "real_time_factor": simulated / wall,
+            "stepping_s_median": loop, "stepping_real_time_factor": simulated / loop,
+            "step_us_median_of_runs": loop / sc.n_steps * 1e6, "simulated_s": simulated,
+            "first_run_s": first[variant]}
+        log(f"  co-simulation {variant or 'run':<8} {wall:6.3f} s wall incl. loading (real-time factor "
+            f"{simulated / wall:5.1f}); stepping {loop:6.3f} s (real-time factor {simulated / loop:5.1f}); "
+            f"first run in this process {first[variant]:6.3f} s")
+    for variant in variants:
+        sc, result = scenario.with_variant(variant), recorded[variant]
+        for comp in sc.components.values():
+            kind = comp.fmu.stem
+            key = kind if kind not in ("Ctc",) else f"Ctc[{variant}]"
+            if key in report["blocks"] or (kind in ("Plant5R", "TcpEstimator", "Reference") and
+                                           any(k == kind for k in report["blocks"])):
+                continue
+            inputs, rows = _inputs_of(result, comp.name, comp.fmu)
+            fmi, slave, direct = [], [], []
+            for _ in range(repeats):  # interleaved, so a drift of the machine's speed hits all three
+                fmi.append(time_fmu_steps(comp.fmu, dict(comp.parameters), inputs, rows, sc.step_size, 1))
+                slave.append(time_slave_steps(comp.fmu, kind, dict(comp.parameters), inputs, rows,
+                                              sc.step_size, 1, resources))
+                direct.append(time_direct(lambda: _direct_block(kind, design, dict(comp.parameters), sc.step_size),
+                                          rows, 1))
+            fmi, slave, direct = np.concatenate(fmi), np.concatenate(slave), np.concatenate(direct)
+            entry = {"fmi": _stats(fmi), "slave_in_process": _stats(slave), "in_process": _stats(direct)}
+            entry["fmi_overhead_ratio"] = entry["fmi"]["median_us"] / entry["slave_in_process"]["median_us"]
+            entry["fmi_and_slave_ratio"] = entry["fmi"]["median_us"] / entry["in_process"]["median_us"]
+            report["blocks"][key] = entry
+            log(f"  {key:<14} through FMI {entry['fmi']['median_us']:6.1f} µs median, {entry['fmi']['p99_us']:6.1f} µs p99"
+                f" | slave in-process {entry['slave_in_process']['median_us']:6.1f} µs (ratio "
+                f"{entry['fmi_overhead_ratio']:.2f}) | model in-process {entry['in_process']['median_us']:6.1f} µs "
+                f"(ratio {entry['fmi_and_slave_ratio']:.2f})")
+    loop = [name for name in ("Reference", "TcpEstimator", "RmpcT", "Plant5R") if name in report["blocks"]]
+    if len(loop) == 4:
+        sums = {kind: sum(report["blocks"][n][kind]["median_us"] for n in loop)
+                for kind in ("fmi", "slave_in_process", "in_process")}
+        report["rmpct_loop"] = {"blocks": loop, "fmi_median_sum_us": sums["fmi"],
+                                "slave_in_process_median_sum_us": sums["slave_in_process"],
+                                "in_process_median_sum_us": sums["in_process"],
+                                "fmi_overhead_ratio": sums["fmi"] / sums["slave_in_process"],
+                                "fmi_and_slave_ratio": sums["fmi"] / sums["in_process"]}
+        log(f"  RMPC-T loop ({' + '.join(loop)}): {sums['fmi']:.1f} µs through FMI, "
+            f"{sums['slave_in_process']:.1f} µs slaves in-process (ratio {sums['fmi'] / sums['slave_in_process']:.2f}), "
+            f"{sums['in_process']:.1f} µs models in-process (ratio {sums['fmi'] / sums['in_process']:.2f})")
+    report["machine_probe_ms"]["end"] = machine_probe_ms()
+    log(f"  machine probe at the end: {report['machine_probe_ms']['end']:.1f} ms")
+    return report
+
+
+def time_sweep(scenario_path: Path, fmu_dir: Path, workers: int, samples: int, stop_time: float,
+               variant: str = "rmpct") -> dict:
+    """Run ``python -m orchestrator sweep`` with ``workers`` Dask worker processes.
+
+    Returns the command's wall time and the phases it reports in ``summary.json``: cluster
+    start-up, the workers' warm-up (loading the FMUs) and the samples' phase, whose rate is
+    the campaign's throughput.
+    """
+    import subprocess
+    import sys
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "campaign"
+        cmd = [sys.executable, "-m", "orchestrator", "sweep", str(scenario_path), "--samples", str(samples),
+               "--controller", variant, "--workers", str(workers), "--stop-time", str(stop_time),
+               "--out", str(out), "--fmu-dir", str(fmu_dir), "--no-build"]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if proc.returncode != 0:
+            detail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+            raise RuntimeError(f"sweep with {workers} worker(s) failed: {detail}")
+        timing = json.loads((out / "summary.json").read_text())["settings"]["timing"]
+    return {"workers": workers, "samples": samples, "stop_time_s": stop_time, "wall_s": wall,
+            "end_to_end_samples_per_s": samples / wall, "cluster_start_s": timing["cluster_start_s"],
+            "warmup_s": timing["warmup_s"], "samples_s": timing["samples_s"],
+            "samples_per_s": timing["samples_per_s"]}
+
+
+def add_sweep_throughput(report: dict, scenario_path: Path, fmu_dir: Path, samples: int = 120,
+                         stop_time: float = 2.0, pairs: int = 3, log: Callable[[str], object] = print) -> dict:
+    """Campaign throughput with 1 and with 2 workers and the ratios (samples' phase, and end
+    to end with the command's start-up and analysis).
+
+    The two configurations run alternately ``pairs`` times (1, 2, 1, 2, ...) and each
+    figure is the median over its runs, so a drift of the machine's speed does not fall on
+    one configuration only.
+    """
+    runs: dict[str, list[dict]] = {"one_worker": [], "two_workers": []}
+    for _ in range(pairs):
+        for key, workers in (("one_worker", 1), ("two_workers", 2)):
+            e = time_sweep(scenario_path, fmu_dir, workers, samples, stop_time)
+            runs[key].append(e)
+            log(f"  sweep, {workers} worker(s): {e['samples_per_s']:.2f} samples/s over the samples' phase "
+                f"({e['samples_s']:.2f} s); command {e['wall_s']:.2f} s end to end (cluster start "
+                f"{e['cluster_start_s']:.2f} s, warm-up {e['warmup_s']:.2f} s)")
+    summary = {}
+    for key, entries in runs.items():
+        summary[key] = {k: (float(np.median([e[k] for e in entries])) if isinstance(entries[0][k], float) else entries[0][k])
+                        for k in entries[0]}
+        summary[key]["each"] = entries
+    one, two = summary["one_worker"], summary["two_workers"]
+    report["sweep"] = {**summary, "throughput_ratio": two["samples_per_s"] / one["samples_per_s"],
+                       "end_to_end_ratio": two["end_to_end_samples_per_s"] / one["end_to_end_samples_per_s"]}
+    log(f"  sweep throughput 2 workers / 1 worker: {report['sweep']['throughput_ratio']:.2f} "
+        f"(end to end {report['sweep']['end_to_end_ratio']:.2f})")
+    return report
+
+
+def format_benchmark(report: dict) -> str:
+    """Markdown tables of a benchmark report."""
+    m = report["machine"]
+    probe = report.get("machine_probe_ms", {})
+    lines = [f"Machine: {m['processor']}, {m['cpus']} CPUs, {m['platform']}, Python {m['python']}; "
+             f"{report['repeats']} passes of {report['steps_per_run']} steps; machine probe "
+             f"{probe.get('start', float('nan')):.1f} ms at the start, {probe.get('end', float('nan')):.1f} ms "
+             f"at the end of the block measurements.", "",
+             "| block | through FMI median / p99 [µs] | slave in-process median / p99 [µs] | FMI overhead ratio "
+             "| model in-process median / p99 [µs] | FMI + slave ratio |",
+             "|---|---|---|---|---|---|"]
+    for name, e in report["blocks"].items():
+        lines.append(f"| {name} | {e['fmi']['median_us']:.1f} / {e['fmi']['p99_us']:.1f} | "
+                     f"{e['slave_in_process']['median_us']:.1f} / {e['slave_in_process']['p99_us']:.1f} | "
+                     f"{e['fmi_overhead_ratio']:.2f} | {e['in_process']['median_us']:.1f} / "
+                     f"{e['in_process']['p99_us']:.1f} | {e['fmi_and_slave_ratio']:.2f} |")
+    if "rmpct_loop" in report:
+        e = report["rmpct_loop"]
+        lines.append(f"| RMPC-T loop ({' + '.join(e['blocks'])}) | {e['fmi_median_sum_us']:.1f} | "
+                     f"{e['slave_in_process_median_sum_us']:.1f} | {e['fmi_overhead_ratio']:.2f} | "
+                     f"{e['in_process_median_sum_us']:.1f} | {e['fmi_and_slave_ratio']:.2f} |")
+    lines += ["", "| co-simulation | wall time incl. loading [s] | real-time factor | stepping only [s] "
+              "| real-time factor | µs per 10 ms step | first run in the process [s] |",
+              "|---|---|---|---|---|---|---|"]
+    for name, e in report["cosimulation"].items():
+        lines.append(f"| {name} | {e['wall_s_median']:.3f} | {e['real_time_factor']:.1f} | "
+                     f"{e['stepping_s_median']:.3f} | {e['stepping_real_time_factor']:.1f} | "
+                     f"{e['step_us_median_of_runs']:.0f} | {e['first_run_s']:.3f} |")
+    if "sweep" in report:
+        sw = report["sweep"]
+        lines += ["", "| sweep | samples | samples' phase [s] | samples/s | command end to end [s] "
+                  "| cluster start [s] | warm-up [s] | samples/s end to end |", "|---|---|---|---|---|---|---|---|"]
+        for key in ("one_worker", "two_workers"):
+            e = sw[key]
+            lines.append(f"| {e['workers']} worker(s) | {e['samples']} × {e['stop_time_s']:g} s | "
+                         f"{e['samples_s']:.2f} | {e['samples_per_s']:.2f} | {e['wall_s']:.2f} | "
+                         f"{e['cluster_start_s']:.2f} | {e['warmup_s']:.2f} | {e['end_to_end_samples_per_s']:.2f} |")
+        lines.append(f"| ratio 2/1 | | | {sw['throughput_ratio']:.2f} | | | | {sw['end_to_end_ratio']:.2f} |")
+    return "\n".join(lines)
+
+
+def write_benchmark(report: dict, path: Path) -> Path:
+    """Write the report as JSON atomically."""
+    from orchestrator.files import write_atomic
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return write_atomic(path, json.dumps(report, indent=2) + "\n")

@@ -1,0 +1,362 @@
+"""The robot side of a Monte-Carlo campaign: what is perturbed, what is measured, the summary.
+
+The generic machinery (:mod:`orchestrator.sweep`) runs a campaign from two callables; this
+module supplies them for the 5R scenario, plus the summary and figures:
+
+- :func:`perturbation_for` binds a :class:`PerturbationModel` to a scenario (the components
+  running ``Plant5R.fmu``, ``TcpEstimator.fmu`` and ``Reference.fmu``): a picklable callable
+  ``(sample_id, seed) -> {component: {parameter: value}}``.
+- :class:`SampleMetrics`: ``(result, context) -> {metric: value}``: the flattened summary of
+  :func:`analysis.metrics.summarise_run` (the metric code of ``orchestrator run``), plus the
+  checks of the design's hypotheses along the run (:func:`guarantee_checks`).
+
+The campaign's summary, table and figure come from its rows (:mod:`analysis.campaign`).
+
+Randomness. Sample ``i`` of a campaign with seed ``s`` draws everything from
+``numpy.random.SeedSequence([s, i])``, spawned into four independent streams (plant
+parameters, initial position, encoder, reference): a sample is reproducible on its own, and
+changing one group's bounds does not change the values drawn for the others.
+
+Perturbation models (bounds; ``docs/campaign.md`` explains the choice):
+
+``design`` (within the designed uncertainty)
+    each mass (m_c, m_L1, m_L2, m_l1, m_l2) and each inertia (I_L1, I_L2, I_l1, I_l2, I_c)
+    of the REAL plant × (1 + U(−10 %, +10 %)), independently; each link length (L1, L2,
+    l1, l2) + U(−0.25, +0.25) mm; the initial TCP position r(0) + U(−5, +5) mm per axis (at
+    rest); the encoder resolution from {0 (ideal), 2^14, 2^16, 2^18} counts per revolution;
+    the reference phase φ ~ U(0, 2π) of its slowest axis, applied as a time shift of the
+    whole figure (phase_x += φ f_x / f_slow, phase_y += φ f_y / f_slow: the scenario's path,
+    started at another point of it; independent phases would move the Lissajous figure into
+    the cut corners of the workspace, where the reference is not admissible).
+``beyond`` (past the designed uncertainty)
+    as ``design``, but every mass and inertia × k · (1 + U(−2 %, +2 %)) with one factor
+    k ~ U(1, 5) per sample: the campaign maps where the guarantees stop holding.
+
+Within the design is checked per sample, along the run (:func:`guarantee_checks`): the
+tube argument x_{k+1} − x̄_{k+1} = A_K (x_k − x̄_k) + w_k ∈ A_K Φ_K ⊕ W ⊆ Φ_K needs every
+REALISED one-step disturbance w_k = x̂_{k+1} − A x̂_k − B u_k to lie in W, and the bound on
+the true state needs every estimation error x_k − x̂_k to lie in V. ``w_gauge_max`` and
+``v_gauge_max`` are the largest Minkowski gauges (≤ 1: inside), ``within_design`` both ≤ 1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from analysis import signals as sig
+from analysis.metrics import summarise_run
+
+# Imported here, before a worker loads any FMU: importing scipy.optimize (HiGHS) AFTER the
+# pythonfmu FMUs were loaded makes the Dask worker process abort at exit (glibc "free():
+# corrupted unsorted chunks"); unpickling the campaign's callables imports this module first.
+from fmus.design.polytope import Polytope
+from fmus.runtime.control.design_data import ControllerDesign, HalfSpaces, load_design
+from fmus.runtime.robot import REAL
+from orchestrator.results import SimulationResult
+
+from .errors import RobotCosimError
+from .preflight import InadmissibleReferenceError, check_reference, reference_of
+
+__all__ = ["MODELS", "PerturbationModel", "BoundPerturbation", "SampleMetrics", "perturbation_for",
+           "guarantee_checks", "true_tube_violations", "gauge", "a_priori_envelope",
+           "MASS_NAMES", "INERTIA_NAMES", "LENGTH_NAMES"]
+
+PLANT_FMU = "Plant5R.fmu"
+ESTIMATOR_FMU = "TcpEstimator.fmu"
+REFERENCE_FMU = "Reference.fmu"
+MASS_NAMES = ("m_c", "m_L1", "m_L2", "m_l1", "m_l2")
+INERTIA_NAMES = ("I_L1", "I_L2", "I_l1", "I_l2", "I_c")
+LENGTH_NAMES = ("L1", "L2", "l1", "l2")
+
+
+class CampaignSetupError(RobotCosimError, ValueError):
+    """The scenario does not fit the perturbation model (a component is missing)."""
+
+
+# --------------------------------------------------------------------------------------
+# perturbation models
+
+
+@dataclass(frozen=True)
+class PerturbationModel:
+    """Bounds of the random perturbations of one sample (see the module docstring).
+
+    Relative ranges multiply the nominal value by ``1 + U(lo, hi)``; ``common_scale``
+    (when not None) multiplies every mass and inertia by one extra factor ``U(lo, hi)``
+    per sample.
+    """
+
+    name: str
+    description: str
+    mass_rel: tuple[float, float] = (-0.10, 0.10)
+    inertia_rel: tuple[float, float] = (-0.10, 0.10)
+    length_abs: tuple[float, float] = (-0.25e-3, 0.25e-3)
+    start_offset: float = 5e-3
+    encoder_counts: tuple[int, ...] = (0, 2 ** 14, 2 ** 16, 2 ** 18)
+    phase_range: tuple[float, float] = (0.0, 2.0 * math.pi)
+    common_scale: tuple[float, float] | None = None
+
+    def bounds(self) -> dict[str, Any]:
+        """The bounds as plain data (for campaign.json and the docs)."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
+
+
+MODELS: dict[str, PerturbationModel] = {
+    "design": PerturbationModel(
+        "design", "within the designed uncertainty: masses and inertias ±10 %, link lengths "
+                  "±0.25 mm, start ±5 mm, encoder {0, 2^14, 2^16, 2^18}, reference time shift "
+                  "(phase U(0, 2π))"),
+    "beyond": PerturbationModel(
+        "beyond", "past the designed uncertainty: masses and inertias × k (1 ± 2 %), k ~ U(1, 5); "
+                  "the rest as 'design'",
+        mass_rel=(-0.02, 0.02), inertia_rel=(-0.02, 0.02), common_scale=(1.0, 5.0)),
+}
+
+
+def component_of(scenario: Any, fmu_name: str) -> str:
+    """Name of the scenario component running ``fmu_name`` (raises if there is none)."""
+    for name, component in scenario.components.items():
+        if component.fmu.name == fmu_name:
+            return name
+    raise CampaignSetupError(f"the scenario has no component running {fmu_name}; the campaign "
+                             f"perturbs the plant, the estimator and the reference")
+
+
+@dataclass(frozen=True)
+class BoundPerturbation:
+    """A :class:`PerturbationModel` bound to a scenario: ``(sample_id, seed) -> overrides``."""
+
+    model: PerturbationModel
+    plant: str
+    estimator: str
+    reference: str
+    nominal: Mapping[str, float]
+    start: tuple[float, float]
+    phases: tuple[float, float] = (0.0, 0.0)
+    frequencies: tuple[float, float] = (1.0, 1.0)
+
+    def __call__(self, sample_id: int, seed: int) -> dict[str, dict[str, Any]]:
+        m = self.model
+        plant_rng, start_rng, encoder_rng, reference_rng = (
+            np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), int(sample_id)]).spawn(4))
+        scale = 1.0 if m.common_scale is None else float(plant_rng.uniform(*m.common_scale))
+        plant: dict[str, Any] = {}
+        for names, (lo, hi) in ((MASS_NAMES, m.mass_rel), (INERTIA_NAMES, m.inertia_rel)):
+            for name in names:
+                plant[name] = float(self.nominal[name] * scale * (1.0 + plant_rng.uniform(lo, hi)))
+        for name in LENGTH_NAMES:
+            plant[name] = float(self.nominal[name] + plant_rng.uniform(*m.length_abs))
+        offset = start_rng.uniform(-m.start_offset, m.start_offset, size=2)
+        plant["x0"] = float(self.start[0] + offset[0])
+        plant["y0"] = float(self.start[1] + offset[1])
+        counts = int(m.encoder_counts[int(encoder_rng.integers(len(m.encoder_counts)))])
+        # a time shift of the whole figure: phase phi of the slowest axis, the other axis
+        # shifted by the same time (the path is the scenario's, started at another point)
+        phi = float(reference_rng.uniform(*m.phase_range))
+        positive = [f for f in self.frequencies if f > 0.0]
+        slow = min(positive) if positive else 1.0
+        phase = [math.fmod(p0 + phi * f / slow, 2.0 * math.pi) for p0, f in zip(self.phases, self.frequencies)]
+        return {self.plant: plant,
+                self.estimator: {"counts_per_revolution": counts},
+                self.reference: {"phase_x": phase[0], "phase_y": phase[1]}}
+
+
+def perturbation_for(scenario: Any, model: str | PerturbationModel = "design") -> BoundPerturbation:
+    """Bind ``model`` (a name of :data:`MODELS` or a model) to ``scenario``.
+
+    Nominal plant values: Table 1's real robot with the scenario's plant parameters on top;
+    the start position is the reference at the start time.
+    """
+    if isinstance(model, str):
+        if model not in MODELS:
+            raise CampaignSetupError(f"unknown perturbation model '{model}' (known: {', '.join(MODELS)})")
+        model = MODELS[model]
+    plant = component_of(scenario, PLANT_FMU)
+    nominal = {**REAL.as_dict(), **{k: float(v) for k, v in scenario.components[plant].parameters.items()
+                                    if isinstance(v, (int, float))}}
+    try:
+        reference = reference_of(scenario)
+    except InadmissibleReferenceError as exc:
+        raise CampaignSetupError(str(exc)) from None
+    if reference is None:
+        raise CampaignSetupError(f"the scenario has no component running {REFERENCE_FMU}")
+    x, y = reference.sample(scenario.start_time)[:2]
+    return BoundPerturbation(model, plant, component_of(scenario, ESTIMATOR_FMU),
+                             component_of(scenario, REFERENCE_FMU), nominal, (float(x), float(y)),
+                             (reference.phase_x, reference.phase_y),
+                             (reference.frequency_x, reference.frequency_y))
+
+
+# --------------------------------------------------------------------------------------
+# checks of the design's hypotheses along a run
+
+
+def gauge(hs: HalfSpaces, z: np.ndarray) -> np.ndarray:
+    """Minkowski gauge of each row of ``z`` w.r.t. ``{H z ≤ h}`` (needs h > 0): ≤ 1 inside."""
+    if not np.all(hs.h > 0):
+        raise ValueError("the gauge needs a set with the origin in its interior (h > 0)")
+    z = np.atleast_2d(z)
+    if not len(z):
+        return np.zeros(0)
+    with np.errstate(invalid="ignore"):
+        g = np.max((z @ hs.H.T) / hs.h, axis=1)
+    return np.where(np.isfinite(g), np.maximum(g, 0.0), np.inf)
+
+
+_SUM_CACHE: dict[int, tuple[ControllerDesign, np.ndarray]] = {}
+
+
+def phi_plus_v(design: ControllerDesign) -> HalfSpaces:
+    """An H-representation of an outer bound of Φ_K ⊕ V: Φ_K's rows with h_Φ + h_V(row).
+
+    ``h_V`` is V's support function (one LP per row). Φ_K's rows are its facets, so this
+    is the tightest bound with those normals.
+    """
+    cached = _SUM_CACHE.get(id(design))
+    if cached is None or cached[0] is not design:
+        V = Polytope(design.sets["V"].H, design.sets["V"].h)
+        h = np.array([V.support(row) for row in design.sets["Phi"].H])
+        _SUM_CACHE[id(design)] = cached = (design, h)
+    return HalfSpaces(design.sets["Phi"].H, design.sets["Phi"].h + cached[1])
+
+
+def _state(result: SimulationResult, names: Sequence[str]) -> np.ndarray:
+    return np.column_stack([result.column(n) for n in names])
+
+
+def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol: float = 1e-9) -> int | None:
+    """Rows whose TRUE state x violates x̄*(0) ⊕ Φ_K ⊕ V (MPC runs; None otherwise)."""
+    if not sig.is_mpc(result) or not all(n in result for n in sig.XBAR_STATE):
+        return None
+    dev = _state(result, sig.TRUE_STATE) - _state(result, sig.XBAR_STATE)
+    hs = phi_plus_v(design)
+    with np.errstate(invalid="ignore"):
+        v = np.max(dev @ hs.H.T - hs.h, axis=1)
+    return int(np.count_nonzero(~(v <= tol)))
+
+
+def guarantee_checks(result: SimulationResult, design: ControllerDesign) -> dict[str, Any]:
+    """The design's hypotheses along one run.
+
+    Returns ``w_gauge_max`` / ``w_outside_W`` (largest gauge and count of the realised
+    w_k = x̂_{k+1} − A x̂_k − B u_k w.r.t. W; u = the controller's ``u_x, u_y``),
+    ``v_gauge_max`` / ``v_outside_V`` (the same for the estimation error x_k − x̂_k w.r.t.
+    V), ``within_design`` (both gauges ≤ 1 + 1e-9) and ``true_tube_violations``.
+    """
+    xh = _state(result, sig.EST_STATE)
+    x = _state(result, sig.TRUE_STATE)
+    u = _state(result, (sig.U_X, sig.U_Y))
+    w = xh[1:] - xh[:-1] @ design.A.T - u[:-1] @ design.B.T
+    gw = gauge(design.sets["W"], w)
+    gv = gauge(design.sets["V"], x - xh)
+    w_max = float(np.max(gw)) if gw.size else 0.0
+    v_max = float(np.max(gv)) if gv.size else 0.0
+    return {
+        "w_gauge_max": w_max,
+        "w_outside_W": int(np.count_nonzero(gw > 1.0 + 1e-9)),
+        "v_gauge_max": v_max,
+        "v_outside_V": int(np.count_nonzero(gv > 1.0 + 1e-9)),
+        "within_design": bool(w_max <= 1.0 + 1e-9 and v_max <= 1.0 + 1e-9),
+        "true_tube_violations": true_tube_violations(result, design),
+    }
+
+
+def _flatten(summary: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in summary.items():
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+_DESIGNS: dict[str, ControllerDesign] = {}
+_DROPPED_SUMMARY_KEYS = ("schema", "controller", "settings", "solve_time_source")
+
+
+@dataclass(frozen=True)
+class SampleMetrics:
+    """``evaluate`` of a campaign: the flattened run summary plus :func:`guarantee_checks`.
+
+    Also ``plant_mass_ratio`` (total mass of the sample's plant / that of the real robot
+    the design was made for) and ``reference_admissible`` (the sample's reference passes
+    :func:`robot_cosim.preflight.check_reference`). The design is read from ``design_path``
+    once per process.
+    """
+
+    design_path: str
+
+    def design(self) -> ControllerDesign:
+        design = _DESIGNS.get(self.design_path)
+        if design is None:
+            design = _DESIGNS[self.design_path] = load_design(self.design_path)
+        return design
+
+    def __call__(self, result: SimulationResult, context: Mapping[str, Any]) -> dict[str, Any]:
+        design = self.design()
+        summary = summarise_run(result, design, controller=str(context.get("variant")), settings={})
+        row = _flatten({k: v for k, v in summary.items() if k not in _DROPPED_SUMMARY_KEYS})
+        row.update(guarantee_checks(result, design))
+        parameters = context.get("parameters", {})
+        scenario = context.get("scenario")
+        real = design.raw.get("real") or REAL.as_dict()
+        row["plant_mass_ratio"] = None
+        row["reference_admissible"] = None
+        if scenario is not None:
+            plant = component_of(scenario, PLANT_FMU)
+            values = {**real, **dict(scenario.components[plant].parameters), **dict(parameters.get(plant, {}))}
+            row["plant_mass_ratio"] = (sum(float(values[n]) for n in MASS_NAMES)
+                                       / sum(float(real[n]) for n in MASS_NAMES))
+            row["reference_admissible"] = _admissible(scenario, parameters, design)
+        return row
+
+
+def _admissible(scenario: Any, parameters: Mapping[str, Mapping[str, Any]], design: ControllerDesign) -> bool:
+    components = {name: dataclasses.replace(c, parameters={**c.parameters, **dict(parameters.get(name, {}))})
+                  for name, c in scenario.components.items()}
+    try:
+        check_reference(dataclasses.replace(scenario, components=components), design)
+    except InadmissibleReferenceError:
+        return False
+    return True
+
+
+# --------------------------------------------------------------------------------------
+# a-priori check of the design envelope (slow: one W sampling of the design per call)
+
+
+def a_priori_envelope(real_overrides: Sequence[Mapping[str, float]],
+                      config_path: str | os.PathLike | None = None) -> list[dict[str, list[float]]]:
+    """W and V of the design's own sampling (``fmus.design.robot_sets``) for plants with
+    each of ``real_overrides``, relative to the nominal design's W and V (about 3 s each).
+
+    Returns one ``{"W_ratio": [x, y, vx, vy], "V_ratio": [...]}`` per override: the sampled
+    max |w_i| over X × U / W_i (W with the design's margin) and V_i(perturbed) / V_i. A
+    ratio above 1: the perturbed plant can produce, somewhere in X × U, a disturbance the
+    design did not plan for. (:func:`guarantee_checks` checks the disturbances a run
+    actually meets, which is what the tube's invariance needs.)
+    """
+    from fmus.design.config import load_design_config
+    from fmus.design.robot_sets import disturbance_set, estimation_error_set, input_set
+
+    base = load_design_config(config_path)
+    U = input_set(base).U  # U depends on the identified model only
+    W0, V0 = disturbance_set(base, U).half_widths, estimation_error_set(base).half_widths
+    out = []
+    for overrides in real_overrides:
+        config = load_design_config(config_path, {"robot": {"real": dict(overrides)}})
+        out.append({"W_ratio": (disturbance_set(config, U).raw_max / W0).tolist(),
+                    "V_ratio": (estimation_error_set(config).half_widths / V0).tolist()})
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# campaign summary

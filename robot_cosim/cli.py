@@ -1,0 +1,141 @@
+"""``python -m orchestrator``: the command line of the 5R robot co-simulation.
+
+``run [SCENARIO] [--controller NAME,...|all] [--out DIR]`` co-simulates a scenario once per
+selected variant (the paper scenario names its variants after the controllers: ``rmpct``,
+``rmpc``, ``ctc``, ``ctc-nff``), building the FMUs first when they are missing or stale; per
+variant it writes ``DIR/<variant>/signals.csv`` (every signal, first column ``time``) and
+``summary.json``, then the plots and ``report.md`` of :mod:`analysis`, and prints the
+comparison table. ``run --ssp FILE`` runs the system of an SSP archive instead.
+``export`` writes the FMUs and one SSP 1.0 archive per variant (default ``build/ssp``);
+``sweep`` runs a Monte-Carlo campaign on Dask; ``bench`` measures the step costs;
+``tune-ctc`` searches the CTC gains. The handlers are in :mod:`.commands`.
+
+Errors are one line ``error: ...`` on stderr and exit code 1; every package's base error
+is caught here, once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+
+from analysis.errors import AnalysisError
+from fmus.runtime.errors import FmusError
+from orchestrator.errors import OrchestratorError
+
+from . import commands
+from .errors import RobotCosimError
+from .system import DEFAULT_FMU_DIR
+
+DEFAULT_OUT = "results"
+DEFAULT_EXPORT_DIR = os.path.join("build", "ssp")
+SCENARIO_HELP = "scenario TOML (default: the paper's scenario)"
+#: The errors a command reports as one line (anything else is a bug and shows its traceback).
+REPORTED_ERRORS = (RobotCosimError, FmusError, OrchestratorError, AnalysisError)
+
+
+def _common(parser: argparse.ArgumentParser, *, controller: bool = True, build: bool = True) -> None:
+    """The arguments most commands share: scenario, variants, FMU folder, stop time."""
+    parser.add_argument("scenario", nargs="?", help=SCENARIO_HELP)
+    if controller:
+        parser.add_argument("--controller", "-c", default="all",
+                            help="variant(s), comma-separated, or 'all' (default)")
+    parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR),
+                        help="folder of the FMUs, built there if missing or stale (default: %(default)s)")
+    if build:
+        parser.add_argument("--no-build", action="store_true", help="use the FMUs in --fmu-dir as they are")
+    parser.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time [s]")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m orchestrator``."""
+    parser = argparse.ArgumentParser(prog="python -m orchestrator",
+                                     description="Co-simulate the 5R RMPC-T system with fmpy.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="co-simulate a scenario for one or all controllers")
+    _common(run)
+    run.add_argument("--out", "-o", default=DEFAULT_OUT, help="results folder (default: %(default)s)")
+    run.add_argument("--ssp", metavar="FILE", default=None,
+                     help="run the system of an SSP archive instead of a TOML scenario "
+                          "(FMUs from the archive; --fmu-dir and --no-build do not apply)")
+    run.add_argument("--master", choices=("gauss-seidel", "jacobi"), default=None,
+                     help="override the master algorithm of the scenario or SSP")
+    run.set_defaults(handler=commands.command_run)
+
+    export = sub.add_parser("export", help="write the FMUs and an SSP 1.0 archive per variant, "
+                                           "for other co-simulation tools")
+    _common(export)
+    export.add_argument("--out", "-o", default=DEFAULT_EXPORT_DIR, help="output folder (default: %(default)s)")
+    export.set_defaults(handler=commands.command_export)
+
+    sweep = sub.add_parser("sweep", help="Monte-Carlo campaign of perturbed runs on Dask (resumable)")
+    _common(sweep)
+    sweep.add_argument("--samples", "-n", type=int, required=True, help="samples per controller")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", "-w", type=int, default=None,
+                       help="worker processes of the local Dask cluster (default: the CPU count)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="use the running Dask scheduler at ADDRESS (e.g. tcp://host:8786); its "
+                            "workers need the project installed and the FMU folder at the same path")
+    sweep.add_argument("--out", "-o", default="campaign", help="campaign folder (default: %(default)s)")
+    sweep.add_argument("--seed", type=int, default=0, help="campaign seed (default: %(default)s)")
+    sweep.add_argument("--perturbation", "-p", default="design", choices=("design", "beyond"),
+                       help="perturbation model (docs/campaign.md; default: %(default)s)")
+    sweep.set_defaults(handler=commands.command_sweep)
+
+    bench = sub.add_parser("bench", help="benchmark: per-block step cost through FMI and in-process, whole runs")
+    _common(bench, controller=False)
+    bench.add_argument("--out", "-o", default=None, help="write the figures as JSON to this file")
+    bench.add_argument("--repeats", type=int, default=5, help="passes over the run per measurement (default: 5)")
+    bench.add_argument("--sweep-samples", type=int, default=120,
+                       help="samples of the 1- and 2-worker sweep throughput runs (0: skip; default 120)")
+    bench.add_argument("--sweep-pairs", type=int, default=3,
+                       help="alternating 1-worker / 2-worker sweep runs, medians reported (default 3)")
+    bench.set_defaults(handler=commands.command_bench)
+
+    tune = sub.add_parser("tune-ctc", help="search the CTC gains: best MSE that respects the limits")
+    _common(tune, controller=False)
+    tune.add_argument("--omega", type=float, nargs="+", help="natural frequencies to try [1/s]")
+    tune.set_defaults(handler=commands.command_tune_ctc)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit code: 0 on success, 1 on a reported error, 130 when interrupted (2 for a
+        usage error, from argparse).
+    """
+    args = build_parser().parse_args(argv)
+    try:
+        return args.handler(args)
+    except REPORTED_ERRORS as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+def run_and_exit() -> None:
+    """Run :func:`main` and end the process with its exit code, without interpreter teardown.
+
+    pythonfmu 0.7's native layer can leave the heap in a state that glibc rejects during the
+    interpreter's teardown (an abort *after* all results are written), which would turn a
+    successful command into a crash (see the README's "Known limits").
+    """
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

@@ -1,0 +1,300 @@
+"""The commands of ``python -m orchestrator``: run, export, sweep, bench, tune-ctc.
+
+Each ``command_*`` takes the parsed arguments and a ``log`` callable, returns the exit code,
+and raises the packages' errors (caught once, in :func:`robot_cosim.cli.main`). Results are
+written through :func:`orchestrator.files.staged_output`: a failed command leaves the
+previous results (or nothing) behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from orchestrator.files import staged_output
+from orchestrator.master import simulate
+from orchestrator.results import write_csv
+
+from .errors import CommandError
+from .progress import Progress
+from .system import (
+    RobotSystem,
+    build_step,
+    default_scenario,
+    design_in_fmus,
+    display_path,
+    prepare_robot_system,
+    read_scenario,
+    run_settings,
+    select_variants,
+)
+
+Log = Callable[[str], Any]
+
+
+def _system(args: argparse.Namespace, log: Log | None, **overrides: Any) -> RobotSystem:
+    return prepare_robot_system(args.scenario, args.fmu_dir, controller=args.controller, no_build=args.no_build,
+                                stop_time=args.stop_time, log=log, **overrides)
+
+
+def command_run(args: argparse.Namespace, log: Log = print) -> int:
+    """``run``: co-simulate every selected variant, summarise, plot, report."""
+    if args.ssp:
+        return command_run_ssp(args, log)
+    from analysis.metrics import summarise_run, write_summary_json
+    from analysis.report import format_comparison_table, write_report
+
+    system = _system(args, log, master=args.master)
+    scenario, out = system.scenario, Path(args.out)
+    summaries = {}
+    with staged_output(out) as stage:
+        log(f"Co-simulating {system.scenario_path.name}: {scenario.stop_time - scenario.start_time:g} s at "
+            f"{scenario.step_size * 1000:g} ms steps, {scenario.master}")
+        for variant in system.variants:
+            label = variant or "run"
+            progress = Progress(label)
+            result = simulate(scenario, variant=variant, progress=progress)
+            wall = progress.done(scenario.stop_time - scenario.start_time)
+            folder = stage / label
+            folder.mkdir()
+            write_csv(result, folder / "signals.csv")
+            settings = run_settings(scenario.with_variant(variant), wall,
+                                    scenario=display_path(system.scenario_path), fmu_dir=display_path(system.fmu_dir))
+            summaries[label] = summarise_run(result, system.design, controller=label, settings=settings)
+            write_summary_json(summaries[label], folder / "summary.json")
+        shutil.copy2(system.design_path, stage / "design.json")
+        write_report(stage, title=out.resolve().name)
+    log("")
+    log(format_comparison_table(summaries))
+    log(f"\nResults in {out}/ (report: {out / 'report.md'})")
+    return 0
+
+
+def command_run_ssp(args: argparse.Namespace, log: Log = print) -> int:
+    """``run --ssp FILE``: co-simulate the one system of an SSP archive.
+
+    The master settings come from the archive's orchestrator annotation (a foreign SSP gets
+    the documented defaults); ``--master`` and ``--stop-time`` override. Writes
+    ``DIR/<file stem>/signals.csv``, and for the robot system (a controller FMU embeds
+    ``design.json``) also ``summary.json``, ``design.json`` and the report.
+    """
+    from analysis import signals as sig
+    from analysis.metrics import summarise_run, write_summary_json
+    from analysis.report import format_comparison_table, write_report
+    from orchestrator.ssp import open_ssp
+
+    from .preflight import check_reference
+
+    if args.scenario:
+        raise CommandError("give either a SCENARIO or --ssp FILE, not both")
+    if args.controller not in (None, "all"):
+        raise CommandError("--controller selects variants of a TOML scenario; an SSP file holds "
+                           "one system (export one .ssp per variant)")
+    ssp_path = Path(args.ssp)
+    label = ssp_path.stem if ssp_path.suffix else ssp_path.name
+    out = Path(args.out)
+    summaries: dict[str, Any] = {}
+    with open_ssp(ssp_path, stop_time=args.stop_time, master=args.master) as scenario, \
+            staged_output(out) as stage:
+        design = design_in_fmus(scenario, stage / "design.json")
+        if design is not None:
+            check_reference(scenario, design)
+        log(f"Co-simulating {ssp_path.name}: {scenario.stop_time - scenario.start_time:g} s at "
+            f"{scenario.step_size * 1000:g} ms steps, {scenario.master}")
+        progress = Progress(label)
+        result = simulate(scenario, progress=progress)
+        wall = progress.done(scenario.stop_time - scenario.start_time)
+        folder = stage / label
+        folder.mkdir()
+        write_csv(result, folder / "signals.csv")
+        if design is not None and all(name in result for name in sig.REQUIRED):
+            settings = run_settings(scenario, wall, ssp=display_path(ssp_path))
+            summaries[label] = summarise_run(result, design, controller=label, settings=settings)
+            write_summary_json(summaries[label], folder / "summary.json")
+            write_report(stage, title=out.resolve().name)
+        else:
+            (stage / "design.json").unlink(missing_ok=True)
+    log("")
+    if summaries:
+        log(format_comparison_table(summaries))
+        log(f"\nResults in {out}/ (report: {out / 'report.md'})")
+    else:
+        log(f"Signals in {out / label / 'signals.csv'} (not the robot system: no summary or report)")
+    return 0
+
+
+def command_export(args: argparse.Namespace, log: Log = print) -> int:
+    """``export``: the FMUs, ``design.json`` and one SSP 1.0 archive per selected variant."""
+    from orchestrator.ssp import write_ssp
+
+    scenario_path = Path(args.scenario) if args.scenario else default_scenario()
+    fmu_dir = Path(args.fmu_dir)
+    if not args.no_build:
+        build_step(fmu_dir, log)
+    scenario = read_scenario(scenario_path, fmu_dir, args.stop_time)
+    variants = select_variants(scenario, args.controller)
+    out = Path(args.out)
+    copied: dict[str, Path] = {}
+    with staged_output(out) as stage:
+        for variant in variants:
+            sc = scenario.with_variant(variant)
+            label = variant or scenario_path.stem
+            target = stage / f"{label}.ssp"
+            write_ssp(sc, target, name=f"{scenario_path.stem}-{label}",
+                      description=scenario_path.name + (f", variant {variant}" if variant else ""))
+            log(f"  {target.name:<13} written      {out / target.name}")
+            for component in sc.components.values():
+                source = component.fmu.resolve()
+                previous = copied.get(component.fmu.name)
+                if previous is not None and previous != source:
+                    raise CommandError(f"two different FMUs are named {component.fmu.name}: "
+                                       f"{previous} and {source}")
+                if previous is None:
+                    shutil.copy2(source, stage / component.fmu.name)
+                    copied[component.fmu.name] = source
+        design = fmu_dir / "design.json"
+        if design.is_file():
+            shutil.copy2(design, stage / "design.json")
+    log(f"FMUs ({', '.join(sorted(copied))}) and {len(variants)} SSP file(s) in {out}/")
+    return 0
+
+
+def command_bench(args: argparse.Namespace, log: Log = print) -> int:
+    """``bench``: per-block step cost through FMI and in-process, whole co-simulations, sweeps."""
+    from .benchmark import add_sweep_throughput, format_benchmark, run_benchmark, write_benchmark
+
+    if args.repeats < 1:
+        raise CommandError(f"--repeats must be at least 1, got {args.repeats}")
+    if args.sweep_samples < 0:
+        raise CommandError(f"--sweep-samples must be 0 (skip) or more, got {args.sweep_samples}")
+    if args.sweep_pairs < 1:
+        raise CommandError(f"--sweep-pairs must be at least 1, got {args.sweep_pairs}")
+    system = prepare_robot_system(args.scenario, args.fmu_dir, controller=None, no_build=args.no_build,
+                                  stop_time=args.stop_time, log=None)
+    scenario = system.scenario
+    log(f"Benchmark of {scenario.label} ({scenario.n_steps} steps per run, {args.repeats} passes):")
+    report = run_benchmark(scenario, system.design, system.design_path, repeats=args.repeats, log=log)
+    if args.sweep_samples > 0:
+        add_sweep_throughput(report, scenario.path, system.fmu_dir, samples=args.sweep_samples,
+                             pairs=args.sweep_pairs, log=log)
+    log("")
+    log(format_benchmark(report))
+    if args.out:
+        log(f"\nwrote {write_benchmark(report, Path(args.out))}")
+    return 0
+
+
+def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
+    """``sweep``: a Monte-Carlo campaign of perturbed runs on Dask, resumable.
+
+    Writes ``DIR/campaign.csv`` (a row per sample and variant, appended as samples finish),
+    ``DIR/campaign.json`` (what the rows depend on), and at the end ``DIR/summary.json``,
+    ``DIR/mse_distribution.png`` and ``DIR/worst_<controller>.png`` (the worst sample of
+    each controller, re-run here). Re-running the same command skips the samples done.
+    Everything the arguments decide is checked before anything is written.
+    """
+    from analysis.campaign import format_campaign_table, plot_mse_distribution, summarise_campaign, worst_sample
+    from analysis.metrics import write_summary_json
+    from analysis.plots import plot_paths
+    from orchestrator import sweep
+
+    from .campaign import SampleMetrics, perturbation_for
+
+    if args.samples < 1:
+        raise CommandError(f"--samples must be at least 1, got {args.samples}")
+    if args.workers is not None and args.workers < 1:
+        raise CommandError(f"--workers must be at least 1, got {args.workers}")
+    if args.seed < 0:
+        raise CommandError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.stop_time is not None and not (0.0 < args.stop_time < float("inf")):
+        raise CommandError(f"--stop-time must be a positive number of seconds, got {args.stop_time}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CommandError(f"--out {out} is a file, not a folder")
+    system = _system(args, log)
+    scenario, variants = system.scenario, system.variants
+    perturb = perturbation_for(scenario, args.perturbation)
+    fmu_files = sorted({c.fmu for v in (scenario.variants or [None])
+                        for c in scenario.with_variant(v).components.values()})
+    missing = [str(f) for f in fmu_files if not f.is_file()]
+    if missing:
+        raise CommandError(f"FMU file not found: {missing[0]}")
+    identity = {
+        "scenario": str(system.scenario_path.resolve()),
+        "scenario_sha256": sweep.file_digest([system.scenario_path]),
+        "start_time": scenario.start_time, "stop_time": scenario.stop_time,
+        "step_size": scenario.step_size, "master": scenario.master,
+        "seed": args.seed,
+        "perturbation": perturb.model.bounds(),
+        "fmus_sha256": sweep.file_digest(fmu_files),
+        "design_sha256": sweep.file_digest([system.design_path]),
+    }
+    campaign = sweep.Campaign(scenario=scenario, variants=tuple(variants), samples=args.samples,
+                              seed=args.seed, perturb=perturb,
+                              evaluate=SampleMetrics(str(system.design_path.resolve())), identity=identity)
+    sweep.validate_campaign(campaign)
+    sweep.check_resume(out, identity)
+
+    where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else \
+        f"a local Dask cluster of {args.workers or os.cpu_count() or 1} worker process(es)"
+    log(f"Campaign: {args.samples} sample(s) x {len(variants)} controller(s) "
+        f"({', '.join(v or 'run' for v in variants)}), {scenario.stop_time - scenario.start_time:g} s each, "
+        f"perturbation '{perturb.model.name}', seed {args.seed}, on {where}")
+    started = time.perf_counter()
+    progress = Progress("sweep")
+    with sweep.open_client(args.workers, args.scheduler) as client:
+        connected = time.perf_counter()
+        outcome = sweep.run_campaign(campaign, out, client, progress=progress, log=log)
+    progress.end_line()
+    summary = summarise_campaign(outcome.rows, settings={
+        "csv": str(outcome.csv_path), "identity": identity,
+        "samples_requested": args.samples, "controllers_requested": [v or "run" for v in variants],
+        "new_rows": outcome.new_rows, "skipped": outcome.skipped,
+        "wall_time_s": time.perf_counter() - started, "lost": [list(x) for x in outcome.lost],
+        "timing": {"cluster_start_s": connected - started, "warmup_s": outcome.warmup_s,
+                   "samples_s": outcome.samples_s, "samples_per_s": outcome.samples_per_s}})
+    write_summary_json(summary, out / "summary.json")
+    plot_mse_distribution(outcome.rows, out / "mse_distribution.png")
+    for variant in variants:
+        label = variant or "run"
+        worst = worst_sample(outcome.rows, label)
+        if worst is None:
+            continue
+        sid = int(worst["sample_id"])
+        result, _ = sweep.rerun_sample(scenario, variant, sid, args.seed, perturb)
+        if result is not None:
+            plot_paths({f"{label} (worst: sample {sid})": result}, system.design, out / f"worst_{label}.png")
+    rate = f" ({outcome.samples_per_s:.1f} samples/s)" if outcome.samples_per_s else ""
+    log(f"  sweep    {outcome.new_rows} new row(s), {outcome.skipped} already done, "
+        f"{time.perf_counter() - started:.1f} s: cluster start {connected - started:.1f} s, "
+        f"warm-up {outcome.warmup_s:.1f} s, samples {outcome.samples_s:.1f} s{rate}")
+    log("")
+    log(format_campaign_table(summary))
+    log(f"\nCampaign in {out}/ ({sweep.CSV_NAME}, summary.json, mse_distribution.png, worst_*.png)")
+    if outcome.lost:
+        variant, sid, reason = outcome.lost[0]
+        raise CommandError(f"{len(outcome.lost)} sample(s) could not be run (first: {variant} sample {sid}: "
+                           f"{reason}); re-run the same command to run them")
+    return 0
+
+
+def command_tune_ctc(args: argparse.Namespace, log: Log = print) -> int:
+    """``tune-ctc``: the CTC gain search (best MSE that respects the limits); prints the table."""
+    from .ctc_tuning import DEFAULT_OMEGAS, format_tuning, tune_ctc
+
+    system = prepare_robot_system(args.scenario, args.fmu_dir, controller=None, no_build=args.no_build,
+                                  stop_time=args.stop_time, log=None)
+    results = tune_ctc(system.scenario, system.design, omegas=args.omega or DEFAULT_OMEGAS, log=log)
+    log(format_tuning(results))
+    for variant, (best, _) in results.items():
+        if best is None:
+            log(f"{variant}: no gain of the grid respects the limits")
+        else:
+            log(f"{variant}: kp = {best.kp:g}, kd = {best.kd:g} (omega_n = {best.omega_n:g} 1/s), "
+                f"mse = {best.mse:.4e} m²")
+    return 0

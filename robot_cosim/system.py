@@ -1,0 +1,215 @@
+"""The robot system as the commands see it: shipped scenarios, the build step, the design.
+
+:func:`prepare_robot_system` is the common start of ``run``, ``sweep`` and ``bench``: build
+the FMUs (and the design) when stale, read the scenario, select its variants, load the
+design and check every variant's reference against it (:mod:`.preflight`).
+"""
+
+from __future__ import annotations
+
+import tomllib
+import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from fmus.builder import DEFAULT_BUILD_DIR, build_fmus
+from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, load_design
+from orchestrator.scenario import Scenario, scenario_from_dict
+
+from .errors import CommandError
+from .preflight import check_reference
+
+DEFAULT_FMU_DIR = DEFAULT_BUILD_DIR
+SCENARIO_DIR = Path(str(resources.files(__package__) / "scenarios"))
+
+
+def default_scenario() -> Path:
+    """Path of the shipped paper scenario."""
+    return SCENARIO_DIR / "paper.toml"
+
+
+def display_path(path: Path) -> str:
+    """``path`` as a report shows it: a shipped scenario by its place in the package, a path
+    below the current folder relative to it, any other absolute.
+    """
+    path = Path(path).resolve()
+    for base, shown in ((SCENARIO_DIR.resolve(), f"{__package__}/scenarios"), (Path.cwd().resolve(), ".")):
+        if path.is_relative_to(base):
+            relative = path.relative_to(base)
+            return str(Path(shown) / relative) if shown != "." else str(relative)
+    return str(path)
+
+
+def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
+                  master: str | None = None) -> Scenario:
+    """Load the scenario at ``path`` with its FMUs resolved against ``fmu_dir``.
+
+    Parameters
+    ----------
+    path : Path
+        A scenario TOML file.
+    fmu_dir : Path
+        The folder of the FMUs, unless the scenario sets ``[simulation] fmu_dir``.
+    stop_time : float, optional
+        Replaces the scenario's ``[simulation] stop_time``.
+    master : str, optional
+        Replaces the scenario's ``[simulation] master``.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    CommandError
+        If the file is missing, a folder or not TOML (a ``ScenarioError`` if it is invalid).
+    """
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise CommandError(f"scenario {path} does not exist") from None
+    except IsADirectoryError:
+        raise CommandError(f"scenario {path} is a folder, not a TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CommandError(f"scenario {path} is not valid TOML: {exc}") from None
+    simulation = data.get("simulation")
+    if isinstance(simulation, dict):
+        simulation.setdefault("fmu_dir", str(fmu_dir.resolve()))
+        if stop_time is not None:
+            simulation["stop_time"] = stop_time
+        if master is not None:
+            simulation["master"] = master
+    return scenario_from_dict(data, base_dir=path.parent, path=path)
+
+
+def select_variants(scenario: Scenario, requested: str | None) -> list[str | None]:
+    """The variants named in ``requested`` (comma-separated; ``None`` or ``"all"``: every one).
+
+    A scenario without variants gives ``[None]`` (the scenario as it is).
+
+    Raises
+    ------
+    CommandError
+        Naming the unknown variants and the scenario's.
+    """
+    names = scenario.variants
+    if requested in (None, "all"):
+        return list(names) or [None]
+    wanted = [n.strip() for n in requested.split(",")]
+    unknown = [n for n in wanted if n not in names]
+    if unknown:
+        raise CommandError(f"unknown controller/variant {', '.join(unknown)}; "
+                           f"the scenario defines: {', '.join(names) or 'none'}")
+    return wanted
+
+
+def build_step(fmu_dir: Path, log: Callable[[str], Any] | None) -> None:
+    """Build the FMUs and the design into ``fmu_dir`` when stale (progress lines to ``log``)."""
+    if log is not None:
+        log(f"FMUs in {fmu_dir}:")
+    build_fmus(fmu_dir, log=log or (lambda line: None))
+
+
+@dataclass(frozen=True)
+class RobotSystem:
+    """What a command works on: the scenario, its selected variants and the design.
+
+    Attributes
+    ----------
+    scenario_path : Path
+        The scenario file.
+    fmu_dir : Path
+        The folder of the FMUs and ``design.json``.
+    scenario : Scenario
+        The scenario as read (overrides applied).
+    variants : list of str or None
+        The selected variants.
+    design : ControllerDesign
+        The design the controller FMUs embed.
+    """
+
+    scenario_path: Path
+    fmu_dir: Path
+    scenario: Scenario
+    variants: list[str | None]
+    design: ControllerDesign
+
+    @property
+    def design_path(self) -> Path:
+        """The design file."""
+        return self.fmu_dir / "design.json"
+
+
+def prepare_robot_system(scenario: str | None, fmu_dir: str | Path, *, controller: str | None = "all",
+                         no_build: bool = False, stop_time: float | None = None, master: str | None = None,
+                         log: Callable[[str], Any] | None = print) -> RobotSystem:
+    """Build (unless ``no_build``), read the scenario, select the variants, load and check the design.
+
+    Parameters
+    ----------
+    scenario : str, optional
+        The scenario file (default: the shipped paper scenario).
+    fmu_dir : str or Path
+        The folder of the FMUs.
+    controller : str, optional
+        The variants to select (see :func:`select_variants`).
+    no_build : bool
+        Use the FMUs as they are.
+    stop_time, master : optional
+        Overrides of the scenario's settings.
+    log : callable, optional
+        Receives the build's progress lines (``None``: quiet).
+
+    Returns
+    -------
+    RobotSystem
+
+    Raises
+    ------
+    RobotCosimError, FmusError, OrchestratorError
+        A build, scenario or design problem, or a reference the design does not admit.
+    """
+    fmu_dir = Path(fmu_dir)
+    if not no_build:
+        build_step(fmu_dir, log)
+    scenario_path = Path(scenario) if scenario else default_scenario()
+    sc = read_scenario(scenario_path, fmu_dir, stop_time, master)
+    variants = select_variants(sc, controller)
+    design = load_design(fmu_dir / "design.json")
+    for variant in variants:
+        check_reference(sc.with_variant(variant), design)
+    return RobotSystem(scenario_path, fmu_dir, sc, variants, design)
+
+
+def run_settings(run: Scenario, wall_time_s: float, **identity: Any) -> dict[str, Any]:
+    """The ``settings`` block of a run's summary: where it came from, the master, the
+    parameters and FMUs of every component (``identity`` first, e.g. the scenario or SSP).
+    """
+    components = run.components.values()
+    return {**identity, "variant": run.variant, "master": run.master,
+            "step_size": run.step_size, "stop_time": run.stop_time, "wall_time_s": wall_time_s,
+            "parameters": {c.name: dict(c.parameters) for c in components},
+            "fmus": {c.name: c.fmu.name for c in components}}
+
+
+def design_in_fmus(scenario: Scenario, target: Path) -> ControllerDesign | None:
+    """The design embedded in one of the scenario's FMUs, copied to ``target`` and loaded.
+
+    Returns ``None`` when no FMU embeds ``resources/design.json`` (not the robot system).
+    """
+    for component in scenario.components.values():
+        try:
+            with zipfile.ZipFile(component.fmu) as fmu:
+                if "resources/design.json" not in fmu.namelist():
+                    continue
+                target.write_bytes(fmu.read("resources/design.json"))
+        except (OSError, zipfile.BadZipFile):
+            continue
+        try:
+            return load_design(target)
+        except DesignFileError as exc:
+            raise CommandError(f"component '{component.name}': {exc}") from None
+    return None
