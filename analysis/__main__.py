@@ -41,12 +41,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         Exit status: 0 on success, 1 on error (2 for a usage error, from argparse).
     """
     args = _parser().parse_args(argv)
-    try:
-        from .report import ReportError, format_comparison_table, load_run, render_report
+    from .errors import AnalysisError
+    from .report import format_comparison_table, load_run, render_report
 
+    try:
         design, results, summaries = load_run(args.run_dir)
         path = render_report(args.run_dir, design, results, summaries)
-    except ReportError as exc:
+    except AnalysisError as exc:
         print(f"error: {_one_line(str(exc))}", file=sys.stderr)
         return 1
     except Exception as exc:  # noqa: BLE001 - one line, no traceback, by contract

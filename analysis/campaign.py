@@ -64,11 +64,43 @@ def _badness(row: Mapping[str, Any]) -> tuple:
 
 
 def worst_sample(rows: Sequence[Mapping[str, Any]], controller: str) -> Mapping[str, Any] | None:
-    """The worst row of ``controller``: a failed run first, then the most violations
-    (outside X, over τ_max, infeasible, outside the tube), then the largest MSE.
+    """The worst row of ``controller``.
+
+    A failed run first, then the most violations (outside X, over τ_max, infeasible, outside
+    the tube), then the largest MSE.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        Campaign rows (any variants).
+    controller : str
+        The variant whose rows are ranked.
+
+    Returns
+    -------
+    mapping or None
+        That row; ``None`` if the controller has no row.
     """
     mine = [r for r in rows if r.get("variant") == controller]
     return max(mine, key=_badness) if mine else None
+
+
+def _outside_design(row: Mapping[str, Any]) -> bool:
+    return str(row.get("within_design")) not in ("1", "True", "true")
+
+
+def _bad(row: Mapping[str, Any]) -> bool:
+    return _violating(row) or _infeasible(row) or row.get("status") != "ok"
+
+
+def _mass_ratios(rows: Sequence[Mapping[str, Any]], predicate) -> list[float]:
+    values = (_num(r.get("plant_mass_ratio")) for r in rows if predicate(r))
+    return [v for v in values if v is not None]
+
+
+def _first_mass_ratio(rows: Sequence[Mapping[str, Any]], predicate) -> float | None:
+    values = _mass_ratios(rows, predicate)
+    return min(values) if values else None
 
 
 def _rate(rows: Sequence[Mapping[str, Any]], predicate) -> float | None:
@@ -77,7 +109,7 @@ def _rate(rows: Sequence[Mapping[str, Any]], predicate) -> float | None:
 
 def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str, Any] | None = None
                        ) -> dict[str, Any]:
-    """The campaign summary per controller (rows as read back from ``campaign.csv``).
+    """The campaign summary per controller.
 
     Per controller: ``samples``, ``completed`` / ``failed`` (co-simulation stopped early),
     ``violation_rate`` (share of samples with a row of the true state outside X or a torque
@@ -89,6 +121,18 @@ def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str,
     stop holding, ``mass_ratio_first_*``: the smallest ``plant_mass_ratio`` of a sample
     outside the design / with a violation or an infeasible QP / failed, and
     ``mass_ratio_last_clean`` the largest with none of those.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        The rows as read back from ``campaign.csv`` (strings) or as evaluated.
+    settings : mapping, optional
+        Stored as the summary's ``settings`` (what the campaign was run with).
+
+    Returns
+    -------
+    dict
+        ``{"schema", "controllers": {variant: figures}, "settings"}``.
     """
     controllers = list(dict.fromkeys(r.get("variant") for r in rows))
     per: dict[str, Any] = {}
@@ -98,19 +142,7 @@ def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str,
         mpc = any(str(r.get("mpc")) in ("1", "True", "true") for r in mine)
         worst = worst_sample(mine, name)
 
-        def first_ratio(pred):
-            values = [_num(r.get("plant_mass_ratio")) for r in mine if pred(r)]
-            values = [v for v in values if v is not None]
-            return min(values) if values else None
-
-        def outside(r):
-            return str(r.get("within_design")) not in ("1", "True", "true")
-
-        def bad(r):
-            return _violating(r) or _infeasible(r) or r.get("status") != "ok"
-
-        clean = [_num(r.get("plant_mass_ratio")) for r in mine if not bad(r)]
-        clean = [v for v in clean if v is not None]
+        clean = _mass_ratios(mine, lambda r: not _bad(r))
         per[name] = {
             "samples": len(mine),
             "completed": len(ok),
@@ -119,7 +151,7 @@ def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str,
             "feasibility_rate": _rate(mine, lambda r: not _infeasible(r)) if mpc else None,
             "tube_violation_rate": _rate(mine, lambda r: _positive(r, "tube_violations")) if mpc else None,
             "true_tube_violation_rate": _rate(mine, lambda r: _positive(r, "true_tube_violations")) if mpc else None,
-            "within_design_rate": _rate(mine, lambda r: not outside(r)),
+            "within_design_rate": _rate(mine, lambda r: not _outside_design(r)),
             "reference_admissible_rate": _rate(mine, lambda r: str(r.get("reference_admissible")) in ("1", "True")),
             "rows_outside_X": int(sum(_num(r.get("violations.state_outside_X")) or 0 for r in mine)),
             "rows_over_tau_max": int(sum(_num(r.get("violations.torque_over_limit")) or 0 for r in mine)),
@@ -133,9 +165,10 @@ def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str,
             "worst_sample": None if worst is None else {
                 "sample_id": int(worst["sample_id"]), "status": worst.get("status"),
                 "mse": _num(worst.get("mse")), "error": worst.get("error") or None},
-            "mass_ratio_first_outside_design": first_ratio(outside),
-            "mass_ratio_first_violation_or_infeasible": first_ratio(lambda r: _violating(r) or _infeasible(r)),
-            "mass_ratio_first_failed": first_ratio(lambda r: r.get("status") != "ok"),
+            "mass_ratio_first_outside_design": _first_mass_ratio(mine, _outside_design),
+            "mass_ratio_first_violation_or_infeasible":
+                _first_mass_ratio(mine, lambda r: _violating(r) or _infeasible(r)),
+            "mass_ratio_first_failed": _first_mass_ratio(mine, lambda r: r.get("status") != "ok"),
             "mass_ratio_last_clean": max(clean) if clean else None,
         }
     return {"schema": "rmpct-5r.campaign-summary/1", "controllers": per, "settings": dict(settings or {})}
@@ -168,7 +201,20 @@ def format_campaign_table(summary: Mapping[str, Any]) -> str:
 
 
 def plot_mse_distribution(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike) -> Path:
-    """Histogram (log-spaced bins) of the true-TCP MSE of the completed samples per controller."""
+    """Histogram (log-spaced bins) of the true-TCP MSE of the completed samples per controller.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        Campaign rows; failed samples and non-positive MSEs are left out.
+    path : path-like
+        The PNG file, written atomically.
+
+    Returns
+    -------
+    Path
+        The figure's path.
+    """
     from . import plots
     plt = plots.plt
 

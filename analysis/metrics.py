@@ -61,6 +61,7 @@ from typing import Any
 import numpy as np
 
 from fmus.runtime.control.design_data import ControllerDesign, HalfSpaces
+from orchestrator.files import write_atomic
 from orchestrator.results import SimulationResult
 
 from . import signals as sig
@@ -342,8 +343,6 @@ def write_summary_json(summary: Mapping[str, Any], path: str | os.PathLike) -> P
     Path
         ``path``.
     """
-    from orchestrator.files import write_atomic
-
     return write_atomic(path, json.dumps(_json_ready(summary), indent=2, allow_nan=False) + "\n")
 
 
@@ -358,7 +357,7 @@ def read_summary_json(path: str | os.PathLike) -> dict[str, Any]:
     Returns
     -------
     dict
-        The summary.
+        The summary as written (a non-finite figure reads as ``None``).
 
     Raises
     ------

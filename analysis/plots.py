@@ -140,6 +140,11 @@ def _support(hs: HalfSpaces, direction: Sequence[float]) -> float | None:
     return value if status == "optimal" else None
 
 
+def _scaled(vertices: np.ndarray | None, factors: tuple[float, float]) -> np.ndarray | None:
+    """2-D vertices with each coordinate multiplied by its factor (m → mm: 1e3)."""
+    return None if vertices is None else np.asarray(vertices) * np.asarray(factors)
+
+
 def _draw(ax: Any, vertices: np.ndarray | None, label: str, style: str, fill: bool = False) -> None:
     if vertices is None:
         return
@@ -281,9 +286,9 @@ def plot_sets(design: ControllerDesign, path: str | os.PathLike) -> Path:
         ax.set_xlabel(f"{name} [m]")
         ax.set_ylabel(f"v{name} [m/s]")
         ax.set_title(f"{name}–v{name} plane (at {'yx'[axis]} = {theta_c[other]:.3g} m, v{'yx'[axis]} = 0)")
-        ax = axes[row, 1]
-        _draw(ax, section_2d(S["Phi"], dims, np.zeros(4)), r"$\Phi_K$", "Phi", fill=True)
-        ax.set_xlabel(f"{name} − {name}̄ [m]")
+        ax = axes[row, 1]  # the tube's position widths are millimetres: ticks in mm stay legible
+        _draw(ax, _scaled(section_2d(S["Phi"], dims, np.zeros(4)), (1e3, 1.0)), r"$\Phi_K$", "Phi", fill=True)
+        ax.set_xlabel(f"{name} − {name}̄ [mm]")
         ax.set_ylabel(f"v{name} − v{name}̄ [m/s]")
         ax.set_title(rf"$\Phi_K$ in the {name}–v{name} plane (other axis at 0)")
     ax = axes[0, 2]
@@ -294,15 +299,16 @@ def plot_sets(design: ControllerDesign, path: str | os.PathLike) -> Path:
     ax.set_title("input sets")
     ax.set_aspect("equal", adjustable="datalim")
     ax = axes[1, 2]
-    _draw(ax, projection_2d(S["Phi"], (0, 1)), r"$\Phi_K$ projected on (x, y)", "Phi", fill=True)
-    ax.set_xlabel("x − x̄ [m]")
-    ax.set_ylabel("y − ȳ [m]")
+    _draw(ax, _scaled(projection_2d(S["Phi"], (0, 1)), (1e3, 1e3)), r"$\Phi_K$ projected on (x, y)", "Phi",
+          fill=True)
+    ax.set_xlabel("x − x̄ [mm]")
+    ax.set_ylabel("y − ȳ [mm]")
     ax.set_title(r"tube cross-section $\Phi_K$ (x, y)")
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
         ax.autoscale_view()
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7, loc="best")
+        if ax.get_legend_handles_labels()[0]:  # the state planes' lower left corner is outside X̄'s sets
+            ax.legend(fontsize=7, loc="lower left" if ax in axes[:, 0] else "best")
     fig.suptitle("Sets of the offline design")
     return _save(fig, path)
 
@@ -400,16 +406,16 @@ def plot_torques(results: Mapping[str, SimulationResult], design: ControllerDesi
     Parameters
     ----------
     results : mapping of str to SimulationResult
-        Controller name → run.
+        The runs by controller name; each needs the torque columns.
     design : ControllerDesign
-        Supplies tau_max.
+        Its ``tau_max`` is drawn as the limit.
     path : path-like
-        PNG to write.
+        The PNG file.
 
     Returns
     -------
     Path
-        ``path``.
+        The written figure (``path``).
     """
     limit = [(design.tau_max, f"±tau_max = {design.tau_max:g} N·m", "-")]
     return _time_plot(results, sig.TAUS, ["tau1 [N·m]", "tau2 [N·m]"], [limit, limit],
@@ -423,16 +429,16 @@ def plot_speed(results: Mapping[str, SimulationResult], design: ControllerDesign
     Parameters
     ----------
     results : mapping of str to SimulationResult
-        Controller name → run.
+        The runs by controller name, with the plant's true velocity columns.
     design : ControllerDesign
         Supplies X and X̄ (bounds = their support functions along ±vx, ±vy).
     path : path-like
-        PNG to write.
+        Where the PNG goes.
 
     Returns
     -------
     Path
-        ``path``.
+        ``path``, written.
     """
     bounds = []
     for axis, name in ((2, "vx"), (3, "vy")):

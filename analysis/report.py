@@ -167,17 +167,9 @@ def format_comparison_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
 
 
 def markdown_comparison_table(summaries: Mapping[str, Mapping[str, Any]]) -> str:
-    """The comparison table as GitHub-flavoured markdown.
+    """The comparison table of :func:`format_comparison_table` as GitHub-flavoured markdown.
 
-    Parameters
-    ----------
-    summaries : mapping of str to dict
-        Controller name → summary.
-
-    Returns
-    -------
-    str
-        The table (header, alignment row, one row per controller).
+    The same cells; a header, an alignment row and one row per entry of ``summaries``.
     """
     lines = ["| " + " | ".join(_HEADER) + " |", "|" + "|".join([":---"] + ["---:"] * (len(_HEADER) - 1)) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in _table_cells(summaries)]

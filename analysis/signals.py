@@ -8,10 +8,25 @@ belongs to the same communication point t_k.
 
 from __future__ import annotations
 
-#: Number of preview steps after r(t_k) (the MPC horizon h = 3 needs j = 0..3).
-PREVIEW_STEPS = 3
-#: Quantities of the reference preview.
-PREVIEW_QUANTITIES = ("x", "y", "vx", "vy", "ax", "ay")
+from fmus.runtime.control.tube_mpc import STATUS_OPTIMAL
+from fmus.runtime.reference import PREVIEW_QUANTITIES, PREVIEW_STEPS
+
+
+def columns(component: str, variables: tuple[str, ...]) -> tuple[str, ...]:
+    """The columns ``component.variable`` of ``variables``, in their order.
+
+    Parameters
+    ----------
+    component : str
+        The component name in the scenario.
+    variables : tuple of str
+        FMU variable names.
+
+    Returns
+    -------
+    tuple of str
+    """
+    return tuple(f"{component}.{v}" for v in variables)
 
 
 def reference(quantity: str, j: int = 0) -> str:
@@ -46,11 +61,7 @@ REF_AY = reference("ay")
 REF_POSITION = (REF_X, REF_Y)
 
 # Estimated TCP state x̂ (TcpEstimator, identified geometry).
-EST_X = "estimator.x_hat"
-EST_Y = "estimator.y_hat"
-EST_VX = "estimator.vx_hat"
-EST_VY = "estimator.vy_hat"
-EST_STATE = (EST_X, EST_Y, EST_VX, EST_VY)
+EST_STATE = EST_X, EST_Y, EST_VX, EST_VY = columns("estimator", ("x_hat", "y_hat", "vx_hat", "vy_hat"))
 EST_POSITION = (EST_X, EST_Y)
 
 # Controller outputs shared by every controller.
@@ -63,32 +74,25 @@ SATURATION_COUNT = "controller.saturation_count"  # running count of clipped ste
 COMPUTE_TIME = "controller.compute_time"  # [s] wall time of the step's control computation
 
 # MPC-only controller outputs (RmpcT, Rmpc).
-XBAR_X = "controller.xbar_x"
-XBAR_Y = "controller.xbar_y"
-XBAR_VX = "controller.xbar_vx"
-XBAR_VY = "controller.xbar_vy"
-XBAR_STATE = (XBAR_X, XBAR_Y, XBAR_VX, XBAR_VY)
+XBAR_STATE = XBAR_X, XBAR_Y, XBAR_VX, XBAR_VY = columns("controller", ("xbar_x", "xbar_y", "xbar_vx", "xbar_vy"))
 UBAR_X = "controller.ubar_x"
 UBAR_Y = "controller.ubar_y"
 THETA_X = "controller.theta_x"
 THETA_Y = "controller.theta_y"
 QP_COST = "controller.qp_cost"
 SOLVE_TIME = "controller.solve_time"  # [s] wall time of the QP solver call
-QP_STATUS = "controller.qp_status"  # 1 = solved
+QP_STATUS = "controller.qp_status"  # QP_SOLVED, or a negative fallback code
 QP_ITERATIONS = "controller.qp_iterations"
 INFEASIBLE_STEPS = "controller.infeasible_steps"  # running count
-QP_SOLVED = 1
+#: ``qp_status`` of a step whose QP was solved (the controllers' own code).
+QP_SOLVED = STATUS_OPTIMAL
 
 # Plant: actuated joints and the TRUE TCP state (analysis only).
 Q1 = "plant.q1"
 Q2 = "plant.q2"
 DQ1 = "plant.dq1"
 DQ2 = "plant.dq2"
-TRUE_X = "plant.x"
-TRUE_Y = "plant.y"
-TRUE_VX = "plant.vx"
-TRUE_VY = "plant.vy"
-TRUE_STATE = (TRUE_X, TRUE_Y, TRUE_VX, TRUE_VY)
+TRUE_STATE = TRUE_X, TRUE_Y, TRUE_VX, TRUE_VY = columns("plant", ("x", "y", "vx", "vy"))
 TRUE_POSITION = (TRUE_X, TRUE_Y)
 
 #: Columns every result must have for :func:`analysis.metrics.summarise_run`.

@@ -13,7 +13,8 @@ machine it runs on, with medians and 99th percentiles over every step of several
 * the block's model called directly (``RobotPlant.step``, ``TubeMpcController.make_step`` +
   feedback linearisation, ...): the ratio to it adds the slave's own marshalling;
 * the whole co-simulation per controller: wall time and real-time factor;
-* optionally (:func:`add_sweep_throughput`) the campaign throughput with 1 and 2 workers.
+* optionally (:func:`robot_cosim.bench_sweep.add_sweep_throughput`) the campaign throughput
+  with 1 and 2 workers.
 
 All of it on the same inputs in the same process, so the ratios compare like with like
 even when the machine's speed drifts between runs.
@@ -23,7 +24,7 @@ It is a benchmark, not a test: nothing here asserts a time.
 
 from __future__ import annotations
 
-import json
+import functools
 import os
 import platform
 import tempfile
@@ -77,7 +78,28 @@ def _inputs_of(result, component: str, fmu: Path) -> tuple[list[str], np.ndarray
 
 def time_fmu_steps(fmu: Path, parameters: dict, inputs: list[str], rows: np.ndarray, step: float,
                    repeats: int) -> np.ndarray:
-    """Seconds per step (set inputs, doStep, get outputs) over ``repeats`` passes of ``rows``."""
+    """Seconds per FMU step (set inputs, doStep, get outputs) through FMI.
+
+    Parameters
+    ----------
+    fmu : Path
+        The FMU, instantiated afresh for every pass.
+    parameters : dict
+        Its parameters.
+    inputs : list of str
+        The input variables, in the columns' order of ``rows``.
+    rows : ndarray
+        One row of input values per step.
+    step : float
+        Communication step [s].
+    repeats : int
+        Passes over ``rows``.
+
+    Returns
+    -------
+    ndarray
+        One time per step and pass [s].
+    """
     from orchestrator.fmu import FMUInstance
 
     md = model_description(fmu)
@@ -92,7 +114,8 @@ def time_fmu_steps(fmu: Path, parameters: dict, inputs: list[str], rows: np.ndar
                 inst.enter_initialization_mode()
                 inst.exit_initialization_mode()
                 port_in, port_out = inst.real_port(inputs), inst.real_port(outputs)
-                set_real, get_real, do_step, handle = inst.raw_set_real, inst.raw_get_real, inst.raw_do_step, inst.handle
+                set_real, get_real, do_step = inst.raw_set_real, inst.raw_get_real, inst.raw_do_step
+                handle = inst.handle
                 clock = time.perf_counter
                 for k, row in enumerate(rows):
                     port_in.buf[:port_in.n] = row.tolist()
@@ -107,9 +130,10 @@ def time_fmu_steps(fmu: Path, parameters: dict, inputs: list[str], rows: np.ndar
 
 
 def _slave_in_process(fmu: Path, kind: str, parameters: dict, resources: Path):
-    """The FMU's own slave object, created and initialised by Python calls in FMI order
-    (what pythonfmu's C layer does), with its parameters set through ``set_real`` /
-    ``set_integer``; returns ``(slave, vr_of)``.
+    """The FMU's own slave object and its value references by name: ``(slave, vr_of)``.
+
+    Created and initialised by Python calls in FMI order (what pythonfmu's C layer does),
+    with its parameters set through ``set_real`` / ``set_integer``.
     """
     import importlib.util
 
@@ -137,8 +161,26 @@ def _slave_in_process(fmu: Path, kind: str, parameters: dict, resources: Path):
 
 def time_slave_steps(fmu: Path, kind: str, parameters: dict, inputs: list[str], rows: np.ndarray,
                      step: float, repeats: int, resources: Path) -> np.ndarray:
-    """Seconds per step of the FMU's slave driven in-process: ``set_real`` of the inputs,
-    ``do_step``, ``get_real`` of the Real outputs (the Python side of an FMI step).
+    """Seconds per step of the FMU's slave driven in-process.
+
+    A step is ``set_real`` of the inputs, ``do_step``, ``get_real`` of the Real outputs: the
+    Python side of an FMI step.
+
+    Parameters
+    ----------
+    fmu : Path
+        The FMU (its model description names the variables).
+    kind : str
+        Its model name (the slave class).
+    parameters, inputs, rows, step, repeats
+        As for :func:`time_fmu_steps`.
+    resources : Path
+        The folder the slave reads its resources (``design.json``) from.
+
+    Returns
+    -------
+    ndarray
+        One time per step and pass [s].
     """
     md = model_description(fmu)
     outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
@@ -158,7 +200,8 @@ def time_slave_steps(fmu: Path, kind: str, parameters: dict, inputs: list[str], 
     return np.array(times)
 
 
-def _direct_block(kind: str, design: ControllerDesign, parameters: dict, step: float) -> Callable[[int, np.ndarray], object]:
+def _direct_block(kind: str, design: ControllerDesign, parameters: dict,
+                  step: float) -> Callable[[int, np.ndarray], object]:
     """The in-process logic of a block as ``f(k, input_row)``, inputs in the FMU's order."""
     model = RobotParameters.from_mapping({**IDENTIFIED.as_dict(), **design.identified})
     linearisation = FeedbackLinearisation(model, design.tau_max)
@@ -195,7 +238,22 @@ def _direct_block(kind: str, design: ControllerDesign, parameters: dict, step: f
 
 def time_direct(make_block: Callable[[], Callable[[int, np.ndarray], object]], rows: np.ndarray,
                 repeats: int) -> np.ndarray:
-    """Seconds per call over ``repeats`` passes, each pass with a fresh block from ``make_block``."""
+    """Seconds per call of a block's model, each pass with a fresh block from ``make_block``.
+
+    Parameters
+    ----------
+    make_block : callable
+        Returns ``f(k, input_row)``, the block's logic.
+    rows : ndarray
+        One row of inputs per step (passed as Python floats, as the slaves see them).
+    repeats : int
+        Passes over ``rows``.
+
+    Returns
+    -------
+    ndarray
+        One time per call [s].
+    """
     times, clock = [], time.perf_counter
     rows = rows.tolist()  # Python floats, as the slaves see them
     for _ in range(repeats):
@@ -207,23 +265,14 @@ def time_direct(make_block: Callable[[], Callable[[int, np.ndarray], object]], r
     return np.array(times)
 
 
-def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats: int = 3,
-                  log: Callable[[str], object] = print) -> dict:
-    """Measure every block and every variant of ``scenario``; returns the report dict.
+def _time_cosimulations(scenario, variants: list, repeats: int, report: dict,
+                        log: Callable[[str], object]) -> dict:
+    """Whole co-simulations per variant into ``report["cosimulation"]``.
 
-    ``design_path`` is the ``design.json`` the FMUs embed (the in-process slaves read it).
+    Returns the first run of each variant, which also records the blocks' inputs.
     """
     from orchestrator.master import CoSimulation, simulate
 
-    resources = Path(design_path).parent
-
-    report = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-                          "cpus": os.cpu_count(), "python": platform.python_version()},
-              "scenario": str(scenario.path), "step_size": scenario.step_size,
-              "steps_per_run": scenario.n_steps, "repeats": repeats, "blocks": {}, "cosimulation": {},
-              "machine_probe_ms": {"start": machine_probe_ms()}}
-    log(f"  machine probe (fixed pure-Python loop): {report['machine_probe_ms']['start']:.1f} ms")
-    variants = scenario.variants or [None]
     recorded, first = {}, {}
     for variant in variants:  # the first load of each variant's FMUs in this process; the blocks' inputs
         t0 = time.perf_counter()
@@ -254,6 +303,57 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
         log(f"  co-simulation {variant or 'run':<8} {wall:6.3f} s wall incl. loading (real-time factor "
             f"{simulated / wall:5.1f}); stepping {loop:6.3f} s (real-time factor {simulated / loop:5.1f}); "
             f"first run in this process {first[variant]:6.3f} s")
+    return recorded
+
+
+def _time_block(comp, kind: str, design: ControllerDesign, result, step: float, repeats: int,
+                resources: Path) -> dict:
+    """One block three ways (through FMI, slave in-process, model in-process), interleaved."""
+    inputs, rows = _inputs_of(result, comp.name, comp.fmu)
+    parameters = dict(comp.parameters)
+    fmi, slave, direct = [], [], []
+    for _ in range(repeats):  # interleaved, so a drift of the machine's speed hits all three
+        fmi.append(time_fmu_steps(comp.fmu, parameters, inputs, rows, step, 1))
+        slave.append(time_slave_steps(comp.fmu, kind, parameters, inputs, rows, step, 1, resources))
+        direct.append(time_direct(functools.partial(_direct_block, kind, design, parameters, step), rows, 1))
+    entry = {"fmi": _stats(np.concatenate(fmi)), "slave_in_process": _stats(np.concatenate(slave)),
+             "in_process": _stats(np.concatenate(direct))}
+    entry["fmi_overhead_ratio"] = entry["fmi"]["median_us"] / entry["slave_in_process"]["median_us"]
+    entry["fmi_and_slave_ratio"] = entry["fmi"]["median_us"] / entry["in_process"]["median_us"]
+    return entry
+
+
+def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats: int = 3,
+                  log: Callable[[str], object] = print) -> dict:
+    """Measure every block and every variant of ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario; each variant is co-simulated, each distinct block timed.
+    design : ControllerDesign
+        The design the controller FMUs embed (for the in-process models).
+    design_path : Path
+        That ``design.json`` file (the in-process slaves read it from its folder).
+    repeats : int
+        Passes per measurement.
+    log : callable
+        Receives one progress line per measurement.
+
+    Returns
+    -------
+    dict
+        The report (``machine``, ``blocks``, ``cosimulation``, ``rmpct_loop``, ``machine_probe_ms``).
+    """
+    resources = Path(design_path).parent
+    report = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+                          "cpus": os.cpu_count(), "python": platform.python_version()},
+              "scenario": str(scenario.path), "step_size": scenario.step_size,
+              "steps_per_run": scenario.n_steps, "repeats": repeats, "blocks": {}, "cosimulation": {},
+              "machine_probe_ms": {"start": machine_probe_ms()}}
+    log(f"  machine probe (fixed pure-Python loop): {report['machine_probe_ms']['start']:.1f} ms")
+    variants = scenario.variants or [None]
+    recorded = _time_cosimulations(scenario, variants, repeats, report, log)
     for variant in variants:
         sc, result = scenario.with_variant(variant), recorded[variant]
         for comp in sc.components.values():
@@ -262,23 +362,11 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
             if key in report["blocks"] or (kind in ("Plant5R", "TcpEstimator", "Reference") and
                                            any(k == kind for k in report["blocks"])):
                 continue
-            inputs, rows = _inputs_of(result, comp.name, comp.fmu)
-            fmi, slave, direct = [], [], []
-            for _ in range(repeats):  # interleaved, so a drift of the machine's speed hits all three
-                fmi.append(time_fmu_steps(comp.fmu, dict(comp.parameters), inputs, rows, sc.step_size, 1))
-                slave.append(time_slave_steps(comp.fmu, kind, dict(comp.parameters), inputs, rows,
-                                              sc.step_size, 1, resources))
-                direct.append(time_direct(lambda: _direct_block(kind, design, dict(comp.parameters), sc.step_size),
-                                          rows, 1))
-            fmi, slave, direct = np.concatenate(fmi), np.concatenate(slave), np.concatenate(direct)
-            entry = {"fmi": _stats(fmi), "slave_in_process": _stats(slave), "in_process": _stats(direct)}
-            entry["fmi_overhead_ratio"] = entry["fmi"]["median_us"] / entry["slave_in_process"]["median_us"]
-            entry["fmi_and_slave_ratio"] = entry["fmi"]["median_us"] / entry["in_process"]["median_us"]
-            report["blocks"][key] = entry
-            log(f"  {key:<14} through FMI {entry['fmi']['median_us']:6.1f} µs median, {entry['fmi']['p99_us']:6.1f} µs p99"
-                f" | slave in-process {entry['slave_in_process']['median_us']:6.1f} µs (ratio "
-                f"{entry['fmi_overhead_ratio']:.2f}) | model in-process {entry['in_process']['median_us']:6.1f} µs "
-                f"(ratio {entry['fmi_and_slave_ratio']:.2f})")
+            entry = report["blocks"][key] = _time_block(comp, kind, design, result, sc.step_size, repeats, resources)
+            log(f"  {key:<14} through FMI {entry['fmi']['median_us']:6.1f} µs median, "
+                f"{entry['fmi']['p99_us']:6.1f} µs p99 | slave in-process {entry['slave_in_process']['median_us']:6.1f}"
+                f" µs (ratio {entry['fmi_overhead_ratio']:.2f}) | model in-process "
+                f"{entry['in_process']['median_us']:6.1f} µs (ratio {entry['fmi_and_slave_ratio']:.2f})")
     loop = [name for name in ("Reference", "TcpEstimator", "RmpcT", "Plant5R") if name in report["blocks"]]
     if len(loop) == 4:
         sums = {kind: sum(report["blocks"][n][kind]["median_us"] for n in loop)
@@ -288,117 +376,9 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
                                 "in_process_median_sum_us": sums["in_process"],
                                 "fmi_overhead_ratio": sums["fmi"] / sums["slave_in_process"],
                                 "fmi_and_slave_ratio": sums["fmi"] / sums["in_process"]}
-        log(f"  RMPC-T loop ({' + '.join(loop)}): {sums['fmi']:.1f} µs through FMI, "
-            f"{sums['slave_in_process']:.1f} µs slaves in-process (ratio {sums['fmi'] / sums['slave_in_process']:.2f}), "
+        log(f"  RMPC-T loop ({' + '.join(loop)}): {sums['fmi']:.1f} µs through FMI, {sums['slave_in_process']:.1f}"
+            f" µs slaves in-process (ratio {sums['fmi'] / sums['slave_in_process']:.2f}), "
             f"{sums['in_process']:.1f} µs models in-process (ratio {sums['fmi'] / sums['in_process']:.2f})")
     report["machine_probe_ms"]["end"] = machine_probe_ms()
     log(f"  machine probe at the end: {report['machine_probe_ms']['end']:.1f} ms")
     return report
-
-
-def time_sweep(scenario_path: Path, fmu_dir: Path, workers: int, samples: int, stop_time: float,
-               variant: str = "rmpct") -> dict:
-    """Run ``python -m orchestrator sweep`` with ``workers`` Dask worker processes.
-
-    Returns the command's wall time and the phases it reports in ``summary.json``: cluster
-    start-up, the workers' warm-up (loading the FMUs) and the samples' phase, whose rate is
-    the campaign's throughput.
-    """
-    import subprocess
-    import sys
-
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "campaign"
-        cmd = [sys.executable, "-m", "orchestrator", "sweep", str(scenario_path), "--samples", str(samples),
-               "--controller", variant, "--workers", str(workers), "--stop-time", str(stop_time),
-               "--out", str(out), "--fmu-dir", str(fmu_dir), "--no-build"]
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        if proc.returncode != 0:
-            detail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
-            raise RuntimeError(f"sweep with {workers} worker(s) failed: {detail}")
-        timing = json.loads((out / "summary.json").read_text())["settings"]["timing"]
-    return {"workers": workers, "samples": samples, "stop_time_s": stop_time, "wall_s": wall,
-            "end_to_end_samples_per_s": samples / wall, "cluster_start_s": timing["cluster_start_s"],
-            "warmup_s": timing["warmup_s"], "samples_s": timing["samples_s"],
-            "samples_per_s": timing["samples_per_s"]}
-
-
-def add_sweep_throughput(report: dict, scenario_path: Path, fmu_dir: Path, samples: int = 120,
-                         stop_time: float = 2.0, pairs: int = 3, log: Callable[[str], object] = print) -> dict:
-    """Campaign throughput with 1 and with 2 workers and the ratios (samples' phase, and end
-    to end with the command's start-up and analysis).
-
-    The two configurations run alternately ``pairs`` times (1, 2, 1, 2, ...) and each
-    figure is the median over its runs, so a drift of the machine's speed does not fall on
-    one configuration only.
-    """
-    runs: dict[str, list[dict]] = {"one_worker": [], "two_workers": []}
-    for _ in range(pairs):
-        for key, workers in (("one_worker", 1), ("two_workers", 2)):
-            e = time_sweep(scenario_path, fmu_dir, workers, samples, stop_time)
-            runs[key].append(e)
-            log(f"  sweep, {workers} worker(s): {e['samples_per_s']:.2f} samples/s over the samples' phase "
-                f"({e['samples_s']:.2f} s); command {e['wall_s']:.2f} s end to end (cluster start "
-                f"{e['cluster_start_s']:.2f} s, warm-up {e['warmup_s']:.2f} s)")
-    summary = {}
-    for key, entries in runs.items():
-        summary[key] = {k: (float(np.median([e[k] for e in entries])) if isinstance(entries[0][k], float) else entries[0][k])
-                        for k in entries[0]}
-        summary[key]["each"] = entries
-    one, two = summary["one_worker"], summary["two_workers"]
-    report["sweep"] = {**summary, "throughput_ratio": two["samples_per_s"] / one["samples_per_s"],
-                       "end_to_end_ratio": two["end_to_end_samples_per_s"] / one["end_to_end_samples_per_s"]}
-    log(f"  sweep throughput 2 workers / 1 worker: {report['sweep']['throughput_ratio']:.2f} "
-        f"(end to end {report['sweep']['end_to_end_ratio']:.2f})")
-    return report
-
-
-def format_benchmark(report: dict) -> str:
-    """Markdown tables of a benchmark report."""
-    m = report["machine"]
-    probe = report.get("machine_probe_ms", {})
-    lines = [f"Machine: {m['processor']}, {m['cpus']} CPUs, {m['platform']}, Python {m['python']}; "
-             f"{report['repeats']} passes of {report['steps_per_run']} steps; machine probe "
-             f"{probe.get('start', float('nan')):.1f} ms at the start, {probe.get('end', float('nan')):.1f} ms "
-             f"at the end of the block measurements.", "",
-             "| block | through FMI median / p99 [µs] | slave in-process median / p99 [µs] | FMI overhead ratio "
-             "| model in-process median / p99 [µs] | FMI + slave ratio |",
-             "|---|---|---|---|---|---|"]
-    for name, e in report["blocks"].items():
-        lines.append(f"| {name} | {e['fmi']['median_us']:.1f} / {e['fmi']['p99_us']:.1f} | "
-                     f"{e['slave_in_process']['median_us']:.1f} / {e['slave_in_process']['p99_us']:.1f} | "
-                     f"{e['fmi_overhead_ratio']:.2f} | {e['in_process']['median_us']:.1f} / "
-                     f"{e['in_process']['p99_us']:.1f} | {e['fmi_and_slave_ratio']:.2f} |")
-    if "rmpct_loop" in report:
-        e = report["rmpct_loop"]
-        lines.append(f"| RMPC-T loop ({' + '.join(e['blocks'])}) | {e['fmi_median_sum_us']:.1f} | "
-                     f"{e['slave_in_process_median_sum_us']:.1f} | {e['fmi_overhead_ratio']:.2f} | "
-                     f"{e['in_process_median_sum_us']:.1f} | {e['fmi_and_slave_ratio']:.2f} |")
-    lines += ["", "| co-simulation | wall time incl. loading [s] | real-time factor | stepping only [s] "
-              "| real-time factor | µs per 10 ms step | first run in the process [s] |",
-              "|---|---|---|---|---|---|---|"]
-    for name, e in report["cosimulation"].items():
-        lines.append(f"| {name} | {e['wall_s_median']:.3f} | {e['real_time_factor']:.1f} | "
-                     f"{e['stepping_s_median']:.3f} | {e['stepping_real_time_factor']:.1f} | "
-                     f"{e['step_us_median_of_runs']:.0f} | {e['first_run_s']:.3f} |")
-    if "sweep" in report:
-        sw = report["sweep"]
-        lines += ["", "| sweep | samples | samples' phase [s] | samples/s | command end to end [s] "
-                  "| cluster start [s] | warm-up [s] | samples/s end to end |", "|---|---|---|---|---|---|---|---|"]
-        for key in ("one_worker", "two_workers"):
-            e = sw[key]
-            lines.append(f"| {e['workers']} worker(s) | {e['samples']} × {e['stop_time_s']:g} s | "
-                         f"{e['samples_s']:.2f} | {e['samples_per_s']:.2f} | {e['wall_s']:.2f} | "
-                         f"{e['cluster_start_s']:.2f} | {e['warmup_s']:.2f} | {e['end_to_end_samples_per_s']:.2f} |")
-        lines.append(f"| ratio 2/1 | | | {sw['throughput_ratio']:.2f} | | | | {sw['end_to_end_ratio']:.2f} |")
-    return "\n".join(lines)
-
-
-def write_benchmark(report: dict, path: Path) -> Path:
-    """Write the report as JSON atomically."""
-    from orchestrator.files import write_atomic
-
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    return write_atomic(path, json.dumps(report, indent=2) + "\n")

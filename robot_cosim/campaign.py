@@ -121,7 +121,24 @@ MODELS: dict[str, PerturbationModel] = {
 
 
 def component_of(scenario: Any, fmu_name: str) -> str:
-    """Name of the scenario component running ``fmu_name`` (raises if there is none)."""
+    """Name of the scenario component running ``fmu_name``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    fmu_name : str
+        An FMU file name, e.g. ``"Plant5R.fmu"``.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    CampaignSetupError
+        If no component runs it.
+    """
     for name, component in scenario.components.items():
         if component.fmu.name == fmu_name:
             return name
@@ -143,6 +160,7 @@ class BoundPerturbation:
     frequencies: tuple[float, float] = (1.0, 1.0)
 
     def __call__(self, sample_id: int, seed: int) -> dict[str, dict[str, Any]]:
+        """The parameter overrides ``{component: {parameter: value}}`` of one sample."""
         m = self.model
         plant_rng, start_rng, encoder_rng, reference_rng = (
             np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), int(sample_id)]).spawn(4))
@@ -169,10 +187,27 @@ class BoundPerturbation:
 
 
 def perturbation_for(scenario: Any, model: str | PerturbationModel = "design") -> BoundPerturbation:
-    """Bind ``model`` (a name of :data:`MODELS` or a model) to ``scenario``.
+    """Bind ``model`` to ``scenario``: the picklable perturbation of a campaign.
 
-    Nominal plant values: Table 1's real robot with the scenario's plant parameters on top;
-    the start position is the reference at the start time.
+    Nominal plant values: the real robot's parameter set with the scenario's plant parameters
+    on top; the start position is the reference at the start time.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Must run ``Plant5R.fmu``, ``TcpEstimator.fmu`` and ``Reference.fmu``.
+    model : str or PerturbationModel
+        A name of :data:`MODELS` or a model.
+
+    Returns
+    -------
+    BoundPerturbation
+        ``(sample_id, seed) -> {component: {parameter: value}}``.
+
+    Raises
+    ------
+    CampaignSetupError
+        For an unknown model name or a missing component.
     """
     if isinstance(model, str):
         if model not in MODELS:
@@ -199,7 +234,20 @@ def perturbation_for(scenario: Any, model: str | PerturbationModel = "design") -
 
 
 def gauge(hs: HalfSpaces, z: np.ndarray) -> np.ndarray:
-    """Minkowski gauge of each row of ``z`` w.r.t. ``{H z ≤ h}`` (needs h > 0): ≤ 1 inside."""
+    """Minkowski gauge of each row of ``z`` with respect to ``{H z ≤ h}`` (≤ 1: inside).
+
+    Parameters
+    ----------
+    hs : HalfSpaces
+        A set containing the origin in its interior (h > 0).
+    z : ndarray
+        Points, one per row.
+
+    Returns
+    -------
+    ndarray
+        One gauge per row.
+    """
     if not np.all(hs.h > 0):
         raise ValueError("the gauge needs a set with the origin in its interior (h > 0)")
     z = np.atleast_2d(z)
@@ -232,7 +280,22 @@ def _state(result: SimulationResult, names: Sequence[str]) -> np.ndarray:
 
 
 def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol: float = 1e-9) -> int | None:
-    """Rows whose TRUE state x violates x̄*(0) ⊕ Φ_K ⊕ V (MPC runs; None otherwise)."""
+    """Rows whose TRUE state x violates x̄*(0) ⊕ Φ_K ⊕ V.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        An MPC run.
+    design : ControllerDesign
+        Supplies Φ_K and V.
+    tol : float
+        Tolerance on the gauge.
+
+    Returns
+    -------
+    int or None
+        The count; ``None`` for a run without the MPC's nominal state.
+    """
     if not sig.is_mpc(result) or not all(n in result for n in sig.XBAR_STATE):
         return None
     dev = _state(result, sig.TRUE_STATE) - _state(result, sig.XBAR_STATE)
@@ -245,10 +308,20 @@ def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol
 def guarantee_checks(result: SimulationResult, design: ControllerDesign) -> dict[str, Any]:
     """The design's hypotheses along one run.
 
-    Returns ``w_gauge_max`` / ``w_outside_W`` (largest gauge and count of the realised
-    w_k = x̂_{k+1} − A x̂_k − B u_k w.r.t. W; u = the controller's ``u_x, u_y``),
-    ``v_gauge_max`` / ``v_outside_V`` (the same for the estimation error x_k − x̂_k w.r.t.
-    V), ``within_design`` (both gauges ≤ 1 + 1e-9) and ``true_tube_violations``.
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    design : ControllerDesign
+        Supplies A, B, W and V.
+
+    Returns
+    -------
+    dict
+        ``w_gauge_max`` / ``w_outside_W`` (largest gauge and count of the realised
+        w_k = x̂_{k+1} − A x̂_k − B u_k w.r.t. W; u = the controller's ``u_x, u_y``),
+        ``v_gauge_max`` / ``v_outside_V`` (the same for the estimation error x_k − x̂_k w.r.t.
+        V), ``within_design`` (both gauges ≤ 1 + 1e-9) and ``true_tube_violations``.
     """
     xh = _state(result, sig.EST_STATE)
     x = _state(result, sig.TRUE_STATE)
@@ -295,12 +368,14 @@ class SampleMetrics:
     design_path: str
 
     def design(self) -> ControllerDesign:
+        """The design, read once per process."""
         design = _DESIGNS.get(self.design_path)
         if design is None:
             design = _DESIGNS[self.design_path] = load_design(self.design_path)
         return design
 
     def __call__(self, result: SimulationResult, context: Mapping[str, Any]) -> dict[str, Any]:
+        """The metrics of one sample's run (``context``: variant, parameters, scenario)."""
         design = self.design()
         summary = summarise_run(result, design, controller=str(context.get("variant")), settings={})
         row = _flatten({k: v for k, v in summary.items() if k not in _DROPPED_SUMMARY_KEYS})
@@ -335,14 +410,25 @@ def _admissible(scenario: Any, parameters: Mapping[str, Mapping[str, Any]], desi
 
 def a_priori_envelope(real_overrides: Sequence[Mapping[str, float]],
                       config_path: str | os.PathLike | None = None) -> list[dict[str, list[float]]]:
-    """W and V of the design's own sampling (``fmus.design.robot_sets``) for plants with
-    each of ``real_overrides``, relative to the nominal design's W and V (about 3 s each).
+    """W and V of the design's own sampling relative to the nominal design's, per perturbed plant.
 
-    Returns one ``{"W_ratio": [x, y, vx, vy], "V_ratio": [...]}`` per override: the sampled
-    max |w_i| over X × U / W_i (W with the design's margin) and V_i(perturbed) / V_i. A
-    ratio above 1: the perturbed plant can produce, somewhere in X × U, a disturbance the
-    design did not plan for. (:func:`guarantee_checks` checks the disturbances a run
-    actually meets, which is what the tube's invariance needs.)
+    The sampling is :mod:`fmus.design.robot_sets`' (about 3 s per plant). A ratio above 1: the
+    perturbed plant can produce, somewhere in X × U, a disturbance the design did not plan
+    for. (:func:`guarantee_checks` checks the disturbances a run actually meets, which is what
+    the tube's invariance needs.)
+
+    Parameters
+    ----------
+    real_overrides : sequence of mapping
+        Parameter values of the real robot, one mapping per plant.
+    config_path : path-like, optional
+        A design configuration overlaid on the defaults.
+
+    Returns
+    -------
+    list of dict
+        One ``{"W_ratio": [x, y, vx, vy], "V_ratio": [...]}`` per override: the sampled
+        max |w_i| over X × U / W_i (W with the design's margin) and V_i(perturbed) / V_i.
     """
     from fmus.design.config import load_design_config
     from fmus.design.robot_sets import disturbance_set, estimation_error_set, input_set

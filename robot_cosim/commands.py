@@ -166,7 +166,9 @@ def command_export(args: argparse.Namespace, log: Log = print) -> int:
 
 def command_bench(args: argparse.Namespace, log: Log = print) -> int:
     """``bench``: per-block step cost through FMI and in-process, whole co-simulations, sweeps."""
-    from .benchmark import add_sweep_throughput, format_benchmark, run_benchmark, write_benchmark
+    from .bench_report import format_benchmark, write_benchmark
+    from .bench_sweep import add_sweep_throughput
+    from .benchmark import run_benchmark
 
     if args.repeats < 1:
         raise CommandError(f"--repeats must be at least 1, got {args.repeats}")

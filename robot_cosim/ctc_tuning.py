@@ -56,7 +56,26 @@ def _with_gains(scenario, variant: str, kp: float, kd: float):
 def tune_ctc(scenario, design: ControllerDesign, variants: Iterable[str] = ("ctc", "ctc-nff"),
              omegas: Iterable[float] = DEFAULT_OMEGAS,
              log: Callable[[str], object] = print) -> dict[str, tuple[TuningRow | None, list[TuningRow]]]:
-    """Run the search; returns per variant ``(best admissible row or None, all rows)``."""
+    """Run the gain search.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A scenario with the CTC variants.
+    design : ControllerDesign
+        For the limits each run is checked against.
+    variants : iterable of str
+        The CTC variants searched.
+    omegas : iterable of float
+        Natural frequencies ω_n [1/s]; Kp = ω_n², Kd = 2 ω_n.
+    log : callable
+        Receives one line per run.
+
+    Returns
+    -------
+    dict
+        Per variant ``(best admissible row or None, all rows)``.
+    """
     from orchestrator.master import simulate
 
     out = {}

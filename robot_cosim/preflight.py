@@ -1,4 +1,4 @@
-"""Checks made before a co-simulation starts: is the scenario's reference admissible?
+"""Checks made before a co-simulation starts: is the scenario's reference admissible.
 
 The tube MPC can only promise its guarantees for a reference whose state stays in the
 tightened set X̄, whose acceleration stays in Ū and whose positions are admissible steady
@@ -42,18 +42,35 @@ def reference_of(scenario) -> SinusoidalReference | None:
 
 
 def check_reference(scenario, design: ControllerDesign, tol: float = 1e-9) -> int:
-    """Raise :class:`InadmissibleReferenceError` if the reference leaves X̄, Ū or Ω's steady states.
+    """Check that the scenario's reference stays in X̄, Ū and Ω's steady states.
 
-    Returns the number of samples checked (0 if the scenario has no reference component).
+    Parameters
+    ----------
+    scenario : Scenario
+        Its component running ``Reference.fmu`` is sampled at every communication point.
+    design : ControllerDesign
+        Supplies X̄, Ū and Ω.
+    tol : float
+        Tolerance on every row.
+
+    Returns
+    -------
+    int
+        The number of samples checked (0 if the scenario has no reference component).
+
+    Raises
+    ------
+    InadmissibleReferenceError
+        Naming the first violation (time, set, value).
     """
     reference = reference_of(scenario)
     if reference is None:
         return 0
-    h = scenario.step_size
+    step = scenario.step_size
     n = scenario.n_steps + PREVIEW_STEPS
     xbar, ubar, omega = design.sets["Xbar"], design.sets["Ubar"], design.sets["Omega"]
     for k in range(n + 1):
-        t = scenario.start_time + k * h
+        t = scenario.start_time + k * step
         x, y, vx, vy, ax, ay = reference.sample(t)
         state = np.array([x, y, vx, vy])
         checks = (

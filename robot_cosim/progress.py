@@ -28,6 +28,7 @@ class Progress:
         self.last_quarter = -1
 
     def __call__(self, k: int, n: int) -> None:
+        """Show that ``k`` of ``n`` steps are done."""
         frac = k / n if n else 1.0
         elapsed = time.perf_counter() - self.start
         if self.tty:

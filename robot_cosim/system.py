@@ -32,8 +32,10 @@ def default_scenario() -> Path:
 
 
 def display_path(path: Path) -> str:
-    """``path`` as a report shows it: a shipped scenario by its place in the package, a path
-    below the current folder relative to it, any other absolute.
+    """``path`` as a report shows it, without this machine's folders where it can.
+
+    A shipped scenario by its place in the package, a path below the current folder relative
+    to it, any other absolute.
     """
     path = Path(path).resolve()
     for base, shown in ((SCENARIO_DIR.resolve(), f"{__package__}/scenarios"), (Path.cwd().resolve(), ".")):
@@ -86,9 +88,19 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
 
 
 def select_variants(scenario: Scenario, requested: str | None) -> list[str | None]:
-    """The variants named in ``requested`` (comma-separated; ``None`` or ``"all"``: every one).
+    """The variants named in ``requested``.
 
-    A scenario without variants gives ``[None]`` (the scenario as it is).
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    requested : str or None
+        Comma-separated names; ``None`` or ``"all"``: every variant.
+
+    Returns
+    -------
+    list of str or None
+        ``[None]`` for a scenario without variants (the scenario as it is).
 
     Raises
     ------
@@ -107,7 +119,7 @@ def select_variants(scenario: Scenario, requested: str | None) -> list[str | Non
 
 
 def build_step(fmu_dir: Path, log: Callable[[str], Any] | None) -> None:
-    """Build the FMUs and the design into ``fmu_dir`` when stale (progress lines to ``log``)."""
+    """Build the FMUs and the design into ``fmu_dir`` when stale (progress lines to ``log``, if given)."""
     if log is not None:
         log(f"FMUs in {fmu_dir}:")
     build_fmus(fmu_dir, log=log or (lambda line: None))
@@ -185,8 +197,10 @@ def prepare_robot_system(scenario: str | None, fmu_dir: str | Path, *, controlle
 
 
 def run_settings(run: Scenario, wall_time_s: float, **identity: Any) -> dict[str, Any]:
-    """The ``settings`` block of a run's summary: where it came from, the master, the
-    parameters and FMUs of every component (``identity`` first, e.g. the scenario or SSP).
+    """The ``settings`` block of a run's summary.
+
+    Where the run came from (``identity`` first, e.g. the scenario or the SSP), the master,
+    the parameters and FMUs of every component.
     """
     components = run.components.values()
     return {**identity, "variant": run.variant, "master": run.master,
@@ -198,7 +212,22 @@ def run_settings(run: Scenario, wall_time_s: float, **identity: Any) -> dict[str
 def design_in_fmus(scenario: Scenario, target: Path) -> ControllerDesign | None:
     """The design embedded in one of the scenario's FMUs, copied to ``target`` and loaded.
 
-    Returns ``None`` when no FMU embeds ``resources/design.json`` (not the robot system).
+    Parameters
+    ----------
+    scenario : Scenario
+        Its components' FMUs are searched for ``resources/design.json``.
+    target : Path
+        Where the design file is copied.
+
+    Returns
+    -------
+    ControllerDesign or None
+        ``None`` when no FMU embeds a design (not the robot system).
+
+    Raises
+    ------
+    CommandError
+        If the embedded design is malformed (naming the component).
     """
     for component in scenario.components.values():
         try:

@@ -15,6 +15,23 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: Test modules (paths below tests/) that co-simulate whole runs, start Dask clusters or run
+#: the offline design: they carry the ``slow`` marker, so ``pytest -m "not slow"`` is the
+#: quick loop. The full suite (the README's command, what CI runs) runs them all.
+SLOW_MODULES = (
+    "system/", "export/test_ssp.py", "test_cli_bench.py", "test_cli_run.py",
+    "design/test_pipeline.py", "control/test_tube_mpc.py", "analysis/test_report.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark the tests of :data:`SLOW_MODULES` ``slow``."""
+    tests = ROOT / "tests"
+    for item in items:
+        relative = Path(item.path).relative_to(tests).as_posix()
+        if relative.startswith(SLOW_MODULES):
+            item.add_marker(pytest.mark.slow)
+
 
 @pytest.fixture(scope="session")
 def project_fmus(tmp_path_factory: pytest.TempPathFactory) -> Path:

@@ -12,12 +12,13 @@ import math
 import os
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from .control.design_data import load_design
 from .control.linearisation import FeedbackLinearisation
-from .control.tube_mpc import TubeMpcController
+from .control.tube_mpc import STATUS_FALLBACK_LQR, STATUS_FALLBACK_SHIFTED, STATUS_OPTIMAL, TubeMpcController
 from .reference import PREVIEW_STEPS, preview_names
 from .robot import IDENTIFIED, PARAMETER_INFO, RobotParameters
 from .slave_base import SlaveBase
@@ -29,12 +30,23 @@ _PREVIEW_UNITS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s2", "a
 
 
 class ControllerSlave(SlaveBase):
-    """Common variables and helpers of RmpcT, Rmpc and Ctc."""
+    """Common variables and helpers of RmpcT, Rmpc and Ctc.
 
-    def __init__(self, **kwargs):
+    Parameters
+    ----------
+    **kwargs
+        pythonfmu's slave arguments (``instance_name``, ``resources``, ...); ``design.json``
+        is read from the resources folder.
+
+    Raises
+    ------
+    DesignFileError
+        If the embedded ``design.json`` is missing or malformed.
+    """
+
+    def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.design_path = os.path.join(self.resources or ".", "design.json")
-        self.design = load_design(self.design_path)
+        self.design = load_design(os.path.join(self.resources or ".", "design.json"))
         for name in STATE_INPUTS:
             unit, text = _STATE_TEXT[name]
             self.add_real(name, "input", unit, text)
@@ -72,7 +84,7 @@ class ControllerSlave(SlaveBase):
         return x_hat
 
     def read_preview(self) -> np.ndarray:
-        """The preview input as a ``(6, h+1)`` array, rows x, y, vx, vy, ax, ay (raises on NaN/inf)."""
+        """The preview input as a ``(6, N+1)`` array, rows x, y, vx, vy, ax, ay (raises on NaN/inf)."""
         attributes = self.__dict__
         values = [attributes[n] for n in self.preview_inputs]
         total = sum(values)
@@ -81,7 +93,22 @@ class ControllerSlave(SlaveBase):
         return np.array(values).reshape(6, PREVIEW_STEPS + 1)
 
     def apply_torque(self, x_hat: Sequence[float], ux: float, uy: float, started: float) -> None:
-        """Feedback-linearise ``(ux, uy)`` at ``x_hat`` and publish torques and diagnostics."""
+        """Feedback-linearise ``(ux, uy)`` at ``x_hat`` and publish torques and diagnostics.
+
+        Parameters
+        ----------
+        x_hat : sequence of float
+            Estimated state ``(x, y, vx, vy)``.
+        ux, uy : float
+            Virtual input (TCP acceleration) [m/s^2].
+        started : float
+            ``time.perf_counter()`` at the start of the step (for ``compute_time``).
+
+        Raises
+        ------
+        FloatingPointError
+            If the torque command is not finite.
+        """
         tau1, tau2, clipped = self.linearisation.torque(*x_hat, ux, uy)
         if not (math.isfinite(tau1) and math.isfinite(tau2)):
             raise FloatingPointError(f"torque command ({tau1}, {tau2}) is not finite")
@@ -101,16 +128,23 @@ _MPC_OUTPUTS = (
 
 
 class TubeMpcSlave(ControllerSlave):
-    """Common slave of RmpcT (``uses_preview = True``) and Rmpc (``False``)."""
+    """Common slave of RmpcT (``uses_preview = True``) and Rmpc (``False``).
+
+    Parameters
+    ----------
+    **kwargs
+        pythonfmu's slave arguments, as for :class:`ControllerSlave`.
+    """
 
     uses_preview = True
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         for name, unit, text in _MPC_OUTPUTS:
             self.add_real(name, "output", unit, text)
         self.add_integer("qp_status", "output", "1",
-                         "1: QP solved; -1: infeasible/failed, shifted previous plan used; -2: no plan yet, LQR used")
+                         f"{STATUS_OPTIMAL}: QP solved; {STATUS_FALLBACK_SHIFTED}: infeasible/failed, shifted "
+                         f"previous plan used; {STATUS_FALLBACK_LQR}: no plan yet, LQR used")
         self.add_integer("qp_iterations", "output", "1", "active-set iterations of the QP solver")
         self.add_integer("infeasible_steps", "output", "1", "steps on which the QP failed and a fallback was used")
         if self.uses_preview:
@@ -118,18 +152,25 @@ class TubeMpcSlave(ControllerSlave):
                              "1: previewed velocity/acceleration as stage targets; 0: steady-state targets only", 1)
         self.controller = None
 
-    def exit_initialization_mode(self):
+    def exit_initialization_mode(self) -> None:
+        """Build the feedback linearisation and the MPC from the parameters."""
         self.linearisation = self.build_linearisation()
         self.controller = TubeMpcController(self.design, preview=self.uses_preview,
                                             feedforward=bool(getattr(self, "feedforward", 0)))
 
-    def get_internal_state(self):
-        """The MPC's dynamic state (previous plan, DAQP working set, fallback count); ``None``
-        before initialisation. Counters and diagnostics are variables and restored as such.
+    def get_internal_state(self) -> dict[str, Any]:
+        """The MPC's dynamic state (previous plan, DAQP working set, fallback count).
+
+        Returns
+        -------
+        dict
+            ``{"controller": state}``, ``None`` before initialisation. Counters and
+            diagnostics are variables and restored as such.
         """
         return {"controller": None if self.controller is None else self.controller.get_state()}
 
-    def set_internal_state(self, internal):
+    def set_internal_state(self, internal: dict[str, Any]) -> None:
+        """Rebuild the MPC from the restored parameters and put its dynamic state back."""
         state = internal["controller"]
         if state is None:
             self.controller = self.linearisation = None
@@ -141,17 +182,19 @@ class TubeMpcSlave(ControllerSlave):
                                                 feedforward=feedforward)
         self.controller.set_state(state)
 
-    def step(self, current_time, step_size):
+    def step(self, current_time: float, step_size: float) -> None:
+        """One MPC step: read the state and preview, solve, publish torques and diagnostics."""
         started = time.perf_counter()
         x_hat = self.read_state()
         result = self.controller.make_step(x_hat, self.read_preview())
         self.xbar_x, self.xbar_y, self.xbar_vx, self.xbar_vy = result.x_bar0
         self.ubar_x, self.ubar_y = result.u_bar0
         self.theta_x, self.theta_y = result.theta0
-        self.qp_cost = result.cost if result.status == 1 else 0.0
+        solved = result.status == STATUS_OPTIMAL
+        self.qp_cost = result.cost if solved else 0.0
         self.solve_time = result.solve_time
         self.qp_status, self.qp_iterations = result.status, result.iterations
-        if result.status != 1:
+        if not solved:
             self.infeasible_steps += 1
             self.log(f"t = {current_time:.6g} s: QP failed (DAQP exit flag {result.solver_exitflag}); "
                      f"fallback {result.status} used")

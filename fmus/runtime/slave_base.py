@@ -1,34 +1,7 @@
-"""Common FMI plumbing of every slave: variables with units, input checks, error state.
+"""Common FMI plumbing of every slave: variables with units, input checks, error state, FMU state.
 
-pythonfmu 0.7 maps a Python exception to ``fmi2Fatal`` and a ``False`` return of
-``do_step`` to ``fmi2Discard``; it offers no way to return ``fmi2Error``, and its handling of
-a Python exception corrupts the interpreter's heap (a process that sees a few dozen of them
-crashes). So no exception ever leaves a slave: in ``do_step`` a bad input or a failing
-computation is logged with status *error* and the step returns ``fmi2Discard``; in the
-life-cycle calls (setup, initialisation, terminate, reset) the error is logged with status
-*error* and the call returns, leaving the instance failed. A failed instance keeps its
-outputs at their last valid values (never NaN) and refuses every later step the same way.
-Hosts should treat an error logged during initialisation as a failed initialisation (the
-project's orchestrator does).
-
-Every FMU's slave class must define its own ``__init__`` (even one that only calls
-``super().__init__``): pythonfmu 0.7's loader releases the slave module once too often when
-the class inherits its constructor, and the next instance created in the same process then
-meets a freed module (a crash or "bad argument to internal function"). The builder refuses
-such a class.
-
-FMU state (``fmi2GetFMUstate``/``fmi2SetFMUstate``/``fmi2SerializeFMUstate``): pythonfmu
-0.7 keeps whatever ``_get_fmu_state`` returns as the FMU state and serialises it with the
-class's ``_fmu_state_to_bytes``; its default covers the registered variables only. This base
-class overrides all four so that a state is the WHOLE instance: every registered variable
-(inputs, outputs, parameters), the failure flag and the slave's internal state from
-:meth:`SlaveBase.get_internal_state` (e.g. the plant's integrated state, the MPC's previous
-plan and working set). A state is a plain ``dict`` of JSON types (schema
-:data:`STATE_SCHEMA`), a snapshot independent of later steps; serialised it is compact JSON
-(floats written with ``repr``, so a round trip is exact; NaN/Infinity as JSON extensions).
-Restoring sets the variables, then calls :meth:`SlaveBase.set_internal_state`, which
-rebuilds the parameter-dependent objects from the restored parameters (so a state can be
-restored into a fresh instance of the same FMU) and puts the dynamic state back.
+See docs/architecture.md, section 'Errors and statuses' (how pythonfmu's error handling
+shapes the slaves) and section 'FMU interfaces' (the FMU state).
 """
 
 from __future__ import annotations
@@ -58,7 +31,7 @@ _GUARDED_CALLS = ("setup_experiment", "enter_initialization_mode", "exit_initial
 
 
 def _guarded(method, name: str):
-    """``method`` with every exception turned into a logged error (see the module docstring)."""
+    """``method`` with every exception turned into a logged error that fails the instance."""
     @functools.wraps(method)
     def call(self, *args, **kwargs):
         if self.failure is not None:
@@ -77,6 +50,29 @@ class SlaveBase(Fmi2Slave):
     Subclasses declare variables with :meth:`add_real` / :meth:`add_integer` (each with an
     SI unit and a description, which the builder writes into modelDescription.xml), build
     their model in :meth:`exit_initialization_mode` and implement :meth:`step`.
+
+    No exception leaves a slave (pythonfmu 0.7 turns one into ``fmi2Fatal`` and corrupts
+    the interpreter's heap): an exception of :meth:`step` is logged with status *error* and
+    :meth:`do_step` returns ``False`` (``fmi2Discard``); one of the life-cycle calls (setup,
+    initialisation, terminate, reset) is logged likewise and the call returns. Either leaves
+    the instance failed: its outputs keep their last valid values and every later step is
+    refused the same way.
+
+    Every FMU's slave class must define its own ``__init__`` (even one that only calls
+    ``super().__init__``): pythonfmu 0.7's loader mishandles a class that inherits its
+    constructor, and the builder refuses one.
+
+    An FMU state (``fmi2GetFMUstate`` and its kin) is the whole instance, a plain ``dict``
+    of JSON types (schema :data:`STATE_SCHEMA`): every registered variable, the failure
+    flag and :meth:`get_internal_state`. Restoring sets the variables, then calls
+    :meth:`set_internal_state`, which must rebuild the parameter-dependent objects from the
+    restored parameters (so a state can be restored into a fresh instance of the same FMU).
+    Serialised, a state is compact JSON with floats written by ``repr`` (an exact round trip).
+
+    Parameters
+    ----------
+    **kwargs
+        pythonfmu's slave arguments (``instance_name``, ``resources``, ...).
     """
 
     def __init_subclass__(cls, **kwargs) -> None:
@@ -95,35 +91,59 @@ class SlaveBase(Fmi2Slave):
 
     def add_real(self, name: str, causality: str, unit: str, description: str,
                  start: float = 0.0) -> None:
-        """Declare a Real variable (attribute ``name``) with its unit and description."""
-        setattr(self, name, float(start))
-        variability = Fmi2Variability.fixed if causality == "parameter" else Fmi2Variability.continuous
-        self.register_variable(Real(name, causality=_CAUSALITY[causality], description=description,
-                                    variability=variability))
-        self._real_attributes[len(self.vars) - 1] = name
-        self.variable_units[name] = unit
+        """Declare a Real variable (attribute ``name``) with its unit and description.
+
+        Parameters
+        ----------
+        name : str
+            Variable and attribute name.
+        causality : str
+            ``"parameter"`` (fixed), ``"input"`` or ``"output"`` (continuous).
+        unit : str
+            SI unit, as written into modelDescription.xml.
+        description : str
+            What the variable is.
+        start : float
+            Start value.
+        """
+        self._add_variable(Real, Fmi2Variability.continuous, self._real_attributes,
+                           name, causality, unit, description, float(start))
 
     def add_integer(self, name: str, causality: str, unit: str, description: str,
                     start: int = 0) -> None:
-        """Declare an Integer variable (attribute ``name``) with its unit and description."""
-        setattr(self, name, int(start))
-        variability = Fmi2Variability.fixed if causality == "parameter" else Fmi2Variability.discrete
-        self.register_variable(Integer(name, causality=_CAUSALITY[causality], description=description,
-                                       variability=variability))
-        self._integer_attributes[len(self.vars) - 1] = name
+        """Declare an Integer variable (attribute ``name``) with its unit and description.
+
+        The parameters are those of :meth:`add_real`; inputs and outputs are discrete, and
+        counts and flags have the unit ``"1"``.
+        """
+        self._add_variable(Integer, Fmi2Variability.discrete, self._integer_attributes,
+                           name, causality, unit, description, int(start))
+
+    def _add_variable(self, kind: type, variability: Fmi2Variability, attributes: dict[int, str],
+                      name: str, causality: str, unit: str, description: str, start: float | int) -> None:
+        """Set the attribute, register the variable (fixed if a parameter) and note its unit."""
+        setattr(self, name, start)
+        if causality == "parameter":
+            variability = Fmi2Variability.fixed
+        self.register_variable(kind(name, causality=_CAUSALITY[causality], description=description,
+                                    variability=variability))
+        attributes[len(self.vars) - 1] = name
         self.variable_units[name] = unit
 
     # pythonfmu's get/set go through a lambda and a type check per variable; these read and
     # write the attributes directly (a value reference of another type falls back to
-    # pythonfmu, which raises its TypeError). Every call of the 10 ms loop passes here.
-    def get_real(self, vrs):
+    # pythonfmu, which raises its TypeError). Every call of the 10 ms loop passes here, so
+    # get_real and get_integer are written out rather than share a helper (one call more).
+    def get_real(self, vrs: Iterable[int]) -> list[float]:
+        """Values of the Real variables with value references ``vrs``."""
         attributes, values = self._real_attributes, self.__dict__
         try:
             return [values[attributes[vr]] for vr in vrs]
         except KeyError:
             return super().get_real(vrs)
 
-    def set_real(self, vrs, values):
+    def set_real(self, vrs: Iterable[int], values: Iterable[float]) -> None:
+        """Set the Real variables with value references ``vrs`` to ``values``."""
         attributes, target = self._real_attributes, self.__dict__
         try:
             for vr, value in zip(vrs, values):
@@ -131,7 +151,8 @@ class SlaveBase(Fmi2Slave):
         except KeyError:
             super().set_real(vrs, values)
 
-    def get_integer(self, vrs):
+    def get_integer(self, vrs: Iterable[int]) -> list[int]:
+        """Values of the Integer variables with value references ``vrs``."""
         attributes, values = self._integer_attributes, self.__dict__
         try:
             return [values[attributes[vr]] for vr in vrs]
@@ -139,7 +160,20 @@ class SlaveBase(Fmi2Slave):
             return super().get_integer(vrs)
 
     def require_finite(self, names: Iterable[str], what: str = "input") -> None:
-        """Raise ``ValueError`` naming the first of ``names`` whose value is NaN or infinite."""
+        """Check that the variables ``names`` hold finite values.
+
+        Parameters
+        ----------
+        names : iterable of str
+            Variable names.
+        what : str
+            What they are, for the message (``"input"``, ``"parameter"``).
+
+        Raises
+        ------
+        ValueError
+            Naming the first of ``names`` whose value is NaN or infinite.
+        """
         for name in names:
             value = getattr(self, name)
             if not math.isfinite(value):
@@ -147,12 +181,31 @@ class SlaveBase(Fmi2Slave):
                                  f"instance '{self.instance_name}' refuses to step")
 
     def fail(self, message: str) -> bool:
-        """Log ``message`` with status error, mark the instance failed, return ``False``."""
+        """Log ``message`` with status error and mark the instance failed.
+
+        Parameters
+        ----------
+        message : str
+            What went wrong (the model and instance names are prefixed).
+
+        Returns
+        -------
+        bool
+            ``False``, the return value of a discarded step.
+        """
         self.failure = message
         self.log(f"{self.modelName} '{self.instance_name}': {message}", Fmi2Status.error)
         return False
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        """FMI ``fmi2DoStep``: :meth:`step`, with any exception turned into a failed instance.
+
+        Returns
+        -------
+        bool
+            ``True`` if the step was made, ``False`` (``fmi2Discard``) if it failed now or
+            the instance had failed before.
+        """
         if self.failure is not None:
             return self.fail(f"refusing to step after an earlier error ({self.failure})")
         try:
@@ -166,7 +219,7 @@ class SlaveBase(Fmi2Slave):
         """Compute one communication step; raise on any problem (it becomes ``fmi2Discard``)."""
 
     # ----------------------------------------------------------------------------------
-    # FMU state (see the module docstring)
+    # FMU state (see the class docstring)
 
     def get_internal_state(self) -> dict[str, Any]:
         """The slave's state beyond its registered variables, as fresh JSON-type objects.

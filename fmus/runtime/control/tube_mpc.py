@@ -1,42 +1,8 @@
-"""Tube-based robust MPC for tracking, condensed into one small dense QP per step.
+"""Tube-based robust MPC for tracking (RMPC-T and RMPC), condensed into one small dense QP per step.
 
-Two variants share Q, R, P, T, the sets and the horizon h; the only difference is the
-preview:
-
-* **RMPC-T** (the paper): a sequence of artificial references ``theta(j), j = 0..h``, each
-  penalised against the previewed reference ``r(k+j)`` with T; stage j is penalised
-  against ``x_s(j) = [theta(j); v_ff(j)]`` and ``u_s(j) = a_ff(j)``, where the feedforward
-  ``v_ff, a_ff`` is the previewed reference velocity and acceleration (``feedforward=True``,
-  the default) or zero (steady-state stage targets only). The terminal cost is
-  ``|x(h) - [theta(h); v_ff(h)]|_P`` (a zero velocity target there would brake the nominal
-  plan every step and make the robot lag by about the tube's width); the terminal
-  *constraint* stays steady-state based, ``(x(h), theta(h)) in Omega``, which is what
-  recursive feasibility rests on.
-* **RMPC** (Limon/Alvarado): one ``theta`` for the whole horizon, penalised against
-  ``r(k)`` only; stage targets ``[theta; 0]`` and ``u_s = 0``.
-
-Constraints (paper eq. 3): ``x_hat - x(0) in Phi_K``, ``x(j) in Xbar``, ``u(j) in Ubar``,
-``(x(h), theta(h)) in Omega``, with the nominal dynamics ``x(j+1) = A x(j) + B u(j)``
-eliminated (condensed form). Decision vector ``z = [x(0), u(0..h-1), theta(...)]``; the
-cost is ``z'Hz/2 + (G p)'z + c(p)`` and the constraints ``A_c z <= b_c - E x_hat`` where
-``p`` stacks the preview ``[r, v_r, a_r](j)``. Only ``f = G p`` and the tube rows of the
-right-hand side change between steps, so the QP is set up once in DAQP (a dense dual
-active-set solver) and warm-started from the previous active set.
-
-The control is ``u = u(0) + K (x_hat - x(0))`` (paper eq. 4). If the QP fails, the shifted
-previous plan is used (``x(0) = A x_prev(0) + B u_prev(0)``, ``u(0) = u_prev(1)``), which the
-tube theory makes admissible while the disturbance stays in W; before any solution exists
-the fallback is ``u = K (x_hat - [r(0); 0])``. Every fallback is counted.
-
-Warm start and state. DAQP's warm start is its working set (the constraints flagged active
-in its ``sense`` array); each solve rebuilds its factorisation from those flags, so a solve
-is a function of the QP data and the flags it starts from. The controller therefore keeps
-the working set itself (``sense`` = the constraints with a non-zero multiplier after the last
-successful solve, none after a failure) and hands it to DAQP explicitly on every update.
-:meth:`TubeMpcController.get_state` / :meth:`TubeMpcController.set_state` save and restore
-the whole dynamic state (previous plan for the fallback, working set, fallback count, whether
-a solution exists); after a restore DAQP is set up afresh from H, A and the stored working
-set, which reproduces the continuation bit for bit (``tests/export/test_fmu_state.py``).
+:class:`CondensedTubeMpc` holds the QP's matrices, :class:`TubeMpcController` solves it with
+DAQP once per control step. See docs/architecture.md, section 'One step of the loop' (the
+controller in the loop) and section 'Errors and statuses' (the QP statuses and fallbacks).
 """
 
 from __future__ import annotations
@@ -53,9 +19,15 @@ from .design_data import ControllerDesign
 NX, NU, NTHETA = 4, 2, 2
 PREVIEW_ROWS = 6  # x, y, vx, vy, ax, ay
 
+#: :attr:`MpcStep.status` (and the controller FMUs' ``qp_status``) of a solved QP.
 STATUS_OPTIMAL = 1
+#: The QP failed; the shifted previous plan was applied.
 STATUS_FALLBACK_SHIFTED = -1
+#: The QP failed before any plan existed; ``u = K (x_hat - [r(0); 0])`` was applied.
 STATUS_FALLBACK_LQR = -2
+
+#: DAQP's exit flag of a solved QP (2, "soft optimal", and the negative flags count as failures).
+DAQP_OPTIMAL = 1
 
 
 @dataclass
@@ -66,7 +38,7 @@ class MpcStep:
     x_bar0: tuple[float, ...]  # nominal initial state x*(0) (4,)
     u_bar0: tuple[float, ...]  # nominal first input u*(0) (2,)
     theta0: tuple[float, ...]  # first artificial reference theta*(0) (2,)
-    status: int            # 1 optimal; negative: fallback used
+    status: int            # STATUS_OPTIMAL, or STATUS_FALLBACK_SHIFTED / STATUS_FALLBACK_LQR
     solver_exitflag: int
     iterations: int
     solve_time: float      # seconds spent in the QP solver call
@@ -75,6 +47,22 @@ class MpcStep:
 
 class CondensedTubeMpc:
     """Condensed QP matrices of RMPC-T (``preview=True``) or RMPC (``preview=False``).
+
+    Both variants share Q, R, P, T, the sets and the horizon N. RMPC-T (the paper) has a
+    sequence of artificial references ``theta(j), j = 0..N``, each penalised against the
+    previewed reference ``r(k+j)`` with T; stage j is penalised against
+    ``x_s(j) = [theta(j); v_ff(j)]`` and ``u_s(j) = a_ff(j)``, the feedforward ``v_ff, a_ff``
+    being the previewed reference velocity and acceleration (``feedforward=True``) or zero.
+    The terminal cost is ``|x(N) - [theta(N); v_ff(N)]|_P``; the terminal constraint stays
+    steady-state based, ``(x(N), theta(N)) in Omega``, which recursive feasibility rests on.
+    RMPC (Limon/Alvarado) has one ``theta`` for the whole horizon, penalised against ``r(k)``
+    only, with stage targets ``[theta; 0]`` and ``u_s = 0``.
+
+    Constraints (paper eq. 3): ``x_hat - x(0) in Phi``, ``x(j) in Xbar``, ``u(j) in Ubar``,
+    ``(x(N), theta(N)) in Omega``, the nominal dynamics ``x(j+1) = A x(j) + B u(j)``
+    eliminated. Decision vector ``z = [x(0), u(0..N-1), theta(...)]``; the cost is
+    ``z'Hz/2 + (G p)'z + p'C p`` and the constraints ``A_c z <= b_c - E x_hat``, where ``p``
+    (:meth:`preview_vector`) stacks the preview ``[r, v_r, a_r](j)``.
 
     Parameters
     ----------
@@ -87,43 +75,41 @@ class CondensedTubeMpc:
     """
 
     def __init__(self, design: ControllerDesign, preview: bool, feedforward: bool = True) -> None:
-        self.design = design
         self.preview = bool(preview)
         self.feedforward = bool(feedforward) and self.preview
-        h = self.horizon = design.horizon
+        N = self.horizon = design.horizon
         A, B = design.A, design.B
-        self.n_theta_blocks = h + 1 if self.preview else 1
-        nz = self.nz = NX + NU * h + NTHETA * self.n_theta_blocks
-        self.n_preview = PREVIEW_ROWS * (h + 1)
+        n_theta_blocks = N + 1 if self.preview else 1
+        nz = NX + NU * N + NTHETA * n_theta_blocks
+        n_preview = PREVIEW_ROWS * (N + 1)
         eye = np.eye(nz)
         S_x0 = eye[:NX]
-        S_u = [eye[NX + NU * j: NX + NU * (j + 1)] for j in range(h)]
-        theta0 = NX + NU * h
+        S_u = [eye[NX + NU * j: NX + NU * (j + 1)] for j in range(N)]
+        theta0 = NX + NU * N
         S_theta = [eye[theta0 + NTHETA * (j if self.preview else 0): theta0 + NTHETA * ((j if self.preview else 0) + 1)]
-                   for j in range(h + 1)]
+                   for j in range(N + 1)]
         # nominal predictions x(j) = P_x[j] z
         P_x = [S_x0]
-        for j in range(h):
+        for j in range(N):
             P_x.append(A @ P_x[-1] + B @ S_u[j])
-        self.P_x, self.S_u, self.S_theta = P_x, S_u, S_theta
 
         def pick(j, rows):  # rows of the preview vector p for step j
-            F = np.zeros((len(rows), self.n_preview))
+            F = np.zeros((len(rows), n_preview))
             for i, r in enumerate(rows):
                 F[i, PREVIEW_ROWS * j + r] = 1.0
             return F
 
         M_x = design.M_x
         terms = []  # (E, F, W): residual E z - F p weighted by W
-        for j in range(h):
-            F_v = pick(j, [2, 3]) if self.feedforward else np.zeros((2, self.n_preview))
-            F_x = np.vstack([np.zeros((2, self.n_preview)), F_v])
+        for j in range(N):
+            F_v = pick(j, [2, 3]) if self.feedforward else np.zeros((2, n_preview))
+            F_x = np.vstack([np.zeros((2, n_preview)), F_v])
             terms.append((P_x[j] - M_x @ S_theta[j], F_x, design.Q))
-            F_a = pick(j, [4, 5]) if self.feedforward else np.zeros((2, self.n_preview))
+            F_a = pick(j, [4, 5]) if self.feedforward else np.zeros((2, n_preview))
             terms.append((S_u[j], F_a, design.R))
-        F_vh = pick(h, [2, 3]) if self.feedforward else np.zeros((2, self.n_preview))
-        terms.append((P_x[h] - M_x @ S_theta[h], np.vstack([np.zeros((2, self.n_preview)), F_vh]), design.P))
-        for j in range(self.n_theta_blocks):
+        F_vN = pick(N, [2, 3]) if self.feedforward else np.zeros((2, n_preview))
+        terms.append((P_x[N] - M_x @ S_theta[N], np.vstack([np.zeros((2, n_preview)), F_vN]), design.P))
+        for j in range(n_theta_blocks):
             terms.append((S_theta[j], pick(j, [0, 1]), design.T))
         self.H = 2.0 * sum(E.T @ W @ E for E, _, W in terms)
         self.H = 0.5 * (self.H + self.H.T)
@@ -135,47 +121,123 @@ class CondensedTubeMpc:
         H_phi, h_phi = sets["Phi"].H, sets["Phi"].h
         rows.append(-H_phi @ S_x0)
         rhs.append(h_phi)
-        self.n_tube = H_phi.shape[0]
-        for j in range(h):
+        for j in range(N):
             rows.append(sets["Xbar"].H @ P_x[j])
             rhs.append(sets["Xbar"].h)
-        for j in range(h):
+        for j in range(N):
             rows.append(sets["Ubar"].H @ S_u[j])
             rhs.append(sets["Ubar"].h)
-        rows.append(sets["Omega"].H @ np.vstack([P_x[h], S_theta[h]]))
+        rows.append(sets["Omega"].H @ np.vstack([P_x[N], S_theta[N]]))
         rhs.append(sets["Omega"].h)
         self.A_c = np.vstack(rows)
         self.b_c = np.concatenate(rhs)
         self._E_x_hat = np.zeros((self.A_c.shape[0], NX))  # b(x_hat) = b_c - E x_hat: the tube rows
-        self._E_x_hat[:self.n_tube] = H_phi
+        self._E_x_hat[:H_phi.shape[0]] = H_phi
         self._half_H = 0.5 * self.H
 
     def preview_vector(self, preview: np.ndarray) -> np.ndarray:
-        """Stack a ``(6, h+1)`` preview (rows x, y, vx, vy, ax, ay) into ``p``."""
+        """Stack a ``(6, N+1)`` preview into the QP's parameter vector ``p``.
+
+        Parameters
+        ----------
+        preview : np.ndarray
+            Rows x, y, vx, vy, ax, ay of the reference at ``k, k+1, .., k+N``.
+
+        Returns
+        -------
+        np.ndarray
+            ``p``, shape ``(6 (N+1),)``, the six quantities of each step together.
+        """
         return np.asarray(preview, dtype=float).T.reshape(-1)
 
     def linear_cost(self, p: np.ndarray) -> np.ndarray:
-        """``f = G p`` of the QP for preview vector ``p``."""
+        """The linear term ``f = G p`` of the QP.
+
+        Parameters
+        ----------
+        p : np.ndarray
+            Preview vector (:meth:`preview_vector`).
+
+        Returns
+        -------
+        np.ndarray
+            ``f``, shape ``(nz,)``.
+        """
         return self.G @ p
 
     def upper_bounds(self, x_hat: np.ndarray) -> np.ndarray:
-        """Right-hand side of ``A_c z <= b`` for the measured state ``x_hat``."""
+        """Right-hand side ``b_c - E x_hat`` of ``A_c z <= b`` for the measured state.
+
+        Parameters
+        ----------
+        x_hat : np.ndarray
+            Estimated state ``(x, y, vx, vy)``.
+
+        Returns
+        -------
+        np.ndarray
+            ``b``, one entry per row of ``A_c``.
+        """
         return self.b_c - self._E_x_hat.dot(x_hat)
 
     def cost(self, z: np.ndarray, p: np.ndarray, f: np.ndarray | None = None) -> float:
-        """Value of the MPC cost (paper eq. 3) at decision ``z`` (``f = G p`` if known)."""
+        """Value of the MPC cost (paper eq. 3) at decision ``z``.
+
+        Parameters
+        ----------
+        z : np.ndarray
+            Decision vector.
+        p : np.ndarray
+            Preview vector (:meth:`preview_vector`).
+        f : np.ndarray, optional
+            ``G p``, if already known.
+
+        Returns
+        -------
+        float
+            ``z'Hz/2 + f'z + p'C p`` (not finite if any entry of ``z`` is not).
+        """
         if f is None:
             f = self.G @ p
         return float(z.dot(self._half_H.dot(z) + f) + p.dot(self.C.dot(p)))
 
     def split(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(x(0), u(0..h-1) as (h, 2), theta blocks as (n, 2))`` from ``z``."""
-        h = self.horizon
-        return z[:NX], z[NX:NX + NU * h].reshape(h, NU), z[NX + NU * h:].reshape(-1, NTHETA)
+        """The parts of a decision vector.
+
+        Parameters
+        ----------
+        z : np.ndarray
+            Decision vector.
+
+        Returns
+        -------
+        x0 : np.ndarray
+            ``x(0)``, shape (4,).
+        u : np.ndarray
+            ``u(0..N-1)``, shape (N, 2).
+        theta : np.ndarray
+            The theta blocks, shape (N+1, 2) for RMPC-T, (1, 2) for RMPC.
+        """
+        N = self.horizon
+        return z[:NX], z[NX:NX + NU * N].reshape(N, NU), z[NX + NU * N:].reshape(-1, NTHETA)
 
 
 class TubeMpcController:
     """Run-time RMPC-T / RMPC: one warm-started DAQP solve per :meth:`make_step`.
+
+    The control is ``u = u(0) + K (x_hat - x(0))`` (paper eq. 4). Only ``f = G p`` and the
+    tube rows of the right-hand side change between steps, so the QP is set up once in DAQP
+    (a dense dual active-set solver) and warm-started from the previous working set. If a
+    solve fails, the shifted previous plan is applied (``x(0) = A x_prev(0) + B u_prev(0)``,
+    ``u(0) = u_prev(1)``; admissible by the tube theory while the disturbance stays in W),
+    or, before any plan exists, ``u = K (x_hat - [r(0); 0])``; every fallback is counted in
+    :attr:`fallback_count`.
+
+    A solve is a function of the QP data and of the working set it starts from (DAQP's
+    ``sense`` flags), so the controller keeps that working set itself (the constraints with
+    a non-zero multiplier after the last successful solve, none after a failure).
+    :meth:`get_state` / :meth:`set_state` save and restore the whole dynamic state; a
+    restored controller continues bit for bit as the saved one would have.
 
     Parameters
     ----------
@@ -201,7 +263,7 @@ class TubeMpcController:
         self._blower = np.full(self.qp.A_c.shape[0], -1e30)
         self._ready = False
         self._primal_tol = primal_tol
-        self._previous: tuple[np.ndarray, np.ndarray] | None = None  # (x(0), u(0..h-1))
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None  # (x(0), u(0..N-1))
         self._sense = np.zeros(self.qp.A_c.shape[0], dtype=np.intc)  # DAQP working set (warm start)
         self.fallback_count = 0
 
@@ -218,7 +280,15 @@ class TubeMpcController:
         return self.qp.feedforward
 
     def get_state(self) -> dict:
-        """The dynamic state as JSON types (see the module docstring)."""
+        """The dynamic state, as JSON types.
+
+        Returns
+        -------
+        dict
+            ``previous`` (the last plan ``[x(0), u(0..N-1)]`` or None), ``active_set`` (the
+            working set's row indices), ``solved`` (whether DAQP holds a set-up problem) and
+            ``fallback_count``.
+        """
         previous = None
         if self._previous is not None:
             previous = [self._previous[0].tolist(), self._previous[1].tolist()]
@@ -226,7 +296,18 @@ class TubeMpcController:
                 "solved": self._ready, "fallback_count": int(self.fallback_count)}
 
     def set_state(self, state: dict) -> None:
-        """Restore :meth:`get_state`'s output; DAQP is set up afresh at the next step."""
+        """Restore :meth:`get_state`'s output; DAQP is set up afresh at the next step.
+
+        Parameters
+        ----------
+        state : dict
+            A state of a controller of the same design and variant.
+
+        Raises
+        ------
+        ValueError
+            If the stored working set names rows this QP does not have.
+        """
         previous = state["previous"]
         if previous is None:
             self._previous = None
@@ -245,7 +326,21 @@ class TubeMpcController:
         self._ready = False
 
     def make_step(self, x_hat: Sequence[float], preview: np.ndarray) -> MpcStep:
-        """Solve the QP for measured state ``x_hat`` (4,) and preview (6, h+1); return the control."""
+        """Solve the QP and return the control.
+
+        Parameters
+        ----------
+        x_hat : sequence of float
+            Estimated state ``(x, y, vx, vy)``.
+        preview : np.ndarray
+            Reference preview, shape ``(6, N+1)``, rows x, y, vx, vy, ax, ay.
+
+        Returns
+        -------
+        MpcStep
+            The applied control, the plan's first moves and the solver's figures; ``status``
+            says whether the QP was solved or which fallback was used.
+        """
         qp = self.qp
         x_hat = np.asarray(x_hat, dtype=float)
         p = qp.preview_vector(preview)
@@ -260,16 +355,16 @@ class TubeMpcController:
         elapsed = time.perf_counter() - start
         iterations = int(info.get("iterations", 0))
         cost = float("nan")
-        if exitflag == 1:
+        if exitflag == DAQP_OPTIMAL:
             z = np.array(z, dtype=float)  # the plan outlives the solver's buffers
             cost = qp.cost(z, p, f)  # not finite if any entry of z is not
         if math.isfinite(cost):
-            h = qp.horizon
-            self._previous = (z[:NX], z[NX:NX + NU * h].reshape(h, NU))
+            N = qp.horizon
+            self._previous = (z[:NX], z[NX:NX + NU * N].reshape(N, NU))
             self._sense = (info["lam"] != 0).astype(np.intc)
             zl = z.tolist()
             x0, u0 = zl[:NX], zl[NX:NX + NU]
-            theta0 = zl[NX + NU * h:NX + NU * h + NTHETA]
+            theta0 = zl[NX + NU * N:NX + NU * N + NTHETA]
             dx = [a - c for a, c in zip(x_hat.tolist(), x0)]
             u = tuple(u0[i] + sum(k * d for k, d in zip(row, dx)) for i, row in enumerate(self._K_rows))
             return MpcStep(u, tuple(x0), tuple(u0), tuple(theta0), STATUS_OPTIMAL, int(exitflag),

@@ -1,0 +1,55 @@
+"""The benchmark report as markdown tables (what ``bench`` prints) and as a JSON file."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from orchestrator.files import write_atomic
+
+
+def format_benchmark(report: dict) -> str:
+    """Markdown tables of a benchmark report."""
+    m = report["machine"]
+    probe = report.get("machine_probe_ms", {})
+    lines = [f"Machine: {m['processor']}, {m['cpus']} CPUs, {m['platform']}, Python {m['python']}; "
+             f"{report['repeats']} passes of {report['steps_per_run']} steps; machine probe "
+             f"{probe.get('start', float('nan')):.1f} ms at the start, {probe.get('end', float('nan')):.1f} ms "
+             f"at the end of the block measurements.", "",
+             "| block | through FMI median / p99 [µs] | slave in-process median / p99 [µs] | FMI overhead ratio "
+             "| model in-process median / p99 [µs] | FMI + slave ratio |",
+             "|---|---|---|---|---|---|"]
+    for name, e in report["blocks"].items():
+        lines.append(f"| {name} | {e['fmi']['median_us']:.1f} / {e['fmi']['p99_us']:.1f} | "
+                     f"{e['slave_in_process']['median_us']:.1f} / {e['slave_in_process']['p99_us']:.1f} | "
+                     f"{e['fmi_overhead_ratio']:.2f} | {e['in_process']['median_us']:.1f} / "
+                     f"{e['in_process']['p99_us']:.1f} | {e['fmi_and_slave_ratio']:.2f} |")
+    if "rmpct_loop" in report:
+        e = report["rmpct_loop"]
+        lines.append(f"| RMPC-T loop ({' + '.join(e['blocks'])}) | {e['fmi_median_sum_us']:.1f} | "
+                     f"{e['slave_in_process_median_sum_us']:.1f} | {e['fmi_overhead_ratio']:.2f} | "
+                     f"{e['in_process_median_sum_us']:.1f} | {e['fmi_and_slave_ratio']:.2f} |")
+    lines += ["", "| co-simulation | wall time incl. loading [s] | real-time factor | stepping only [s] "
+              "| real-time factor | µs per 10 ms step | first run in the process [s] |",
+              "|---|---|---|---|---|---|---|"]
+    for name, e in report["cosimulation"].items():
+        lines.append(f"| {name} | {e['wall_s_median']:.3f} | {e['real_time_factor']:.1f} | "
+                     f"{e['stepping_s_median']:.3f} | {e['stepping_real_time_factor']:.1f} | "
+                     f"{e['step_us_median_of_runs']:.0f} | {e['first_run_s']:.3f} |")
+    if "sweep" in report:
+        sw = report["sweep"]
+        lines += ["", "| sweep | samples | samples' phase [s] | samples/s | command end to end [s] "
+                  "| cluster start [s] | warm-up [s] | samples/s end to end |", "|---|---|---|---|---|---|---|---|"]
+        for key in ("one_worker", "two_workers"):
+            e = sw[key]
+            lines.append(f"| {e['workers']} worker(s) | {e['samples']} × {e['stop_time_s']:g} s | "
+                         f"{e['samples_s']:.2f} | {e['samples_per_s']:.2f} | {e['wall_s']:.2f} | "
+                         f"{e['cluster_start_s']:.2f} | {e['warmup_s']:.2f} | {e['end_to_end_samples_per_s']:.2f} |")
+        lines.append(f"| ratio 2/1 | | | {sw['throughput_ratio']:.2f} | | | | {sw['end_to_end_ratio']:.2f} |")
+    return "\n".join(lines)
+
+
+def write_benchmark(report: dict, path: Path) -> Path:
+    """Write the report as JSON atomically (its folder is created if missing); returns ``path``."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return write_atomic(path, json.dumps(report, indent=2) + "\n")
