@@ -114,7 +114,10 @@ def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str,
     Per controller: ``samples``, ``completed`` / ``failed`` (co-simulation stopped early),
     ``violation_rate`` (share of samples with a row of the true state outside X or a torque
     over τ_max), ``feasibility_rate`` (share with every QP solved; MPC only),
-    ``tube_violation_rate`` (x̂ outside x̄* ⊕ Φ_K at some row), ``true_tube_violation_rate``
+    ``tube_violation_rate`` (x̂ outside x̄* ⊕ Φ_K at some row: the QP's own constraint),
+    ``shift_step_failure_rate`` / ``shift_step_failures`` / ``shift_step_gauge_max`` (samples
+    with, count of, and the largest gauge of shift steps outside the tube: the hypothesis
+    of recursive feasibility), ``true_tube_violation_rate``
     (x outside x̄* ⊕ Φ_K ⊕ V), ``within_design_rate`` (realised w ∈ W and x − x̂ ∈ V at
     every step), the totals of the counted rows, ``mse`` and ``mse_estimated`` quantiles
     over the completed samples [m²], ``worst_sample`` and, to locate where the guarantees
@@ -150,6 +153,10 @@ def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str,
             "violation_rate": _rate(mine, _violating),
             "feasibility_rate": _rate(mine, lambda r: not _infeasible(r)) if mpc else None,
             "tube_violation_rate": _rate(mine, lambda r: _positive(r, "tube_violations")) if mpc else None,
+            "shift_step_failure_rate": _rate(mine, lambda r: _positive(r, "shift_step_failures")) if mpc else None,
+            "shift_step_failures": int(sum(_num(r.get("shift_step_failures")) or 0 for r in mine)) if mpc else None,
+            "shift_step_gauge_max": max((_num(r.get("shift_step_gauge_max")) or 0.0 for r in mine), default=None)
+            if mpc else None,
             "true_tube_violation_rate": _rate(mine, lambda r: _positive(r, "true_tube_violations")) if mpc else None,
             "within_design_rate": _rate(mine, lambda r: not _outside_design(r)),
             "reference_admissible_rate": _rate(mine, lambda r: str(r.get("reference_admissible")) in ("1", "True")),
@@ -162,6 +169,7 @@ def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str,
             "v_gauge_max": max((_num(r.get("v_gauge_max")) or 0.0 for r in mine), default=None),
             "mse": _quantiles(_num(r.get("mse")) for r in ok),
             "mse_estimated": _quantiles(_num(r.get("mse_estimated")) for r in ok),
+            "mse_estimated_settled": _quantiles(_num(r.get("mse_estimated_settled")) for r in ok),
             "worst_sample": None if worst is None else {
                 "sample_id": int(worst["sample_id"]), "status": worst.get("status"),
                 "mse": _num(worst.get("mse")), "error": worst.get("error") or None},
@@ -184,15 +192,16 @@ def _sci(x: float | None) -> str:
 
 def format_campaign_table(summary: Mapping[str, Any]) -> str:
     """A plain-text table of :func:`summarise_campaign`'s per-controller figures."""
-    head = ["controller", "samples", "failed", "violations", "feasible", "in tube", "in design",
-            "MSE p5", "MSE p50", "MSE p95", "MSE max"]
+    head = ["controller", "samples", "failed", "violations", "feasible", "shift step in tube", "in design",
+            "MSE p5", "MSE p50", "MSE p95", "MSE max", "MSE x̂ t≥0.5 s p50"]
     lines = []
     for name, s in summary["controllers"].items():
-        mse = s["mse"] or {}
-        tube = None if s["tube_violation_rate"] is None else 1 - s["tube_violation_rate"]
+        mse, settled = s["mse"] or {}, s.get("mse_estimated_settled") or {}
+        shift = s.get("shift_step_failure_rate")
         lines.append([sig.label(name), str(s["samples"]), str(s["failed"]), _pct(s["violation_rate"]),
-                      _pct(s["feasibility_rate"]), _pct(tube), _pct(s["within_design_rate"]),
-                      _sci(mse.get("p5")), _sci(mse.get("p50")), _sci(mse.get("p95")), _sci(mse.get("p100"))])
+                      _pct(s["feasibility_rate"]), _pct(None if shift is None else 1 - shift),
+                      _pct(s["within_design_rate"]), _sci(mse.get("p5")), _sci(mse.get("p50")),
+                      _sci(mse.get("p95")), _sci(mse.get("p100")), _sci(settled.get("p50"))])
     widths = [max(len(h), *(len(line[i]) for line in lines)) if lines else len(h) for i, h in enumerate(head)]
     fmt = "  ".join(f"{{:<{w}}}" if i == 0 else f"{{:>{w}}}" for i, w in enumerate(widths))
     out = [fmt.format(*head), fmt.format(*("-" * w for w in widths))]
@@ -229,7 +238,7 @@ def plot_mse_distribution(rows: Sequence[Mapping[str, Any]], path: str | os.Path
         bins = np.geomspace(lo / 1.05, hi * 1.05, 40) if hi > lo else np.array([lo / 1.1, hi * 1.1])
         for c in controllers:
             if data[c].size:
-                color = plots._color(c, controllers)
+                color = plots.controller_color(c, controllers)
                 ax.hist(data[c], bins=bins, histtype="step", lw=1.5, color=color,
                         label=f"{sig.label(c)} (n = {data[c].size}, median {np.median(data[c]):.2e})")
                 ax.axvline(np.median(data[c]), color=color, ls="--", lw=0.8)
@@ -241,4 +250,4 @@ def plot_mse_distribution(rows: Sequence[Mapping[str, Any]], path: str | os.Path
     ax.set_ylabel("samples")
     ax.set_title("Monte-Carlo campaign: MSE distribution per controller")
     ax.grid(True, alpha=0.3)
-    return plots._save(fig, path)
+    return plots.save_figure(fig, path)

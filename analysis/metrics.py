@@ -18,6 +18,8 @@ key                        meaning
                            (``plant.x/y``), r = ``reference.x_ref_0/y_ref_0`` [m²]
 ``mse_estimated``          the same with p = x̂ (``estimator.x_hat/y_hat``) [m²];
                            null without estimator columns
+``mse_estimated_settled``  the same over the rows with t ≥ ``settle_time_s`` [m²]
+``settle_time_s``          max(skip_time, :data:`SETTLE_TIME`) [s]
 ``rms_error``              sqrt(mse) [m]
 ``rms_error_estimated``    sqrt(mse_estimated) [m]
 ``max_error``              max |p − r| over evaluated rows (true TCP) [m]
@@ -32,7 +34,13 @@ key                        meaning
 ``infeasible_steps``       final value of ``controller.infeasible_steps`` (0 if absent)
 ``qp_failures``            rows with ``qp_status != 1`` (MPC only, else null)
 ``saturation_steps``       final value of the running ``controller.saturation_count``
-``tube_violations``        rows with x̂ − x̄*(0) ∉ Φ_K (H-rep, 1e-9 tolerance; MPC only)
+``tube_violations``        rows with x̂ − x̄*(0) ∉ Φ_K (H-rep, 1e-9 tolerance; MPC only):
+                           a constraint of the QP, 0 whenever the QP is feasible
+``shift_step_failures``    steps with x̂(k+1) − (A x̄*(0|k) + B ū*(0|k)) ∉ Φ (gauge > 1 + 1e-9):
+                           the hypothesis recursive feasibility rests on (MPC only;
+                           steps without a plan are not counted)
+``shift_step_gauge_max``   the largest of those gauges (≤ 1: inside) (MPC only)
+``design_variant``         ``paper`` or ``compensated``: whose Φ, X̄, Ū, Ω were used
 ``solve_time_median_s``    median of ``controller.solve_time`` (MPC) or
                            ``controller.compute_time`` (otherwise), all rows [s]
 ``solve_time_p99_s``       99th percentile of the same (linear interpolation) [s]
@@ -44,7 +52,8 @@ key                        meaning
 ``settings``               the ``settings`` argument, passed through
 =========================  ==========================================================
 
-Non-finite numbers are written to JSON as ``null`` by :func:`write_summary_json`.
+Non-finite numbers are written to JSON as ``null`` by :func:`write_summary_json`. (The module
+is a little over 400 lines because the table above is the reference of ``summary.json``.)
 :func:`compare` makes the rows of the comparison table, with RMPC-T's MSE reduction
 ``100·(1 − mse_rmpct / mse_other)`` [%] against every other controller.
 """
@@ -66,12 +75,15 @@ from orchestrator.results import SimulationResult
 
 from . import signals as sig
 from .errors import AnalysisError
+from .guarantees import design_for_run, shift_step_gauges
 
-__all__ = ["SCHEMA", "SummaryError", "summarise_run", "compare", "write_summary_json",
-           "read_summary_json", "tracking_error"]
+__all__ = ["SCHEMA", "SETTLE_TIME", "SummaryError", "compare", "read_summary_json", "summarise_run",
+           "tracking_error", "write_summary_json"]
 
 SCHEMA = "rmpct-5r.summary/1"
 TOL = 1e-9
+#: Start of the settled part of a run [s] (the reference's start-up ramp is 0.5 s).
+SETTLE_TIME = 0.5
 
 
 class SummaryError(AnalysisError, ValueError):
@@ -169,6 +181,7 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         If a required column is missing or no row has ``t >= skip_time``.
     """
     _require(result, sig.REQUIRED)
+    design = design_for_run(design, result)
     if len(result) == 0:
         raise SummaryError("the result has no rows")
     t = result.time
@@ -181,8 +194,10 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
     e = tracking_error(result)[keep]
     sq = np.sum(e ** 2, axis=1)
     mse = float(np.mean(sq))
-    mse_est = float(np.mean(np.sum(tracking_error(result, estimated=True)[keep] ** 2, axis=1))) \
-        if has_est else None
+    sq_est = np.sum(tracking_error(result, estimated=True) ** 2, axis=1) if has_est else None
+    mse_est = float(np.mean(sq_est[keep])) if has_est else None
+    settled = t >= max(skip_time, SETTLE_TIME) - 1e-12
+    mse_est_settled = float(np.mean(sq_est[settled])) if has_est and np.any(settled) else None
 
     X = design.sets["X"]
     v_true = _row_violations(X, _stack(result, sig.TRUE_STATE))
@@ -197,7 +212,12 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         if has_est else None,
     }
 
-    qp_failures = tube_violations = None
+    qp_failures = tube_violations = shift_failures = shift_gauge_max = None
+    shift = shift_step_gauges(result, design)
+    if shift is not None:
+        checked = shift[~np.isnan(shift)]
+        shift_failures = int(np.count_nonzero(~(checked <= 1.0 + TOL)))
+        shift_gauge_max = float(np.max(checked)) if checked.size else None
     if mpc:
         status = result.column(sig.QP_STATUS)
         qp_failures = int(np.count_nonzero(~(np.round(status) == sig.QP_SOLVED)))
@@ -223,6 +243,8 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         "rows_evaluated": int(np.count_nonzero(keep)),
         "mse": mse,
         "mse_estimated": mse_est,
+        "mse_estimated_settled": mse_est_settled,
+        "settle_time_s": max(float(skip_time), SETTLE_TIME),
         "rms_error": math.sqrt(mse) if math.isfinite(mse) else float("nan"),
         "rms_error_estimated": math.sqrt(mse_est) if mse_est is not None and math.isfinite(mse_est) else mse_est,
         "max_error": float(np.max(np.sqrt(sq))),
@@ -233,6 +255,9 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         "qp_failures": qp_failures,
         "saturation_steps": _final_count(result, sig.SATURATION_COUNT),
         "tube_violations": tube_violations,
+        "shift_step_failures": shift_failures,
+        "shift_step_gauge_max": shift_gauge_max,
+        "design_variant": design.variant,
         "solve_time_median_s": _stat(times, "median"),
         "solve_time_p99_s": _stat(times, "p99"),
         "solve_time_source": timing if timing in result else None,
@@ -280,7 +305,8 @@ def compare(summaries: Mapping[str, Mapping[str, Any]], reference: str = sig.REF
         Ordered reference first, then ``rmpc``, ``ctc``, then the others as given. Keys:
         ``controller``, ``label``, ``mse``, ``mse_estimated`` [m²], ``rms_error_mm``,
         ``max_error_mm`` [mm], ``state_outside_X``, ``torque_over_limit``,
-        ``tube_violations``, ``infeasible_steps``, ``solve_time_median_us``,
+        ``tube_violations``, ``shift_step_failures``, ``mse_estimated_settled``, ``infeasible_steps``,
+        ``solve_time_median_us``,
         ``solve_time_p99_us`` [µs], ``mse_reduction_pct`` and
         ``mse_estimated_reduction_pct`` = ``100·(1 − mse_ref / mse_other)`` [%] (None on the
         reference's own row, when the reference is absent, or when a value is missing or
@@ -297,11 +323,13 @@ def compare(summaries: Mapping[str, Mapping[str, Any]], reference: str = sig.REF
             "label": sig.label(name),
             "mse": s.get("mse"),
             "mse_estimated": s.get("mse_estimated"),
+            "mse_estimated_settled": s.get("mse_estimated_settled"),
             "rms_error_mm": _scaled(s.get("rms_error"), 1e3),
             "max_error_mm": _scaled(s.get("max_error"), 1e3),
             "state_outside_X": viol.get("state_outside_X"),
             "torque_over_limit": viol.get("torque_over_limit"),
             "tube_violations": s.get("tube_violations"),
+            "shift_step_failures": s.get("shift_step_failures"),
             "infeasible_steps": s.get("infeasible_steps"),
             "solve_time_median_us": _scaled(s.get("solve_time_median_s"), 1e6),
             "solve_time_p99_us": _scaled(s.get("solve_time_p99_s"), 1e6),

@@ -5,15 +5,8 @@ temporary name in the target folder, then moved into place with ``os.replace``) 
 returns its path. ``results`` maps a controller name (``rmpct``, ``rmpc``, ``ctc``, ...) to
 its :class:`~orchestrator.results.SimulationResult`.
 
-Sets are drawn as 2-D *sections* or *projections* of their H-representations:
-
-- a section fixes the other coordinates at a point: ``{z[dims] : H z ≤ h, z[rest] = p[rest]}``
-  (:func:`section_2d`);
-- a projection is outer-approximated by its support function in 72 directions, one LP each
-  (:func:`projection_2d`); exact for the decoupled box/zonotope sets of this design up to
-  the direction grid.
-
-Slices used: X and X̄ in the XY plane at v = 0 (the position part; X is a polygon × speed
+Sets are drawn as 2-D sections or projections of their H-representations
+(:mod:`analysis.set_views`). Slices used: X and X̄ in the XY plane at v = 0 (the position part; X is a polygon × speed
 box, so this is also the projection); X, X̄ in the x–vx plane at (y, vy) = (y_c, 0) and in
 the y–vy plane at (x, vx) = (x_c, 0); Φ_K around 0 with the other axis at 0; Ω (over
 [x, y, vx, vy, θx, θy]) in the x–vx plane at θ = θ_c, y = θ_c,y, vy = 0 (a steady state of
@@ -38,13 +31,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon as PolygonPatch  # noqa: E402
 
-from fmus.design.polytope import Polytope, maximize_linear  # noqa: E402
-from fmus.runtime.control.design_data import ControllerDesign, HalfSpaces  # noqa: E402
+from fmus.design.polytope import Polytope  # noqa: E402
+from fmus.runtime.control.design_data import ControllerDesign  # noqa: E402
 from orchestrator.files import write_atomic  # noqa: E402
 from orchestrator.results import SimulationResult  # noqa: E402
 
 from . import metrics  # noqa: E402
 from . import signals as sig  # noqa: E402
+from .set_views import projection_2d, section_2d, support_value, vertices_2d  # noqa: E402
 
 __all__ = ["plot_paths", "plot_sets", "plot_errors", "plot_torques", "plot_speed",
            "section_2d", "projection_2d", "DPI"]
@@ -55,7 +49,8 @@ _SET_STYLE = {"X": ("black", "-"), "Xbar": ("tab:gray", "--"), "Phi": ("tab:purp
               "Ubar": ("tab:red", "--")}
 
 
-def _color(name: str, order: Sequence[str]) -> str:
+def controller_color(name: str, order: Sequence[str]) -> str:
+    """The line colour of controller ``name`` among ``order`` (fixed for the shipped controllers)."""
     fixed = {"rmpct": "tab:blue", "rmpc": "tab:orange", "ctc": "tab:green"}
     if name in fixed:
         return fixed[name]
@@ -66,78 +61,6 @@ def _color(name: str, order: Sequence[str]) -> str:
 
 def _order(names: Sequence[str]) -> list[str]:
     return [n for n in sig.CONTROLLERS if n in names] + [n for n in names if n not in sig.CONTROLLERS]
-
-
-def section_2d(hs: HalfSpaces, dims: Sequence[int], point: Sequence[float]) -> np.ndarray | None:
-    """Vertices (CCW) of the 2-D section of ``{z : H z ≤ h}`` through ``point``.
-
-    Parameters
-    ----------
-    hs : HalfSpaces
-        The set.
-    dims : sequence of two int
-        The plotted coordinates.
-    point : sequence of float
-        Full-dimensional point; the coordinates not in ``dims`` are fixed at its values.
-
-    Returns
-    -------
-    np.ndarray or None
-        Vertices, shape (k, 2), or None if the section is empty, unbounded or flat.
-    """
-    dims = list(dims)
-    rest = [i for i in range(hs.H.shape[1]) if i not in dims]
-    p = np.asarray(point, dtype=float)
-    return _vertices(hs.H[:, dims], hs.h - hs.H[:, rest] @ p[rest])
-
-
-def _vertices(H: np.ndarray, h: np.ndarray) -> np.ndarray | None:
-    """Vertices of ``{z : H z <= h}`` in 2-D, or None if empty, unbounded or flat."""
-    norms = np.linalg.norm(H, axis=1)
-    scale = float(np.max(norms, initial=0.0))
-    live = norms > 1e-12 * scale
-    if scale == 0.0 or np.any(h[~live] < -1e-9):
-        return None
-    # drop the rows that vanish in the section (numerically zero normals)
-    try:
-        return Polytope(H[live], h[live]).vertices_2d()
-    except (ValueError, RuntimeError):
-        return None
-
-
-def projection_2d(hs: HalfSpaces, dims: Sequence[int], n_directions: int = 72) -> np.ndarray | None:
-    """Vertices (CCW) of an outer approximation of the projection onto ``dims``.
-
-    Parameters
-    ----------
-    hs : HalfSpaces
-        The set.
-    dims : sequence of two int
-        The coordinates projected onto.
-    n_directions : int
-        Number of support directions (evenly spaced angles).
-
-    Returns
-    -------
-    np.ndarray or None
-        Vertices, shape (k, 2), or None if the set is empty or unbounded.
-    """
-    angles = np.linspace(0.0, 2.0 * np.pi, n_directions, endpoint=False)
-    D = np.column_stack([np.cos(angles), np.sin(angles)])
-    support = []
-    for d2 in D:
-        d = np.zeros(hs.H.shape[1])
-        d[list(dims)] = d2
-        status, value, _ = maximize_linear(d, hs.H, hs.h)
-        if status != "optimal":
-            return None
-        support.append(value)
-    return _vertices(D, np.array(support))
-
-
-def _support(hs: HalfSpaces, direction: Sequence[float]) -> float | None:
-    status, value, _ = maximize_linear(np.asarray(direction, dtype=float), hs.H, hs.h)
-    return value if status == "optimal" else None
 
 
 def _scaled(vertices: np.ndarray | None, factors: tuple[float, float]) -> np.ndarray | None:
@@ -155,7 +78,7 @@ def _draw(ax: Any, vertices: np.ndarray | None, label: str, style: str, fill: bo
     ax.autoscale_view()
 
 
-def _save(fig: Any, path: str | os.PathLike) -> Path:
+def save_figure(fig: Any, path: str | os.PathLike) -> Path:
     """Lay out ``fig``, write it atomically to ``path`` as PNG and close it."""
     try:
         fig.tight_layout()
@@ -176,7 +99,7 @@ def _theta_centre(design: ControllerDesign) -> np.ndarray:
     xbar = design.sets["Xbar"]
     if xbar.contains(np.zeros(4)):
         return np.zeros(2)
-    ends = [_support(xbar, sign * np.eye(4)[i]) for i in (0, 1) for sign in (1.0, -1.0)]
+    ends = [support_value(xbar, sign * np.eye(4)[i]) for i in (0, 1) for sign in (1.0, -1.0)]
     if all(e is not None for e in ends):
         centre = np.array([0.5 * (ends[0] - ends[1]), 0.5 * (ends[2] - ends[3])])
         if xbar.contains(np.r_[centre, 0.0, 0.0]):
@@ -214,8 +137,8 @@ def plot_paths(results: Mapping[str, SimulationResult], design: ControllerDesign
     _draw(ax, section_2d(design.sets["Xbar"], (0, 1), np.zeros(4)), r"$\bar{X} = X \ominus \Phi_K$", "Xbar")
     tube_of = next((n for n in names if sig.is_mpc(results[n])), None)
     if tube_of is not None:
-        phi = projection_2d(design.sets["Phi"], (0, 1))
         res = results[tube_of]
+        phi = projection_2d(metrics.design_for_run(design, res).sets["Phi"], (0, 1))
         if phi is not None and len(res):
             centres = np.column_stack([res.column(sig.XBAR_X), res.column(sig.XBAR_Y)])
             idx = np.unique(np.linspace(0, len(res) - 1, min(tube_samples, len(res))).astype(int))
@@ -230,7 +153,7 @@ def plot_paths(results: Mapping[str, SimulationResult], design: ControllerDesign
         ax.plot(ref.column(sig.REF_X), ref.column(sig.REF_Y), "k--", lw=1.2, label="reference r(t)")
     for name in names:
         res = results[name]
-        ax.plot(res.column(sig.TRUE_X), res.column(sig.TRUE_Y), color=_color(name, names), lw=1.0,
+        ax.plot(res.column(sig.TRUE_X), res.column(sig.TRUE_Y), color=controller_color(name, names), lw=1.0,
                 label=f"{sig.label(name)} (true TCP)")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -239,7 +162,7 @@ def plot_paths(results: Mapping[str, SimulationResult], design: ControllerDesign
     ax.autoscale_view()
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_sets(design: ControllerDesign, path: str | os.PathLike) -> Path:
@@ -273,7 +196,7 @@ def plot_sets(design: ControllerDesign, path: str | os.PathLike) -> Path:
         _draw(ax, section_2d(S["X"], dims, point), "X", "X")
         _draw(ax, section_2d(S["Xbar"], dims, point), r"$\bar{X}$", "Xbar")
         half = 0.0
-        lo, hi = _support(S["Xbar"], -np.eye(4)[axis]), _support(S["Xbar"], np.eye(4)[axis])
+        lo, hi = support_value(S["Xbar"], -np.eye(4)[axis]), support_value(S["Xbar"], np.eye(4)[axis])
         if lo is not None and hi is not None:
             half = 0.5 * (hi + lo)
         for k, (shift, style) in enumerate(((0.0, "Omega"), (0.5 * half, "Omega2"))):
@@ -292,7 +215,7 @@ def plot_sets(design: ControllerDesign, path: str | os.PathLike) -> Path:
         ax.set_ylabel(f"v{name} − v{name}̄ [m/s]")
         ax.set_title(rf"$\Phi_K$ in the {name}–v{name} plane (other axis at 0)")
     ax = axes[0, 2]
-    _draw(ax, _vertices(S["U"].H, S["U"].h) if S["U"].H.shape[1] == 2 else None, "U", "U")
+    _draw(ax, vertices_2d(S["U"].H, S["U"].h) if S["U"].H.shape[1] == 2 else None, "U", "U")
     _draw(ax, section_2d(S["Ubar"], (0, 1), np.zeros(2)), r"$\bar{U} = U \ominus K\Phi_K$", "Ubar")
     ax.set_xlabel(r"$a_x$ [m/s²]")
     ax.set_ylabel(r"$a_y$ [m/s²]")
@@ -310,7 +233,7 @@ def plot_sets(design: ControllerDesign, path: str | os.PathLike) -> Path:
         if ax.get_legend_handles_labels()[0]:  # the state planes' lower left corner is outside X̄'s sets
             ax.legend(fontsize=7, loc="lower left" if ax in axes[:, 0] else "best")
     fig.suptitle("Sets of the offline design")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_errors(results: Mapping[str, SimulationResult], path: str | os.PathLike, *,
@@ -338,11 +261,11 @@ def plot_errors(results: Mapping[str, SimulationResult], path: str | os.PathLike
     for name in names:
         res = results[name]
         e = np.linalg.norm(metrics.tracking_error(res), axis=1)
-        ax.plot(res.time, 1e3 * e, color=_color(name, names), lw=1.0, label=f"{sig.label(name)} (true TCP)")
+        ax.plot(res.time, 1e3 * e, color=controller_color(name, names), lw=1.0, label=f"{sig.label(name)} (true TCP)")
         has_est = all(n in res for n in sig.EST_POSITION)
         if has_est:
             ee = np.linalg.norm(metrics.tracking_error(res, estimated=True), axis=1)
-            ax.plot(res.time, 1e3 * ee, color=_color(name, names), lw=0.8, ls=":",
+            ax.plot(res.time, 1e3 * ee, color=controller_color(name, names), lw=0.8, ls=":",
                     label=f"{sig.label(name)} (estimate x̂)")
         s = (summaries or {}).get(name)
         if s is not None:
@@ -362,8 +285,8 @@ def plot_errors(results: Mapping[str, SimulationResult], path: str | os.PathLike
     x = np.arange(len(names))
     vals_t = np.array([v if v is not None else np.nan for v in true_mse], dtype=float)
     vals_e = np.array([v if v is not None else np.nan for v in est_mse], dtype=float)
-    bars = [bx.bar(x - 0.2, vals_t, 0.4, label="true TCP", color=[_color(n, names) for n in names]),
-            bx.bar(x + 0.2, vals_e, 0.4, label="estimate x̂", color=[_color(n, names) for n in names],
+    bars = [bx.bar(x - 0.2, vals_t, 0.4, label="true TCP", color=[controller_color(n, names) for n in names]),
+            bx.bar(x + 0.2, vals_e, 0.4, label="estimate x̂", color=[controller_color(n, names) for n in names],
                    alpha=0.45, hatch="//")]
     for group in bars:
         bx.bar_label(group, fmt="%.2e", fontsize=7)
@@ -376,7 +299,7 @@ def plot_errors(results: Mapping[str, SimulationResult], path: str | os.PathLike
     bx.set_title("mean squared position error")
     bx.grid(True, axis="y", alpha=0.3)
     bx.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _time_plot(results: Mapping[str, SimulationResult], columns: Sequence[str], ylabels: Sequence[str],
@@ -387,7 +310,8 @@ def _time_plot(results: Mapping[str, SimulationResult], columns: Sequence[str], 
         for name in names:
             res = results[name]
             if column in res:
-                ax.plot(res.time, res.column(column), color=_color(name, names), lw=1.0, label=sig.label(name))
+                ax.plot(res.time, res.column(column), color=controller_color(name, names), lw=1.0,
+                        label=sig.label(name))
         for value, text, style in lines:
             ax.axhline(value, color="k" if style == "-" else "tab:gray", ls=style, lw=0.9, label=text)
             ax.axhline(-value, color="k" if style == "-" else "tab:gray", ls=style, lw=0.9)
@@ -396,7 +320,7 @@ def _time_plot(results: Mapping[str, SimulationResult], columns: Sequence[str], 
         ax.legend(fontsize=8, loc="upper right", ncol=2)
     np.atleast_1d(axes)[-1].set_xlabel("t [s]")
     np.atleast_1d(axes)[0].set_title(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_torques(results: Mapping[str, SimulationResult], design: ControllerDesign,
@@ -445,7 +369,7 @@ def plot_speed(results: Mapping[str, SimulationResult], design: ControllerDesign
         lines = []
         for set_name, text, style in (("X", "X", "-"), ("Xbar", "X̄", "--")):
             e = np.eye(4)[axis]
-            hi, lo = _support(design.sets[set_name], e), _support(design.sets[set_name], -e)
+            hi, lo = support_value(design.sets[set_name], e), support_value(design.sets[set_name], -e)
             if hi is not None and lo is not None:
                 lines.append((max(hi, lo), f"{text}: |{name}| ≤ {max(hi, lo):.3g} m/s", style))
         bounds.append(lines)

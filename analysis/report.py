@@ -46,8 +46,8 @@ FIGURES = {
     "torques.png": "Actuator torques with the limit ±tau_max.",
     "speed.png": "True TCP velocity with the bounds of X and X̄.",
 }
-_HEADER = ["controller", "MSE true [m²]", "MSE est. [m²]", "RMS err [mm]", "max err [mm]",
-           "viol. X/τ/tube", "infeasible", "solve med [µs]", "solve p99 [µs]",
+_HEADER = ["controller", "MSE true [m²]", "MSE est. [m²]", "MSE est. t≥0.5 s [m²]", "RMS err [mm]",
+           "max err [mm]", "viol. X/τ/shift", "infeasible", "solve med [µs]", "solve p99 [µs]",
            "RMPC-T red. true [%]", "RMPC-T red. est. [%]"]
 
 
@@ -136,9 +136,10 @@ def _fmt(value: Any, spec: str) -> str:
 def _table_cells(summaries: Mapping[str, Mapping[str, Any]]) -> list[list[str]]:
     cells = []
     for row in metrics.compare(summaries):
-        viol = "/".join(_fmt(row[k], "d") for k in ("state_outside_X", "torque_over_limit", "tube_violations"))
+        viol = "/".join(_fmt(row[k], "d") for k in ("state_outside_X", "torque_over_limit", "shift_step_failures"))
         cells.append([row["label"], _fmt(row["mse"], ".3e"), _fmt(row["mse_estimated"], ".3e"),
-                      _fmt(row["rms_error_mm"], ".3f"), _fmt(row["max_error_mm"], ".3f"), viol,
+                      _fmt(row["mse_estimated_settled"], ".3e"), _fmt(row["rms_error_mm"], ".3f"),
+                      _fmt(row["max_error_mm"], ".3f"), viol,
                       _fmt(row["infeasible_steps"], "d"), _fmt(row["solve_time_median_us"], ".1f"),
                       _fmt(row["solve_time_p99_us"], ".1f"), _fmt(row["mse_reduction_pct"], "+.1f"),
                       _fmt(row["mse_estimated_reduction_pct"], "+.1f")])
@@ -224,9 +225,10 @@ def _markdown(title: str, design: ControllerDesign, summaries: Mapping[str, Mapp
     lines += _design_section(design)
     lines += ["## Comparison", "", markdown_comparison_table(summaries), "",
               "- MSE true: mean of |p − r|² with p the TRUE TCP (plant); MSE est.: the same with the "
-              "estimate x̂ the controllers see.",
-              "- viol. X/τ/tube: rows (over the whole run) with the true state outside X, a torque above "
-              "tau_max, and x̂ − x̄* outside Φ_K (MPC only); 1e-9 tolerance.",
+              "estimate x̂ the controllers see; t≥0.5 s: over the settled part of the run.",
+              "- viol. X/τ/shift: rows (over the whole run) with the true state outside X, a torque above "
+              "tau_max, and steps whose shift step x̂(k+1) − (A x̄*(k) + B ū*(k)) leaves the controller's "
+              "tube Φ (MPC only: the hypothesis recursive feasibility rests on); 1e-9 tolerance.",
               "- RMPC-T red.: 100·(1 − MSE_RMPC-T / MSE_controller); positive means RMPC-T tracks better.",
               "- solve times: QP solver call for the MPC controllers, whole control computation for "
               "the others.", ""]

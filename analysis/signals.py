@@ -49,15 +49,9 @@ def reference(quantity: str, j: int = 0) -> str:
     return f"reference.{quantity}_ref_{j}"
 
 
-TIME = "time"
-
 # Reference at t_k (j = 0).
 REF_X = reference("x")
 REF_Y = reference("y")
-REF_VX = reference("vx")
-REF_VY = reference("vy")
-REF_AX = reference("ax")
-REF_AY = reference("ay")
 REF_POSITION = (REF_X, REF_Y)
 
 # Estimated TCP state x̂ (TcpEstimator, identified geometry).
@@ -75,8 +69,7 @@ COMPUTE_TIME = "controller.compute_time"  # [s] wall time of the step's control 
 
 # MPC-only controller outputs (RmpcT, Rmpc).
 XBAR_STATE = XBAR_X, XBAR_Y, XBAR_VX, XBAR_VY = columns("controller", ("xbar_x", "xbar_y", "xbar_vx", "xbar_vy"))
-UBAR_X = "controller.ubar_x"
-UBAR_Y = "controller.ubar_y"
+UBAR = UBAR_X, UBAR_Y = columns("controller", ("ubar_x", "ubar_y"))
 THETA_X = "controller.theta_x"
 THETA_Y = "controller.theta_y"
 QP_COST = "controller.qp_cost"
@@ -86,6 +79,9 @@ QP_ITERATIONS = "controller.qp_iterations"
 INFEASIBLE_STEPS = "controller.infeasible_steps"  # running count
 #: ``qp_status`` of a step whose QP was solved (the controllers' own code).
 QP_SOLVED = STATUS_OPTIMAL
+
+# The disturbance-compensated RMPC-T's estimate d (RmpcTDC only).
+DHAT = DHAT_X, DHAT_Y = columns("controller", ("dhat_x", "dhat_y"))
 
 # Plant: actuated joints and the TRUE TCP state (analysis only).
 Q1 = "plant.q1"
@@ -99,8 +95,8 @@ TRUE_POSITION = (TRUE_X, TRUE_Y)
 REQUIRED = (REF_X, REF_Y, *TRUE_STATE, *TAUS)
 
 #: Known controller folder names of a run directory, in report order, and their labels.
-CONTROLLERS = ("rmpct", "rmpc", "ctc", "ctc-nff")
-LABELS = {"rmpct": "RMPC-T", "rmpc": "RMPC", "ctc": "CTC", "ctc-nff": "CTC w/o ff"}
+CONTROLLERS = ("rmpct", "rmpc", "ctc", "ctc-nff", "rmpct-dc")
+LABELS = {"rmpct": "RMPC-T", "rmpc": "RMPC", "ctc": "CTC", "ctc-nff": "CTC w/o ff", "rmpct-dc": "RMPC-T+DC"}
 #: The controller the others are compared against.
 REFERENCE_CONTROLLER = "rmpct"
 
@@ -113,3 +109,8 @@ def label(controller: str) -> str:
 def is_mpc(result_names: object) -> bool:
     """True if a result (anything supporting ``in``) has the MPC diagnostics columns."""
     return QP_STATUS in result_names and XBAR_X in result_names  # type: ignore[operator]
+
+
+def is_compensated(result_names: object) -> bool:
+    """True if a result (anything supporting ``in``) is a run of the disturbance-compensated RMPC-T."""
+    return DHAT_X in result_names  # type: ignore[operator]

@@ -3,19 +3,26 @@
 The package knows FMI and block diagrams, nothing of the models it runs:
 
 - :mod:`orchestrator.scenario`: the TOML scenario format (components, parameters,
-  connections, master settings, named variants) and its two-stage validation.
+  connections, master settings, named variants) and its two-stage validation
+  (:mod:`orchestrator.validation` on its own, :mod:`orchestrator.fmu_validation` against
+  the FMUs).
 - :mod:`orchestrator.fmu`: :class:`FMUInstance`, a thin wrapper of one FMU instance over
   ``fmpy.fmi2.FMU2Slave`` (extraction into a folder that is always removed, per-instance
-  log capture, errors that name the instance and the FMI call).
+  log capture, errors that name the instance and the FMI call); :mod:`orchestrator.fmi`
+  names the FMI statuses.
 - :mod:`orchestrator.master`: the Gauss-Seidel and Jacobi masters, :class:`CoSimulation`
-  (open / initialise / step / reset / close) and :func:`simulate`.
+  (open / initialise / step / reset / close) and :func:`simulate`; the bus and the
+  stepping loop are in :mod:`orchestrator.layout` and :mod:`orchestrator.stepping`.
 - :mod:`orchestrator.results`: :class:`SimulationResult` and atomic CSV files.
+- :mod:`orchestrator.ssp`: SSP 1.0 export and import; :mod:`orchestrator.sweep`:
+  Monte-Carlo campaigns on Dask.
 
-Typical use::
+Typical use, with a scenario file of your own (the robot application ships
+``robot_cosim/scenarios/paper.toml``)::
 
     from orchestrator import simulate, write_csv
-    result = simulate("scenarios/closed_loop.toml", variant="rmpct")
-    write_csv(result, "results/rmpct.csv")
+    result = simulate("my_system.toml", variant="fast")
+    write_csv(result, "results/fast.csv")
 """
 
 import logging as _logging
@@ -24,16 +31,17 @@ from .fmu import FMUError, FMUInstance
 from .master import CoSimulation, SimulationError, simulate
 from .results import SimulationResult, read_csv, write_csv
 from .scenario import (
-                       Component,
-                       Connection,
-                       Scenario,
-                       ScenarioError,
-                       expand_connections,
-                       load_scenario,
-                       read_model_descriptions,
-                       scenario_from_dict,
-                       validate_against_fmus,
-                       validate_scenario,
+    Component,
+    Connection,
+    Scenario,
+    ScenarioError,
+    checked_model_descriptions,
+    expand_connections,
+    load_scenario,
+    read_model_descriptions,
+    scenario_from_dict,
+    validate_against_fmus,
+    validate_scenario,
 )
 
 # FMU log messages go to the logger "orchestrator.fmu"; silent unless the application
@@ -50,6 +58,7 @@ __all__ = [
     "ScenarioError",
     "SimulationError",
     "SimulationResult",
+    "checked_model_descriptions",
     "expand_connections",
     "load_scenario",
     "read_csv",

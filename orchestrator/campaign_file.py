@@ -36,15 +36,45 @@ class CampaignError(OrchestratorError):
 
 
 def label(variant: str | None) -> str:
+    """The ``variant`` column of a variant (``"run"`` for the base scenario).
+
+    Parameters
+    ----------
+    variant : str or None
+        The variant.
+
+    Returns
+    -------
+    str
+    """
     return variant if variant is not None else "run"
 
 
 def read_rows(path: str | os.PathLike) -> tuple[list[str] | None, list[dict[str, str]], int]:
-    """Read a campaign CSV: ``(header, complete rows, bytes of the complete part)``.
+    """Read a campaign CSV.
 
-    A missing or empty file gives ``(None, [], 0)``. The last line is dropped when it has
-    no newline or the wrong number of fields (a write cut short); any other malformed line
-    raises :class:`CampaignError`. Duplicate (variant, sample_id) rows keep the first.
+    The last line is dropped when it has no newline or the wrong number of fields (a write
+    cut short). Duplicate (variant, sample_id) rows keep the first.
+
+    Parameters
+    ----------
+    path : path-like
+        The campaign CSV.
+
+    Returns
+    -------
+    header : list of str or None
+        ``None`` for a missing or empty file.
+    rows : list of dict
+        The complete rows, column -> text.
+    valid : int
+        The length in bytes of the complete part of the file.
+
+    Raises
+    ------
+    CampaignError
+        If the file cannot be read, is not a campaign file, or has a malformed line
+        other than the last.
     """
     path = Path(path)
     try:
@@ -98,8 +128,22 @@ def _cell(value: Any) -> str:
 
 
 class RowWriter:
-    """Appends rows to the campaign CSV: ``write`` + ``flush`` each, ``fsync`` at least every
-    ``sync_interval`` seconds and on :meth:`close`.
+    """Appends rows to the campaign CSV.
+
+    Each row is written and flushed at once, ``fsync``-ed at least every ``sync_interval``
+    seconds and on :meth:`close`.
+
+    Parameters
+    ----------
+    path : Path
+        The campaign CSV (appended to).
+    header : list of str or None
+        Its header, if it has one; else the header is written with the first row that has
+        metrics (rows without wait for it).
+    valid_bytes : int
+        The length of its complete part (a truncated last line beyond it is cut off).
+    sync_interval : float, optional
+        The most seconds between two ``fsync``.
     """
 
     def __init__(self, path: Path, header: list[str] | None, valid_bytes: int,
@@ -128,6 +172,20 @@ class RowWriter:
             self._synced = now
 
     def write(self, row: Mapping[str, Any], *, has_metrics: bool) -> None:
+        """Append a row (or keep it until a row with metrics gives the header).
+
+        Parameters
+        ----------
+        row : Mapping
+            Column -> value.
+        has_metrics : bool
+            Whether the row has the metric columns (a failed sample may have none).
+
+        Raises
+        ------
+        CampaignError
+            If the row has columns the file does not have.
+        """
         if self.header is None:
             if not has_metrics:  # wait for a row with the full set of columns
                 self.pending.append(dict(row))
@@ -147,6 +205,7 @@ class RowWriter:
         self._append(self._line([row.get(k) for k in self.header]))
 
     def close(self) -> None:
+        """Write what is pending (with the columns there are), ``fsync`` and close the file."""
         if self.header is None and self.pending:  # no row had metrics: use what there is
             keys = list(dict.fromkeys(k for row in self.pending for k in row))
             self.header = keys
@@ -160,11 +219,31 @@ class RowWriter:
 
 
 def write_json_atomic(data: Mapping[str, Any], path: Path) -> None:
+    """Write ``data`` as indented JSON, atomically (:func:`orchestrator.files.write_atomic`).
+
+    Parameters
+    ----------
+    data : Mapping
+        JSON data (other values are written as strings).
+    path : Path
+        The file.
+    """
     write_atomic(path, json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
 
 
 def file_digest(paths: Sequence[str | os.PathLike]) -> str:
-    """sha256 over the contents of ``paths`` (in the given order)."""
+    """sha256 over the contents of files.
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        The files, in the order they are hashed.
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
     digest = hashlib.sha256()
     for p in paths:
         with open(p, "rb") as f:
@@ -174,11 +253,40 @@ def file_digest(paths: Sequence[str | os.PathLike]) -> str:
 
 
 def plain(value: Any) -> Any:
+    """``value`` as JSON reads it back (tuples as lists, other objects as strings).
+
+    Parameters
+    ----------
+    value : Any
+        JSON-like data.
+
+    Returns
+    -------
+    Any
+    """
     return json.loads(json.dumps(value, default=str))
 
 
 def check_resume(out_dir: Path, identity: Mapping[str, Any]) -> bool:
-    """Raise :class:`CampaignError` if ``out_dir`` holds another campaign; True if it holds this one."""
+    """Whether ``out_dir`` holds this campaign (to resume).
+
+    Parameters
+    ----------
+    out_dir : Path
+        The campaign folder (it need not exist).
+    identity : Mapping
+        What the campaign's rows depend on (``campaign.json``'s ``identity``).
+
+    Returns
+    -------
+    bool
+        True if it holds this campaign, False if it holds none.
+
+    Raises
+    ------
+    CampaignError
+        If it holds another campaign, or something that is not a campaign of this tool.
+    """
     meta_path = out_dir / META_NAME
     csv_path = out_dir / CSV_NAME
     if out_dir.exists() and not out_dir.is_dir():
@@ -209,7 +317,23 @@ def _short(value: Any) -> str:
 
 
 def lock_folder(out_dir: Path) -> Any:
-    """An exclusive lock on the campaign folder (two sweeps must not append to one file)."""
+    """An exclusive lock on the campaign folder (two sweeps must not append to one file).
+
+    Parameters
+    ----------
+    out_dir : Path
+        The campaign folder.
+
+    Returns
+    -------
+    file object
+        The locked lock file: closing it releases the lock.
+
+    Raises
+    ------
+    CampaignError
+        If another process holds the lock.
+    """
     import fcntl
 
     f = open(out_dir / LOCK_NAME, "a")

@@ -3,11 +3,11 @@
 :class:`FMUInstance` extracts the FMU into a folder given by the caller, loads and
 instantiates it with a per-instance logger, and offers the FMI life cycle
 (``setup_experiment`` → ``set_parameters`` → ``enter_initialization_mode`` →
-``exit_initialization_mode`` → ``do_step``… → ``terminate``; ``reset``) with every failing
-call turned into :class:`FMUError` (naming the instance, the FMI function, the status and
-the FMU's last log messages). :meth:`FMUInstance.close` terminates (if initialised and not
-failed), frees the instance and the library, removes the extracted folder and the
-``sys.path`` entry pythonfmu adds for it; it is idempotent and safe after errors.
+``exit_initialization_mode`` → ``do_step``…; ``reset``) with every failing call turned into
+:class:`FMUError` (naming the instance, the FMI function, the status and the FMU's last log
+messages). :meth:`FMUInstance.close` terminates (if initialised and not failed), frees the
+instance and the library, removes the extracted folder and the ``sys.path`` entry
+pythonfmu adds for it; it is idempotent and safe after errors.
 
 Logging: the instance is created with ``loggingOn=True`` (pythonfmu forwards no message at
 all otherwise, not even errors) and a logger callback of its own, which keeps the last
@@ -18,125 +18,50 @@ pythonfmu's plain messages through ``vsnprintf`` (a ``%`` in a message is undefi
 behaviour). A C FMU that logs with printf arguments therefore shows its format string.
 
 Fast access for a master loop: value references are resolved once by name
-(:meth:`FMUInstance.real_port` and friends give preallocated ctypes buffers), and the raw
-FMI functions of the loaded library are exposed with pointer arguments typed as
-``c_void_p`` so that a call passes plain integer addresses (``raw_set_real``,
-``raw_get_real``, ``raw_get_integer``, ``raw_get_boolean``, ``raw_do_step``, with
-``handle`` as the component). They return the FMI status; checking it is the caller's job.
+(:meth:`FMUInstance.real_port` and friends give preallocated ctypes buffers, a
+:class:`~orchestrator.fmi.Port`), and the raw FMI functions of the loaded library are
+exposed with pointer arguments typed as ``c_void_p`` so that a call passes plain integer
+addresses (``raw_set_real``, ``raw_get_real``, ``raw_get_integer``, ``raw_get_boolean``,
+``raw_do_step``, with ``handle`` as the component). They return the FMI status
+(:class:`~orchestrator.fmi.Fmi2Status`); checking it is the caller's job.
+
+The module stays over 400 lines because it is one class, :class:`FMUInstance`, whose life
+cycle, logging and value access share the instance's state (the FMI definitions it builds
+on are in :mod:`orchestrator.fmi`).
 """
 
 from __future__ import annotations
 
 import collections
-import ctypes
 import logging
 import os
 import shutil
 import sys
 from collections.abc import Iterable, Mapping, Sequence
-from ctypes import CFUNCTYPE, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import c_double, c_int
 from pathlib import Path
 from typing import Any
 
-from .errors import OrchestratorError
+from .fmi import (
+    STATUS_LABELS,
+    WORST_SUCCESS,
+    ArrayCall,
+    DoStepCall,
+    Fmi2Status,
+    FMUError,
+    Port,
+    for_this_platform,
+    log_level,
+    slave_class,
+    status_label,
+)
 
-__all__ = ["FMUError", "FMUInstance", "Port", "STATUS_LABELS"]
+__all__ = ["FMUError", "FMUInstance", "Fmi2Status", "Port", "STATUS_LABELS", "WORST_SUCCESS", "status_label"]
 
 _log = logging.getLogger("orchestrator.fmu")
 
 #: FMU libraries loaded by this process; never unloaded (see FMUInstance.close).
 _KEPT_LIBRARIES: list[Any] = []
-
-STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
-_LOG_LEVELS = (logging.DEBUG, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL,
-               logging.INFO)
-
-_ArrayCall = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
-_DoStepCall = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_int)
-
-
-_SLAVE_CLASS: Any = None
-
-
-def _slave_class() -> Any:
-    """``fmpy.fmi2.FMU2Slave`` whose FMI function signatures are worked out once per process.
-
-    fmpy derives the ctypes signature of every FMI function from its Python annotations
-    (``inspect``) each time an FMU is loaded, ~3 ms per load; the signatures are the same
-    for every FMU, so the first load records them and later loads only apply them. Should
-    fmpy's internals differ from what this expects, every load takes fmpy's own path.
-    """
-    global _SLAVE_CLASS
-    if _SLAVE_CLASS is not None:
-        return _SLAVE_CLASS
-    from fmpy.fmi2 import FMU2Slave
-
-    class FMU2SlaveWithCachedSignatures(FMU2Slave):  # fmpy keys on the "FMU2" prefix
-        _signatures: dict[str, tuple] | None = None
-
-        def _loadFunctions(self) -> None:  # noqa: N802 - fmpy's name
-            cls = type(self)
-            functions = getattr(self, "_functions", None)
-            if cls._signatures is None or not isinstance(functions, dict):
-                super()._loadFunctions()
-                functions = getattr(self, "_functions", None)
-                if isinstance(functions, dict) and functions:
-                    cls._signatures = {name: (f.argnames, f.argtypes, f.restype) for name, f in functions.items()}
-                return
-            for name, (argnames, argtypes, restype) in cls._signatures.items():
-                c_fun = getattr(self.dll, name)
-                c_fun.argnames, c_fun.argtypes, c_fun.restype = argnames, argtypes, restype
-                functions[name] = c_fun
-
-    _SLAVE_CLASS = FMU2SlaveWithCachedSignatures
-    return _SLAVE_CLASS
-
-
-def _for_this_platform(member: str) -> bool:
-    """Whether to extract an archive member: all but other platforms' binaries."""
-    from fmpy import platform
-
-    return not member.startswith("binaries/") or member.startswith(f"binaries/{platform}/")
-
-
-def status_label(status: int | None) -> str:
-    if status is None:
-        return "failure"
-    return STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else f"illegal status {status}"
-
-
-class FMUError(OrchestratorError):
-    """A failed FMI call (or a failure to load/instantiate an FMU)."""
-
-    def __init__(self, instance: str, function: str, status: int | None,
-                 messages: Sequence[str] = (), detail: str | None = None):
-        self.instance = instance
-        self.function = function
-        self.status = status
-        self.messages = list(messages)
-        self.detail = detail
-        text = f"component '{instance}': {function} failed"
-        if status is not None:
-            text += f" with status {status_label(status)}"
-        if detail:
-            text += f" ({detail})"
-        if self.messages:
-            text += "; FMU log: " + " | ".join(self.messages)
-        super().__init__(text)
-
-
-class Port:
-    """Preallocated value references and value buffer for a fixed list of variables."""
-
-    __slots__ = ("names", "n", "vr", "buf", "vr_addr", "buf_addr")
-
-    def __init__(self, names: Sequence[str], refs: Sequence[int], ctype: Any):
-        self.names = tuple(names)
-        self.n = len(self.names)
-        self.vr = (c_uint * max(1, self.n))(*refs)
-        self.buf = (ctype * max(1, self.n))()
-        self.vr_addr = ctypes.addressof(self.vr)
-        self.buf_addr = ctypes.addressof(self.buf)
 
 
 class FMUInstance:
@@ -144,16 +69,28 @@ class FMUInstance:
 
     Parameters
     ----------
-        path: the ``.fmu`` file.
-        name: the instance name (used in every message).
-        unzipdir: the folder to extract into (created if missing); always removed by
-            :meth:`close`, which also runs when the constructor fails.
-        model_description: an ``fmpy`` ModelDescription of ``path``, if already read.
-        log_size: how many of the FMU's last log messages to keep.
+    path : path-like
+        The ``.fmu`` file.
+    name : str
+        The instance name (used in every message).
+    unzipdir : path-like
+        The folder to extract into (created if missing); always removed by :meth:`close`,
+        which also runs when the constructor fails.
+    model_description : fmpy ModelDescription, optional
+        The model description of ``path``, if already read.
+    log_size : int, optional
+        How many of the FMU's last log messages to keep.
+    visible : bool, optional
+        Passed to ``fmi2Instantiate``.
+
+    Raises
+    ------
+    FMUError
+        If the FMU cannot be read, extracted, loaded or instantiated.
     """
 
     def __init__(self, path: str | os.PathLike, name: str, unzipdir: str | os.PathLike, *,
-                 model_description: Any = None, log_size: int = 20, visible: bool = False):
+                 model_description: Any = None, log_size: int = 20, visible: bool = False) -> None:
         self.path = Path(path)
         self.name = name
         self.unzipdir = Path(unzipdir)
@@ -162,7 +99,6 @@ class FMUInstance:
         self.state = "new"
         self._fmu = None
         self._closed = False
-        self._removed_paths: list[str] = []
         try:
             self._open(model_description, visible)
         except BaseException:
@@ -195,15 +131,15 @@ class FMUInstance:
         self.unzipdir.mkdir(parents=True, exist_ok=True)
         self.state = "extracted"
         try:
-            extract(str(self.path), str(self.unzipdir), include=_for_this_platform)
+            extract(str(self.path), str(self.unzipdir), include=for_this_platform)
         except Exception as exc:  # noqa: BLE001
             raise FMUError(self.name, "extracting", None, detail=f"{self.path}: {exc}") from exc
 
         cwd = os.getcwd()  # fmpy changes into the library folder and may not change back
         try:
-            self._fmu = _slave_class()(guid=md.guid, unzipDirectory=str(self.unzipdir),
-                                  modelIdentifier=md.coSimulation.modelIdentifier,
-                                  instanceName=self.name)
+            self._fmu = slave_class()(guid=md.guid, unzipDirectory=str(self.unzipdir),
+                                      modelIdentifier=md.coSimulation.modelIdentifier,
+                                      instanceName=self.name)
         except Exception as exc:  # noqa: BLE001
             raise FMUError(self.name, "loading the shared library", None, detail=str(exc)) from exc
         finally:
@@ -222,11 +158,11 @@ class FMUInstance:
 
         dll = self._fmu.dll
         self.handle = self._fmu.component
-        self.raw_set_real = _ArrayCall(("fmi2SetReal", dll))
-        self.raw_get_real = _ArrayCall(("fmi2GetReal", dll))
-        self.raw_get_integer = _ArrayCall(("fmi2GetInteger", dll))
-        self.raw_get_boolean = _ArrayCall(("fmi2GetBoolean", dll))
-        self.raw_do_step = _DoStepCall(("fmi2DoStep", dll))
+        self.raw_set_real = ArrayCall(("fmi2SetReal", dll))
+        self.raw_get_real = ArrayCall(("fmi2GetReal", dll))
+        self.raw_get_integer = ArrayCall(("fmi2GetInteger", dll))
+        self.raw_get_boolean = ArrayCall(("fmi2GetBoolean", dll))
+        self.raw_do_step = DoStepCall(("fmi2DoStep", dll))
 
     def close(self) -> None:
         """Terminate (when initialised and not failed), free, remove the extracted folder.
@@ -237,7 +173,7 @@ class FMUInstance:
             return
         self._closed = True
         fmu = self._fmu
-        if fmu is not None and self.state in ("initialization", "initialized"):
+        if fmu is not None and self.state in ("initialization", "initialised"):
             try:
                 fmu.terminate()
             except Exception as exc:  # noqa: BLE001
@@ -269,9 +205,7 @@ class FMUInstance:
         keep = []
         for entry in sys.path:
             norm = os.path.normcase(os.path.abspath(entry)) if entry else entry
-            if norm and (norm == root or norm.startswith(root + os.sep)):
-                self._removed_paths.append(entry)
-            else:
+            if not (norm and (norm == root or norm.startswith(root + os.sep))):
                 keep.append(entry)
         sys.path[:] = keep
 
@@ -297,21 +231,48 @@ class FMUInstance:
             label = status_label(status).upper()
             one_line = " ".join(part.strip() for part in text.splitlines() if part.strip())
             self.messages.append(f"[{label}] {one_line}")
-            if status >= 3:
+            if status >= Fmi2Status.ERROR:
                 self.errors_logged += 1
-            level = _LOG_LEVELS[status] if 0 <= status < len(_LOG_LEVELS) else logging.ERROR
-            _log.log(level, "%s: %s", self.name, text)
+            _log.log(log_level(status), "%s: %s", self.name, text)
         except Exception:  # noqa: BLE001 - never raise into the FMU
             pass
 
     def last_messages(self, n: int = 5) -> list[str]:
-        """The FMU's last ``n`` log messages (oldest first)."""
+        """The FMU's last log messages.
+
+        Parameters
+        ----------
+        n : int, optional
+            How many.
+
+        Returns
+        -------
+        list of str
+            Oldest first, each ``"[STATUS] text"`` on one line.
+        """
         return list(self.messages)[-n:] if n > 0 else []
 
     def error(self, function: str, status: int | None, detail: str | None = None,
               n_messages: int = 5) -> FMUError:
-        """An :class:`FMUError` for this instance; marks the instance failed for ``status >= error``."""
-        if status is not None and status >= 3:
+        """An :class:`FMUError` for this instance; marks the instance failed for ``status >= error``.
+
+        Parameters
+        ----------
+        function : str
+            The FMI function that failed.
+        status : int or None
+            The status it returned.
+        detail : str, optional
+            What went wrong, when the status does not say it.
+        n_messages : int, optional
+            How many of the FMU's last log messages the error carries.
+
+        Returns
+        -------
+        FMUError
+            The error, to raise.
+        """
+        if status is not None and status >= Fmi2Status.ERROR:
             self.state = "error"
         return FMUError(self.name, function, status, self.last_messages(n_messages), detail)
 
@@ -332,6 +293,20 @@ class FMUInstance:
 
     def setup_experiment(self, start_time: float = 0.0, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:
+        """fmi2SetupExperiment.
+
+        Parameters
+        ----------
+        start_time : float, optional
+            The start time [s].
+        stop_time, tolerance : float, optional
+            The stop time [s] and the tolerance, if defined.
+
+        Raises
+        ------
+        FMUError
+            If the call fails.
+        """
         self._call_fmpy("fmi2SetupExperiment", self._fmu.setupExperiment if self._fmu else None,
                         tolerance=tolerance, startTime=start_time, stopTime=stop_time)
 
@@ -343,29 +318,44 @@ class FMUInstance:
         before = self.errors_logged
         self._call_fmpy(function, call)
         if self.errors_logged > before:
-            raise self.error(function, 3, detail="the FMU logged an error")
+            raise self.error(function, Fmi2Status.ERROR, detail="the FMU logged an error")
 
     def enter_initialization_mode(self) -> None:
+        """fmi2EnterInitializationMode; :class:`FMUError` if it fails or the FMU logs an error."""
         self._initialisation_call("fmi2EnterInitializationMode",
                                   self._fmu.enterInitializationMode if self._fmu else None)
         self.state = "initialization"
 
     def exit_initialization_mode(self) -> None:
+        """fmi2ExitInitializationMode; :class:`FMUError` if it fails or the FMU logs an error."""
         self._initialisation_call("fmi2ExitInitializationMode",
                                   self._fmu.exitInitializationMode if self._fmu else None)
-        self.state = "initialized"
+        self.state = "initialised"
 
-    def do_step(self, t: float, h: float) -> None:
-        status = self.raw_do_step(self.handle, t, h, 1)
-        if status > 1:
+    def do_step(self, t: float, step: float) -> None:
+        """fmi2DoStep from ``t`` over ``step`` (the master loop calls :attr:`raw_do_step` itself).
+
+        Parameters
+        ----------
+        t : float
+            The current communication point [s].
+        step : float
+            The communication step [s].
+
+        Raises
+        ------
+        FMUError
+            If the call returns a status worse than warning.
+        """
+        status = self.raw_do_step(self.handle, t, step, 1)
+        if status > WORST_SUCCESS:
             raise self.error("fmi2DoStep", status, detail=f"at t = {t:.9g} s")
 
-    def terminate(self) -> None:
-        self._call_fmpy("fmi2Terminate", self._fmu.terminate if self._fmu else None)
-        self.state = "terminated"
-
     def reset(self) -> None:
-        """fmi2Reset: back to the instantiated state (pythonfmu re-creates the slave object)."""
+        """fmi2Reset: back to the instantiated state (pythonfmu re-creates the slave object).
+
+        :class:`FMUError` if the call fails.
+        """
         self._call_fmpy("fmi2Reset", self._fmu.reset if self._fmu else None)
         self.state = "instantiated"
 
@@ -373,32 +363,113 @@ class FMUInstance:
     # values by name
 
     def value_reference(self, name: str) -> int:
+        """The value reference of variable ``name``.
+
+        Parameters
+        ----------
+        name : str
+            The variable.
+
+        Returns
+        -------
+        int
+
+        Raises
+        ------
+        KeyError
+            If the FMU has no such variable.
+        """
         try:
             return self._vr[name]
         except KeyError:
             raise KeyError(f"component '{self.name}' ({self.path.name}) has no variable '{name}'") from None
 
+    def _port(self, names: Sequence[str], ctype: Any) -> Port:
+        return Port(names, [self.value_reference(n) for n in names], ctype)
+
     def real_port(self, names: Sequence[str]) -> Port:
-        return Port(names, [self.value_reference(n) for n in names], c_double)
+        """A :class:`~orchestrator.fmi.Port` of Real variables (for the raw calls).
+
+        Parameters
+        ----------
+        names : sequence of str
+            The variables.
+
+        Returns
+        -------
+        Port
+
+        Raises
+        ------
+        KeyError
+            If the FMU lacks one of them.
+        """
+        return self._port(names, c_double)
 
     def integer_port(self, names: Sequence[str]) -> Port:
-        """Also for Enumeration variables."""
-        return Port(names, [self.value_reference(n) for n in names], c_int)
+        """:meth:`real_port` for Integer (and Enumeration) variables (``c_int`` values)."""
+        return self._port(names, c_int)
 
     def boolean_port(self, names: Sequence[str]) -> Port:
-        return Port(names, [self.value_reference(n) for n in names], c_int)
+        """:meth:`real_port` for Boolean variables (``c_int`` values, 0 or 1)."""
+        return self._port(names, c_int)
 
     def set_real(self, names: Sequence[str], values: Iterable[float]) -> None:
+        """fmi2SetReal by name.
+
+        Parameters
+        ----------
+        names : sequence of str
+            The variables.
+        values : iterable of float
+            Their values.
+
+        Raises
+        ------
+        KeyError
+            If the FMU lacks a variable.
+        FMUError
+            If the call fails (or the instance is closed).
+        """
         refs = [self.value_reference(n) for n in names]
         self._call_fmpy("fmi2SetReal", self._fmu.setReal if self._fmu else None, refs,
                         [float(v) for v in values])
 
     def get_real(self, names: Sequence[str]) -> list[float]:
+        """fmi2GetReal by name.
+
+        Parameters
+        ----------
+        names : sequence of str
+            The variables.
+
+        Returns
+        -------
+        list of float
+
+        Raises
+        ------
+        KeyError
+            If the FMU lacks a variable.
+        FMUError
+            If the call fails (or the instance is closed).
+        """
         refs = [self.value_reference(n) for n in names]
         return self._call_fmpy("fmi2GetReal", self._fmu.getReal if self._fmu else None, refs)
 
     def set_parameters(self, values: Mapping[str, Any]) -> None:
-        """Set start values by name, each with the setter of its declared type."""
+        """Set start values by name, each with the setter of its declared type.
+
+        Parameters
+        ----------
+        values : Mapping
+            Variable name -> value (converted to the variable's type).
+
+        Raises
+        ------
+        FMUError
+            If a variable is unknown, of a type that cannot be set, or a call fails.
+        """
         groups: dict[str, tuple[list[int], list[Any]]] = {}
         convert = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
         for name, value in values.items():

@@ -1,152 +1,42 @@
 """Fixed-step co-simulation masters (Gauss-Seidel and Jacobi) over FMI 2.0 Co-Simulation.
 
-The master knows FMI and block diagrams, nothing of the models. Semantics:
+:class:`CoSimulation` opens a scenario's FMUs, initialises them (one propagation pass in
+initialization mode), steps them on the grid ``t_k = start + k * step`` Gauss-Seidel (in
+``order``, each component seeing the latest outputs) or Jacobi (the outputs of the
+previous step), records one row per point ``t_0 … t_{N-1}`` and can be reset and run
+again; :func:`simulate` runs a scenario to the end. Failures raise :class:`SimulationError`
+with the rows so far. The bus is laid out by :mod:`orchestrator.layout` and driven by
+:mod:`orchestrator.stepping`. The module stays over 400 lines because :class:`CoSimulation`,
+the one class callers drive, documents the life cycle they rely on.
 
-Time grid
-    A fixed communication step ``h``; communication points ``t_k = start + k*h``
-    (computed like that, never by accumulation), ``k = 0 .. N-1`` with
-    ``N = round((stop - start) / h)`` macro steps. Macro step ``k`` calls
-    ``doStep(t_k, h)`` on every component.
-
-Life cycle (per component, in ``order``)
-    instantiate → ``setupExperiment(start, stop)`` → set parameters →
-    ``enterInitializationMode`` → initial exchange → ``exitInitializationMode`` → steps →
-    ``terminate`` → ``freeInstance``. The extracted FMU folders (one temporary work folder
-    for the whole co-simulation) are always removed, also on errors and KeyboardInterrupt.
-
-Initialization
-    All components enter initialization mode (in order), then every output is read once
-    into the *bus* (the latest value of every output). Then one propagation pass in order:
-    set the component's connected inputs from the bus, read its outputs into the bus.
-    Then, in order, each component gets its inputs from the bus, exits initialization
-    mode and has its outputs read right after. (One pass: an algebraic chain that is
-    listed in ``order`` is consistent after it; an algebraic loop is not iterated.)
-
-Gauss-Seidel (default)
-    Per macro step ``k``, for each component in ``order``: set its connected inputs from
-    the latest values on the bus, ``doStep(t_k, h)``, read its outputs into the bus. A
-    component thus sees the step-``k`` outputs of the components before it in ``order``
-    and the step-``k-1`` outputs of those after it.
-
-Jacobi
-    Per macro step ``k``, every component sets its inputs from a snapshot of the bus taken
-    at the end of macro step ``k-1`` (after initialization for ``k = 0``), all step, then
-    their outputs go to the bus. Every connection sees the previous step's outputs: between
-    blocks that compute their outputs at the step start this is one sample of delay per
-    connection (a chain of n such blocks gets n samples). This is libcosim's
-    ``fixed_step_algorithm``.
-
-Recording
-    One row per communication point ``t_0 … t_{N-1}`` (the state at ``t_N`` is not
-    recorded), first column ``time``, then every output (Real, Integer, Enumeration and
-    Boolean, as floats; String outputs are not recorded) of every component as
-    ``component.variable``, components in the scenario's ``[components]`` order and
-    variables in modelDescription order. A component with ``output_time = "step_start"``
-    contributes the outputs it produced in ``doStep(t_k)``; one with ``"step_end"``
-    (default) the outputs that belong to ``t_k``: those read after ``doStep(t_{k-1})``, or
-    after initialization for ``k = 0``. With ``record_inputs=True`` every connected input
-    is recorded too (after the outputs, as ``component.variable``): the value set before
-    ``doStep(t_k)``.
-
-Errors
-    A failing FMI call (status discard, error or fatal) raises :class:`SimulationError`
-    naming the component, the FMI function, the time ``t_k`` and the FMU's last log
-    messages; the rows recorded so far are in its ``result``. Scenario problems raise
-    :class:`~orchestrator.scenario.ScenarioError`.
-
-NaN guard
-    The master never forwards a non-finite value: a connected Real output that is NaN or
-    infinite when read raises :class:`SimulationError` naming ``component.variable`` and
-    the time (unconnected outputs may be anything). During the initial exchange in
-    initialization mode the check is made on the values about to be set.
-
-Speed
-    Value references are resolved once; each component has preallocated ctypes buffers,
-    and per macro step it makes one ``fmi2SetReal`` (all its connected inputs), one
-    ``fmi2DoStep`` and one ``fmi2GetReal`` (all its Real outputs) call, plus one
-    ``fmi2GetInteger``/``fmi2GetBoolean`` only if it has such outputs. The bus is a Python
-    list; each component's outputs occupy one slice of it; rows go into a preallocated
-    numpy array.
+See docs/architecture.md, section 'The master: step and output-time semantics'.
 """
 
 from __future__ import annotations
 
-import math
-import operator
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import OrchestratorError
-from .fmu import FMUError, FMUInstance, status_label
+from .fmu import FMUError, FMUInstance
+from .layout import build_layout
 from .results import SimulationResult
 from .scenario import (
     Scenario,
     ScenarioError,
+    checked_model_descriptions,
     expand_connections,
     load_scenario,
-    parameter_problem,
-    read_model_descriptions,
-    validate_against_fmus,
+    parameters_problems,
 )
+from .stepping import SimulationError, Stepper
 
 __all__ = ["SimulationError", "CoSimulation", "simulate"]
-
-_RECORDED_TYPES = ("Real", "Integer", "Enumeration", "Boolean")
-
-
-class SimulationError(OrchestratorError):
-    """A co-simulation that failed at run time (an FMU call or the NaN guard)."""
-
-    def __init__(self, message: str, *, component: str | None = None, function: str | None = None,
-                 time: float | None = None, status: int | None = None,
-                 messages: Sequence[str] = (), variable: str | None = None):
-        super().__init__(message)
-        self.component = component
-        self.function = function
-        self.time = time
-        self.status = status
-        self.messages = list(messages)
-        self.variable = variable
-        self.result: SimulationResult | None = None
-        """The rows recorded before the failure (set by :meth:`CoSimulation.run`)."""
-
-
-def _getter(indices: Sequence[int]) -> Callable[[Any], Any]:
-    """A fast ``f(seq) -> sequence of seq[i] for i in indices`` (a slice when contiguous)."""
-    indices = list(indices)
-    if indices and indices == list(range(indices[0], indices[0] + len(indices))):
-        return operator.itemgetter(slice(indices[0], indices[0] + len(indices)))
-    if len(indices) == 1:
-        i = indices[0]
-        return operator.itemgetter(slice(i, i + 1))
-    return operator.itemgetter(*indices)
-
-
-@dataclass
-class _Runtime:
-    """Per-component tables, built once in :meth:`CoSimulation.open`."""
-
-    name: str
-    inst: FMUInstance
-    output_time: str
-    out_names: list[str]          # Real outputs (one getReal)
-    out_port: Any
-    bus_a: int                    # Real outputs are bus[bus_a:bus_b]
-    bus_b: int
-    extras: list[tuple]           # (fmi name, raw fn, port, bus_a, bus_b) for Integer/Boolean outputs
-    in_names: list[str]           # connected inputs (one setReal)
-    in_port: Any
-    in_src: list[int]             # bus index driving each input
-    in_sources: list[str]         # "comp.var" driving each input
-    checked: list[int]            # positions in out_port of the connected Real outputs
-    rec_in: tuple[int, int] | None = None   # columns in the input record
 
 
 class CoSimulation:
@@ -161,15 +51,44 @@ class CoSimulation:
             cs.reset(parameters={"controller": {"kp": 500.0}})      # fmi2Reset + initialise
             result2 = cs.run()
 
-    ``scenario`` is a :class:`Scenario` or a path to a scenario file. ``workdir`` is the
-    folder in which the temporary extraction folder is created (default: the system's).
+    Row ``k`` of a result is the communication point ``t_k``: a ``step_start`` component
+    contributes the outputs of its ``doStep(t_k)``, a ``step_end`` one those read after
+    ``doStep(t_{k-1})`` (after initialisation for ``k = 0``); with ``record_inputs`` every
+    connected input follows, as set before ``doStep(t_k)``.
+
+    Parameters
+    ----------
+    scenario : Scenario or path-like
+        A :class:`~orchestrator.scenario.Scenario` or a scenario file.
+    variant : str, optional
+        The variant to apply.
+    record_inputs : bool, optional
+        Record every connected input too (after the outputs, as ``component.variable``).
+    workdir : path-like, optional
+        The folder in which the temporary extraction folder is created (default: the
+        system's).
+
+    Attributes
+    ----------
+    state : str
+        ``"new"``, ``"open"`` (FMUs instantiated), ``"initialised"`` (ready to step),
+        ``"failed"`` (a step or the initialisation failed: :meth:`reset` it) or
+        ``"closed"``.
+    scenario : Scenario
+        The scenario run (the variant applied).
+    model_descriptions : dict
+        Component name -> ``fmpy`` ModelDescription, once open.
+
+    Raises
+    ------
+    ScenarioError
+        If the scenario file or the variant is not valid.
     """
 
     def __init__(self, scenario: Scenario | str | os.PathLike, *, variant: str | None = None,
-                 record_inputs: bool = False, workdir: str | os.PathLike | None = None):
+                 record_inputs: bool = False, workdir: str | os.PathLike | None = None) -> None:
         if not isinstance(scenario, Scenario):
             scenario = load_scenario(scenario)
-        self.base_scenario = scenario
         self.scenario = scenario.with_variant(variant) if variant is not None else scenario
         self.record_inputs = record_inputs
         self._workdir_parent = workdir
@@ -181,8 +100,7 @@ class CoSimulation:
         self.master = self.scenario.master
         self.state = "new"
         self._instances: dict[str, FMUInstance] = {}
-        self._rt: list[_Runtime] = []
-        self._k = 0
+        self._stepper: Stepper | None = None
         self._failure: str | None = None
         self._params = {name: dict(c.parameters) for name, c in self.scenario.components.items()}
         self.model_descriptions: dict[str, Any] = {}
@@ -211,26 +129,39 @@ class CoSimulation:
     @property
     def k(self) -> int:
         """Number of macro steps done since initialisation."""
-        return self._k
+        return self._stepper.k if self._stepper is not None else 0
 
     @property
     def time(self) -> float:
         """The current communication point ``t_k``."""
-        return self.start_time + self._k * self.step_size
+        return self.start_time + self.k * self.step_size
 
     @property
     def names(self) -> list[str]:
         """The recorded column names (without ``time``)."""
-        return list(self._out_columns) + (list(self._in_columns) if self.record_inputs else [])
-
-    @property
-    def instances(self) -> Mapping[str, FMUInstance]:
-        return self._instances
+        layout = self._stepper.layout
+        return list(layout.out_columns) + (list(layout.in_columns) if self.record_inputs else [])
 
     def value(self, name: str) -> float:
-        """The latest value on the bus of output ``component.variable``."""
+        """The latest value on the bus of an output.
+
+        Parameters
+        ----------
+        name : str
+            ``component.variable``.
+
+        Returns
+        -------
+        float
+
+        Raises
+        ------
+        KeyError
+            If no such output is recorded.
+        """
+        stepper = self._stepper
         try:
-            return self._bus[self._bus_index[name]]
+            return stepper.bus[stepper.layout.bus_index[name]]
         except KeyError:
             raise KeyError(f"no recorded output '{name}'") from None
 
@@ -238,16 +169,26 @@ class CoSimulation:
     # open / close
 
     def open(self) -> CoSimulation:
-        """Check the scenario against its FMUs, extract and instantiate every component."""
+        """Check the scenario against its FMUs, extract and instantiate every component.
+
+        Returns
+        -------
+        CoSimulation
+            ``self``.
+
+        Raises
+        ------
+        ScenarioError
+            If the scenario does not fit its FMUs (nothing is extracted then).
+        SimulationError
+            If an FMU cannot be loaded or instantiated (everything is closed again).
+        RuntimeError
+            If the co-simulation is not new.
+        """
         if self.state != "new":
             raise RuntimeError(f"open() in state '{self.state}'")
         sc = self.scenario
-        mds, problems = read_model_descriptions(sc)
-        if not problems:
-            problems = validate_against_fmus(sc, mds)
-        if problems:
-            raise ScenarioError(f"{sc.label}" + (f" (variant '{sc.variant}')" if sc.variant else "")
-                                + ": " + "; ".join(problems))
+        mds = checked_model_descriptions(sc)
         self.model_descriptions = mds
         self.state = "opening"
         try:
@@ -256,11 +197,13 @@ class CoSimulation:
                 comp = sc.components[name]
                 self._instances[name] = FMUInstance(comp.fmu, name, self.workdir / name,
                                                     model_description=mds[name])
-            self._build_tables(expand_connections(sc, mds))
+            layout = build_layout(sc, mds, self._instances, expand_connections(sc, mds))
+            self._stepper = Stepper(layout, n_steps=self.n_steps, start_time=self.start_time,
+                                    step_size=self.step_size, jacobi=self.master == "jacobi",
+                                    record_inputs=self.record_inputs)
         except FMUError as exc:
             self.close()
-            raise SimulationError(str(exc), component=exc.instance, function=exc.function,
-                                  status=exc.status, messages=exc.messages) from exc
+            raise SimulationError.from_fmu_error(exc) from exc
         except BaseException:
             self.close()
             raise
@@ -275,99 +218,27 @@ class CoSimulation:
             shutil.rmtree(self.workdir, ignore_errors=True)
         self.state = "closed"
 
-    def _build_tables(self, connections: list[tuple[str, str, str, str]]) -> None:
-        sc = self.scenario
-        order = list(sc.order)
-        inputs_of: dict[str, dict[str, tuple[str, str]]] = {n: {} for n in order}
-        connected_outputs: dict[tuple[str, str], list[str]] = {}
-        for s, sv, d, dv in connections:
-            inputs_of[d][dv] = (s, sv)
-            connected_outputs.setdefault((s, sv), []).append(f"{d}.{dv}")
-        self._connected_outputs = connected_outputs
-
-        # bus layout: step_start components first, then step_end ones (each in `order`)
-        bus_names: list[str] = []
-        layout: dict[str, tuple] = {}
-        for group in ("step_start", "step_end"):
-            for name in order:
-                if sc.components[name].output_time != group:
-                    continue
-                md = self.model_descriptions[name]
-                reals = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
-                a = len(bus_names)
-                bus_names += [f"{name}.{v}" for v in reals]
-                b = len(bus_names)
-                extras = []
-                for kind in ("Integer", "Boolean"):
-                    types = ("Integer", "Enumeration") if kind == "Integer" else ("Boolean",)
-                    vs = [v.name for v in md.modelVariables if v.causality == "output" and v.type in types]
-                    if vs:
-                        a2 = len(bus_names)
-                        bus_names += [f"{name}.{v}" for v in vs]
-                        extras.append((kind, vs, a2, len(bus_names)))
-                layout[name] = (reals, a, b, extras)
-            if group == "step_start":
-                self._E = len(bus_names)
-        self._bus_names = bus_names
-        self._bus_index = {n: i for i, n in enumerate(bus_names)}
-
-        # record columns: [components] order, modelDescription order
-        out_columns = []
-        for name in sc.components:
-            md = self.model_descriptions[name]
-            out_columns += [f"{name}.{v.name}" for v in md.modelVariables
-                            if v.causality == "output" and v.type in _RECORDED_TYPES]
-        self._out_columns = out_columns
-        self._perm = np.array([self._bus_index[c] for c in out_columns], dtype=np.intp)
-
-        rts = []
-        in_columns = []
-        for name in order:
-            inst = self._instances[name]
-            md = self.model_descriptions[name]
-            reals, a, b, extras = layout[name]
-            in_names = [v.name for v in md.modelVariables if v.name in inputs_of[name]]
-            in_src = [self._bus_index[f"{s}.{sv}"] for s, sv in (inputs_of[name][n] for n in in_names)]
-            ext = []
-            for kind, vs, a2, b2 in extras:
-                if kind == "Integer":
-                    ext.append(("fmi2GetInteger", inst.raw_get_integer, inst.integer_port(vs), a2, b2))
-                else:
-                    ext.append(("fmi2GetBoolean", inst.raw_get_boolean, inst.boolean_port(vs), a2, b2))
-            rt = _Runtime(name=name, inst=inst, output_time=sc.components[name].output_time,
-                          out_names=reals, out_port=inst.real_port(reals), bus_a=a, bus_b=b,
-                          extras=ext, in_names=in_names, in_port=inst.real_port(in_names),
-                          in_src=in_src,
-                          in_sources=[f"{s}.{sv}" for s, sv in (inputs_of[name][n] for n in in_names)],
-                          checked=[i for i, v in enumerate(reals) if (name, v) in connected_outputs])
-            if in_names:
-                rt.rec_in = (len(in_columns), len(in_columns) + len(in_names))
-                in_columns += [f"{name}.{n}" for n in in_names]
-            rts.append(rt)
-        self._rt = rts
-        self._in_columns = in_columns
-        self._bus = [0.0] * len(bus_names)
-        self._rec = np.zeros((self.n_steps, len(bus_names)))
-        self._rec_in = np.zeros((self.n_steps, len(in_columns))) if self.record_inputs else None
-        self._fast = [self._fast_tuple(i, rt) for i, rt in enumerate(rts)]
-
-    def _fast_tuple(self, i: int, rt: _Runtime) -> tuple:
-        ip, op = rt.in_port, rt.out_port
-        chk = None
-        if rt.checked:
-            chk = _getter(rt.checked)
-        rec_in = rt.rec_in if self.record_inputs else None
-        return (i, rt.inst.handle, rt.inst.raw_set_real, ip.n, ip.vr_addr, ip.buf, ip.buf_addr,
-                _getter(rt.in_src) if rt.in_src else None, rt.inst.raw_do_step, rt.inst.raw_get_real,
-                op.n, op.vr_addr, op.buf, op.buf_addr, rt.bus_a, rt.bus_b, chk,
-                tuple((fn, p.n, p.vr_addr, p.buf, p.buf_addr, a, b, fname) for fname, fn, p, a, b in rt.extras),
-                rec_in)
-
     # ----------------------------------------------------------------------------------
     # parameters and initialisation
 
     def set_parameters(self, component: str, values: Mapping[str, Any]) -> None:
-        """Override parameters of ``component`` for the next initialisation (kept by reset)."""
+        """Override parameters of a component for the next initialisation (kept by reset).
+
+        Parameters
+        ----------
+        component : str
+            The component.
+        values : Mapping
+            Parameter name -> value.
+
+        Raises
+        ------
+        ScenarioError
+            If the component is unknown or a value cannot be set (checked against the FMU
+            once the co-simulation is open).
+        RuntimeError
+            If the co-simulation is initialised already (use :meth:`reset`).
+        """
         if component not in self.scenario.components:
             raise ScenarioError(f"{self.scenario.label}: unknown component '{component}' "
                                 f"(components: {', '.join(self.scenario.components)})")
@@ -375,113 +246,91 @@ class CoSimulation:
             raise RuntimeError(f"set_parameters() in state '{self.state}': parameters can only be "
                                f"set before initialise(); use reset(parameters=...)")
         if self.model_descriptions:
-            md = self.model_descriptions[component]
-            variables = {v.name: v for v in md.modelVariables}
-            problems = [p for p in (parameter_problem(component, variables, n, v,
-                                                      self.scenario.components[component].fmu.name)
-                                    for n, v in values.items()) if p]
+            variables = {v.name: v for v in self.model_descriptions[component].modelVariables}
+            problems = parameters_problems(component, variables, values, self.scenario.components[component].fmu.name)
             if problems:
-                raise ScenarioError(f"{self.scenario.label}: " + "; ".join(problems))
+                raise ScenarioError(f"{self.scenario.label}: " + "; ".join(problems), problems)
         self._params[component].update(values)
 
     def initialise(self) -> None:
-        """setupExperiment, parameters, initialization mode with the initial exchange."""
+        """setupExperiment, parameters, initialization mode with the initial exchange.
+
+        All components enter initialization mode (in order) and have their outputs read;
+        then one pass in order sets each one's connected inputs and reads its outputs;
+        then, in order, each sets its inputs, exits initialization mode and has its
+        outputs read (an algebraic loop is not iterated). Opens the co-simulation first
+        if it is new.
+
+        Raises
+        ------
+        SimulationError
+            If an FMI call fails or a connected value is not finite (the state is then
+            ``"failed"``).
+        RuntimeError
+            If the co-simulation is not open.
+        """
         if self.state == "new":
             self.open()
         if self.state != "open":
             raise RuntimeError(f"initialise() in state '{self.state}'")
-        start, stop = self.start_time, self.stop_time
-        self._k = 0
+        stepper = self._stepper
+        stepper.restart()
         self._failure = None
-        self._rec[:] = 0.0
-        if self._rec_in is not None:
-            self._rec_in[:] = 0.0
-        phase = "setupExperiment"
         try:
-            for rt in self._rt:
-                rt.inst.setup_experiment(start, stop)
-                if self._params[rt.name]:
-                    rt.inst.set_parameters(self._params[rt.name])
-            for rt in self._rt:
-                rt.inst.enter_initialization_mode()
-            phase = "initialization mode"
-            for rt in self._rt:
-                self._read_outputs(rt, start, phase, guard=False)
-            for rt in self._rt:
-                self._set_inputs(rt, start, phase, guard=True)
-                self._read_outputs(rt, start, phase, guard=False)
-            phase = "exit of initialization mode"
-            for rt in self._rt:
-                self._set_inputs(rt, start, phase, guard=True)
-                rt.inst.exit_initialization_mode()
-                self._read_outputs(rt, start, phase, guard=True)
+            stepper.initialise(self.stop_time, self._params)
         except FMUError as exc:
             self._failure = str(exc)
             self.state = "failed"
-            raise SimulationError(f"{exc} (during {phase}, t = {start:.9g} s)", component=exc.instance,
-                                  function=exc.function, time=start, status=exc.status,
-                                  messages=exc.messages) from exc
+            start = self.start_time
+            raise SimulationError.from_fmu_error(exc, f"{exc} (during {stepper.phase}, t = {start:.9g} s)",
+                                                 start) from exc
         except BaseException as exc:
             self._failure = str(exc) or type(exc).__name__
             self.state = "failed"
             raise
-        self.state = "initialized"
-
-    def _set_inputs(self, rt: _Runtime, t: float, phase: str, guard: bool) -> None:
-        if not rt.in_names:
-            return
-        values = [self._bus[i] for i in rt.in_src]
-        if guard:
-            for n, v, src in zip(rt.in_names, values, rt.in_sources):
-                if not math.isfinite(v):
-                    raise SimulationError(
-                        f"component '{src.split('.', 1)[0]}': output {src} = {v} is not finite "
-                        f"(during {phase}, t = {t:.9g} s) and drives {rt.name}.{n}; the master "
-                        f"does not forward non-finite values",
-                        component=src.split(".", 1)[0], variable=src, time=t)
-        port = rt.in_port
-        port.buf[:] = values
-        status = rt.inst.raw_set_real(rt.inst.handle, port.vr_addr, port.n, port.buf_addr)
-        if status > 1:
-            raise rt.inst.error("fmi2SetReal", status)
-
-    def _read_outputs(self, rt: _Runtime, t: float, phase: str, guard: bool) -> None:
-        port = rt.out_port
-        if port.n:
-            status = rt.inst.raw_get_real(rt.inst.handle, port.vr_addr, port.n, port.buf_addr)
-            if status > 1:
-                raise rt.inst.error("fmi2GetReal", status)
-            self._bus[rt.bus_a:rt.bus_b] = port.buf[:port.n]
-            if guard:
-                self._guard_outputs(rt, t, f"during {phase}")
-        for fname, fn, p, a, b in rt.extras:
-            status = fn(rt.inst.handle, p.vr_addr, p.n, p.buf_addr)
-            if status > 1:
-                raise rt.inst.error(fname, status)
-            self._bus[a:b] = p.buf[:p.n]
-
-    def _guard_outputs(self, rt: _Runtime, t: float, when: str) -> None:
-        for i in rt.checked:
-            v = rt.out_port.buf[i]
-            if not math.isfinite(v):
-                var = f"{rt.name}.{rt.out_names[i]}"
-                targets = ", ".join(self._connected_outputs[(rt.name, rt.out_names[i])])
-                raise SimulationError(
-                    f"component '{rt.name}': output {var} = {v} is not finite {when} "
-                    f"(t = {t:.9g} s) and is connected to {targets}; the master does not "
-                    f"forward non-finite values", component=rt.name, variable=var, time=t,
-                    function=None)
+        self.state = "initialised"
 
     # ----------------------------------------------------------------------------------
     # stepping
 
     def step(self) -> float:
-        """Do one macro step (record row k, doStep(t_k, h)); returns the new time."""
-        self._advance(self._k + 1, None)
+        """Do one macro step: record row k, ``doStep(t_k, step_size)`` on every component.
+
+        Returns
+        -------
+        float
+            The new time ``t_{k+1}``.
+
+        Raises
+        ------
+        SimulationError
+            If an FMI call fails or a connected output is not finite.
+        RuntimeError
+            If the co-simulation is not initialised, has failed or is at its stop time.
+        """
+        self._advance(self.k + 1, None)
         return self.time
 
     def run(self, progress: Callable[[int, int], Any] | None = None) -> SimulationResult:
-        """Step to the stop time and return the result (the rows so far on failure: in the error)."""
+        """Step to the stop time.
+
+        Parameters
+        ----------
+        progress : callable, optional
+            ``progress(k, N)``, called about every 1% of the N macro steps and at the end.
+
+        Returns
+        -------
+        SimulationResult
+            Every row recorded since initialisation.
+
+        Raises
+        ------
+        SimulationError
+            As :meth:`step`; the rows recorded so far are in its ``result``.
+        RuntimeError
+            As :meth:`step`.
+        """
         try:
             self._advance(self.n_steps, progress)
         except SimulationError as exc:
@@ -490,100 +339,56 @@ class CoSimulation:
         return self.result()
 
     def _advance(self, k_end: int, progress: Callable[[int, int], Any] | None) -> None:
-        if self.state != "initialized":
+        if self.state != "initialised":
             if self.state in ("new", "open"):
                 raise RuntimeError("initialise() the co-simulation before stepping")
             if self.state == "failed":
                 raise RuntimeError(f"the co-simulation failed ({self._failure}); reset() it first")
             raise RuntimeError(f"cannot step in state '{self.state}'")
-        N = self.n_steps
-        if k_end > N:
+        if k_end > self.n_steps:
             raise RuntimeError(f"the co-simulation is at its stop time (t = {self.time:.9g} s)")
-        bus = self._bus
-        rec = self._rec
-        rec_in = self._rec_in
-        E = self._E
-        n_bus = len(bus)
-        has_end = E < n_bus
-        start = self.start_time
-        h = self.step_size
-        jacobi = self.master == "jacobi"
-        fast = self._fast
-        every = max(1, N // 100)
-        k = self._k
-        t = start + k * h
         try:
-            while k < k_end:
-                t = start + k * h
-                if has_end:
-                    rec[k, E:] = bus[E:]
-                src = bus[:] if jacobi else bus
-                for (i, handle, set_real, n_in, in_vr, in_buf, in_addr, in_get, do_step, get_real,
-                     n_out, out_vr, out_buf, out_addr, a, b, chk, extras, rin) in fast:
-                    if n_in:
-                        in_buf[:] = in_get(src)
-                        status = set_real(handle, in_vr, n_in, in_addr)
-                        if status > 1:
-                            self._fail(i, "fmi2SetReal", t, status)
-                        if rin is not None:
-                            rec_in[k, rin[0]:rin[1]] = in_buf
-                    status = do_step(handle, t, h, 1)
-                    if status > 1:
-                        self._fail(i, "fmi2DoStep", t, status)
-                    if n_out:
-                        status = get_real(handle, out_vr, n_out, out_addr)
-                        if status > 1:
-                            self._fail(i, "fmi2GetReal", t, status)
-                        values = out_buf[:n_out]  # a list at C speed (iterating the array is ~4x slower)
-                        bus[a:b] = values
-                        if chk is not None:
-                            s = sum(chk(values))
-                            if s - s != 0.0:
-                                self._guard_outputs(self._rt[i], t, "after fmi2DoStep")
-                    for fn, n, vr, buf, addr, a2, b2, fname in extras:
-                        status = fn(handle, vr, n, addr)
-                        if status > 1:
-                            self._fail(i, fname, t, status)
-                        bus[a2:b2] = buf[:n]
-                if E:
-                    rec[k, :E] = bus[:E]
-                k += 1
-                if progress is not None and (k % every == 0 or k == N):
-                    progress(k, N)
+            self._stepper.advance(k_end, progress)
         except SimulationError as exc:
             self._failure = str(exc)
             self.state = "failed"
             raise
-        finally:
-            self._k = k
-
-    def _fail(self, i: int, function: str, t: float, status: int) -> None:
-        rt = self._rt[i]
-        err = rt.inst.error(function, status)
-        raise SimulationError(
-            f"component '{rt.name}': {function} returned {status_label(status)} at t = {t:.9g} s"
-            + ("; FMU log: " + " | ".join(err.messages) if err.messages else ""),
-            component=rt.name, function=function, time=t, status=status, messages=err.messages)
 
     # ----------------------------------------------------------------------------------
     # reset and results
 
     def reset(self, parameters: Mapping[str, Mapping[str, Any]] | None = None,
               *, initialise: bool = True) -> None:
-        """fmi2Reset every instance, apply ``{component: {name: value}}`` overrides (kept for
-        later resets too) and, by default, initialise again. Recording restarts at t_0.
+        """fmi2Reset every instance, apply parameter overrides and, by default, initialise again.
+
+        Recording restarts at ``t_0``.
+
+        Parameters
+        ----------
+        parameters : Mapping, optional
+            ``{component: {name: value}}`` overrides, kept for later resets too.
+        initialise : bool, optional
+            Whether to :meth:`initialise` right away.
+
+        Raises
+        ------
+        SimulationError
+            If ``fmi2Reset`` fails (or the initialisation does).
+        ScenarioError
+            If an override cannot be set.
+        RuntimeError
+            If the co-simulation is not open, initialised or failed.
         """
-        if self.state not in ("initialized", "open", "failed"):
+        if self.state not in ("initialised", "open", "failed"):
             raise RuntimeError(f"reset() in state '{self.state}'")
-        for rt in self._rt:
+        for tables in self._stepper.layout.components:
             try:
-                rt.inst.reset()
+                tables.inst.reset()
             except FMUError as exc:
                 self._failure = str(exc)
-                raise SimulationError(str(exc), component=exc.instance, function=exc.function,
-                                      status=exc.status, messages=exc.messages) from exc
+                raise SimulationError.from_fmu_error(exc) from exc
         self.state = "open"
-        self._k = 0
+        self._stepper.k = 0
         self._failure = None
         for component, values in (parameters or {}).items():
             self.set_parameters(component, values)
@@ -591,14 +396,23 @@ class CoSimulation:
             self.initialise()
 
     def result(self) -> SimulationResult:
-        """The rows recorded so far (t_0 … t_{k-1})."""
-        k = self._k
+        """The rows recorded so far (``t_0 … t_{k-1}``) with the run's metadata.
+
+        Returns
+        -------
+        SimulationResult
+            Columns: every output (Real, Integer, Enumeration, Boolean, as floats) as
+            ``component.variable`` in ``[components]`` and modelDescription order, then
+            the recorded inputs.
+        """
+        stepper = self._stepper
+        k, layout = stepper.k, stepper.layout
         time = self.start_time + np.arange(k) * self.step_size
-        values = self._rec[:k][:, self._perm]
-        names = list(self._out_columns)
-        if self.record_inputs and self._in_columns:
-            values = np.hstack([values, self._rec_in[:k]])
-            names += self._in_columns
+        values = stepper.rec[:k][:, layout.permutation]
+        names = list(layout.out_columns)
+        if self.record_inputs and layout.in_columns:
+            values = np.hstack([values, stepper.rec_in[:k]])
+            names += layout.in_columns
         sc = self.scenario
         metadata = {
             "scenario": str(sc.path) if sc.path is not None else None,
@@ -621,10 +435,25 @@ class CoSimulation:
 def simulate(scenario: Scenario | str | os.PathLike, *, variant: str | None = None,
              progress: Callable[[int, int], Any] | None = None,
              record_inputs: bool = False) -> SimulationResult:
-    """Run a scenario (a :class:`Scenario` or a file) from start to stop time.
+    """Run a scenario from start to stop time.
 
-    ``progress(k, N)`` is called about every 1% of the N macro steps (and at the end).
-    Raises :class:`ScenarioError` (invalid scenario or FMUs) or :class:`SimulationError`.
+    Parameters
+    ----------
+    scenario, variant, record_inputs
+        As :class:`CoSimulation`.
+    progress : callable, optional
+        ``progress(k, N)``, called about every 1% of the N macro steps (and at the end).
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    ScenarioError
+        If the scenario is not valid or does not fit its FMUs.
+    SimulationError
+        If the co-simulation fails (the rows so far are in its ``result``).
     """
     with CoSimulation(scenario, variant=variant, record_inputs=record_inputs) as cs:
         cs.initialise()

@@ -27,7 +27,24 @@ __all__ = ["SimulationResult", "write_csv", "read_csv"]
 
 @dataclass
 class SimulationResult:
-    """Recorded signals: ``values[k, j]`` is signal ``names[j]`` at ``time[k]``."""
+    """Recorded signals: ``values[k, j]`` is signal ``names[j]`` at ``time[k]``.
+
+    Parameters
+    ----------
+    time : array_like
+        The communication points (float).
+    names : list of str
+        The signals (unique, not ``"time"``).
+    values : array_like
+        ``len(time) x len(names)`` values (float).
+    metadata : dict, optional
+        What the run was (scenario, master, parameters, ...).
+
+    Raises
+    ------
+    ValueError
+        If the names repeat or include ``"time"``, or ``values`` has another shape.
+    """
 
     time: np.ndarray
     names: list[str]
@@ -48,7 +65,22 @@ class SimulationResult:
         return len(self.time)
 
     def column(self, name: str) -> np.ndarray:
-        """The signal ``name`` (``"time"`` gives the time column)."""
+        """A signal's values (``result[name]`` too).
+
+        Parameters
+        ----------
+        name : str
+            The signal (``"time"`` gives the time column).
+
+        Returns
+        -------
+        ndarray
+
+        Raises
+        ------
+        KeyError
+            If there is no such signal.
+        """
         if name == "time":
             return self.time
         try:
@@ -62,7 +94,13 @@ class SimulationResult:
         return name == "time" or name in self._index
 
     def to_structured(self) -> np.ndarray:
-        """A numpy structured array (``time`` first), as ``fmpy.simulate_fmu`` returns."""
+        """The signals as a numpy structured array, as ``fmpy.simulate_fmu`` returns.
+
+        Returns
+        -------
+        ndarray
+            Fields ``time`` and every signal, float64.
+        """
         dtype = np.dtype([("time", np.float64)] + [(name, np.float64) for name in self.names])
         out = np.empty(len(self.time), dtype=dtype)
         out["time"] = self.time
@@ -72,7 +110,20 @@ class SimulationResult:
 
 
 def write_csv(result: SimulationResult, path: str | os.PathLike) -> Path:
-    """Write ``result`` to ``path`` atomically (see the module docstring); returns the path."""
+    """Write a result as CSV, atomically (see the module docstring).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The signals.
+    path : path-like
+        The CSV file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     header = io.StringIO()
     csv.writer(header, lineterminator="\n").writerow(["time"] + list(result.names))
     data = np.column_stack([result.time, result.values]) if len(result.names) else \
@@ -85,7 +136,23 @@ def write_csv(result: SimulationResult, path: str | os.PathLike) -> Path:
 
 
 def read_csv(path: str | os.PathLike) -> SimulationResult:
-    """Read a CSV written by :func:`write_csv` (first column ``time``)."""
+    """Read a CSV written by :func:`write_csv` (first column ``time``).
+
+    Parameters
+    ----------
+    path : path-like
+        The CSV file.
+
+    Returns
+    -------
+    SimulationResult
+        The signals, with ``metadata = {"source": path}``.
+
+    Raises
+    ------
+    ValueError
+        If the first column is not ``time`` or the rows do not match the header.
+    """
     path = Path(path)
     with open(path, newline="") as f:
         header = next(csv.reader(f), None)

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from fmus.runtime.control.ctc import ComputedTorqueController
-from fmus.runtime.control.design_data import ControllerDesign
+from fmus.runtime.control.design_data import ControllerDesign, compensated
 from fmus.runtime.control.linearisation import FeedbackLinearisation
 from fmus.runtime.control.tube_mpc import TubeMpcController
 from fmus.runtime.estimator import TcpStateEstimator
@@ -205,8 +205,8 @@ def _direct_block(kind: str, design: ControllerDesign, parameters: dict,
     """The in-process logic of a block as ``f(k, input_row)``, inputs in the FMU's order."""
     model = RobotParameters.from_mapping({**IDENTIFIED.as_dict(), **design.identified})
     linearisation = FeedbackLinearisation(model, design.tau_max)
-    if kind in ("RmpcT", "Rmpc"):
-        controller = TubeMpcController(design, preview=kind == "RmpcT",
+    if kind in ("RmpcT", "Rmpc", "RmpcTDC"):
+        controller = TubeMpcController(compensated(design) if kind == "RmpcTDC" else design, preview=kind != "Rmpc",
                                        feedforward=bool(parameters.get("feedforward", 1)))
 
         def mpc(k, row):

@@ -50,19 +50,19 @@ from typing import Any
 
 import numpy as np
 
-from analysis import signals as sig
+from analysis.guarantees import gauge, guarantee_checks, true_tube_violations
 from analysis.metrics import summarise_run
 
 # Imported here, before a worker loads any FMU: importing scipy.optimize (HiGHS) AFTER the
 # pythonfmu FMUs were loaded makes the Dask worker process abort at exit (glibc "free():
 # corrupted unsorted chunks"); unpickling the campaign's callables imports this module first.
-from fmus.design.polytope import Polytope
-from fmus.runtime.control.design_data import ControllerDesign, HalfSpaces, load_design
+from fmus.runtime.control.design_data import ControllerDesign, load_design
 from fmus.runtime.robot import REAL
 from orchestrator.results import SimulationResult
 
 from .errors import RobotCosimError
 from .preflight import InadmissibleReferenceError, check_reference, reference_of
+from .system import design_for_scenario
 
 __all__ = ["MODELS", "PerturbationModel", "BoundPerturbation", "SampleMetrics", "perturbation_for",
            "guarantee_checks", "true_tube_violations", "gauge", "a_priori_envelope",
@@ -233,114 +233,6 @@ def perturbation_for(scenario: Any, model: str | PerturbationModel = "design") -
 # checks of the design's hypotheses along a run
 
 
-def gauge(hs: HalfSpaces, z: np.ndarray) -> np.ndarray:
-    """Minkowski gauge of each row of ``z`` with respect to ``{H z ≤ h}`` (≤ 1: inside).
-
-    Parameters
-    ----------
-    hs : HalfSpaces
-        A set containing the origin in its interior (h > 0).
-    z : ndarray
-        Points, one per row.
-
-    Returns
-    -------
-    ndarray
-        One gauge per row.
-    """
-    if not np.all(hs.h > 0):
-        raise ValueError("the gauge needs a set with the origin in its interior (h > 0)")
-    z = np.atleast_2d(z)
-    if not len(z):
-        return np.zeros(0)
-    with np.errstate(invalid="ignore"):
-        g = np.max((z @ hs.H.T) / hs.h, axis=1)
-    return np.where(np.isfinite(g), np.maximum(g, 0.0), np.inf)
-
-
-_SUM_CACHE: dict[int, tuple[ControllerDesign, np.ndarray]] = {}
-
-
-def phi_plus_v(design: ControllerDesign) -> HalfSpaces:
-    """An H-representation of an outer bound of Φ_K ⊕ V: Φ_K's rows with h_Φ + h_V(row).
-
-    ``h_V`` is V's support function (one LP per row). Φ_K's rows are its facets, so this
-    is the tightest bound with those normals.
-    """
-    cached = _SUM_CACHE.get(id(design))
-    if cached is None or cached[0] is not design:
-        V = Polytope(design.sets["V"].H, design.sets["V"].h)
-        h = np.array([V.support(row) for row in design.sets["Phi"].H])
-        _SUM_CACHE[id(design)] = cached = (design, h)
-    return HalfSpaces(design.sets["Phi"].H, design.sets["Phi"].h + cached[1])
-
-
-def _state(result: SimulationResult, names: Sequence[str]) -> np.ndarray:
-    return np.column_stack([result.column(n) for n in names])
-
-
-def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol: float = 1e-9) -> int | None:
-    """Rows whose TRUE state x violates x̄*(0) ⊕ Φ_K ⊕ V.
-
-    Parameters
-    ----------
-    result : SimulationResult
-        An MPC run.
-    design : ControllerDesign
-        Supplies Φ_K and V.
-    tol : float
-        Tolerance on the gauge.
-
-    Returns
-    -------
-    int or None
-        The count; ``None`` for a run without the MPC's nominal state.
-    """
-    if not sig.is_mpc(result) or not all(n in result for n in sig.XBAR_STATE):
-        return None
-    dev = _state(result, sig.TRUE_STATE) - _state(result, sig.XBAR_STATE)
-    hs = phi_plus_v(design)
-    with np.errstate(invalid="ignore"):
-        v = np.max(dev @ hs.H.T - hs.h, axis=1)
-    return int(np.count_nonzero(~(v <= tol)))
-
-
-def guarantee_checks(result: SimulationResult, design: ControllerDesign) -> dict[str, Any]:
-    """The design's hypotheses along one run.
-
-    Parameters
-    ----------
-    result : SimulationResult
-        The run.
-    design : ControllerDesign
-        Supplies A, B, W and V.
-
-    Returns
-    -------
-    dict
-        ``w_gauge_max`` / ``w_outside_W`` (largest gauge and count of the realised
-        w_k = x̂_{k+1} − A x̂_k − B u_k w.r.t. W; u = the controller's ``u_x, u_y``),
-        ``v_gauge_max`` / ``v_outside_V`` (the same for the estimation error x_k − x̂_k w.r.t.
-        V), ``within_design`` (both gauges ≤ 1 + 1e-9) and ``true_tube_violations``.
-    """
-    xh = _state(result, sig.EST_STATE)
-    x = _state(result, sig.TRUE_STATE)
-    u = _state(result, (sig.U_X, sig.U_Y))
-    w = xh[1:] - xh[:-1] @ design.A.T - u[:-1] @ design.B.T
-    gw = gauge(design.sets["W"], w)
-    gv = gauge(design.sets["V"], x - xh)
-    w_max = float(np.max(gw)) if gw.size else 0.0
-    v_max = float(np.max(gv)) if gv.size else 0.0
-    return {
-        "w_gauge_max": w_max,
-        "w_outside_W": int(np.count_nonzero(gw > 1.0 + 1e-9)),
-        "v_gauge_max": v_max,
-        "v_outside_V": int(np.count_nonzero(gv > 1.0 + 1e-9)),
-        "within_design": bool(w_max <= 1.0 + 1e-9 and v_max <= 1.0 + 1e-9),
-        "true_tube_violations": true_tube_violations(result, design),
-    }
-
-
 def _flatten(summary: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in summary.items():
@@ -398,7 +290,8 @@ def _admissible(scenario: Any, parameters: Mapping[str, Mapping[str, Any]], desi
     components = {name: dataclasses.replace(c, parameters={**c.parameters, **dict(parameters.get(name, {}))})
                   for name, c in scenario.components.items()}
     try:
-        check_reference(dataclasses.replace(scenario, components=components), design)
+        sample = dataclasses.replace(scenario, components=components)
+        check_reference(sample, design_for_scenario(sample, design))
     except InadmissibleReferenceError:
         return False
     return True

@@ -26,6 +26,7 @@ from .system import (
     RobotSystem,
     build_step,
     default_scenario,
+    design_for_scenario,
     design_in_fmus,
     display_path,
     prepare_robot_system,
@@ -103,7 +104,7 @@ def command_run_ssp(args: argparse.Namespace, log: Log = print) -> int:
             staged_output(out) as stage:
         design = design_in_fmus(scenario, stage / "design.json")
         if design is not None:
-            check_reference(scenario, design)
+            check_reference(scenario, design_for_scenario(scenario, design))
         log(f"Co-simulating {ssp_path.name}: {scenario.stop_time - scenario.start_time:g} s at "
             f"{scenario.step_size * 1000:g} ms steps, {scenario.master}")
         progress = Progress(label)

@@ -15,9 +15,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from analysis import signals as sig
 from fmus.builder import DEFAULT_BUILD_DIR, build_fmus
-from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, load_design
-from orchestrator.scenario import Scenario, scenario_from_dict
+from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, compensated, load_design
+from orchestrator.scenario import Scenario, model_description, scenario_from_dict
 
 from .errors import CommandError
 from .preflight import check_reference
@@ -118,6 +119,34 @@ def select_variants(scenario: Scenario, requested: str | None) -> list[str | Non
     return wanted
 
 
+def design_for_scenario(scenario: Scenario, design: ControllerDesign) -> ControllerDesign:
+    """The design the scenario's controller works with: the compensated variant's for RmpcTDC.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        One variant of the robot system.
+    design : ControllerDesign
+        The design file's design.
+
+    Returns
+    -------
+    ControllerDesign
+        :func:`fmus.runtime.control.design_data.compensated` of ``design`` when a component's
+        FMU publishes the disturbance estimate (the columns :func:`analysis.signals.is_compensated`
+        reads), else ``design``.
+    """
+    for component in scenario.components.values():
+        try:
+            outputs = {f"{component.name}.{v.name}" for v in model_description(component.fmu).modelVariables
+                       if v.causality == "output"}
+        except Exception:  # noqa: BLE001 - a missing or broken FMU is reported where it is loaded
+            continue
+        if sig.is_compensated(outputs):
+            return compensated(design)
+    return design
+
+
 def build_step(fmu_dir: Path, log: Callable[[str], Any] | None) -> None:
     """Build the FMUs and the design into ``fmu_dir`` when stale (progress lines to ``log``, if given)."""
     if log is not None:
@@ -192,7 +221,8 @@ def prepare_robot_system(scenario: str | None, fmu_dir: str | Path, *, controlle
     variants = select_variants(sc, controller)
     design = load_design(fmu_dir / "design.json")
     for variant in variants:
-        check_reference(sc.with_variant(variant), design)
+        variant_scenario = sc.with_variant(variant)
+        check_reference(variant_scenario, design_for_scenario(variant_scenario, design))
     return RobotSystem(scenario_path, fmu_dir, sc, variants, design)
 
 

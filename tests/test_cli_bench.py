@@ -26,7 +26,7 @@ def test_bench_reports_every_block_run_and_sweep(project_fmus, tmp_path):
     report = json.loads(out.read_text())
     assert report["steps_per_run"] == 10 and report["repeats"] == 2 and report["machine"]["cpus"] >= 1
     assert _positive(report["machine_probe_ms"]["start"]) and _positive(report["machine_probe_ms"]["end"])
-    expected = {"Reference", "TcpEstimator", "Plant5R", "RmpcT", "Rmpc", "Ctc[ctc]", "Ctc[ctc-nff]"}
+    expected = {"Reference", "TcpEstimator", "Plant5R", "RmpcT", "Rmpc", "RmpcTDC", "Ctc[ctc]", "Ctc[ctc-nff]"}
     assert set(report["blocks"]) == expected
     for name, entry in report["blocks"].items():
         for kind in ("fmi", "slave_in_process", "in_process"):

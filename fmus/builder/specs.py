@@ -61,6 +61,7 @@ FMU_SPECS: tuple[FmuSpec, ...] = (
     FmuSpec("TcpEstimator", "fmu_tcp_estimator.py", capabilities=FMU_STATE),
     FmuSpec("Reference", "fmu_reference.py", capabilities=FMU_STATE),
     FmuSpec("RmpcT", "fmu_rmpct.py", needs_design=True, capabilities=FMU_STATE),
+    FmuSpec("RmpcTDC", "fmu_rmpctdc.py", needs_design=True, capabilities=FMU_STATE),
     FmuSpec("Rmpc", "fmu_rmpc.py", needs_design=True, capabilities=FMU_STATE),
     FmuSpec("Ctc", "fmu_ctc.py", needs_design=True, capabilities=FMU_STATE),
 )

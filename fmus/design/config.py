@@ -23,9 +23,9 @@ from ..runtime.robot import IDENTIFIED, REAL, RobotParameters
 #: The default configuration file.
 DEFAULT_CONFIG_PATH = Path(__file__).with_name("default_design.toml")
 
-#: Working modes by name: sign of beta_i per chain (DESIGN §2).
+#: Working modes by name: sign of beta_i per chain (docs/architecture.md, 'Conventions').
 WORKING_MODES: dict[str, tuple[int, int]] = {"elbows_out": (1, -1), "elbows_in": (-1, 1)}
-#: Assembly modes by name: +1 puts the TCP above the elbows (DESIGN §2).
+#: Assembly modes by name: +1 puts the TCP above the elbows (docs/architecture.md, 'Conventions').
 ASSEMBLY_MODES: dict[str, int] = {"tcp_up": 1, "tcp_down": -1}
 
 
@@ -35,7 +35,22 @@ class DesignError(FmusError, ValueError):
 
 @dataclass(frozen=True)
 class SamplingConfig:
-    """Sampling densities of the sampled bounds (see ``default_design.toml``)."""
+    """Sampling densities of the sampled bounds (each documented in ``default_design.toml``).
+
+    Attributes
+    ----------
+    singularity_grid, estimation_grid, input_grid, disturbance_grid : (int, int)
+        Position grids over the workspace polygon's bounding box (x, y) of the singularity
+        check and of V, U and W.
+    singularity_edge_points : int
+        Points per polygon edge of the singularity check.
+    estimation_velocity_grid, input_velocity_grid, disturbance_velocity_grid : int
+        Velocity grid points per axis of V, U and W.
+    disturbance_input_directions : int
+        Directions whose maximising vertices of U are the inputs of W (0: every vertex).
+    plant_substeps : int
+        RK4 sub-steps of the real plant over one Ts in W.
+    """
 
     singularity_grid: tuple[int, int]
     singularity_edge_points: int
@@ -47,6 +62,32 @@ class SamplingConfig:
     disturbance_velocity_grid: int
     disturbance_input_directions: int
     plant_substeps: int
+
+
+@dataclass(frozen=True)
+class CompensatedConfig:
+    """The disturbance-compensated RMPC-T's own settings (section ``[compensated]``).
+
+    Attributes
+    ----------
+    Q, R, T : tuple of float
+        Stage and offset weights (diagonals); the tube gain is K = −dlqr(A, B, Q, R).
+    Q_Omega, R_Omega : tuple of float
+        Weights of the terminal gain K_Ω = −dlqr(A, B, Q_Omega, R_Omega).
+    K_Omega : tuple of (float, float) or None
+        A given terminal gain ``(kp, kd)`` per axis (u = kp x + kd v) instead; ``None``: from
+        the weights.
+    disturbance_bound : tuple of float
+        D̄ [m/s²] per axis: the box the disturbance estimate is clipped to.
+    """
+
+    Q: tuple[float, ...]
+    R: tuple[float, ...]
+    T: tuple[float, ...]
+    Q_Omega: tuple[float, ...]
+    R_Omega: tuple[float, ...]
+    K_Omega: tuple[float, float] | None
+    disturbance_bound: tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -77,6 +118,7 @@ class DesignConfig:
     epsilon: float
     w_margin: float
     sampling: SamplingConfig
+    compensated: CompensatedConfig
 
     @property
     def working_mode_signs(self) -> tuple[int, int]:
@@ -89,7 +131,13 @@ class DesignConfig:
         return ASSEMBLY_MODES[self.assembly_mode]
 
     def to_dict(self) -> dict[str, Any]:
-        """The configuration as plain TOML-like nested data (for the design file's echo)."""
+        """The configuration as plain TOML-like nested data (for the design file's echo).
+
+        Returns
+        -------
+        dict
+            Sections and keys as in ``default_design.toml``.
+        """
         s = self.sampling
         return {
             "model": {"Ts": self.Ts, "working_mode": self.working_mode, "assembly_mode": self.assembly_mode},
@@ -101,6 +149,7 @@ class DesignConfig:
             "ancillary": {"Q_K": list(self.Q_K), "R_K": list(self.R_K)},
             "sets": {"lambda": self.lam, "epsilon": self.epsilon, "w_margin": self.w_margin},
             "sampling": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(s).items()},
+            "compensated": {k: [] if v is None else list(v) for k, v in asdict(self.compensated).items()},
         }
 
 
@@ -171,6 +220,31 @@ def _vector(data: dict, section: str, key: str, size: int, positive: bool, allow
         raise DesignError(f"configuration key '{name}' must be {'positive' if positive else 'non-negative'}, "
                           f"got {value!r}")
     return tuple(float(v) for v in value)
+
+
+def _compensated(data: dict) -> CompensatedConfig:
+    """The ``[compensated]`` section, validated."""
+    section = "compensated"
+    weights = {key: _vector(data, section, key, size, positive)
+               for key, size, positive in (("Q", 4, False), ("R", 2, True), ("T", 2, True),
+                                           ("Q_Omega", 4, False), ("R_Omega", 2, True))}
+    for key in ("Q", "Q_Omega"):
+        if weights[key][0] == 0.0 or weights[key][1] == 0.0:
+            raise DesignError(f"configuration key '{section}.{key}' must weight both positions (> 0): "
+                              "the LQR needs a detectable cost")
+    value = data[section]["disturbance_bound"]
+    if (not isinstance(value, list) or len(value) != 2
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0
+                   for v in value)):
+        raise DesignError(f"configuration key '{section}.disturbance_bound' must be two positive numbers [m/s^2] "
+                          f"(D, the box of the disturbance estimate whose image B D the tube absorbs), got {value!r}")
+    gain = data[section]["K_Omega"]
+    if not (isinstance(gain, list) and (not gain or (len(gain) == 2 and all(
+            not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) for v in gain)))):
+        raise DesignError(f"configuration key '{section}.K_Omega' must be [] (dlqr of Q_Omega, R_Omega) or "
+                          f"[kp, kd], the terminal gain per axis, got {gain!r}")
+    return CompensatedConfig(K_Omega=tuple(float(v) for v in gain) if gain else None,
+                             disturbance_bound=tuple(float(v) for v in value), **weights)
 
 
 def _grid(data: dict, key: str) -> tuple[int, int]:
@@ -292,4 +366,5 @@ def load_design_config(path: str | Path | None = None,
         epsilon=_number(data, "sets", "epsilon", 0.0, low_open=True),
         w_margin=_number(data, "sets", "w_margin", 1.0),
         sampling=sampling,
+        compensated=_compensated(data),
     )

@@ -1,13 +1,13 @@
-"""Invariant sets of the offline design.
+"""Robust positively invariant sets of the offline design (the tube Φ_K).
 
 - :func:`minimal_rpi_outer_approximation`: Raković, Kerrigan, Kouramas, Mayne, "Invariant
   approximations of the minimal robust positively invariant set", IEEE TAC 2005, for a
   symmetric box disturbance set (closed-form support functions, no vertex enumeration).
 - :func:`decoupled_zonotope_halfspaces`: exact H-representation of such a set when the
   axes are decoupled (a product of 2-D zonotopes).
-- :func:`invariant_set_for_tracking`: the maximal admissible invariant set for tracking
-  of Limon, Alvarado, Alamo, Camacho, Automatica 2008, by the Gilbert–Tan iteration
-  (IEEE TAC 1991) with one LP per row.
+- :func:`is_robust_positively_invariant`: the check, one LP per row.
+
+The invariant set for tracking Ω is in :mod:`.tracking_set`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .polytope import Polytope, Zonotope, maximize_linear
+from .lp import maximize_linear
+from .polytope import Polytope
+from .zonotope import Zonotope
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,26 +51,26 @@ class RpiResult:
     inflated_components: tuple[int, ...]
 
 
-@dataclass(frozen=True, eq=False)
-class TrackingSetResult:
-    """Maximal admissible invariant set for tracking Ω^a_{t,K} over z = (x, θ).
+def square_matrix(M: np.ndarray, name: str) -> np.ndarray:
+    """``M`` as a finite square float matrix.
 
-    Attributes
+    Parameters
     ----------
-    polytope : Polytope
-        Ω with redundant rows removed (rows have unit norm).
-    iterations : int
-        The Gilbert–Tan index t* at which every new row was redundant.
-    rows_before_pruning : int
-        Rows of O_{t*} before redundancy removal.
+    M : np.ndarray
+        The matrix (a scalar is 1x1).
+    name : str
+        Its name, for the message.
+
+    Returns
+    -------
+    np.ndarray
+        A 2-D float array.
+
+    Raises
+    ------
+    ValueError
+        If it is not square or not finite.
     """
-
-    polytope: Polytope
-    iterations: int
-    rows_before_pruning: int
-
-
-def _square_matrix(M: np.ndarray, name: str) -> np.ndarray:
     M = np.atleast_2d(np.asarray(M, dtype=float))
     if M.ndim != 2 or M.shape[0] != M.shape[1] or not np.all(np.isfinite(M)):
         raise ValueError(f"{name} must be a finite square matrix, got shape {M.shape}")
@@ -111,7 +113,7 @@ def minimal_rpi_outer_approximation(
     -------
     RpiResult
     """
-    A = _square_matrix(A_K, "A_K")
+    A = square_matrix(A_K, "A_K")
     n = A.shape[0]
     w = np.asarray(w_half_widths, dtype=float).ravel()
     if w.size != n or np.any(w < 0.0) or not np.all(np.isfinite(w)):
@@ -140,7 +142,7 @@ def minimal_rpi_outer_approximation(
     terms: list[np.ndarray] = []
     partial_support = np.zeros(n)  # sum_{i<s} h_{A^i W}(e_j), for every j
     power_E = E  # A^s E
-    for s in range(1, max_s + 1):
+    for _ in range(max_s):
         terms.append(power_E)
         partial_support += np.sum(np.abs(power_E), axis=1)
         power_E = A @ power_E
@@ -149,6 +151,7 @@ def minimal_rpi_outer_approximation(
             break
     else:
         raise ValueError(f"no s <= {max_s} meets the ε = {epsilon:g} test; raise max_s or ε")
+    s = len(terms)
     zonotope = Zonotope(np.zeros(n), np.hstack(terms) / (1.0 - alpha))
     return RpiResult(zonotope, s, alpha, float(epsilon), w_used, tuple(int(i) for i in inflated))
 
@@ -199,10 +202,30 @@ def decoupled_zonotope_halfspaces(zonotope: Zonotope, axis_groups: Sequence[Sequ
     return Polytope(np.vstack(rows), np.concatenate(offsets))
 
 
-def _invariance_margins(
+def invariance_margins(
     A: np.ndarray, region: Polytope, disturbance_support: Callable[[np.ndarray], float] | None
 ) -> np.ndarray:
-    """``h_i − max_{z∈region} H_i A z − h_D(H_i)`` for every row i (one LP per row)."""
+    """Invariance margins ``h_i − max_{z∈region} H_i A z − h_D(H_i)`` of every row i (one LP per row).
+
+    Parameters
+    ----------
+    A : np.ndarray
+        The dynamics, z+ = A z (+ d).
+    region : Polytope
+        The candidate set ``{z : H z <= h}``.
+    disturbance_support : callable or None
+        The support function h_D of the disturbance set, None for no disturbance.
+
+    Returns
+    -------
+    np.ndarray
+        One margin per row (negative: a violation).
+
+    Raises
+    ------
+    ValueError
+        If the region is empty or unbounded.
+    """
     margins = np.empty(region.n_rows)
     for i, (row, offset) in enumerate(zip(region.H, region.h)):
         status, value, _ = maximize_linear(row @ A, region.H, region.h)
@@ -239,7 +262,7 @@ def is_robust_positively_invariant(
     worst_margin : float
         ``min_i h_i − max_{e∈Φ} H_i A_K e − h_W(H_i)`` (negative means a violation).
     """
-    A = _square_matrix(A_K, "A_K")
+    A = square_matrix(A_K, "A_K")
     if isinstance(W, (Polytope, Zonotope)):
         support = W.support
     else:
@@ -250,140 +273,5 @@ def is_robust_positively_invariant(
         def support(row: np.ndarray) -> float:
             return float(np.abs(row) @ half_widths)
 
-    worst = float(np.min(_invariance_margins(A, Phi, support)))
-    return worst >= -tol, worst
-
-
-def augmented_dynamics(
-    A: np.ndarray, B: np.ndarray, K: np.ndarray, M_x: np.ndarray, M_u: np.ndarray
-) -> np.ndarray:
-    """Dynamics of z = (x, θ) under ``u = K (x − M_x θ) + M_u θ``, θ constant.
-
-    Returns
-    -------
-    np.ndarray
-        ``[[A + B K, B (M_u − K M_x)], [0, I]]``, shape (n + p, n + p).
-    """
-    A = _square_matrix(A, "A")
-    B, K = np.atleast_2d(B).astype(float), np.atleast_2d(K).astype(float)
-    M_x, M_u = np.atleast_2d(M_x).astype(float), np.atleast_2d(M_u).astype(float)
-    n, m = B.shape
-    p = M_x.shape[1]
-    if A.shape[0] != n or K.shape != (m, n) or M_x.shape != (n, p) or M_u.shape != (m, p):
-        raise ValueError(
-            f"shapes do not fit: A {A.shape}, B {B.shape}, K {K.shape}, M_x {M_x.shape}, M_u {M_u.shape}"
-        )
-    return np.block([[A + B @ K, B @ (M_u - K @ M_x)], [np.zeros((p, n)), np.eye(p)]])
-
-
-def _unit_rows(H: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Scale nonzero rows to unit norm; drop satisfied zero rows, reject violated ones."""
-    norms = np.linalg.norm(H, axis=1)
-    zero = norms == 0.0
-    if np.any(h[zero] < 0.0):
-        raise ValueError("a constraint 0 <= h_i with h_i < 0: the set is empty")
-    return H[~zero] / norms[~zero, None], h[~zero] / norms[~zero]
-
-
-def invariant_set_for_tracking(
-    A: np.ndarray,
-    B: np.ndarray,
-    K: np.ndarray,
-    M_x: np.ndarray,
-    M_u: np.ndarray,
-    X: Polytope,
-    U: Polytope,
-    lam: float = 0.99,
-    max_iterations: int = 200,
-    tol: float = 1e-9,
-) -> TrackingSetResult:
-    """Maximal admissible invariant set for tracking Ω^a_{t,K} (Limon et al. 2008).
-
-    Over z = (x, θ) with x_s = M_x θ, u_s = M_u θ and ``u = K x + (M_u − K M_x) θ``.
-    Constraints: x ∈ X, u ∈ U, and the λ-contracted steady state ``H_x M_x θ <= λ h_x``,
-    ``H_u M_u θ <= λ h_u``. Gilbert–Tan: ``O_{t+1} = O_t ∩ {z : G A_aug^{t+1} z <= g}`` over
-    the state/input rows G z <= g; stop at the first t at which every new row is redundant
-    for O_t (one LP per row; rows are unit-normalised so ``tol`` is a distance).
-
-    Parameters
-    ----------
-    A, B, K : np.ndarray
-        Model (n×n, n×m) and gain (m×n), u = K x.
-    M_x, M_u : np.ndarray
-        Steady-state parametrisation, shapes (n, p) and (m, p).
-    X, U : Polytope
-        State and input constraint sets.
-    lam : float
-        Contraction λ in (0, 1].
-    max_iterations : int
-        Largest t tried.
-    tol : float
-        Redundancy tolerance of the stopping test and of the final pruning.
-
-    Returns
-    -------
-    TrackingSetResult
-
-    Raises
-    ------
-    ValueError
-        If the constraint set is empty, or the iteration has not converged.
-    """
-    if not 0.0 < lam <= 1.0:
-        raise ValueError(f"lam must be in (0, 1], got {lam}")
-    A_aug = augmented_dynamics(A, B, K, M_x, M_u)
-    n, p = np.shape(M_x)
-    if X.dim != n or U.dim != np.shape(B)[1]:
-        raise ValueError(f"X must be {n}-D and U {np.shape(B)[1]}-D, got {X.dim} and {U.dim}")
-    K, M_x, M_u = (np.atleast_2d(M).astype(float) for M in (K, M_x, M_u))
-    input_map = np.hstack([K, M_u - K @ M_x])  # u = input_map @ z
-    G, g = _unit_rows(
-        np.vstack([np.hstack([X.H, np.zeros((X.n_rows, p))]), U.H @ input_map]),
-        np.concatenate([X.h, U.h]),
-    )
-    steady_H, steady_h = _unit_rows(  # λ multiplies the bounds (it does not divide them)
-        np.hstack([np.zeros((X.n_rows + U.n_rows, n)), np.vstack([X.H @ M_x, U.H @ M_u])]),
-        lam * np.concatenate([X.h, U.h]),
-    )
-    H_set, h_set = np.vstack([G, steady_H]), np.concatenate([g, steady_h])
-    if Polytope(H_set, h_set).is_empty():
-        raise ValueError("the constraints on (x, θ) are infeasible: Ω would be empty")
-
-    power = A_aug.copy()  # A_aug^{t+1}
-    for t in range(max_iterations + 1):
-        new_H = G @ power
-        scale = np.linalg.norm(new_H, axis=1)
-        converged = True
-        if np.any((scale == 0.0) & (g < 0.0)):
-            raise ValueError(f"O_{t + 1} is empty: a zero row with a negative bound")
-        for row, offset, norm in zip(new_H, g, scale):
-            if norm == 0.0:
-                continue
-            status, value, _ = maximize_linear(row / norm, H_set, h_set)
-            if not (status == "optimal" and value <= offset / norm + tol):
-                converged = False
-                break
-        if converged:
-            omega = Polytope(H_set, h_set)
-            return TrackingSetResult(omega.without_redundant_rows(tol), t, omega.n_rows)
-        keep = scale > 0.0
-        H_set = np.vstack([H_set, new_H[keep] / scale[keep, None]])
-        h_set = np.concatenate([h_set, g[keep] / scale[keep]])
-        if Polytope(H_set, h_set).is_empty():
-            raise ValueError(f"O_{t + 1} is empty: no admissible invariant set for tracking")
-        power = A_aug @ power
-    raise ValueError(f"Gilbert–Tan iteration has not converged in {max_iterations} iterations")
-
-
-def is_invariant_for_tracking(A_aug: np.ndarray, Omega: Polytope, tol: float = 1e-9) -> tuple[bool, float]:
-    """Check ``A_aug Ω ⊆ Ω`` row by row (one LP per row).
-
-    Returns
-    -------
-    invariant : bool
-        True if every margin is >= −tol.
-    worst_margin : float
-        ``min_i h_i − max_{z∈Ω} H_i A_aug z``.
-    """
-    worst = float(np.min(_invariance_margins(_square_matrix(A_aug, "A_aug"), Omega, None)))
+    worst = float(np.min(invariance_margins(A, Phi, support)))
     return worst >= -tol, worst

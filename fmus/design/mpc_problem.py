@@ -2,8 +2,8 @@
 
 This is the readable statement of what the run-time controller
 (:mod:`fmus.runtime.control.tube_mpc`) solves in condensed form with DAQP; the tests and the
-benchmark solve both and compare. Variables: the nominal trajectory ``x(0..h)``, inputs
-``u(0..h-1)`` and artificial references ``theta`` (``h+1`` of them for RMPC-T, one for
+benchmark solve both and compare. Variables: the nominal trajectory ``x(0..N)``, inputs
+``u(0..N-1)`` and artificial references ``theta`` (``N+1`` of them for RMPC-T, one for
 RMPC); parameters: the estimated state ``x_hat`` and the preview. The problem is DPP, so
 cvxpy compiles it once per instance.
 """
@@ -26,7 +26,17 @@ def _sqrt_psd(W: np.ndarray) -> np.ndarray:
 
 @dataclass
 class TubeMpcProblem:
-    """A cvxpy statement with its parameters and variables."""
+    """A cvxpy statement with its parameters and variables.
+
+    Attributes
+    ----------
+    problem : cp.Problem
+        The statement.
+    x_hat, preview : cp.Parameter
+        The estimated state (4,) and the preview (6, N+1).
+    x, u, theta : list of cp.Variable
+        Nominal states ``x(0..N)``, inputs ``u(0..N-1)`` and artificial references.
+    """
 
     problem: cp.Problem
     x_hat: cp.Parameter
@@ -36,7 +46,23 @@ class TubeMpcProblem:
     theta: list
 
     def solve(self, x_hat: np.ndarray, preview: np.ndarray, **solver_options) -> dict:
-        """Solve for ``x_hat`` (4,) and ``preview`` (6, h+1); returns status, cost and the first moves."""
+        """Solve for an estimated state and a preview.
+
+        Parameters
+        ----------
+        x_hat : np.ndarray
+            Estimated state (4,).
+        preview : np.ndarray
+            Preview (6, N+1), rows x, y, vx, vy, ax, ay.
+        **solver_options
+            Passed to ``cp.Problem.solve``.
+
+        Returns
+        -------
+        dict
+            ``status`` (cvxpy's), ``cost`` and the first moves ``x_bar0``, ``u_bar0``,
+            ``theta0`` (nan and None unless solved).
+        """
         self.x_hat.value = np.asarray(x_hat, dtype=float)
         self.preview.value = np.asarray(preview, dtype=float)
         self.problem.solve(**solver_options)
@@ -62,21 +88,26 @@ def tube_mpc_problem(design: ControllerDesign, preview: bool, feedforward: bool 
         penalised against ``r(k)``).
     feedforward : bool
         RMPC-T only: stage targets use the previewed velocity and acceleration.
+
+    Returns
+    -------
+    TubeMpcProblem
+        The statement, compiled at its first solve.
     """
-    h = design.horizon
+    N = design.horizon
     feedforward = feedforward and preview
     sets = design.sets
     x_hat = cp.Parameter(4, name="x_hat")
-    ref = cp.Parameter((6, h + 1), name="preview")
-    x = [cp.Variable(4, name=f"x_bar{j}") for j in range(h + 1)]
-    u = [cp.Variable(2, name=f"u_bar{j}") for j in range(h)]
-    theta = [cp.Variable(2, name=f"theta{j}") for j in range(h + 1 if preview else 1)]
+    ref = cp.Parameter((6, N + 1), name="preview")
+    x = [cp.Variable(4, name=f"x_bar{j}") for j in range(N + 1)]
+    u = [cp.Variable(2, name=f"u_bar{j}") for j in range(N)]
+    theta = [cp.Variable(2, name=f"theta{j}") for j in range(N + 1 if preview else 1)]
     th = (lambda j: theta[j]) if preview else (lambda j: theta[0])  # noqa: E731
     Lq, Lr, Lp, Lt = (_sqrt_psd(W) for W in (design.Q, design.R, design.P, design.T))
 
     cost = 0
     constraints = [sets["Phi"].H @ (x_hat - x[0]) <= sets["Phi"].h]
-    for j in range(h):
+    for j in range(N):
         v_ff = ref[2:4, j] if feedforward else np.zeros(2)
         a_ff = ref[4:6, j] if feedforward else np.zeros(2)
         x_s = cp.hstack([th(j), v_ff]) if feedforward else design.M_x @ th(j)
@@ -84,9 +115,9 @@ def tube_mpc_problem(design: ControllerDesign, preview: bool, feedforward: bool 
         constraints += [x[j + 1] == design.A @ x[j] + design.B @ u[j],
                         sets["Xbar"].H @ x[j] <= sets["Xbar"].h,
                         sets["Ubar"].H @ u[j] <= sets["Ubar"].h]
-    x_sh = cp.hstack([th(h), ref[2:4, h]]) if feedforward else design.M_x @ th(h)
-    cost += cp.sum_squares(Lp @ (x[h] - x_sh))
+    x_sN = cp.hstack([th(N), ref[2:4, N]]) if feedforward else design.M_x @ th(N)
+    cost += cp.sum_squares(Lp @ (x[N] - x_sN))
     for j in range(len(theta)):
         cost += cp.sum_squares(Lt @ (theta[j] - ref[0:2, j]))
-    constraints.append(sets["Omega"].H @ cp.hstack([x[h], th(h)]) <= sets["Omega"].h)
+    constraints.append(sets["Omega"].H @ cp.hstack([x[N], th(N)]) <= sets["Omega"].h)
     return TubeMpcProblem(cp.Problem(cp.Minimize(cost), constraints), x_hat, ref, x, u, theta)

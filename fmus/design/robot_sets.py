@@ -1,70 +1,77 @@
-"""The constraint and disturbance sets that need the 5R robot model (DESIGN.md §4).
+"""The constraint and disturbance sets that need the 5R robot model.
 
 All sets are :class:`~fmus.design.polytope.Polytope` objects in the state order
-x = [x, y, vx, vy] and the input order u = [ax, ay]:
+x = [x, y, vx, vy] and the input order u = [ax, ay] (X, the workspace polygon × the
+speed box, is :func:`fmus.design.workspace.state_set`):
 
-- :func:`state_set`: X = workspace polygon × speed box, after checking the polygon
-  against both singularity types and the assembly mode (real and identified geometry);
 - :func:`estimation_error_set`: V, the box bound of v = x − x̂ (real IK, identified FK);
 - :func:`input_set`: U = ∩ {u : |D̂(x̂) u + Ĥ(x̂)| ≤ τ_max} over sampled admissible x̂;
 - :func:`disturbance_set`: W, the box bound of the one-step residual of the estimated
   state, x̂⁺ − A x̂ − B u, with the real plant integrated over Ts.
 
-Every bound is sampled; the densities are in the configuration (``[sampling]``).
+Each function takes the design configuration ``config``
+(:class:`~fmus.design.config.DesignConfig`) and returns a result object (the set, and where
+its bound comes from); it raises :class:`~fmus.design.config.DesignError` if the set cannot
+be built. Every bound is sampled; the densities are in the configuration (``[sampling]``).
+See docs/architecture.md, section 'The offline design pipeline'.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import HalfspaceIntersection
 
 from ..runtime.estimator import TcpStateEstimator
 from ..runtime.plant import RobotPlant
 from ..runtime.robot import (
     KinematicsError,
+    RobotParameters,
     dynamics_matrices,
     forward_kinematics,
     inverse_kinematics,
     joint_rates,
-    singularity_margins,
     tcp_velocity,
 )
 from .config import DesignConfig, DesignError
-from .polytope import Polytope, maximize_linear
+from .lp import maximize_linear
+from .planar import (
+    clip_polygon,
+    polygon_polytope,
+    prune_2d,
+    pull_inside,
+    quadratic_extremes,
+    sample_positions,
+    speed_grid,
+    vertex_samples,
+)
+from .polytope import Polytope
 
 
 def double_integrator_matrices(Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """A = [[I, Ts I], [0, I]], B = [[Ts²/2 I], [Ts I]] of the two double integrators (DESIGN §2)."""
+    """A = [[I, Ts I], [0, I]], B = [[Ts²/2 I], [Ts I]] of the two double integrators.
+
+    Parameters
+    ----------
+    Ts : float
+        Sampling time [s].
+
+    Returns
+    -------
+    A, B : np.ndarray
+        Shapes (4, 4) and (4, 2), state [x, y, vx, vy], input [ax, ay] (docs/architecture.md,
+        'Conventions').
+    """
     I, Z = np.eye(2), np.zeros((2, 2))
     return np.block([[I, Ts * I], [Z, I]]), np.vstack([0.5 * Ts**2 * I, Ts * I])
 
 
-def polygon_polytope(polygon) -> Polytope:
-    """The 2-D H-representation (unit outward normals) of a convex CCW polygon."""
-    P = np.asarray(polygon, dtype=float)
-    edges = np.roll(P, -1, axis=0) - P
-    normals = np.column_stack([edges[:, 1], -edges[:, 0]])
-    normals /= np.linalg.norm(normals, axis=1)[:, None]
-    return Polytope(normals, np.einsum("ij,ij->i", normals, P))
-
-
-def sample_positions(polygon, grid: tuple[int, int]) -> np.ndarray:
-    """Grid points of the polygon's bounding box that lie in the polygon, plus its vertices."""
-    P = np.asarray(polygon, dtype=float)
-    xs = np.linspace(P[:, 0].min(), P[:, 0].max(), grid[0])
-    ys = np.linspace(P[:, 1].min(), P[:, 1].max(), grid[1])
-    points = np.array([(x, y) for y in ys for x in xs])
-    inside = polygon_polytope(P).contains_each(points, tol=1e-12)
-    points = np.vstack([points[inside], P])
-    return np.unique(np.round(points, 12), axis=0)
-
-
-def _speed_grid(speed_max: float, n: int) -> list[tuple[float, float]]:
-    values = np.linspace(-speed_max, speed_max, n)
-    return [(float(vx), float(vy)) for vx in values for vy in values]
+def _velocity_terms(p: RobotParameters, x: float, y: float, q1: float, q2: float,
+                    vx: float, vy: float) -> np.ndarray:
+    """``H(c, c')`` of ``tau = D c'' + H`` (velocity and gravity terms) of ``p`` at a known joint pose."""
+    return np.array(dynamics_matrices(p, x, y, vx, vy, q1, q2)[4:])
 
 
 def _box(half_widths: np.ndarray) -> Polytope:
@@ -72,81 +79,20 @@ def _box(half_widths: np.ndarray) -> Polytope:
 
 
 @dataclass(frozen=True, eq=False)
-class StateSetResult:
-    """X and the singularity check of the workspace polygon.
-
-    ``margins[geometry][kind] = (margin, x, y)``: the smallest |sin| margin of each kind
-    (``"serial"``, ``"parallel"``) over the sampled points, and where it occurs.
-    """
-
-    X: Polytope
-    polygon: Polytope
-    margins: dict
-    n_points: int
-
-
-def state_set(config: DesignConfig) -> StateSetResult:
-    """X = polygon × {|vx|, |vy| ≤ speed_max}, with the polygon checked for singularities.
-
-    The polygon is sampled on ``sampling.singularity_grid`` plus
-    ``sampling.singularity_edge_points`` per edge; at every point both geometries (real and
-    identified) must reach it in the configured working mode, the forward kinematics must
-    return it in the configured assembly mode, and both |sin| margins must be at least
-    ``min_singularity_margin``.
-
-    Raises
-    ------
-    DesignError
-        Naming the geometry, the singularity type, the worst point and its margin.
-    """
-    poly = polygon_polytope(config.polygon)
-    P = np.asarray(config.polygon)
-    t = np.linspace(0.0, 1.0, config.sampling.singularity_edge_points)
-    edge_points = [P[i] + s * (P[(i + 1) % len(P)] - P[i]) for i in range(len(P)) for s in t]
-    points = np.unique(np.round(np.vstack([sample_positions(P, config.sampling.singularity_grid),
-                                           edge_points]), 12), axis=0)
-    limit = config.min_singularity_margin
-    margins, problems = {}, []
-    for name, geometry in (("real", config.real), ("identified", config.identified)):
-        worst = {"serial": (math.inf, 0.0, 0.0), "parallel": (math.inf, 0.0, 0.0)}
-        unreachable, other_mode = [], []
-        for x, y in points:
-            try:
-                q1, q2 = inverse_kinematics(geometry, x, y, config.working_mode_signs)
-                xf, yf = forward_kinematics(geometry, q1, q2, config.assembly_mode_sign)
-            except KinematicsError:
-                unreachable.append((x, y))
-                continue
-            if math.hypot(xf - x, yf - y) > 1e-9:
-                other_mode.append((x, y))
-            for kind, value in zip(("serial", "parallel"), singularity_margins(geometry, x, y, q1, q2)):
-                if value < worst[kind][0]:
-                    worst[kind] = (value, float(x), float(y))
-        margins[name] = worst
-        if unreachable:
-            x, y = max(unreachable, key=lambda p: abs(p[1] - P[:, 1].mean()) + abs(p[0] - P[:, 0].mean()))
-            problems.append(f"{len(unreachable)} of {len(points)} sampled points are out of reach of the {name} "
-                            f"geometry (beyond the serial singularity of a fully stretched or folded chain), "
-                            f"e.g. (x, y) = ({x:.4g}, {y:.4g}) m")
-        if other_mode:
-            x, y = other_mode[0]
-            problems.append(f"{len(other_mode)} sampled points lie in the other assembly mode of the {name} "
-                            f"geometry (across a parallel singularity), e.g. (x, y) = ({x:.4g}, {y:.4g}) m")
-        for kind, label in (("serial", "serial (type-1)"), ("parallel", "parallel (type-2)")):
-            value, x, y = worst[kind]
-            if value < limit:
-                problems.append(f"{label} singularity margin {value:.3g} < min_singularity_margin {limit:g} "
-                                f"(short by {limit - value:.3g}) at (x, y) = ({x:.4g}, {y:.4g}) m, {name} geometry")
-    if problems:
-        raise DesignError("the workspace polygon is not clear of singularities: " + "; ".join(problems))
-    s = config.speed_max
-    speed = Polytope(np.array([[1.0, 0], [0, 1.0], [-1.0, 0], [0, -1.0]]), np.full(4, s))
-    return StateSetResult(poly.cartesian_product(speed), poly, margins, len(points))
-
-
-@dataclass(frozen=True, eq=False)
 class EstimationErrorResult:
-    """V (a symmetric box) with the sampled range of each component of v = x − x̂."""
+    """V (a symmetric box) with the sampled range of each component of v = x − x̂.
+
+    Attributes
+    ----------
+    V : Polytope
+        The box.
+    half_widths : np.ndarray
+        Its half-widths, max |v_i| over the samples.
+    lower, upper : np.ndarray
+        The smallest and largest sampled v_i.
+    n_samples : int
+        Number of samples.
+    """
 
     V: Polytope
     half_widths: np.ndarray
@@ -163,9 +109,14 @@ def estimation_error_set(config: DesignConfig) -> EstimationErrorResult:
     (n = ``sampling.estimation_velocity_grid``, corners included: v is linear in the
     velocity at a fixed position, so the corners give the exact bound); x̂ from
     :class:`~fmus.runtime.estimator.TcpStateEstimator` with the IDENTIFIED geometry.
+
+    Raises
+    ------
+    DesignError
+        If the estimator fails at a sampled position.
     """
     estimator = TcpStateEstimator(config.identified, assembly_mode=config.assembly_mode_sign)
-    velocities = _speed_grid(config.speed_max, config.sampling.estimation_velocity_grid)
+    velocities = speed_grid(config.speed_max, config.sampling.estimation_velocity_grid)
     errors = []
     for x, y in sample_positions(config.polygon, config.sampling.estimation_grid):
         q1, q2 = inverse_kinematics(config.real, x, y, config.working_mode_signs)
@@ -179,17 +130,6 @@ def estimation_error_set(config: DesignConfig) -> EstimationErrorResult:
     errors = np.array(errors)
     half = np.max(np.abs(errors), axis=0)
     return EstimationErrorResult(_box(half), half, errors.min(axis=0), errors.max(axis=0), len(errors))
-
-
-def _quadratic_extremes(h0: float, a: float, b: float, c: float, s: float) -> tuple[float, float]:
-    """Min and max of ``h0 + a vx² + b vx vy + c vy²`` over the box |vx|, |vy| ≤ s (closed form)."""
-    candidates = [(0.0, 0.0), (s, s), (s, -s)]
-    if c != 0.0 and abs(b * s / (2.0 * c)) <= s:  # stationary point on the edge vx = s
-        candidates.append((s, -b * s / (2.0 * c)))
-    if a != 0.0 and abs(b * s / (2.0 * a)) <= s:  # ... on the edge vy = s
-        candidates.append((-b * s / (2.0 * a), s))
-    values = [h0 + a * vx * vx + b * vx * vy + c * vy * vy for vx, vy in candidates]
-    return min(values), max(values)  # the form is even in v: the opposite edges add nothing
 
 
 @dataclass(frozen=True, eq=False)
@@ -223,20 +163,6 @@ class InputSetResult:
     quadratic_fit_residual: float
 
 
-def _prune_2d(H: np.ndarray, h: np.ndarray) -> Polytope:
-    """Remove redundant rows of a bounded, full-dimensional 2-D polytope (qhull, then LPs)."""
-    full = Polytope(H, h)
-    center, radius = full.chebyshev_center()
-    if radius <= 1e-12:
-        return full.without_redundant_rows(tol=1e-12)
-    norms = np.linalg.norm(H, axis=1)
-    Hn, hn = H / norms[:, None], h / norms
-    halfspaces = np.hstack([Hn, -(hn - Hn @ center)[:, None] / radius])
-    intersection = HalfspaceIntersection(halfspaces, np.zeros(2))
-    keep = sorted({int(i) for facet in intersection.dual_facets for i in facet})
-    return Polytope(Hn[keep], hn[keep]).without_redundant_rows(tol=1e-12)
-
-
 def input_set(config: DesignConfig) -> InputSetResult:
     """U = ∩ over sampled x̂ ∈ X of {u : |D̂(x̂) u + Ĥ(x̂)| ≤ τ_max} (identified model).
 
@@ -251,7 +177,7 @@ def input_set(config: DesignConfig) -> InputSetResult:
         If U is empty, or does not contain u = 0 (then coasting at speed is impossible).
     """
     p, mode, s, tau = config.identified, config.working_mode_signs, config.speed_max, config.tau_max
-    velocities = _speed_grid(s, config.sampling.input_velocity_grid)
+    velocities = speed_grid(s, config.sampling.input_velocity_grid)
     rows, offsets, residual = [], [], 0.0
     worst = (0.0, (0.0, 0.0, 0.0, 0.0))
     positions = sample_positions(config.polygon, config.sampling.input_grid)
@@ -261,20 +187,18 @@ def input_set(config: DesignConfig) -> InputSetResult:
         except KinematicsError as exc:
             raise DesignError(f"identified model: {exc}") from None
 
-        def H_at(vx: float, vy: float) -> np.ndarray:
-            return np.array(dynamics_matrices(p, x, y, vx, vy, q1, q2)[4:])
-
+        h_at = functools.partial(_velocity_terms, p, x, y, q1, q2)  # Ĥ at this position, by (vx, vy)
         d11, d12, d21, d22, h01, h02 = dynamics_matrices(p, x, y, 0.0, 0.0, q1, q2)
         h0 = np.array([h01, h02])
-        a = (H_at(s, 0.0) - h0) / s**2
-        c = (H_at(0.0, s) - h0) / s**2
-        b = (H_at(s, s) - h0) / s**2 - a - c
-        grid = np.array([H_at(vx, vy) for vx, vy in velocities])
+        a = (h_at(s, 0.0) - h0) / s**2
+        c = (h_at(0.0, s) - h0) / s**2
+        b = (h_at(s, s) - h0) / s**2 - a - c
+        grid = np.array([h_at(vx, vy) for vx, vy in velocities])
         V = np.array(velocities)
         fit = h0 + np.outer(V[:, 0] ** 2, a) + np.outer(V[:, 0] * V[:, 1], b) + np.outer(V[:, 1] ** 2, c)
         residual = max(residual, float(np.max(np.abs(fit - grid))))
         for i, D_row in enumerate(([d11, d12], [d21, d22])):
-            low, high = _quadratic_extremes(h0[i], a[i], b[i], c[i], s)
+            low, high = quadratic_extremes(h0[i], a[i], b[i], c[i], s)
             low, high = min(low, grid[:, i].min()), max(high, grid[:, i].max())
             rows += [D_row, [-D_row[0], -D_row[1]]]
             offsets += [tau - high, tau + low]
@@ -294,7 +218,7 @@ def input_set(config: DesignConfig) -> InputSetResult:
     if tau < worst[0]:
         raise DesignError(f"U does not contain u = 0 for tau_max = {tau:g} N.m (the robot cannot coast): "
                           f"the velocity terms alone need {worst[0]:.1f} N.m " + advice.format(worst[0]))
-    U = _prune_2d(H, h)
+    U = prune_2d(H, h)
     box = U.largest_inner_box_half_widths(np.ones(2), center=np.zeros(2))
     return InputSetResult(U, box, tau_needed, worst[0], worst[1], len(h), len(positions), residual)
 
@@ -303,10 +227,21 @@ def input_set(config: DesignConfig) -> InputSetResult:
 class DisturbanceSetResult:
     """W (a symmetric box) and where its bound comes from.
 
-    ``raw_max`` is the sampled max |w_i| (before the margin); ``model_part`` and
-    ``estimation_part`` are the sampled max of |x⁺ − A x − B u| (true-state residual: model
-    mismatch and the torque hold) and of |w − that| = |A v − v⁺| (the estimation error's
-    share); ``worst_samples`` says where each component's maximum occurs.
+    Attributes
+    ----------
+    W : Polytope
+        The box, of half-widths ``half_widths`` = ``w_margin`` × ``raw_max``.
+    half_widths, raw_max : np.ndarray
+        The box's half-widths and the sampled max |w_i| (before the margin).
+    model_part, estimation_part : np.ndarray
+        The sampled max of |x⁺ − A x − B u| (true-state residual: model mismatch and the
+        torque hold) and of |w − that| = |A v − v⁺| (the estimation error's share).
+    worst_samples : list of dict
+        Where each component's maximum occurs.
+    n_samples, n_skipped, n_inputs : int
+        Samples used, samples skipped (successor out of reach), inputs per state.
+    max_torque : float
+        Largest |tau_i| applied over the samples [N.m].
     """
 
     W: Polytope
@@ -319,38 +254,6 @@ class DisturbanceSetResult:
     n_skipped: int = 0
     n_inputs: int = 0
     max_torque: float = 0.0
-
-
-def _clip_polygon(vertices: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
-    """The convex polygon (CCW vertices) cut by ``normal @ u <= offset`` (Sutherland–Hodgman)."""
-    out = []
-    for P, Q in zip(vertices, np.roll(vertices, -1, axis=0)):
-        fp, fq = normal @ P - offset, normal @ Q - offset
-        if fp <= 0.0:
-            out.append(P)
-        if fp * fq < 0.0:
-            out.append(P + (Q - P) * fp / (fp - fq))
-    return np.array(out).reshape(-1, 2)
-
-
-def _input_samples(U: Polytope, directions: int) -> np.ndarray:
-    """Vertices of U, or (directions > 0) those that maximise ``d @ u`` for evenly spread d."""
-    vertices = U.vertices_2d()
-    if directions <= 0:
-        return vertices
-    angles = np.linspace(0.0, 2.0 * np.pi, directions, endpoint=False)
-    chosen = np.unique(np.argmax(vertices @ np.vstack([np.cos(angles), np.sin(angles)]), axis=0))
-    return vertices[chosen]  # argmax indices ascend, so the CCW order is kept
-
-
-def _pull_inside(poly: Polytope, p: np.ndarray, step: np.ndarray, centre: np.ndarray) -> float:
-    """Smallest t >= 0 with p' = p + t (centre − p) and p' + step both in the polygon (inf if none)."""
-    a = np.concatenate([poly.H @ p - poly.h, poly.H @ (p + step) - poly.h])
-    b = np.tile(poly.H @ (centre - p), 2)
-    violated = a > 0.0
-    if np.any(violated & (b >= 0.0)):
-        return np.inf
-    return float(np.max(a[violated] / -b[violated], initial=0.0))
 
 
 def disturbance_set(config: DesignConfig, U: Polytope) -> DisturbanceSetResult:
@@ -369,6 +272,18 @@ def disturbance_set(config: DesignConfig, U: Polytope) -> DisturbanceSetResult:
     as the controllers apply it); the REAL plant integrates one Ts with τ held;
     x̂⁺ = estimate(q(x⁺)); w = x̂⁺ − A x̂ − B u. This is the paper's w′ + (I − A) v as the
     controller sees it. Samples whose x⁺ leaves the reachable workspace are skipped, counted.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        As in the module docstring.
+    U : Polytope
+        The input set (:func:`input_set`).
+
+    Raises
+    ------
+    DesignError
+        If no sample stayed in the reachable workspace.
     """
     Ts, real, ident, mode = config.Ts, config.real, config.identified, config.working_mode_signs
     s, assembly = config.speed_max, config.assembly_mode_sign
@@ -378,16 +293,16 @@ def disturbance_set(config: DesignConfig, U: Polytope) -> DisturbanceSetResult:
     plant = RobotPlant(real, float(centre[0]), float(centre[1]), substeps=config.sampling.plant_substeps,
                        working_mode=mode)
     poly = polygon_polytope(config.polygon)
-    vertices = _input_samples(U, config.sampling.disturbance_input_directions)
+    vertices = vertex_samples(U, config.sampling.disturbance_input_directions)
     residuals, true_residuals, samples, n_skipped, max_torque = [], [], [], 0, 0.0
     for px, py in sample_positions(config.polygon, config.sampling.disturbance_grid):
-        for vx, vy in _speed_grid(s, config.sampling.disturbance_velocity_grid):
+        for vx, vy in speed_grid(s, config.sampling.disturbance_velocity_grid):
             admissible = vertices
             for normal, offset in (((1.0, 0.0), s - vx), ((-1.0, 0.0), s + vx),
                                    ((0.0, 1.0), s - vy), ((0.0, -1.0), s + vy)):
-                admissible = _clip_polygon(admissible, np.array(normal), offset / Ts)
+                admissible = clip_polygon(admissible, np.array(normal), offset / Ts)
             for u in np.vstack([admissible, np.zeros((1, 2))]):
-                t = _pull_inside(poly, np.array([px, py]), Ts * np.array([vx, vy]) + 0.5 * Ts**2 * u, centre)
+                t = pull_inside(poly, np.array([px, py]), Ts * np.array([vx, vy]) + 0.5 * Ts**2 * u, centre)
                 if t > 1.0:  # the polygon is too thin for this step
                     n_skipped += 1
                     continue

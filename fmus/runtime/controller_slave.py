@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .control.design_data import load_design
+from .control.design_data import compensated, load_design
 from .control.linearisation import FeedbackLinearisation
 from .control.tube_mpc import STATUS_FALLBACK_LQR, STATUS_FALLBACK_SHIFTED, STATUS_OPTIMAL, TubeMpcController
 from .reference import PREVIEW_STEPS, preview_names
@@ -69,14 +69,36 @@ class ControllerSlave(SlaveBase):
         self.linearisation = None
 
     def build_linearisation(self) -> FeedbackLinearisation:
-        """Feedback linearisation from the current parameter values."""
+        """Feedback linearisation from the current parameter values.
+
+        Returns
+        -------
+        FeedbackLinearisation
+            With the ``model_*`` parameters as the identified model and ``tau_max``.
+
+        Raises
+        ------
+        ValueError
+            If a parameter is not finite or out of range.
+        """
         names = IDENTIFIED.as_dict()
         self.require_finite([f"model_{n}" for n in names] + ["tau_max"], what="parameter")
         model = RobotParameters.from_mapping({n: getattr(self, f"model_{n}") for n in names})
         return FeedbackLinearisation(model, self.tau_max)
 
     def read_state(self) -> tuple[float, float, float, float]:
-        """The estimated state input ``(x, y, vx, vy)`` (raises on NaN/inf)."""
+        """The estimated state input.
+
+        Returns
+        -------
+        (float, float, float, float)
+            ``(x_hat, y_hat, vx_hat, vy_hat)``.
+
+        Raises
+        ------
+        ValueError
+            If an entry is NaN or infinite.
+        """
         x_hat = (self.x_hat, self.y_hat, self.vx_hat, self.vy_hat)
         total = sum(x_hat)
         if total - total != 0.0:  # NaN or inf somewhere (or an overflowing sum: then checked one by one)
@@ -84,7 +106,18 @@ class ControllerSlave(SlaveBase):
         return x_hat
 
     def read_preview(self) -> np.ndarray:
-        """The preview input as a ``(6, N+1)`` array, rows x, y, vx, vy, ax, ay (raises on NaN/inf)."""
+        """The preview input.
+
+        Returns
+        -------
+        np.ndarray
+            Shape ``(6, N+1)``, rows x, y, vx, vy, ax, ay.
+
+        Raises
+        ------
+        ValueError
+            If an entry is NaN or infinite.
+        """
         attributes = self.__dict__
         values = [attributes[n] for n in self.preview_inputs]
         total = sum(values)
@@ -128,7 +161,10 @@ _MPC_OUTPUTS = (
 
 
 class TubeMpcSlave(ControllerSlave):
-    """Common slave of RmpcT (``uses_preview = True``) and Rmpc (``False``).
+    """Common slave of RmpcT (``uses_preview = True``), Rmpc (``False``) and RmpcTDC.
+
+    RmpcTDC (``compensated = True``) runs the disturbance-compensated RMPC-T on the design's
+    ``compensated`` entry and publishes its disturbance estimate as ``dhat_x``, ``dhat_y``.
 
     Parameters
     ----------
@@ -137,11 +173,17 @@ class TubeMpcSlave(ControllerSlave):
     """
 
     uses_preview = True
+    compensated = False
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
+        if self.compensated:
+            self.design = compensated(self.design)
         for name, unit, text in _MPC_OUTPUTS:
             self.add_real(name, "output", unit, text)
+        if self.compensated:
+            self.add_real("dhat_x", "output", "m/s2", "disturbance estimate d (clipped to the design's bound), x")
+            self.add_real("dhat_y", "output", "m/s2", "disturbance estimate d (clipped to the design's bound), y")
         self.add_integer("qp_status", "output", "1",
                          f"{STATUS_OPTIMAL}: QP solved; {STATUS_FALLBACK_SHIFTED}: infeasible/failed, shifted "
                          f"previous plan used; {STATUS_FALLBACK_LQR}: no plan yet, LQR used")
@@ -170,7 +212,13 @@ class TubeMpcSlave(ControllerSlave):
         return {"controller": None if self.controller is None else self.controller.get_state()}
 
     def set_internal_state(self, internal: dict[str, Any]) -> None:
-        """Rebuild the MPC from the restored parameters and put its dynamic state back."""
+        """Rebuild the MPC from the restored parameters and put its dynamic state back.
+
+        Parameters
+        ----------
+        internal : dict
+            ``{"controller": state or None}``, from :meth:`get_internal_state`.
+        """
         state = internal["controller"]
         if state is None:
             self.controller = self.linearisation = None
@@ -183,7 +231,15 @@ class TubeMpcSlave(ControllerSlave):
         self.controller.set_state(state)
 
     def step(self, current_time: float, step_size: float) -> None:
-        """One MPC step: read the state and preview, solve, publish torques and diagnostics."""
+        """One MPC step: read the state and preview, solve, publish torques and diagnostics.
+
+        Parameters
+        ----------
+        current_time : float
+            Time at the start of the step [s], for the log.
+        step_size : float
+            Unused: the MPC's sampling time is the design's Ts.
+        """
         started = time.perf_counter()
         x_hat = self.read_state()
         result = self.controller.make_step(x_hat, self.read_preview())
@@ -194,6 +250,8 @@ class TubeMpcSlave(ControllerSlave):
         self.qp_cost = result.cost if solved else 0.0
         self.solve_time = result.solve_time
         self.qp_status, self.qp_iterations = result.status, result.iterations
+        if self.compensated:
+            self.dhat_x, self.dhat_y = result.disturbance
         if not solved:
             self.infeasible_steps += 1
             self.log(f"t = {current_time:.6g} s: QP failed (DAQP exit flag {result.solver_exitflag}); "

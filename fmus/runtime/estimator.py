@@ -36,7 +36,18 @@ class TcpStateEstimator:
         self.assembly_mode = assembly_mode
 
     def quantise(self, angle: float) -> float:
-        """The encoder's reading of ``angle`` [rad]."""
+        """The encoder's reading of an angle.
+
+        Parameters
+        ----------
+        angle : float
+            True angle [rad].
+
+        Returns
+        -------
+        float
+            ``angle`` rounded to the encoder's resolution (unchanged if ideal).
+        """
         if self.counts_per_revolution == 0:
             return angle
         delta = 2.0 * math.pi / self.counts_per_revolution
@@ -44,6 +55,18 @@ class TcpStateEstimator:
 
     def estimate(self, q1: float, q2: float, dq1: float, dq2: float) -> tuple[float, float, float, float]:
         """TCP position [m] and velocity [m/s] estimated from the joint measurements.
+
+        Parameters
+        ----------
+        q1, q2 : float
+            Measured angles [rad] (quantised here).
+        dq1, dq2 : float
+            Measured joint rates [rad/s].
+
+        Returns
+        -------
+        (float, float, float, float)
+            ``(x, y, vx, vy)``.
 
         Raises
         ------
@@ -85,6 +108,18 @@ class MeasurementFaults:
         """The q1 reading at step time ``t``, or ``None`` if this step's measurement is lost.
 
         Call once per step, in order.
+
+        Parameters
+        ----------
+        t : float
+            Time of the communication point [s].
+        q1 : float
+            The encoder's reading of joint 1 [rad].
+
+        Returns
+        -------
+        float or None
+            The reading the estimator gets, or ``None`` (hold the previous estimate).
         """
         k, self.steps = self.steps, self.steps + 1
         if self.drop_every and k > 0 and k % self.drop_every == 0:
@@ -96,10 +131,22 @@ class MeasurementFaults:
         return q1
 
     def get_state(self) -> dict:
-        """The dynamic fault state (JSON types)."""
+        """The dynamic fault state.
+
+        Returns
+        -------
+        dict
+            ``steps`` and ``stuck_value`` (JSON types).
+        """
         return {"steps": self.steps, "stuck_value": self.stuck_value}
 
     def set_state(self, state: dict) -> None:
-        """Restore :meth:`get_state`'s output."""
+        """Restore :meth:`get_state`'s output.
+
+        Parameters
+        ----------
+        state : dict
+            As returned by :meth:`get_state`.
+        """
         self.steps = int(state["steps"])
         self.stuck_value = None if state["stuck_value"] is None else float(state["stuck_value"])

@@ -62,14 +62,47 @@ class RobotPlant:
 
     def derivative(self, state: tuple[float, float, float, float],
                    tau1: float, tau2: float) -> tuple[float, float, float, float]:
-        """Time derivative ``(vx, vy, ax, ay)`` of the state under torques ``tau1, tau2``."""
+        """Time derivative of a state under held torques.
+
+        Parameters
+        ----------
+        state : (float, float, float, float)
+            ``(x, y, vx, vy)``.
+        tau1, tau2 : float
+            Torques [N.m].
+
+        Returns
+        -------
+        (float, float, float, float)
+            ``(vx, vy, ax, ay)``.
+        """
         x, y, vx, vy = state
         q1, q2 = inverse_kinematics(self.params, x, y, self.working_mode)
         ax, ay = forward_dynamics(self.params, x, y, vx, vy, tau1, tau2, q1, q2)
         return vx, vy, ax, ay
 
     def step(self, tau1: float, tau2: float, dt: float) -> tuple[float, float, float, float]:
-        """Advance the state by ``dt`` seconds with the torques held; returns the new state."""
+        """Advance the state by ``dt`` seconds with the torques held.
+
+        Parameters
+        ----------
+        tau1, tau2 : float
+            Torques [N.m].
+        dt : float
+            Step [s], split into ``substeps`` RK4 steps.
+
+        Returns
+        -------
+        (float, float, float, float)
+            The new state ``(x, y, vx, vy)``.
+
+        Raises
+        ------
+        KinematicsError
+            If an intermediate state is out of reach.
+        FloatingPointError
+            If the state became non-finite.
+        """
         h = dt / self.substeps
         x, y, vx, vy = self.state
         f = self.derivative
@@ -92,7 +125,13 @@ class RobotPlant:
         return s
 
     def joint_measurements(self) -> tuple[float, float, float, float]:
-        """What the encoders see: ``(q1, q2, dq1, dq2)`` [rad, rad/s]."""
+        """What the encoders see.
+
+        Returns
+        -------
+        (float, float, float, float)
+            ``(q1, q2, dq1, dq2)`` [rad, rad/s].
+        """
         x, y, vx, vy = self.state
         q1, q2 = inverse_kinematics(self.params, x, y, self.working_mode)
         dq1, dq2 = joint_rates(self.params, x, y, vx, vy, q1, q2)
@@ -102,7 +141,23 @@ class RobotPlant:
 def check_pose(params: RobotParameters, x: float, y: float,
                working_mode: tuple[int, int] = ELBOWS_OUT,
                min_margin: float = MIN_SINGULARITY_MARGIN) -> tuple[float, float]:
-    """Check that ``(x, y)`` is reachable and clear of singularities; return the margins.
+    """Check that ``(x, y)`` is reachable and clear of singularities.
+
+    Parameters
+    ----------
+    params : RobotParameters
+        Geometry checked.
+    x, y : float
+        TCP position [m].
+    working_mode : (int, int)
+        Working mode of the inverse kinematics.
+    min_margin : float
+        Smallest accepted ``|sin|`` margin of either kind.
+
+    Returns
+    -------
+    (float, float)
+        The serial and parallel margins (:func:`~.robot.singularity_margins`).
 
     Raises
     ------

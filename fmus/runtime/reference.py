@@ -4,7 +4,7 @@
 ``s(t)`` (quintic smoothstep from 0 to 1 over ``ramp_time``; 1 when ``ramp_time = 0``) so a
 robot at rest at ``c`` can start without a jump in the reference velocity. Position,
 velocity and acceleration are analytic. The preview is ``r(t + j Ts)`` for
-``j = 0 .. PREVIEW_STEPS`` (the MPC horizon h = 3 needs four points).
+``j = 0 .. PREVIEW_STEPS`` (the MPC horizon N = 3 needs four points).
 """
 
 from __future__ import annotations
@@ -21,7 +21,18 @@ PREVIEW_QUANTITIES = ("x", "y", "vx", "vy", "ax", "ay")
 
 
 def preview_names(steps: int = PREVIEW_STEPS) -> list[str]:
-    """Signal names of the preview: ``x_ref_0 .. ay_ref_{steps}``, grouped by quantity."""
+    """Signal names of the preview, grouped by quantity.
+
+    Parameters
+    ----------
+    steps : int
+        Preview steps after the current point.
+
+    Returns
+    -------
+    list of str
+        ``x_ref_0 .. x_ref_{steps}, y_ref_0, .., ay_ref_{steps}``.
+    """
     return [f"{q}_ref_{j}" for q in PREVIEW_QUANTITIES for j in range(steps + 1)]
 
 
@@ -40,7 +51,26 @@ def _smoothstep(t: float, duration: float) -> tuple[float, float, float]:
 
 @dataclass(frozen=True)
 class SinusoidalReference:
-    """Per-axis sinusoid about a centre, with an optional start-up envelope."""
+    """Per-axis sinusoid about a centre, with an optional start-up envelope.
+
+    Parameters
+    ----------
+    center_x, center_y : float
+        Centre [m].
+    amplitude_x, amplitude_y : float
+        Amplitudes [m].
+    frequency_x, frequency_y : float
+        Frequencies [Hz].
+    phase_x, phase_y : float
+        Phases [rad].
+    ramp_time : float
+        Duration of the start-up envelope [s] (0: none).
+
+    Raises
+    ------
+    ValueError
+        If a value is not finite or ``ramp_time`` is negative.
+    """
 
     center_x: float = 0.0
     center_y: float = 0.95
@@ -60,7 +90,18 @@ class SinusoidalReference:
             raise ValueError(f"ramp_time must be >= 0, got {self.ramp_time}")
 
     def sample(self, t: float) -> tuple[float, float, float, float, float, float]:
-        """``(x, y, vx, vy, ax, ay)`` of the reference at time ``t``."""
+        """The reference at time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+
+        Returns
+        -------
+        tuple of float
+            ``(x, y, vx, vy, ax, ay)``.
+        """
         s, ds, dds = _smoothstep(t, self.ramp_time)
         wx, wy = _TWO_PI * self.frequency_x, _TWO_PI * self.frequency_y
         ax_, ay_ = self.amplitude_x, self.amplitude_y
@@ -73,6 +114,21 @@ class SinusoidalReference:
                 s * acx + 2 * ds * vx + dds * px, s * acy + 2 * ds * vy + dds * py)
 
     def preview(self, t: float, step: float, steps: int = PREVIEW_STEPS) -> list[float]:
-        """Samples at ``t + j*step``, ``j = 0..steps``, in the order of :func:`preview_names`."""
+        """The preview: samples at ``t + j*step``, ``j = 0..steps``.
+
+        Parameters
+        ----------
+        t : float
+            Current time [s].
+        step : float
+            Time between preview samples [s].
+        steps : int
+            Preview steps after the current point.
+
+        Returns
+        -------
+        list of float
+            The values in the order of :func:`preview_names`.
+        """
         samples = [self.sample(t + j * step) for j in range(steps + 1)]
         return [value for quantity in zip(*samples) for value in quantity]

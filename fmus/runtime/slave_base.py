@@ -113,8 +113,13 @@ class SlaveBase(Fmi2Slave):
                     start: int = 0) -> None:
         """Declare an Integer variable (attribute ``name``) with its unit and description.
 
-        The parameters are those of :meth:`add_real`; inputs and outputs are discrete, and
-        counts and flags have the unit ``"1"``.
+        Parameters
+        ----------
+        name, causality, unit, description
+            As for :meth:`add_real`; inputs and outputs are discrete, and counts and flags
+            have the unit ``"1"``.
+        start : int
+            Start value.
         """
         self._add_variable(Integer, Fmi2Variability.discrete, self._integer_attributes,
                            name, causality, unit, description, int(start))
@@ -133,9 +138,23 @@ class SlaveBase(Fmi2Slave):
     # pythonfmu's get/set go through a lambda and a type check per variable; these read and
     # write the attributes directly (a value reference of another type falls back to
     # pythonfmu, which raises its TypeError). Every call of the 10 ms loop passes here, so
-    # get_real and get_integer are written out rather than share a helper (one call more).
+    # get_real and get_integer are written out, alike but for the attribute map and the
+    # fallback: a shared helper costs a call more, and one body made for both (a closure
+    # holding the map's name) reads the map by a dict lookup, 2-3 % slower than the
+    # attribute access ``self._real_attributes``.
     def get_real(self, vrs: Iterable[int]) -> list[float]:
-        """Values of the Real variables with value references ``vrs``."""
+        """Values of Real variables.
+
+        Parameters
+        ----------
+        vrs : iterable of int
+            Value references.
+
+        Returns
+        -------
+        list of float
+            Their values.
+        """
         attributes, values = self._real_attributes, self.__dict__
         try:
             return [values[attributes[vr]] for vr in vrs]
@@ -143,7 +162,15 @@ class SlaveBase(Fmi2Slave):
             return super().get_real(vrs)
 
     def set_real(self, vrs: Iterable[int], values: Iterable[float]) -> None:
-        """Set the Real variables with value references ``vrs`` to ``values``."""
+        """Set Real variables.
+
+        Parameters
+        ----------
+        vrs : iterable of int
+            Value references.
+        values : iterable of float
+            Their new values.
+        """
         attributes, target = self._real_attributes, self.__dict__
         try:
             for vr, value in zip(vrs, values):
@@ -152,7 +179,7 @@ class SlaveBase(Fmi2Slave):
             super().set_real(vrs, values)
 
     def get_integer(self, vrs: Iterable[int]) -> list[int]:
-        """Values of the Integer variables with value references ``vrs``."""
+        """Values (a list of int) of the Integer variables of value references ``vrs``; see :meth:`get_real`."""
         attributes, values = self._integer_attributes, self.__dict__
         try:
             return [values[attributes[vr]] for vr in vrs]
@@ -200,6 +227,13 @@ class SlaveBase(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         """FMI ``fmi2DoStep``: :meth:`step`, with any exception turned into a failed instance.
 
+        Parameters
+        ----------
+        current_time : float
+            Time at the start of the step [s].
+        step_size : float
+            Communication step [s].
+
         Returns
         -------
         bool
@@ -216,7 +250,10 @@ class SlaveBase(Fmi2Slave):
 
     @abstractmethod
     def step(self, current_time: float, step_size: float) -> None:
-        """Compute one communication step; raise on any problem (it becomes ``fmi2Discard``)."""
+        """Compute one communication step; raise on any problem (it becomes ``fmi2Discard``).
+
+        ``current_time`` and ``step_size`` are those of :meth:`do_step`.
+        """
 
     # ----------------------------------------------------------------------------------
     # FMU state (see the class docstring)
@@ -225,11 +262,22 @@ class SlaveBase(Fmi2Slave):
         """The slave's state beyond its registered variables, as fresh JSON-type objects.
 
         Override in slaves that keep state in Python objects; the default has none.
+
+        Returns
+        -------
+        dict
+            JSON types only, not shared with the slave (a snapshot).
         """
         return {}
 
     def set_internal_state(self, internal: dict[str, Any]) -> None:
-        """Restore :meth:`get_internal_state`'s output; called after the variables are set."""
+        """Restore :meth:`get_internal_state`'s output; called after the variables are set.
+
+        Parameters
+        ----------
+        internal : dict
+            As returned by :meth:`get_internal_state`.
+        """
 
     def _get_fmu_state(self) -> dict[str, Any]:
         variables = {var.name: var.getter() for var in self.vars.values()}

@@ -132,7 +132,7 @@ def test_other_controller_folders_are_found(tmp_path):
 def test_section_of_a_set_with_non_unit_rows():
     import numpy as np
 
-    from analysis.plots import projection_2d, section_2d
+    from analysis.set_views import projection_2d, section_2d
     from fmus.runtime.control.design_data import HalfSpaces
 
     # 3-D box |z_i| <= 1 written with rows scaled by 5 and a row that does not involve dims (0, 1).

@@ -6,7 +6,8 @@ import pytest
 import quadprog
 
 from fmus.design.mpc_problem import tube_mpc_problem
-from fmus.runtime.control.design_data import load_design
+from fmus.runtime.control.design_data import compensated, load_design
+from fmus.runtime.control.disturbance import DisturbanceEstimate
 from fmus.runtime.control.tube_mpc import (
     STATUS_FALLBACK_LQR,
     STATUS_FALLBACK_SHIFTED,
@@ -28,8 +29,18 @@ def design(project_fmus):
     return load_design(project_fmus / "design.json")
 
 
-def preview_at(reference, t, h=3, Ts=0.01):
-    return np.array([reference.sample(t + j * Ts) for j in range(h + 1)]).T
+#: (id, preview, compensated): RMPC-T, RMPC and the disturbance-compensated RMPC-T.
+VARIANTS = [("RmpcT", True, False), ("Rmpc", False, False), ("RmpcTDC", True, True)]
+IDS = [v[0] for v in VARIANTS]
+
+
+def variant(design, compensated_variant):
+    """The design a variant's controller uses."""
+    return compensated(design) if compensated_variant else design
+
+
+def preview_at(reference, t, horizon=3, Ts=0.01):
+    return np.array([reference.sample(t + j * Ts) for j in range(horizon + 1)]).T
 
 
 def random_cases(design, rng, n):
@@ -43,8 +54,9 @@ def random_cases(design, rng, n):
         yield x_hat, ref
 
 
-@pytest.mark.parametrize("preview", [True, False], ids=["RmpcT", "Rmpc"])
-def test_runtime_qp_equals_cvxpy_statement(design, preview):
+@pytest.mark.parametrize("name, preview, compensated_variant", VARIANTS, ids=IDS)
+def test_runtime_qp_equals_cvxpy_statement(design, name, preview, compensated_variant):
+    design = variant(design, compensated_variant)
     rng = np.random.default_rng(11)
     statement = tube_mpc_problem(design, preview=preview)
     compared = 0
@@ -66,14 +78,15 @@ def test_runtime_qp_equals_cvxpy_statement(design, preview):
     assert max(worst.values()) < 1e-6, worst
 
 
-@pytest.mark.parametrize("preview", [True, False], ids=["RmpcT", "Rmpc"])
-def test_daqp_solution_equals_quadprog_on_the_condensed_qp(design, preview):
+@pytest.mark.parametrize("name, preview, compensated_variant", VARIANTS, ids=IDS)
+def test_daqp_solution_equals_quadprog_on_the_condensed_qp(design, name, preview, compensated_variant):
     """A second exact active-set solver (quadprog, Goldfarb-Idnani) on the same matrices.
 
     Phi has nearly parallel facets, so a feasibility tolerance moves the minimiser by orders of
     magnitude more than itself: DAQP runs with primal_tol = 1e-12 (at 1e-9 the solutions
     differed by up to 7e-5 for the same cost to 3e-8).
     """
+    design = variant(design, compensated_variant)
     rng = np.random.default_rng(12)
     worst, worst_cost, compared = 0.0, 0.0, 0
     for x_hat, ref in random_cases(design, rng, 60):
@@ -86,14 +99,21 @@ def test_daqp_solution_equals_quadprog_on_the_condensed_qp(design, preview):
         z = quadprog.solve_qp(qp.H, -f, -qp.A_c.T, -qp.upper_bounds(x_hat))[0]
         x0, u, theta = qp.split(z)
         worst = max(worst, np.max(np.abs(u[0] - step.u_bar0)), np.max(np.abs(x0 - step.x_bar0)))
-        cost = qp.cost(z, qp.preview_vector(ref))
-        worst_cost = max(worst_cost, abs(cost - step.cost) / (1 + abs(cost)))
+        p = qp.preview_vector(ref)
+        cost = qp.cost(z, p)
+        # the cost is a difference of terms of the size of p'C p (T |r|², ~1e6 with the paper's
+        # weights, ~1e8 with the compensated variant's T): the latter's rounding is relative to that
+        scale = 1.0 + abs(cost) + (abs(float(p @ qp.C @ p)) if compensated_variant else 0.0)
+        worst_cost = max(worst_cost, abs(cost - step.cost) / scale)
         compared += 1
     assert compared >= 30 and worst < 1e-8 and worst_cost < 1e-9, (compared, worst, worst_cost)
 
 
-@pytest.mark.parametrize("preview", [True, False], ids=["RmpcT", "Rmpc"])
-def test_recursive_feasibility_under_worst_case_disturbances(design, preview):
+@pytest.mark.parametrize("name, preview, compensated_variant", VARIANTS, ids=IDS)
+def test_recursive_feasibility_under_worst_case_disturbances(design, name, preview, compensated_variant):
+    """W's vertices switching every 25 steps: every QP feasible, x̂ ∈ X, u ∈ U, and the shift
+    step x̂(k+1) − (A x̄*(0|k) + B ū*(0|k)) in the variant's tube (the hypothesis of the proof)."""
+    design = variant(design, compensated_variant)
     rng = np.random.default_rng(5)
     W = design.sets["W"]
     w_half = np.array([W.h[W.H[:, i] > 0.5].min() for i in range(4)])  # W is a box
@@ -103,10 +123,13 @@ def test_recursive_feasibility_under_worst_case_disturbances(design, preview):
     X, U, Phi = design.sets["X"], design.sets["U"], design.sets["Phi"]
     vertex = rng.choice([-1.0, 1.0], size=4)
     worst = -np.inf
+    shifted = None
     for k in range(2000):
         step = controller.make_step(x_hat, preview_at(reference, 0.01 * k))
         assert step.status == STATUS_OPTIMAL, f"QP infeasible at step {k}"
-        assert Phi.contains(x_hat - step.x_bar0, tol=1e-9)
+        if shifted is not None:
+            assert Phi.contains(x_hat - shifted, tol=1e-9), f"shift step outside the tube at step {k}"
+        shifted = design.A @ np.array(step.x_bar0) + design.B @ np.array(step.u_bar0)
         assert U.contains(step.u, tol=1e-9), f"u = {step.u} outside U at step {k}"
         if k % 25 == 0:  # switch between vertices of W, the worst case for the tube
             vertex = rng.choice([-1.0, 1.0], size=4)
@@ -116,9 +139,10 @@ def test_recursive_feasibility_under_worst_case_disturbances(design, preview):
     print(f"largest X row value over 2000 steps: {worst:.3g} (negative = inside)")
 
 
-@pytest.mark.parametrize("preview", [True, False], ids=["RmpcT", "Rmpc"])
-def test_infeasible_qps_fall_back_to_lqr_then_to_the_shifted_plan(design, preview):
+@pytest.mark.parametrize("name, preview, compensated_variant", VARIANTS, ids=IDS)
+def test_infeasible_qps_fall_back_to_lqr_then_to_the_shifted_plan(design, name, preview, compensated_variant):
     """An estimate no tube can reach (vx far beyond Xbar ⊕ Phi) makes the QP infeasible."""
+    design = variant(design, compensated_variant)
     reference = SinusoidalReference()
     ref = preview_at(reference, 0.3)
     unreachable = np.array([*ref[:2, 0], 10.0, 0.0])
@@ -144,3 +168,48 @@ def test_infeasible_qps_fall_back_to_lqr_then_to_the_shifted_plan(design, previe
     recovered = controller.make_step(x_hat, ref)
     assert recovered.status == STATUS_OPTIMAL
     assert np.allclose(recovered.u_bar0, solved.u_bar0, rtol=1e-9, atol=1e-9)
+
+
+def test_disturbance_estimate_is_the_last_residual_as_an_input_clipped_to_its_bound(design):
+    A, B = design.A, design.B
+    estimate = DisturbanceEstimate(A, B, (2.0, 0.5))
+    x = np.array([0.0, 0.9, 0.1, -0.2])
+    assert estimate.estimate(x) == (0.0, 0.0)  # no last step yet
+    u = np.array([3.0, -1.0])
+    estimate.record(x, u)
+    d = np.array([1.5, 0.3])  # inside the bound: recovered exactly from x+ = A x + B (u + d)
+    assert np.allclose(estimate.estimate(A @ x + B @ (u + d)), d, rtol=0, atol=1e-9)
+    big = np.array([5.0, -4.0])  # outside: clipped per axis
+    assert np.allclose(estimate.estimate(A @ x + B @ (u + big)), (2.0, -0.5), rtol=0, atol=1e-12)
+    state = estimate.get_state()
+    fresh = DisturbanceEstimate(A, B, (2.0, 0.5))
+    fresh.set_state(state)
+    assert fresh.estimate(A @ x + B @ (u + d)) == estimate.estimate(A @ x + B @ (u + d))
+    estimate.reset()
+    assert estimate.estimate(x) == (0.0, 0.0)
+    with pytest.raises(ValueError, match="positive"):
+        DisturbanceEstimate(A, B, (2.0, 0.0))
+
+
+def test_compensated_controller_subtracts_the_estimate_and_resets_it_after_a_fallback(design):
+    dc = compensated(design)
+    assert dc.variant == "compensated" and dc.disturbance_bound == (2.0, 2.0)
+    assert not np.array_equal(dc.K, design.K) and not np.array_equal(dc.sets["Omega"].H, design.sets["Omega"].H)
+    assert np.array_equal(dc.sets["W"].H, design.sets["W"].H)  # the plant's disturbance set is shared
+    reference = SinusoidalReference()
+    controller = TubeMpcController(dc, preview=True)
+    ref = preview_at(reference, 0.2)
+    x_hat = ref[:4, 0].copy()
+    first = controller.make_step(x_hat, ref)
+    assert first.status == STATUS_OPTIMAL and first.disturbance == (0.0, 0.0)
+    push = np.array([0.4, -0.3])  # a disturbance of 0.4 / -0.3 m/s² over the step
+    nxt = dc.A @ x_hat + dc.B @ (np.array(first.u) + push)
+    second = controller.make_step(nxt, preview_at(reference, 0.21))
+    assert np.allclose(second.disturbance, push, atol=1e-9)
+    nominal = np.array(second.u_bar0) + dc.K @ (nxt - np.array(second.x_bar0))
+    assert np.allclose(second.u, nominal - push, atol=1e-9)
+    unreachable = np.array([*ref[:2, 0], 10.0, 0.0])
+    fallback = controller.make_step(unreachable, preview_at(reference, 0.22))
+    assert fallback.status == STATUS_FALLBACK_SHIFTED and fallback.disturbance == (0.0, 0.0)
+    after = controller.make_step(x_hat, ref)
+    assert after.status == STATUS_OPTIMAL and after.disturbance == (0.0, 0.0)  # reset: no last step

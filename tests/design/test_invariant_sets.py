@@ -1,4 +1,4 @@
-"""Tests of fmus.design.invariant_sets on the DESIGN.md §7 examples (4-D double integrators)."""
+"""Tests of fmus.design.invariant_sets and tracking_set on known examples (4-D double integrators)."""
 
 import itertools
 
@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from fmus.design.invariant_sets import (
-    augmented_dynamics,
     decoupled_zonotope_halfspaces,
-    invariant_set_for_tracking,
-    is_invariant_for_tracking,
     is_robust_positively_invariant,
     minimal_rpi_outer_approximation,
 )
-from fmus.design.polytope import Polytope, Zonotope, maximize_linear
+from fmus.design.lp import maximize_linear
+from fmus.design.polytope import Polytope
+from fmus.design.tracking_set import augmented_dynamics, invariant_set_for_tracking, is_invariant_for_tracking
+from fmus.design.zonotope import Zonotope
 
 TS = 0.01
 EPSILON = 1e-5
@@ -73,7 +73,7 @@ def test_rpi_s_and_alpha_meet_rakovic_test(system, rpi):
     half_widths = rpi.zonotope.interval_hull_half_widths()
     figures = f"s={rpi.s}, alpha={rpi.alpha:.3e}, eps={EPSILON:g}, Phi half-widths={half_widths}"
     # measured: s=39, alpha=1.007e-03, Phi ≈ [2.727e-4, 2.727e-4, 8.127e-3, 8.127e-3]
-    # (DESIGN.md §7: s = 39, α ≈ 1e-3)
+    # (a known example: s = 39, α ≈ 1e-3)
     assert 10 <= rpi.s <= 100 and 1e-5 < rpi.alpha < 1e-1, figures
     alpha, bound = box_alpha_and_bound(A_K, rpi.s)
     assert rpi.alpha == pytest.approx(alpha, rel=1e-9), figures
@@ -184,7 +184,7 @@ def test_omega_converges_and_matches_the_per_axis_set(omega):
         f"rows {per_axis.rows_before_pruning} -> {per_axis.polytope.n_rows}"
     )
     # measured: 4-D t*=14, rows 184 -> 84; per axis t*=14, rows 92 -> 42
-    # (DESIGN.md §7: "converges at t = 15 with 120 rows" per axis)
+    # (a known example: converges at t = 15 with 120 rows per axis)
     assert 3 <= result.iterations <= 60, figures
     assert result.polytope.n_rows <= result.rows_before_pruning, figures
     assert result.iterations == per_axis.iterations, figures

@@ -13,9 +13,11 @@ import pytest
 
 from fmus.builder.design_step import main_design, write_design_json
 from fmus.design.config import DesignError, load_design_config
-from fmus.design.invariant_sets import augmented_dynamics, is_invariant_for_tracking, is_robust_positively_invariant
+from fmus.design.invariant_sets import is_robust_positively_invariant
+from fmus.design.lp import maximize_linear
 from fmus.design.pipeline import format_summary, run_design
-from fmus.design.polytope import Polytope, maximize_linear
+from fmus.design.polytope import Polytope
+from fmus.design.tracking_set import augmented_dynamics, is_invariant_for_tracking
 from fmus.runtime.control.design_data import MATRIX_NAMES, SCHEMA, SET_NAMES, load_design
 from fmus.runtime.reference import SinusoidalReference
 
@@ -52,7 +54,7 @@ def test_gain_is_stable_decoupled_and_matches_the_design_brief(design):
     K_lqr, _, _ = control.dlqr(design.A, design.B, np.diag(design.config.Q_K or design.config.Q),
                                np.diag(design.config.R_K or design.config.R))
     np.testing.assert_allclose(K, -K_lqr, rtol=1e-9)
-    # DESIGN §7's example: Q_K = diag(1e4, 1), R_K = 1e-2 per axis gives K ≈ [-795.6, -40.7]
+    # a known example: Q_K = diag(1e4, 1), R_K = 1e-2 per axis gives K ≈ [-795.6, -40.7]
     K_example, _, _ = control.dlqr(design.A, design.B, np.diag([1e4, 1e4, 1.0, 1.0]), np.diag([1e-2, 1e-2]))
     np.testing.assert_allclose(-K_example[0, [0, 2]], [-795.6, -40.7], atol=0.1)
     P_dare, _, _ = control.dare(design.A, design.B, design.Q, design.R)

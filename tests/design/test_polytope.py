@@ -1,4 +1,4 @@
-"""Tests of fmus.design.polytope: H-polytopes and zonotopes."""
+"""Tests of fmus.design.polytope and fmus.design.zonotope: H-polytopes and zonotopes."""
 
 import itertools
 
@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from fmus.design.polytope import Polytope, Zonotope, maximize_linear
+from fmus.design.lp import maximize_linear
+from fmus.design.polytope import Polytope
+from fmus.design.zonotope import Zonotope
 
 
 def random_directions(rng: np.random.Generator, count: int, dim: int) -> np.ndarray:

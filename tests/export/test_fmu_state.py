@@ -89,6 +89,7 @@ CASES = {
     "Reference": (lambda k: {}, {"amplitude_x": 0.25, "ramp_time": 0.5}, {}),
     "RmpcT": (controller_inputs, {}, {"feedforward": 0}),
     "Rmpc": (controller_inputs, {}, {}),
+    "RmpcTDC": (controller_inputs, {}, {"feedforward": 0}),
     "Ctc": (controller_inputs, {"kp": 400.0, "kd": 40.0, "feedforward": 0}, {"feedforward": 1}),
 }
 
@@ -126,7 +127,10 @@ def test_restore_and_deserialise_continue_bit_for_bit(project_fmus, model):
     assert len(set(first)) > 1, "the outputs do not change: nothing is tested"
     saved = json.loads(blob)
     assert saved["model"] == model and saved["failure"] is None
-    if model in ("RmpcT", "Rmpc"):
+    if model == "RmpcTDC":  # the disturbance estimate's memory travels with the state
+        assert saved["internal"]["controller"]["disturbance"] is not None
+        assert any(row[names.index("dhat_x")] != 0.0 for row in first), "the estimate was never exercised"
+    if model in ("RmpcT", "Rmpc", "RmpcTDC"):
         assert saved["internal"]["controller"]["active_set"], "snapshot with an empty working set"
         assert saved["internal"]["controller"]["previous"] is not None
         iterations = [row[names.index("qp_iterations")] for row in first]

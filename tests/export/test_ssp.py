@@ -307,7 +307,7 @@ def _bad(kind: str, exported: Path, tmp: Path) -> Path:
 @pytest.mark.parametrize("kind, words", [
     ("missing-fmu", ["ssd:Component 'plant'", "resources/Plant5R.fmu", "not found"]),
     ("unknown-connector", ["ssd:Connection", "plant.q1 -> estimator.q9", "no connector 'q9'"]),
-    ("unknown-variable", ["ssd:Connection plant.q1 -> estimator.q9", "TcpEstimator.fmu", "no variable 'q9'"]),
+    ("unknown-variable", ["connection plant.q1 -> estimator.q9", "'estimator' has no variable 'q9'"]),
     ("wrong-type", ["resources/plant.ssv", "ssv:Parameter 'x0'", "ssv:Integer", "Real"]),
     ("bad-xml", [SSD_NAME, "malformed XML", "line"]),
     ("not-a-zip", ["not a valid SSP archive"]),

@@ -40,7 +40,7 @@ def test_identified_geometry_error_is_bounded(project_fmus, tmp_path):
         errors = sweep(est, np.random.default_rng(1))
     bound = np.max(np.abs(errors), axis=0)
     print("estimation error bound over the workspace, |v| <= 3 m/s:", bound)
-    # DESIGN.md §8: x within ±2.3 mm, y bias up to 10.6 mm, velocities up to 0.04/0.095 m/s
+    # expected: x within ±2.3 mm, y bias up to 10.6 mm, velocities up to 0.04/0.095 m/s
     assert 1e-3 < bound[0] < 3e-3 and 5e-3 < bound[1] < 11e-3, bound
     assert bound[2] < 0.06 and bound[3] < 0.12, bound
 

@@ -37,7 +37,7 @@ def reference_solution(steps, x0=0.05, y0=0.95, torque=torque_profile):
     for k in range(steps):
         tau = torque(k * TS)
 
-        def rhs(t, s):
+        def rhs(t, s, tau=tau):
             q = inverse_kinematics(REAL, s[0], s[1])
             return [s[2], s[3], *forward_dynamics(REAL, *s, *tau, *q)]
         sol = solve_ivp(rhs, (k * TS, (k + 1) * TS), state, method="DOP853", rtol=1e-10, atol=1e-12)

@@ -1,4 +1,7 @@
-"""The masters, the FMU life cycle and the results, with real FMUs through fmpy (run in their own process by test_master.py)."""
+"""The masters, the FMU life cycle and the results, with real FMUs through fmpy.
+
+Run in their own process by test_master.py.
+"""
 
 from __future__ import annotations
 

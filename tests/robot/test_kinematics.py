@@ -71,7 +71,7 @@ def test_singularity_measures_vanish_at_singularities():
     q2 = inverse_kinematics(REAL, x, y)[1]
     serial, _ = singularity_margins(REAL, x, y, q1, q2)
     assert serial < 1e-6
-    # margins over the default workspace are those DESIGN.md reports (0.56 and 0.75)
+    # the margins over the default workspace are about 0.56 (serial) and 0.75 (parallel)
     margins = np.array([singularity_margins(REAL, x, y, *inverse_kinematics(REAL, x, y)) for x, y in WORKSPACE])
     assert 0.5 < margins[:, 0].min() < 0.6 and 0.7 < margins[:, 1].min() < 0.8, margins.min(axis=0)
 

@@ -14,15 +14,16 @@ import numpy as np
 import pytest
 
 from analysis import signals as sig
-from analysis.metrics import summarise_run
+from analysis.metrics import design_for_run, shift_step_gauges, summarise_run
 from orchestrator.master import simulate
-from robot_cosim.campaign import SampleMetrics, gauge, guarantee_checks, phi_plus_v
+from analysis.guarantees import gauge, guarantee_checks, phi_plus_v
+from robot_cosim.campaign import SampleMetrics
 from robot_cosim.cli import main as orchestrator_main
 
 from .conftest import paper_scenario
 
-MPC = ("rmpct", "rmpc")
-CONTROLLERS = (*MPC, "ctc-nff")
+MPC = ("rmpct", "rmpc", "rmpct-dc")
+CONTROLLERS = (*MPC, "ctc", "ctc-nff")
 TUBE_TOL = 1e-9  # the tolerance of summarise_run's tube and constraint counts
 
 
@@ -45,7 +46,7 @@ def _stack(result, names):
 @pytest.mark.parametrize("controller", MPC)
 def test_true_state_stays_in_X(runs, design, controller):
     result, summary = runs[controller]
-    X = design.sets["X"]
+    X = design_for_run(design, result).sets["X"]
     excess = np.max(_stack(result, sig.TRUE_STATE) @ X.H.T - X.h, axis=1)
     assert len(result) == 600
     assert np.all(excess <= TUBE_TOL), f"{controller}: true state outside X by up to {excess.max():.3g}"
@@ -62,17 +63,23 @@ def test_torque_within_tau_max_at_every_step(runs, design, controller):
 
 
 @pytest.mark.parametrize("controller", MPC)
-def test_estimated_state_stays_in_the_tube(runs, design, controller):
-    """x̂ − x̄*(0) ∈ Φ_K by Φ_K's H-representation, at every step."""
+def test_shift_step_stays_in_the_tube(runs, design, controller):
+    """x̂(k+1) − (A x̄*(0|k) + B ū*(0|k)) ∈ Φ at every step: what recursive feasibility rests on.
+
+    (x̂ − x̄*(0) ∈ Φ itself is a constraint of the QP: it holds whenever the QP is feasible,
+    so it cannot catch a tube built for the wrong disturbance; this membership can.)
+    """
     result, summary = runs[controller]
-    dev = _stack(result, sig.EST_STATE) - _stack(result, sig.XBAR_STATE)
-    Phi = design.sets["Phi"]
-    excess = np.max(dev @ Phi.H.T - Phi.h, axis=1)
-    used = gauge(Phi, dev)
-    assert np.all(excess <= TUBE_TOL), (f"{controller}: x̂ leaves the tube by up to {excess.max():.3g} "
-                                        f"(at t = {result.time[np.argmax(excess)]:.2f} s)")
-    assert summary["tube_violations"] == 0
-    print(f"{controller}: largest gauge of x̂ − x̄* in Φ_K: {used.max():.3f}")
+    used = design_for_run(design, result)
+    x_hat, x_bar, u_bar = (_stack(result, names) for names in (sig.EST_STATE, sig.XBAR_STATE, sig.UBAR))
+    shift = x_hat[1:] - (x_bar[:-1] @ used.A.T + u_bar[:-1] @ used.B.T)
+    g = gauge(used.sets["Phi"], shift)
+    assert np.all(g <= 1.0 + TUBE_TOL), (f"{controller}: the shift step leaves the tube (gauge {g.max():.4f} "
+                                         f"at t = {result.time[1 + np.argmax(g)]:.2f} s)")
+    np.testing.assert_allclose(shift_step_gauges(result, used), g, rtol=0, atol=0)
+    assert summary["shift_step_failures"] == 0 and summary["shift_step_gauge_max"] == pytest.approx(g.max())
+    assert summary["tube_violations"] == 0  # the QP's own constraint, for completeness
+    print(f"{controller}: largest gauge of the shift step in its tube: {g.max():.3f}")
 
 
 @pytest.mark.parametrize("controller", MPC)
@@ -80,7 +87,7 @@ def test_true_state_stays_in_the_tube_plus_estimation_error(runs, design, contro
     """x − x̄*(0) ∈ Φ_K ⊕ V (support functions), and x − x̂ ∈ V, at every step."""
     result, _ = runs[controller]
     dev = _stack(result, sig.TRUE_STATE) - _stack(result, sig.XBAR_STATE)
-    bound = phi_plus_v(design)
+    bound = phi_plus_v(design_for_run(design, result))
     excess = np.max(dev @ bound.H.T - bound.h, axis=1)
     v = _stack(result, sig.TRUE_STATE) - _stack(result, sig.EST_STATE)
     v_gauge = gauge(design.sets["V"], v)
@@ -107,7 +114,7 @@ def test_every_qp_is_feasible(runs, controller):
 def test_rmpct_tracks_better_than_rmpc_and_ctc_without_feedforward(runs):
     """Measured (6 s): true-TCP MSE RMPC-T 4.3e-5, RMPC 4.7e-3, CTC-nff 5.7e-5 m²; of x̂
     5.0e-7, 4.6e-3, 4.7e-6 m². The true-TCP MSE of RMPC-T and of the tuned CTC sit on
-    the estimation-bias floor (≈ 4e-5 m², DESIGN §8), so that margin is smaller; the MSE
+    the estimation-bias floor (≈ 4e-5 m²: the identified geometry's bias), so that margin is smaller; the MSE
     of x̂ shows the controllers' own difference."""
     mse = {name: runs[name][1]["mse"] for name in CONTROLLERS}
     est = {name: runs[name][1]["mse_estimated"] for name in CONTROLLERS}
@@ -138,3 +145,31 @@ def test_same_metric_code_as_orchestrator_run_and_the_campaign(runs, project_fmu
         result, {"variant": "rmpct", "parameters": {}, "scenario": scenario})
     assert row["mse"] == summary["mse"] and row["violations.state_outside_X"] == 0
     assert row["within_design"] and row["reference_admissible"]
+
+
+@pytest.fixture(scope="module")
+def transient_runs(project_fmus, design):
+    """The compensated RMPC-T and the tuned CTC on the transient scenario (6 s)."""
+    from robot_cosim.system import SCENARIO_DIR, read_scenario
+
+    scenario = read_scenario(SCENARIO_DIR / "transient.toml", project_fmus)
+    out = {}
+    for variant in ("rmpct-dc", "ctc"):
+        result = simulate(scenario, variant=variant)
+        out[variant] = summarise_run(result, design, controller=variant, settings={})
+    return out
+
+
+def test_compensated_rmpct_beats_the_tuned_ctc_on_the_estimate_and_on_the_true_tcp(runs, transient_runs):
+    """Settled (t ≥ 0.5 s) MSE of x̂ at most a tenth of the tuned CTC's, true-TCP MSE at most
+    the CTC's, on the paper and on the transient scenario; 0 violations, 0 infeasible QPs."""
+    for name, summaries in (("paper", {k: runs[k][1] for k in ("rmpct-dc", "ctc")}), ("transient", transient_runs)):
+        dc, ctc = summaries["rmpct-dc"], summaries["ctc"]
+        text = (f"{name}: settled x̂ MSE {dc['mse_estimated_settled']:.3g} vs CTC {ctc['mse_estimated_settled']:.3g}, "
+                f"true MSE {dc['mse']:.4g} vs {ctc['mse']:.4g} m²")
+        assert dc["mse_estimated_settled"] <= 0.1 * ctc["mse_estimated_settled"], text
+        assert dc["mse"] <= ctc["mse"], text
+        assert dc["violations"]["state_outside_X"] == 0 and dc["violations"]["torque_over_limit"] == 0, text
+        assert dc["qp_failures"] == 0 and dc["shift_step_failures"] == 0, text
+        assert dc["design_variant"] == "compensated" and ctc["design_variant"] == "paper"
+        print(text)

@@ -34,7 +34,20 @@ class ComputedTorqueController:
 
     def virtual_input(self, x_hat: tuple[float, float, float, float],
                       reference: tuple[float, float, float, float, float, float]) -> tuple[float, float]:
-        """Commanded TCP acceleration ``(ux, uy)`` for state ``x_hat`` and reference ``(x, y, vx, vy, ax, ay)``."""
+        """Commanded TCP acceleration ``(ux, uy)``.
+
+        Parameters
+        ----------
+        x_hat : (float, float, float, float)
+            Estimated state ``(x, y, vx, vy)``.
+        reference : (float, float, float, float, float, float)
+            Reference ``(x, y, vx, vy, ax, ay)`` now.
+
+        Returns
+        -------
+        (float, float)
+            ``(ux, uy)`` [m/s^2].
+        """
         x, y, vx, vy = x_hat
         rx, ry, rvx, rvy, rax, ray = reference
         ff = 1.0 if self.feedforward else 0.0
@@ -42,8 +55,21 @@ class ComputedTorqueController:
                 ff * ray + self.kd * (rvy - vy) + self.kp * (ry - y))
 
     def make_step(self, x_hat: tuple[float, float, float, float],
-                  reference: tuple[float, float, float, float, float, float]) -> tuple[float, float, float, float, bool]:
-        """``(tau1, tau2, ux, uy, clipped)``: the virtual input, feedback-linearised and saturated."""
+                  reference: tuple[float, float, float, float, float, float],
+                  ) -> tuple[float, float, float, float, bool]:
+        """The virtual input, feedback-linearised and saturated.
+
+        Parameters
+        ----------
+        x_hat, reference
+            As in :meth:`virtual_input`.
+
+        Returns
+        -------
+        tuple
+            ``(tau1, tau2, ux, uy, clipped)``: torques [N.m], virtual input [m/s^2] and
+            whether a torque was clipped at ``tau_max``.
+        """
         ux, uy = self.virtual_input(x_hat, reference)
         tau1, tau2, clipped = self.linearisation.torque(*x_hat, ux, uy)
         return tau1, tau2, ux, uy, clipped

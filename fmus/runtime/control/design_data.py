@@ -7,6 +7,7 @@ package and the tests.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from collections.abc import Mapping
@@ -19,29 +20,92 @@ import numpy as np
 from ..errors import FmusError
 
 SCHEMA = "rmpct-5r.design/1"
+#: :attr:`ControllerDesign.variant` of the paper's controllers and of the compensated RMPC-T.
+PAPER, COMPENSATED = "paper", "compensated"
+#: The sets the compensated variant has of its own (X, V, W, U are shared).
+COMPENSATED_SETS = ("Phi", "Xbar", "Ubar", "Omega")
 SET_NAMES = ("X", "V", "W", "U", "Phi", "Xbar", "Ubar", "Omega")
 MATRIX_NAMES = ("A", "B", "K", "Q", "R", "P", "T", "M_x", "M_u")
 
 
 @dataclass(frozen=True)
 class HalfSpaces:
-    """A set ``{z : H z <= h}`` as read from the design file."""
+    """A set ``{z : H z <= h}`` as read from the design file.
+
+    Parameters
+    ----------
+    H : np.ndarray
+        Row normals, shape (m, n).
+    h : np.ndarray
+        Offsets, shape (m,).
+    """
 
     H: np.ndarray
     h: np.ndarray
 
     def contains(self, z: np.ndarray, tol: float = 1e-9) -> bool:
-        """True if ``z`` satisfies every row within ``tol``."""
+        """Whether ``z`` satisfies every row within ``tol``.
+
+        Parameters
+        ----------
+        z : np.ndarray
+            The point, shape (n,).
+        tol : float
+            Accepted violation per row.
+
+        Returns
+        -------
+        bool
+            ``H z <= h + tol`` row by row.
+        """
         return bool(np.all(self.H @ np.asarray(z, dtype=float) <= self.h + tol))
 
     def violation(self, z: np.ndarray) -> float:
-        """Largest row violation ``max(H z - h)`` (negative inside)."""
+        """Largest row violation of ``z``.
+
+        Parameters
+        ----------
+        z : np.ndarray
+            The point, shape (n,).
+
+        Returns
+        -------
+        float
+            ``max(H z - h)`` (negative inside).
+        """
         return float(np.max(self.H @ np.asarray(z, dtype=float) - self.h))
 
 
 @dataclass(frozen=True)
 class ControllerDesign:
-    """Everything a controller needs from the offline design."""
+    """Everything a controller needs from the offline design (docs/architecture.md, 'design.json schema').
+
+    Attributes
+    ----------
+    Ts : float
+        Sampling time [s].
+    horizon : int
+        MPC horizon N [steps].
+    lam : float
+        Contraction λ of the invariant set for tracking.
+    tau_max : float
+        Torque limit [N.m].
+    A, B, K, Q, R, P, T, M_x, M_u : np.ndarray
+        Model, gain (``u = K x``), weights and steady-state parametrisation.
+    sets : mapping of str to HalfSpaces
+        The sets of :data:`SET_NAMES`.
+    identified : mapping of str to float
+        The identified model's parameters.
+    raw : mapping
+        The parsed file.
+    variant : str
+        :data:`PAPER` (the paper's RMPC-T and RMPC) or :data:`COMPENSATED` (the
+        disturbance-compensated RMPC-T: its own K, weights and Φ, X̄, Ū, Ω; see
+        :func:`compensated`).
+    disturbance_bound : tuple of float or None
+        D̄ [m/s²] per axis of the compensated variant's disturbance estimate; ``None`` for the
+        paper's controllers.
+    """
 
     Ts: float
     horizon: int
@@ -59,6 +123,8 @@ class ControllerDesign:
     sets: Mapping[str, HalfSpaces]
     identified: Mapping[str, float]
     raw: Mapping[str, Any]
+    variant: str = "paper"
+    disturbance_bound: tuple[float, ...] | None = None
 
 
 class DesignFileError(FmusError, ValueError):
@@ -66,19 +132,84 @@ class DesignFileError(FmusError, ValueError):
 
 
 def design_from_dict(data: Mapping[str, Any]) -> ControllerDesign:
-    """Build a :class:`ControllerDesign` from the parsed JSON of ``design.json``."""
+    """Build a :class:`ControllerDesign` from the parsed JSON of ``design.json``.
+
+    Parameters
+    ----------
+    data : mapping
+        The parsed file.
+
+    Returns
+    -------
+    ControllerDesign
+        The design (``raw`` is ``data`` itself).
+
+    Raises
+    ------
+    DesignFileError
+        If the schema is another or a key is missing.
+    """
     if data.get("schema") != SCHEMA:
         raise DesignFileError(f"design file schema is {data.get('schema')!r}, expected {SCHEMA!r}")
     try:
         mats = {name: np.array(data[name], dtype=float) for name in MATRIX_NAMES}
-        sets = {name: HalfSpaces(np.array(data["sets"][name]["H"], dtype=float).reshape(len(data["sets"][name]["h"]), -1),
-                                 np.array(data["sets"][name]["h"], dtype=float))
-                for name in SET_NAMES}
+        sets = {name: _half_spaces(data["sets"][name]) for name in SET_NAMES}
         return ControllerDesign(Ts=float(data["Ts"]), horizon=int(data["horizon"]), lam=float(data["lambda"]),
                                 tau_max=float(data["tau_max"]), sets=sets,
                                 identified=dict(data["identified"]), raw=data, **mats)
     except KeyError as exc:
         raise DesignFileError(f"design file lacks the key {exc.args[0]!r}") from None
+
+
+def _half_spaces(entry: Mapping[str, Any]) -> HalfSpaces:
+    """The set of a design file's ``{"H": [[...]], "h": [...]}`` entry."""
+    H = np.array(entry["H"], dtype=float).reshape(len(entry["h"]), -1)
+    return HalfSpaces(H, np.array(entry["h"], dtype=float))
+
+
+#: Compensated views made by this process: ``id(design) -> (design, view)`` (the design is kept,
+#: so its id is not reused).
+_COMPENSATED: dict[int, tuple[ControllerDesign, ControllerDesign]] = {}
+
+
+def compensated(design: ControllerDesign) -> ControllerDesign:
+    """The disturbance-compensated RMPC-T's view of a design (its ``compensated`` entry).
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        The design as :func:`load_design` reads it (variant :data:`PAPER`).
+
+    Returns
+    -------
+    ControllerDesign
+        The same design with the variant's K, Q, R, P, T, its sets Φ, X̄, Ū, Ω (X, V, W, U
+        unchanged), ``variant`` :data:`COMPENSATED` and ``disturbance_bound`` D̄; one shared
+        object per design.
+
+    Raises
+    ------
+    DesignFileError
+        If the design has no ``compensated`` entry or it lacks a key.
+    """
+    if design.variant == COMPENSATED:
+        return design
+    cached = _COMPENSATED.get(id(design))
+    if cached is not None and cached[0] is design:
+        return cached[1]
+    entry = design.raw.get("compensated")
+    if not isinstance(entry, Mapping):
+        raise DesignFileError("the design file has no 'compensated' entry (the disturbance-compensated "
+                              "RMPC-T's sets): re-run 'python -m fmus design'")
+    try:
+        mats = {name: np.array(entry[name], dtype=float) for name in ("K", "Q", "R", "P", "T")}
+        sets = {**design.sets, **{name: _half_spaces(entry["sets"][name]) for name in COMPENSATED_SETS}}
+        bound = tuple(float(v) for v in entry["disturbance_bound"])
+    except KeyError as exc:
+        raise DesignFileError(f"the design file's 'compensated' entry lacks the key {exc.args[0]!r}") from None
+    view = dataclasses.replace(design, sets=sets, variant=COMPENSATED, disturbance_bound=bound, **mats)
+    _COMPENSATED[id(design)] = (design, view)
+    return view
 
 
 #: Designs read by this process, by the SHA-256 of the file's bytes (see :func:`load_design`).
@@ -91,6 +222,21 @@ def load_design(path: str | Path) -> ControllerDesign:
     A file with the same bytes as one read before gives the same (shared, read-only)
     :class:`ControllerDesign`: FMU instances re-created by ``fmi2Reset`` or re-loaded from
     a fresh extraction then skip parsing it again.
+
+    Parameters
+    ----------
+    path : str or Path
+        The design file.
+
+    Returns
+    -------
+    ControllerDesign
+        The design.
+
+    Raises
+    ------
+    DesignFileError
+        If the file does not exist, is not JSON, or is not a design file of this schema.
     """
     path = Path(path)
     try:

@@ -34,7 +34,25 @@ class FeedbackLinearisation:
 
     def torque(self, x: float, y: float, vx: float, vy: float,
                ux: float, uy: float) -> tuple[float, float, bool]:
-        """``(tau1, tau2, clipped)`` for virtual input ``(ux, uy)`` at estimated state ``x_hat``."""
+        """Torques for the virtual input ``(ux, uy)`` at the estimated state, clipped at ``tau_max``.
+
+        Parameters
+        ----------
+        x, y, vx, vy : float
+            Estimated TCP position [m] and velocity [m/s].
+        ux, uy : float
+            Virtual input (TCP acceleration) [m/s^2].
+
+        Returns
+        -------
+        tuple
+            ``(tau1, tau2, clipped)``: torques [N.m] and whether either was clipped.
+
+        Raises
+        ------
+        KinematicsError
+            If the estimated pose is out of reach or at a singularity.
+        """
         tau1, tau2 = inverse_dynamics(self.model, x, y, vx, vy, ux, uy, self.working_mode)
         limit = self.tau_max
         clipped = abs(tau1) > limit or abs(tau2) > limit

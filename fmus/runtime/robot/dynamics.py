@@ -15,7 +15,14 @@ and gravity ``G(c)`` along ``-y``. The actuated torques do virtual work ``tau . 
     ``D = J^-T M_c``,  ``H = J^-T (N + G)``.
 
 Everything is computed with Python floats (the plant integrates it four times per RK4
-step; the controllers evaluate it every 10 ms). Public functions return numpy arrays.
+step; the controllers evaluate it every 10 ms); only :func:`task_space_dynamics` returns numpy arrays.
+
+The functions share their arguments' names and meanings: ``p`` (:class:`RobotParameters`)
+is the parameter set (real or identified); ``x, y`` is the TCP position [m] and ``vx, vy``
+its velocity [m/s]; ``q1, q2`` are the actuated angles [rad] of that position (from
+:func:`inverse_kinematics`), where a function takes them, and ``working_mode``
+(``(int, int)``) is the working mode in which a function that does not take them computes
+them by the inverse kinematics (which raises :class:`KinematicsError` out of reach).
 """
 
 from __future__ import annotations
@@ -29,14 +36,24 @@ from .parameters import RobotParameters
 
 
 def generalized_terms(p: RobotParameters, x: float, y: float, vx: float, vy: float,
-                      q1: float, q2: float):
+                      q1: float, q2: float) -> tuple[float, float, float, float, float, float, float, float, float]:
     """Mass matrix, velocity and gravity terms in TCP coordinates, and ``J``.
+
+    Parameters
+    ----------
+    p, x, y, vx, vy, q1, q2
+        See the module docstring.
 
     Returns
     -------
     tuple
         ``(m11, m12, m22, f1, f2, j1x, j1y, j2x, j2y)`` with ``M_c = [[m11, m12], [m12, m22]]``,
         ``f = N(c, c') + G(c)`` and ``J = [[j1x, j1y], [j2x, j2y]]``, all floats.
+
+    Raises
+    ------
+    KinematicsError
+        At a serial singularity.
     """
     m11 = m22 = p.m_c
     m12 = 0.0
@@ -98,7 +115,16 @@ def _solve_transposed(j1x: float, j1y: float, j2x: float, j2y: float,
 
 def dynamics_matrices(p: RobotParameters, x: float, y: float, vx: float, vy: float,
                       q1: float, q2: float) -> tuple[float, float, float, float, float, float]:
-    """``D`` and ``H`` as floats ``(d11, d12, d21, d22, h1, h2)`` at a known joint pose."""
+    """``D`` and ``H`` of ``tau = D c'' + H`` as floats at a known joint pose.
+
+    The arguments ``p, x, y, vx, vy, q1, q2`` are as in the module docstring; a serial or
+    parallel singularity raises :class:`KinematicsError`.
+
+    Returns
+    -------
+    tuple of float
+        ``(d11, d12, d21, d22, h1, h2)``.
+    """
     m11, m12, m22, f1, f2, j1x, j1y, j2x, j2y = generalized_terms(p, x, y, vx, vy, q1, q2)
     d11, d21 = _solve_transposed(j1x, j1y, j2x, j2y, m11, m12)
     d12, d22 = _solve_transposed(j1x, j1y, j2x, j2y, m12, m22)
@@ -112,12 +138,15 @@ def task_space_dynamics(p: RobotParameters, x: float, y: float, vx: float, vy: f
 
     Parameters
     ----------
-    p : RobotParameters
-        Parameter set (real or identified).
-    x, y, vx, vy : float
-        TCP position [m] and velocity [m/s].
-    working_mode : (int, int)
-        Working mode for the inverse kinematics.
+    p, x, y, vx, vy, working_mode
+        See the module docstring.
+
+    Returns
+    -------
+    D : np.ndarray
+        Shape (2, 2) [kg].
+    H : np.ndarray
+        Shape (2,) [N.m].
     """
     q1, q2 = inverse_kinematics(p, x, y, working_mode)
     d11, d12, d21, d22, h1, h2 = dynamics_matrices(p, x, y, vx, vy, q1, q2)
@@ -126,7 +155,27 @@ def task_space_dynamics(p: RobotParameters, x: float, y: float, vx: float, vy: f
 
 def inverse_dynamics(p: RobotParameters, x: float, y: float, vx: float, vy: float,
                      ax: float, ay: float, working_mode: tuple[int, int] = ELBOWS_OUT) -> tuple[float, float]:
-    """Actuated torques ``tau = D c'' + H`` [N.m] for a TCP acceleration ``(ax, ay)`` [m/s^2]."""
+    """Actuated torques ``tau = D c'' + H`` [N.m] for a TCP acceleration ``(ax, ay)`` [m/s^2].
+
+    Parameters
+    ----------
+    p, x, y, vx, vy
+        See the module docstring.
+    ax, ay : float
+        TCP acceleration [m/s^2].
+    working_mode : (int, int)
+        See the module docstring.
+
+    Returns
+    -------
+    (float, float)
+        ``(tau1, tau2)`` [N.m].
+
+    Raises
+    ------
+    KinematicsError
+        If the pose is out of reach or at a singularity.
+    """
     q1, q2 = inverse_kinematics(p, x, y, working_mode)
     m11, m12, m22, f1, f2, j1x, j1y, j2x, j2y = generalized_terms(p, x, y, vx, vy, q1, q2)
     return _solve_transposed(j1x, j1y, j2x, j2y,
@@ -135,7 +184,20 @@ def inverse_dynamics(p: RobotParameters, x: float, y: float, vx: float, vy: floa
 
 def forward_dynamics(p: RobotParameters, x: float, y: float, vx: float, vy: float,
                      tau1: float, tau2: float, q1: float, q2: float) -> tuple[float, float]:
-    """TCP acceleration ``c'' = M_c^-1 (J^T tau - N - G)`` [m/s^2] at a known joint pose."""
+    """TCP acceleration ``c'' = M_c^-1 (J^T tau - N - G)`` [m/s^2] at a known joint pose.
+
+    Parameters
+    ----------
+    p, x, y, vx, vy, q1, q2
+        See the module docstring.
+    tau1, tau2 : float
+        Actuated torques [N.m].
+
+    Returns
+    -------
+    (float, float)
+        ``(ax, ay)`` [m/s^2].
+    """
     m11, m12, m22, f1, f2, j1x, j1y, j2x, j2y = generalized_terms(p, x, y, vx, vy, q1, q2)
     b1 = j1x * tau1 + j2x * tau2 - f1
     b2 = j1y * tau1 + j2y * tau2 - f2
@@ -145,7 +207,10 @@ def forward_dynamics(p: RobotParameters, x: float, y: float, vx: float, vy: floa
 
 def kinetic_energy(p: RobotParameters, x: float, y: float, vx: float, vy: float,
                    working_mode: tuple[int, int] = ELBOWS_OUT) -> float:
-    """Kinetic energy ``c'^T M_c c' / 2`` [J] of the whole mechanism."""
+    """Kinetic energy ``c'^T M_c c' / 2`` [J] of the whole mechanism.
+
+    ``p, x, y, vx, vy, working_mode`` are as in the module docstring.
+    """
     q1, q2 = inverse_kinematics(p, x, y, working_mode)
     m11, m12, m22, *_ = generalized_terms(p, x, y, vx, vy, q1, q2)
     return 0.5 * (m11 * vx * vx + 2.0 * m12 * vx * vy + m22 * vy * vy)
@@ -153,7 +218,10 @@ def kinetic_energy(p: RobotParameters, x: float, y: float, vx: float, vy: float,
 
 def potential_energy(p: RobotParameters, x: float, y: float,
                      working_mode: tuple[int, int] = ELBOWS_OUT) -> float:
-    """Gravitational potential energy [J] (zero at y = 0 of every centre of mass)."""
+    """Gravitational potential energy [J] (zero at y = 0 of every centre of mass).
+
+    ``p, x, y, working_mode`` are as in the module docstring.
+    """
     q1, q2 = inverse_kinematics(p, x, y, working_mode)
     y_b1 = p.a1y + p.L1 * math.sin(q1)
     y_b2 = p.a2y + p.L2 * math.sin(q2)

@@ -1,4 +1,4 @@
-"""Kinematics of the 5R parallel robot (DESIGN.md §2 conventions).
+"""Kinematics of the 5R parallel robot (conventions: docs/architecture.md, 'Conventions').
 
 Base joint ``a_i``, proximal link ``b_i = a_i + L_i (cos q_i, sin q_i)``, distal link from
 ``b_i`` to the TCP ``c`` with ``|c - b_i| = l_i``. Angles are measured from +x,
@@ -11,6 +11,11 @@ rows ``A_x[i] = r_i^T`` (``r_i = c - b_i``, the distal link vector) and
 ``A_q = diag(L_i r_i . e_i^perp)``, ``e_i^perp = (-sin q_i, cos q_i)``. The inverse
 kinematic Jacobian is ``J = A_q^-1 A_x`` (``q' = J c'``). ``det A_q = 0`` is the serial
 (type 1) singularity, ``det A_x = 0`` the parallel (type 2) one.
+
+The functions share their arguments' names and meanings: ``p`` (:class:`RobotParameters`)
+is the geometry used (real or identified); ``x, y`` is the TCP position [m] and ``vx, vy``
+its velocity [m/s]; ``q1, q2`` are the actuated angles [rad] (of that TCP position, where a
+function takes both) and ``dq1, dq2`` the joint rates [rad/s].
 """
 
 from __future__ import annotations
@@ -47,12 +52,15 @@ def inverse_kinematics(p: RobotParameters, x: float, y: float,
 
     Parameters
     ----------
-    p : RobotParameters
-        Geometry used (real or identified).
-    x, y : float
-        TCP position [m].
+    p, x, y
+        See the module docstring.
     working_mode : (int, int)
         Sign of ``beta_i`` for each chain; ``(1, -1)`` is "elbows out".
+
+    Returns
+    -------
+    (float, float)
+        ``(q1, q2)`` [rad].
 
     Raises
     ------
@@ -76,7 +84,7 @@ def inverse_kinematics(p: RobotParameters, x: float, y: float,
 
 
 def elbow_positions(p: RobotParameters, q1: float, q2: float) -> tuple[tuple[float, float], tuple[float, float]]:
-    """Elbow points ``b1, b2`` [m] for actuated angles ``q1, q2``."""
+    """Elbow points ``(b1, b2)``, each ``(x, y)`` [m], for actuated angles ``q1, q2`` [rad]."""
     return ((p.a1x + p.L1 * math.cos(q1), p.a1y + p.L1 * math.sin(q1)),
             (p.a2x + p.L2 * math.cos(q2), p.a2y + p.L2 * math.sin(q2)))
 
@@ -88,6 +96,18 @@ def forward_kinematics(p: RobotParameters, q1: float, q2: float,
     The TCP is the intersection of the circles of radius ``l1`` about ``b1`` and ``l2``
     about ``b2``; ``assembly_mode = +1`` takes the one on the left of ``b1 -> b2``
     (``perp(v) = (-v_y, v_x)``), which is "TCP above the elbows".
+
+    Parameters
+    ----------
+    p, q1, q2
+        See the module docstring.
+    assembly_mode : int
+        +1 (TCP above the elbows) or -1.
+
+    Returns
+    -------
+    (float, float)
+        ``(x, y)`` [m].
 
     Raises
     ------
@@ -101,13 +121,16 @@ def forward_kinematics(p: RobotParameters, q1: float, q2: float,
         raise KinematicsError(
             f"joint angles ({q1:.6g}, {q2:.6g}) rad do not close the loop (elbow distance {d:.6g} m)")
     a = (p.l1 * p.l1 - p.l2 * p.l2 + d * d) / (2.0 * d)
-    h = math.sqrt(max(p.l1 * p.l1 - a * a, 0.0))
+    height = math.sqrt(max(p.l1 * p.l1 - a * a, 0.0))
     ux, uy = vx / d, vy / d
-    return (b1x + a * ux - assembly_mode * h * uy, b1y + a * uy + assembly_mode * h * ux)
+    return (b1x + a * ux - assembly_mode * height * uy, b1y + a * uy + assembly_mode * height * ux)
 
 
 def chain_terms(p: RobotParameters, x: float, y: float, q1: float, q2: float) -> tuple[ChainTerms, ChainTerms]:
-    """Per-chain quantities of the velocity relation at the pose ``(x, y, q1, q2)``."""
+    """Per-chain quantities (chains 1 and 2) of the velocity relation at the pose ``(x, y, q1, q2)``.
+
+    ``p, x, y, q1, q2`` are as in the module docstring.
+    """
     out = []
     for ax, ay, L, q in ((p.a1x, p.a1y, p.L1, q1), (p.a2x, p.a2y, p.L2, q2)):
         c, s = math.cos(q), math.sin(q)
@@ -116,13 +139,12 @@ def chain_terms(p: RobotParameters, x: float, y: float, q1: float, q2: float) ->
     return out[0], out[1]
 
 
-def ik_jacobian(p: RobotParameters, x: float, y: float, q1: float, q2: float) -> tuple[tuple[float, float], tuple[float, float]]:
+def ik_jacobian(p: RobotParameters, x: float, y: float, q1: float,
+                q2: float) -> tuple[tuple[float, float], tuple[float, float]]:
     """Inverse kinematic Jacobian ``J`` (``q' = J c'``) as a 2x2 tuple of rows.
 
-    Raises
-    ------
-    KinematicsError
-        At a serial singularity (``det A_q = 0``).
+    ``p, x, y, q1, q2`` are as in the module docstring; a serial singularity
+    (``det A_q = 0``) raises :class:`KinematicsError`.
     """
     t1, t2 = chain_terms(p, x, y, q1, q2)
     if t1.den == 0.0 or t2.den == 0.0:
@@ -132,7 +154,11 @@ def ik_jacobian(p: RobotParameters, x: float, y: float, q1: float, q2: float) ->
 
 def joint_rates(p: RobotParameters, x: float, y: float, vx: float, vy: float,
                 q1: float, q2: float) -> tuple[float, float]:
-    """Actuated joint rates ``(dq1, dq2)`` [rad/s] for a TCP velocity ``(vx, vy)`` [m/s]."""
+    """Actuated joint rates ``(dq1, dq2)`` [rad/s] for a TCP velocity ``(vx, vy)`` [m/s].
+
+    ``p, x, y, vx, vy, q1, q2`` are as in the module docstring; a serial singularity raises
+    :class:`KinematicsError`.
+    """
     (j11, j12), (j21, j22) = ik_jacobian(p, x, y, q1, q2)
     return j11 * vx + j12 * vy, j21 * vx + j22 * vy
 
@@ -141,10 +167,8 @@ def tcp_velocity(p: RobotParameters, x: float, y: float, q1: float, q2: float,
                  dq1: float, dq2: float) -> tuple[float, float]:
     """TCP velocity ``(vx, vy)`` [m/s] from joint rates: solves ``A_x c' = A_q q'``.
 
-    Raises
-    ------
-    KinematicsError
-        At a parallel singularity (``det A_x = 0``).
+    ``p, x, y, q1, q2, dq1, dq2`` are as in the module docstring; a parallel singularity
+    (``det A_x = 0``) raises :class:`KinematicsError`.
     """
     t1, t2 = chain_terms(p, x, y, q1, q2)
     det = t1.rx * t2.ry - t1.ry * t2.rx
@@ -156,6 +180,11 @@ def tcp_velocity(p: RobotParameters, x: float, y: float, q1: float, q2: float,
 
 def singularity_margins(p: RobotParameters, x: float, y: float, q1: float, q2: float) -> tuple[float, float]:
     """Distances to both singularity types as ``|sin|`` of the critical angles.
+
+    Parameters
+    ----------
+    p, x, y, q1, q2
+        See the module docstring.
 
     Returns
     -------

@@ -2,7 +2,7 @@
 
 Two named sets are provided: :data:`REAL` (the robot as built, used by the plant) and
 :data:`IDENTIFIED` (the model the controllers and the estimator believe in). Every value is
-in SI units; the names are the FMU parameter names of DESIGN.md §3.
+in SI units; the names are the FMU parameter names (docs/architecture.md, 'FMU interfaces').
 """
 
 from __future__ import annotations
@@ -51,6 +51,25 @@ class RobotParameters:
     centre of mass at mid-link; distal links of length ``l_i`` likewise; a point mass
     ``m_c`` at the TCP; the end-effector inertia ``I_c`` rides on distal link 1. Gravity
     ``g`` acts along -y.
+
+    Parameters
+    ----------
+    a1x, a1y, a2x, a2y : float
+        Base joints [m].
+    L1, L2, l1, l2 : float
+        Proximal and distal link lengths [m], positive.
+    m_c, m_L1, m_L2, m_l1, m_l2 : float
+        TCP point mass and link masses [kg], non-negative.
+    I_L1, I_L2, I_l1, I_l2, I_c : float
+        Link inertias about their centres of mass and the end-effector inertia [kg.m2],
+        non-negative.
+    g : float
+        Gravitational acceleration along -y [m/s2] (0: horizontal plane).
+
+    Raises
+    ------
+    ValueError
+        If a value is not a finite number or out of its range.
     """
 
     a1x: float
@@ -86,16 +105,54 @@ class RobotParameters:
                 raise ValueError(f"robot parameter {name} must be non-negative, got {getattr(self, name)}")
 
     def with_values(self, **values: float) -> RobotParameters:
-        """Return a copy with some values replaced (unknown names raise ``TypeError``)."""
+        """Return a copy with some values replaced.
+
+        Parameters
+        ----------
+        **values : float
+            New values by parameter name.
+
+        Returns
+        -------
+        RobotParameters
+            The copy (validated).
+
+        Raises
+        ------
+        TypeError
+            For an unknown name.
+        """
         return replace(self, **values)
 
     def as_dict(self) -> dict[str, float]:
-        """All parameters by FMU name."""
+        """All parameters by FMU name.
+
+        Returns
+        -------
+        dict of str to float
+            Name to value, in field order.
+        """
         return asdict(self)
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> RobotParameters:
-        """Build from a mapping that holds every parameter name (extra keys are ignored)."""
+        """Build from a mapping that holds every parameter name (extra keys are ignored).
+
+        Parameters
+        ----------
+        values : mapping of str to number
+            Every parameter but ``g`` (default 0) must be there.
+
+        Returns
+        -------
+        RobotParameters
+            The parameter set.
+
+        Raises
+        ------
+        ValueError
+            Naming the missing parameters, or a value out of range.
+        """
         names = [f.name for f in fields(cls)]
         missing = [n for n in names if n not in values and n != "g"]
         if missing:

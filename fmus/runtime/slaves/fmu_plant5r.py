@@ -1,5 +1,7 @@
 """FMI slave ``Plant5R``: the real 5R robot (thin wrapper of :mod:`fmus.runtime.plant`)."""
 
+from typing import Any
+
 from fmus.runtime.plant import RobotPlant
 from fmus.runtime.robot import PARAMETER_INFO, REAL, RobotParameters
 from fmus.runtime.slave_base import SlaveBase
@@ -17,12 +19,18 @@ _OUTPUTS = (
 
 
 class Plant5R(SlaveBase):
-    """The real 5R parallel robot: task-space dynamics integrated by RK4, torque held per step."""
+    """The real 5R parallel robot: task-space dynamics integrated by RK4, torque held per step.
 
-    description = ("5R parallel robot with the real parameters of Table 1; "
-                   "tau = D(q) q'' + H(q, q') integrated by RK4 with the torque held over each step")
+    Parameters
+    ----------
+    **kwargs
+        pythonfmu's slave arguments.
+    """
 
-    def __init__(self, **kwargs):
+    description = ("5R parallel robot with the real parameters of Table 1; task-space dynamics tau = D(c) c'' "
+                   "+ H(c, c') (c = (x, y), the TCP position) integrated by RK4 with the torque held over each step")
+
+    def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         self.add_real("tau1", "input", "N.m", "torque of actuated joint 1")
         self.add_real("tau2", "input", "N.m", "torque of actuated joint 2")
@@ -36,10 +44,12 @@ class Plant5R(SlaveBase):
         self.add_integer("substeps", "parameter", "1", "RK4 sub-steps per communication step", 1)
         self.plant = None
 
-    def enter_initialization_mode(self):
+    def enter_initialization_mode(self) -> None:
+        """Build the plant at the initial pose, so the outputs are valid during initialisation."""
         self._build()
 
-    def exit_initialization_mode(self):
+    def exit_initialization_mode(self) -> None:
+        """Build the plant from the final parameter values."""
         self._build()
 
     def _build(self):
@@ -52,11 +62,24 @@ class Plant5R(SlaveBase):
         self.x, self.y, self.vx, self.vy = self.plant.state
         self.q1, self.q2, self.dq1, self.dq2 = self.plant.joint_measurements()
 
-    def get_internal_state(self):
-        """The integrated TCP state (x, y, vx, vy); ``None`` before initialisation."""
+    def get_internal_state(self) -> dict[str, Any]:
+        """The integrated TCP state.
+
+        Returns
+        -------
+        dict
+            ``{"plant_state": [x, y, vx, vy]}``, ``None`` before initialisation.
+        """
         return {"plant_state": None if self.plant is None else [float(v) for v in self.plant.state]}
 
-    def set_internal_state(self, internal):
+    def set_internal_state(self, internal: dict[str, Any]) -> None:
+        """Rebuild the plant from the restored parameters and put its integrated state back.
+
+        Parameters
+        ----------
+        internal : dict
+            ``{"plant_state": [x, y, vx, vy] or None}``, from :meth:`get_internal_state`.
+        """
         state = internal["plant_state"]
         if state is None:
             self.plant = None
@@ -66,7 +89,16 @@ class Plant5R(SlaveBase):
         self.plant = RobotPlant(params, self.x0, self.y0, substeps=self.substeps)
         self.plant.state = tuple(float(v) for v in state)
 
-    def step(self, current_time, step_size):
+    def step(self, current_time: float, step_size: float) -> None:
+        """Integrate one communication step with the input torques held.
+
+        Parameters
+        ----------
+        current_time : float
+            Unused: the plant is time-invariant.
+        step_size : float
+            The interval integrated [s].
+        """
         self.require_finite(("tau1", "tau2"))
         self.plant.step(self.tau1, self.tau2, step_size)
         self._publish()

@@ -1,5 +1,7 @@
 """FMI slave ``Reference``: the trajectory generator with preview (thin wrapper of :mod:`fmus.runtime.reference`)."""
 
+from typing import Any
+
 from fmus.runtime.reference import PREVIEW_STEPS, SinusoidalReference, preview_names
 from fmus.runtime.slave_base import SlaveBase
 
@@ -16,11 +18,17 @@ _PARAMETERS = (
 
 
 class Reference(SlaveBase):
-    """Sinusoidal XY reference; outputs r(t_k + j Ts), j = 0..3, with velocity and acceleration."""
+    """Sinusoidal XY reference; outputs r(t_k + j Ts), j = 0..3, with velocity and acceleration.
+
+    Parameters
+    ----------
+    **kwargs
+        pythonfmu's slave arguments.
+    """
 
     description = "Sinusoidal TCP reference in the XY plane with a preview of the next 3 samples"
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         self.names = preview_names()
         for name in self.names:
@@ -33,7 +41,8 @@ class Reference(SlaveBase):
         self.add_real("preview_step", "parameter", "s", "time between preview samples", 0.01)
         self.reference = None
 
-    def exit_initialization_mode(self):
+    def exit_initialization_mode(self) -> None:
+        """Build the reference from the parameters and publish the preview at t = 0."""
         self._configure()
         self._publish(0.0)
 
@@ -42,11 +51,24 @@ class Reference(SlaveBase):
         if not self.preview_step > 0:
             raise ValueError(f"preview_step must be positive, got {self.preview_step}")
 
-    def get_internal_state(self):
-        """Stateless between steps (the preview is a function of time): only whether it was built."""
+    def get_internal_state(self) -> dict[str, Any]:
+        """Stateless between steps (the preview is a function of time): only whether it was built.
+
+        Returns
+        -------
+        dict
+            ``{"initialised": bool}``.
+        """
         return {"initialised": self.reference is not None}
 
-    def set_internal_state(self, internal):
+    def set_internal_state(self, internal: dict[str, Any]) -> None:
+        """Rebuild the reference from the restored parameters if it had been built.
+
+        Parameters
+        ----------
+        internal : dict
+            ``{"initialised": bool}``, from :meth:`get_internal_state`.
+        """
         self.reference = None
         if internal["initialised"]:
             self._configure()  # rebuilt from the restored parameters; outputs were restored
@@ -54,5 +76,14 @@ class Reference(SlaveBase):
     def _publish(self, t):
         self.__dict__.update(zip(self.names, self.reference.preview(t, self.preview_step, PREVIEW_STEPS)))
 
-    def step(self, current_time, step_size):
+    def step(self, current_time: float, step_size: float) -> None:
+        """Publish the preview at the start of the step, ``current_time``.
+
+        Parameters
+        ----------
+        current_time : float
+            The time whose preview is published [s].
+        step_size : float
+            Unused: the preview's spacing is the parameter ``preview_step``.
+        """
         self._publish(current_time)

@@ -4,11 +4,17 @@ from fmus.runtime.controller_slave import TubeMpcSlave
 
 
 class Rmpc(TubeMpcSlave):
-    """Robust MPC for tracking of Limon/Alvarado: one artificial reference, penalised against r(k)."""
+    """Robust MPC for tracking of Limon/Alvarado: one artificial reference, penalised against r(k).
+
+    Parameters
+    ----------
+    **kwargs
+        pythonfmu's slave arguments.
+    """
 
     description = ("RMPC: tube-based robust MPC for tracking with the reference held constant over "
-                   "the horizon (h = 3), feedback-linearised with the identified 5R model")
+                   "the horizon (N = 3 steps), feedback-linearised with the identified 5R model")
     uses_preview = False
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -1,6 +1,7 @@
 """FMI slave ``TcpEstimator``: TCP state from the encoders (thin wrapper of :mod:`fmus.runtime.estimator`)."""
 
 import math
+from typing import Any
 
 from fmus.runtime.estimator import MeasurementFaults, TcpStateEstimator
 from fmus.runtime.robot import GEOMETRY_NAMES, IDENTIFIED, PARAMETER_INFO
@@ -13,12 +14,18 @@ _OUTPUTS = (("x_hat", "m", "estimated TCP x position"), ("y_hat", "m", "estimate
 
 
 class TcpEstimator(SlaveBase):
-    """Forward kinematics and Jacobian with the identified geometry; optional encoder quantisation."""
+    """Forward kinematics and Jacobian with the identified geometry; optional encoder quantisation.
+
+    Parameters
+    ----------
+    **kwargs
+        pythonfmu's slave arguments.
+    """
 
     description = ("TCP position and velocity estimated from the actuated joints by forward "
                    "kinematics and the Jacobian of the identified geometry")
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         for name, unit, text in _INPUTS:
             self.add_real(name, "input", unit, text)
@@ -39,15 +46,18 @@ class TcpEstimator(SlaveBase):
         self.estimator = None
         self.faults = None
 
-    def exit_initialization_mode(self):
+    def exit_initialization_mode(self) -> None:
+        """Build the estimator and the fault injection; estimate from the inputs set so far."""
         self._build()
         self._initial_estimate()
 
     def _initial_estimate(self):
-        """Outputs valid from initialisation on (they are InitialUnknowns): the estimate from
-        the inputs set in initialization mode, so that a master which exchanges the
-        initialisation outputs (Jacobi, libcosim) hands the controller a real pose at t_0.
-        Inputs that do not give a pose (not set yet) leave the outputs at 0; the step checks.
+        """Outputs valid from initialisation on (they are InitialUnknowns).
+
+        The estimate from the inputs set in initialization mode, so that a master which
+        exchanges the initialisation outputs (Jacobi, libcosim) hands the controller a real
+        pose at t_0. Inputs that do not give a pose (not set yet) leave the outputs at 0; the
+        step checks.
         """
         try:
             self.require_finite(("q1", "q2", "dq1", "dq2"))
@@ -63,19 +73,42 @@ class TcpEstimator(SlaveBase):
         self.estimator = TcpStateEstimator(geometry, self.counts_per_revolution)
         self.faults = MeasurementFaults(self.fault_stuck_after, self.fault_drop_every)
 
-    def get_internal_state(self):
-        """Whether the estimator was built, and the fault-injection state (step count, frozen q1)."""
+    def get_internal_state(self) -> dict[str, Any]:
+        """Whether the estimator was built, and the fault-injection state.
+
+        Returns
+        -------
+        dict
+            ``{"initialised": bool, "faults": state}`` (step count and frozen q1, ``None``
+            before initialisation).
+        """
         return {"initialised": self.estimator is not None,
                 "faults": None if self.faults is None else self.faults.get_state()}
 
-    def set_internal_state(self, internal):
+    def set_internal_state(self, internal: dict[str, Any]) -> None:
+        """Rebuild the estimator from the restored parameters and put the fault state back.
+
+        Parameters
+        ----------
+        internal : dict
+            ``{"initialised": bool, "faults": state}``, from :meth:`get_internal_state`.
+        """
         self.estimator = None
         if internal["initialised"]:
             self._build()  # rebuilt from the restored parameters (outputs were restored)
             if internal.get("faults") is not None:
                 self.faults.set_state(internal["faults"])
 
-    def step(self, current_time, step_size):
+    def step(self, current_time: float, step_size: float) -> None:
+        """Estimate the TCP state from this step's joint measurements (or hold it if lost).
+
+        Parameters
+        ----------
+        current_time : float
+            Time of the measurement [s], the fault injection's clock.
+        step_size : float
+            Unused: the estimate is static.
+        """
         self.require_finite(("q1", "q2", "dq1", "dq2"))
         q1 = self.faults.measure(current_time, self.q1)
         if q1 is None:  # lost measurement: hold the previous estimate

@@ -1,0 +1,187 @@
+"""The design's hypotheses checked along a recorded run: gauges in the sets the proofs rest on.
+
+- :func:`shift_step_gauges`: x̂(k+1) − (A x̄*(0|k) + B ū*(0|k)) ∈ Φ, the step recursive
+  feasibility rests on (the shifted plan is a feasible start of the next QP);
+- :func:`guarantee_checks`: the realised one-step disturbance w_k = x̂_{k+1} − A x̂_k − B u_k
+  in W (the tube's invariance needs it), the estimation error x_k − x̂_k in V (the bound on
+  the true state needs it), and the true state in x̄* ⊕ Φ ⊕ V;
+- :func:`design_for_run`: the sets a run's controller used (the compensated RMPC-T has its
+  own Φ, X̄, Ū, Ω).
+
+x̂ − x̄*(0) ∈ Φ itself is a constraint of the QP: it holds whenever the QP is feasible, so
+it is no check of the tube; these are.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from fmus.design.polytope import Polytope
+from fmus.runtime.control.design_data import ControllerDesign, HalfSpaces, compensated
+from fmus.runtime.control.tube_mpc import STATUS_FALLBACK_LQR
+from orchestrator.results import SimulationResult
+
+from . import signals as sig
+
+__all__ = ["design_for_run", "gauge", "guarantee_checks", "phi_plus_v", "shift_step_gauges", "true_tube_violations"]
+
+
+def _stack(result: SimulationResult, names: Sequence[str]) -> np.ndarray:
+    return np.column_stack([result.column(n) for n in names])
+
+
+def gauge(hs: HalfSpaces, z: np.ndarray) -> np.ndarray:
+    """Minkowski gauge of each row of ``z`` with respect to ``{H z ≤ h}`` (≤ 1: inside).
+
+    Parameters
+    ----------
+    hs : HalfSpaces
+        A set containing the origin in its interior (h > 0).
+    z : ndarray
+        Points, one per row.
+
+    Returns
+    -------
+    ndarray
+        One gauge per row.
+    """
+    if not np.all(hs.h > 0):
+        raise ValueError("the gauge needs a set with the origin in its interior (h > 0)")
+    z = np.atleast_2d(z)
+    if not len(z):
+        return np.zeros(0)
+    with np.errstate(invalid="ignore"):
+        g = np.max((z @ hs.H.T) / hs.h, axis=1)
+    return np.where(np.isfinite(g), np.maximum(g, 0.0), np.inf)
+
+
+def design_for_run(design: ControllerDesign, names: Any) -> ControllerDesign:
+    """The design a run's controller used: the compensated variant's if the run has its columns.
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        The design file's (paper) design.
+    names : container of str
+        The run's column names (anything supporting ``in``).
+
+    Returns
+    -------
+    ControllerDesign
+        :func:`fmus.runtime.control.design_data.compensated` of ``design`` for a run of the
+        disturbance-compensated RMPC-T (:func:`analysis.signals.is_compensated`), else
+        ``design``.
+    """
+    return compensated(design) if sig.is_compensated(names) else design
+
+
+def shift_step_gauges(result: SimulationResult, design: ControllerDesign) -> np.ndarray | None:
+    """The gauges w.r.t. Φ of the shift step x̂(k+1) − (A x̄*(0|k) + B ū*(0|k)), one per step.
+
+    Recursive feasibility rests on this membership: the shifted nominal plan is a feasible
+    start for the next QP when the next estimate lies in its tube. A gauge ≤ 1 means inside.
+    Steps on which the controller had no plan (the LQR fallback) are left out (NaN).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        An MPC run (its nominal state ``xbar_*`` and input ``ubar_*``).
+    design : ControllerDesign
+        The design the run's controller used (A, B, Φ).
+
+    Returns
+    -------
+    np.ndarray or None
+        ``len(result) - 1`` gauges; ``None`` for a run without the MPC's nominal plan.
+    """
+    if not (sig.is_mpc(result) and all(n in result for n in (*sig.XBAR_STATE, *sig.UBAR, *sig.EST_STATE))):
+        return None
+    x_hat, x_bar, u_bar = (_stack(result, names) for names in (sig.EST_STATE, sig.XBAR_STATE, sig.UBAR))
+    shifted = x_bar[:-1] @ design.A.T + u_bar[:-1] @ design.B.T
+    g = gauge(design.sets["Phi"], x_hat[1:] - shifted)
+    had_plan = np.round(result.column(sig.QP_STATUS)[:-1]) != STATUS_FALLBACK_LQR
+    return np.where(had_plan, g, np.nan)
+
+
+_SUM_CACHE: dict[int, tuple[ControllerDesign, np.ndarray]] = {}
+
+
+def phi_plus_v(design: ControllerDesign) -> HalfSpaces:
+    """An H-representation of an outer bound of Φ_K ⊕ V: Φ_K's rows with h_Φ + h_V(row).
+
+    ``h_V`` is V's support function (one LP per row). Φ_K's rows are its facets, so this
+    is the tightest bound with those normals.
+    """
+    cached = _SUM_CACHE.get(id(design))
+    if cached is None or cached[0] is not design:
+        V = Polytope(design.sets["V"].H, design.sets["V"].h)
+        h = np.array([V.support(row) for row in design.sets["Phi"].H])
+        _SUM_CACHE[id(design)] = cached = (design, h)
+    return HalfSpaces(design.sets["Phi"].H, design.sets["Phi"].h + cached[1])
+
+
+def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol: float = 1e-9) -> int | None:
+    """Rows whose TRUE state x violates x̄*(0) ⊕ Φ_K ⊕ V.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        An MPC run.
+    design : ControllerDesign
+        Supplies Φ_K (the compensated variant's for its runs) and V.
+    tol : float
+        Tolerance on the gauge.
+
+    Returns
+    -------
+    int or None
+        The count; ``None`` for a run without the MPC's nominal state.
+    """
+    if not sig.is_mpc(result) or not all(n in result for n in sig.XBAR_STATE):
+        return None
+    dev = _stack(result, sig.TRUE_STATE) - _stack(result, sig.XBAR_STATE)
+    hs = phi_plus_v(design_for_run(design, result))
+    with np.errstate(invalid="ignore"):
+        v = np.max(dev @ hs.H.T - hs.h, axis=1)
+    return int(np.count_nonzero(~(v <= tol)))
+
+
+def guarantee_checks(result: SimulationResult, design: ControllerDesign) -> dict[str, Any]:
+    """The design's hypotheses along one run.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    design : ControllerDesign
+        Supplies A, B, W and V.
+
+    Returns
+    -------
+    dict
+        ``w_gauge_max`` / ``w_outside_W`` (largest gauge and count of the realised
+        w_k = x̂_{k+1} − A x̂_k − B u_k w.r.t. W; u = the controller's ``u_x, u_y``),
+        ``v_gauge_max`` / ``v_outside_V`` (the same for the estimation error x_k − x̂_k w.r.t.
+        V), ``within_design`` (both gauges ≤ 1 + 1e-9) and ``true_tube_violations``.
+    """
+    xh = _stack(result, sig.EST_STATE)
+    x = _stack(result, sig.TRUE_STATE)
+    u = _stack(result, (sig.U_X, sig.U_Y))
+    w = xh[1:] - xh[:-1] @ design.A.T - u[:-1] @ design.B.T
+    gw = gauge(design.sets["W"], w)
+    gv = gauge(design.sets["V"], x - xh)
+    w_max = float(np.max(gw)) if gw.size else 0.0
+    v_max = float(np.max(gv)) if gv.size else 0.0
+    return {
+        "w_gauge_max": w_max,
+        "w_outside_W": int(np.count_nonzero(gw > 1.0 + 1e-9)),
+        "v_gauge_max": v_max,
+        "v_outside_V": int(np.count_nonzero(gv > 1.0 + 1e-9)),
+        "within_design": bool(w_max <= 1.0 + 1e-9 and v_max <= 1.0 + 1e-9),
+        "true_tube_violations": true_tube_violations(result, design),
+    }
+
+
