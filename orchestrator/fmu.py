@@ -436,24 +436,7 @@ class FMUInstance:
                         [float(v) for v in values])
 
     def get_real(self, names: Sequence[str]) -> list[float]:
-        """fmi2GetReal by name.
-
-        Parameters
-        ----------
-        names : sequence of str
-            The variables.
-
-        Returns
-        -------
-        list of float
-
-        Raises
-        ------
-        KeyError
-            If the FMU lacks a variable.
-        FMUError
-            If the call fails (or the instance is closed).
-        """
+        """fmi2GetReal of the variables ``names``; raises as :meth:`set_real` does."""
         refs = [self.value_reference(n) for n in names]
         return self._call_fmpy("fmi2GetReal", self._fmu.getReal if self._fmu else None, refs)
 

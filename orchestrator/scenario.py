@@ -223,21 +223,10 @@ class Scenario:
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:
-    """Read and validate a scenario file.
+    """Read and validate the scenario file ``path`` (relative FMU paths resolve against its folder).
 
-    Parameters
-    ----------
-    path : path-like
-        The TOML file; relative FMU paths are resolved against its folder.
-
-    Returns
-    -------
-    Scenario
-
-    Raises
-    ------
-    ScenarioError
-        If the file cannot be read, is not TOML or is not a valid scenario.
+    A :class:`ScenarioError` says why a file cannot be read, is not TOML or is not a valid
+    scenario.
     """
     path = Path(path)
     try:
@@ -270,11 +259,8 @@ def scenario_from_dict(data: Mapping[str, Any], base_dir: str | os.PathLike = ".
     Returns
     -------
     Scenario
-
-    Raises
-    ------
-    ScenarioError
-        If the data is not a valid scenario (all problems in one line).
+        The validated scenario; invalid data raise :class:`ScenarioError` with all its
+        problems in one line.
     """
     label = str(path) if path is not None else "<scenario>"
     problems = validate_scenario(data)

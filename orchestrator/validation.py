@@ -30,32 +30,12 @@ _VARIANT_KEYS = {"simulation", "components"}
 
 
 def is_number(value: Any) -> bool:
-    """Whether ``value`` is an int or a float (a bool is not a number here).
-
-    Parameters
-    ----------
-    value : Any
-        A parsed TOML value.
-
-    Returns
-    -------
-    bool
-    """
+    """Whether a parsed TOML value is an int or a float (a bool is not a number here)."""
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def type_name(value: Any) -> str:
-    """The TOML name of the type of ``value`` (``"table"``, ``"array"``, ...), for messages.
-
-    Parameters
-    ----------
-    value : Any
-        A parsed TOML value.
-
-    Returns
-    -------
-    str
-    """
+    """The TOML name of the type of a parsed value (``"table"``, ``"array"``, ...), for messages."""
     return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
             dict: "table"}.get(type(value), type(value).__name__)
 

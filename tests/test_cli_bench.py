@@ -33,12 +33,13 @@ def test_bench_reports_every_block_run_and_sweep(project_fmus, tmp_path):
             stats = entry[kind]
             assert stats["samples"] == 2 * 10, (name, kind)  # every step of every pass
             assert _positive(stats["median_us"]) and stats["p99_us"] >= stats["median_us"], (name, kind)
-        assert math.isclose(entry["fmi_overhead_ratio"], entry["fmi"]["median_us"] / entry["slave_in_process"]["median_us"])
+        fmi = entry["fmi"]["median_us"]
+        assert math.isclose(entry["fmi_overhead_ratio"], fmi / entry["slave_in_process"]["median_us"])
         assert math.isclose(entry["fmi_and_slave_ratio"], entry["fmi"]["median_us"] / entry["in_process"]["median_us"])
     loop = report["rmpct_loop"]
     assert loop["blocks"] == ["Reference", "TcpEstimator", "RmpcT", "Plant5R"]
     assert math.isclose(loop["fmi_median_sum_us"], sum(report["blocks"][n]["fmi"]["median_us"] for n in loop["blocks"]))
-    assert set(report["cosimulation"]) == {"rmpct", "rmpc", "ctc", "ctc-nff"}
+    assert set(report["cosimulation"]) == {"rmpct", "rmpc", "ctc", "ctc-nff", "rmpct-dc"}
     for entry in report["cosimulation"].values():
         assert math.isclose(entry["simulated_s"], 0.1)
         assert math.isclose(entry["real_time_factor"], 0.1 / entry["wall_s_median"])
@@ -52,7 +53,8 @@ def test_bench_reports_every_block_run_and_sweep(project_fmus, tmp_path):
             assert e["wall_s"] > e["cluster_start_s"] + e["samples_s"]
         rates = [e["samples_per_s"] for e in sweep[key]["each"]]
         assert math.isclose(sweep[key]["samples_per_s"], sum(rates) / 2)  # the median of two runs
-    assert math.isclose(sweep["throughput_ratio"], sweep["two_workers"]["samples_per_s"] / sweep["one_worker"]["samples_per_s"])
+    one, two = sweep["one_worker"]["samples_per_s"], sweep["two_workers"]["samples_per_s"]
+    assert math.isclose(sweep["throughput_ratio"], two / one)
     assert "| RMPC-T loop" in proc.stdout and "| ratio 2/1 |" in proc.stdout
 
 

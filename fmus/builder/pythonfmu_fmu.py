@@ -160,7 +160,7 @@ def build_one(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) ->
 
 
 def subprocess_env() -> dict[str, str]:
-    """This process's environment with the project's folder first on ``PYTHONPATH``."""
+    """The environment of this process, with the project's folder first on ``PYTHONPATH``."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(RUNTIME_DIR.parents[1]), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     return env

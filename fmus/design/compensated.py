@@ -107,7 +107,8 @@ def _gains(A: np.ndarray, B: np.ndarray, c: CompensatedConfig) -> tuple[np.ndarr
                           f"not Schur stable (spectral radius {rho:.6g}), so no terminal set Omega exists for it; "
                           "give a stabilising gain (kp < 0, kd < 0) or leave it empty for dlqr(Q_Omega, R_Omega)")
     A_Omega = A + B @ K_Omega
-    P = np.asarray(control.dlyap(A_Omega.T, Q + K_Omega.T @ R @ K_Omega), dtype=float)
+    stage = Q + K_Omega.T @ R @ K_Omega
+    P = np.asarray(control.dlyap(A_Omega.T, 0.5 * (stage + stage.T)), dtype=float)
     return K, K_Omega, 0.5 * (P + P.T)
 
 
@@ -153,7 +154,6 @@ def compensated_design(A: np.ndarray, B: np.ndarray, c: CompensatedConfig, X: Po
         Phi = decoupled_zonotope_halfspaces(rpi.zonotope, AXIS_GROUPS)
     except ValueError as exc:
         raise DesignError(f"compensated Phi (tube for W + B D): {exc}") from None
-    margins = verify_rpi(A_K, W_dc, Phi, rpi.zonotope)
     KPhi = rpi.zonotope.linear_map(K)
     KPhi_D = Zonotope(KPhi.center, np.hstack([KPhi.generators, np.diag(D)]))  # K Φ ⊕ D̄
     hint = "lower compensated.Q (a softer K) or compensated.disturbance_bound"
@@ -162,8 +162,14 @@ def compensated_design(A: np.ndarray, B: np.ndarray, c: CompensatedConfig, X: Po
         Ubar = tightened_input_set(U, KPhi_D, U_box)
     except DesignError as exc:
         message = str(exc).replace("K Phi_K", "K Phi + D").replace("Phi_K", "Phi")
+        message = message.split("; W is too large")[0]  # here the variant's own weights and bound decide
         raise DesignError(f"compensated (weights compensated.Q/R, bound compensated.disturbance_bound): {message}; "
                           f"{hint}") from None
+    try:
+        margins = verify_rpi(A_K, W_dc, Phi, rpi.zonotope)
+    except DesignError as exc:
+        detail = str(exc).replace("Phi_K", "Phi")
+        raise DesignError(f"compensated (weights compensated.Q/R): {detail}; {hint}") from None
     omega = tracking_set(A, B, K_Omega, M_x, M_u, Xbar, Ubar, lam, centre)
     hull = rpi.zonotope.interval_hull_half_widths()
     info = {

@@ -290,18 +290,7 @@ def _compensated_summary(design: Design) -> str:
 
 
 def format_summary(design: Design) -> str:
-    """A readable multi-line summary of the design (sets, margins, iterations, timings).
-
-    Parameters
-    ----------
-    design : Design
-        The result of :func:`run_design`.
-
-    Returns
-    -------
-    str
-        The summary, without a final newline.
-    """
+    """A readable multi-line summary of a :func:`run_design` result, without a final newline."""
     c, info = design.config, design.info
     margins = info["singularity_margins"]
     lines = [

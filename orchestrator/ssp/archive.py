@@ -193,26 +193,7 @@ class Archive:
         return path
 
     def attr(self, elem: ET.Element, name: str, where: str) -> str:
-        """A required attribute, stripped.
-
-        Parameters
-        ----------
-        elem : Element
-            The element.
-        name : str
-            The attribute.
-        where : str
-            The element, for messages.
-
-        Returns
-        -------
-        str
-
-        Raises
-        ------
-        SspError
-            If it is missing or blank.
-        """
+        """The required attribute ``name`` of ``elem``, stripped (missing or blank: :class:`SspError`)."""
         value = elem.get(name)
         if value is None or not value.strip():
             raise self.error(f"{where}: missing attribute '{name}'")

@@ -24,7 +24,7 @@ from orchestrator.ssp import ANNOTATION_TYPE, NS, SSD_NAME, SspError, read_ssp, 
 from robot_cosim.system import default_scenario, read_scenario
 from tests.export.conftest import ROOT, STOP_TIME, WALL_TIME, run_cli
 
-VARIANTS = ("rmpct", "rmpc", "ctc", "ctc-nff")
+VARIANTS = ("rmpct", "rmpc", "ctc", "ctc-nff", "rmpct-dc")
 RUNNER = Path(__file__).with_name("libcosim_runner.py")
 
 
