@@ -161,7 +161,8 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
     result : SimulationResult
         The recorded run; needs at least :data:`analysis.signals.REQUIRED`.
     design : ControllerDesign
-        The design the controller used (X, Phi and tau_max come from it).
+        The design file's design (X, Phi and tau_max come from it; for a run of the
+        compensated RMPC-T its own sets are used, :func:`analysis.guarantees.design_for_run`).
     controller : str
         Name recorded in the summary.
     settings : mapping

@@ -13,7 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from fmus.design.polytope import Polytope, maximize_linear
+from fmus.design.lp import maximize_linear
+from fmus.design.polytope import Polytope
 from fmus.runtime.control.design_data import HalfSpaces
 
 

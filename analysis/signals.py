@@ -67,7 +67,7 @@ U_Y = "controller.u_y"
 SATURATION_COUNT = "controller.saturation_count"  # running count of clipped steps
 COMPUTE_TIME = "controller.compute_time"  # [s] wall time of the step's control computation
 
-# MPC-only controller outputs (RmpcT, Rmpc).
+# MPC-only controller outputs (RmpcT, RmpcTDC, Rmpc).
 XBAR_STATE = XBAR_X, XBAR_Y, XBAR_VX, XBAR_VY = columns("controller", ("xbar_x", "xbar_y", "xbar_vx", "xbar_vy"))
 UBAR = UBAR_X, UBAR_Y = columns("controller", ("ubar_x", "ubar_y"))
 THETA_X = "controller.theta_x"

@@ -156,6 +156,7 @@ class Stepper:
             tables.inst.setup_experiment(start, stop_time)
             if parameters[tables.name]:
                 tables.inst.set_parameters(parameters[tables.name])
+        self.phase = "enterInitializationMode"
         for tables in components:
             tables.inst.enter_initialization_mode()
         self.phase = "initialization mode"

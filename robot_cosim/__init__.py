@@ -9,7 +9,8 @@ It sits on top of the project's packages and ties them together:
 Here: :mod:`.cli` (``python -m orchestrator``), :mod:`.system` (the robot system's
 scenarios, build step and design), :mod:`.commands` (run, export, sweep, bench, tune-ctc),
 :mod:`.preflight` (is a reference admissible for the design?), :mod:`.campaign` (the
-robot's perturbations and per-sample metrics), :mod:`.benchmark`, :mod:`.ctc_tuning`, and
+robot's perturbations and per-sample metrics), :mod:`.benchmark` (with :mod:`.bench_report`
+and :mod:`.bench_sweep`), :mod:`.ctc_tuning`, :mod:`.progress`, and
 the shipped scenarios in ``scenarios/``. Every error derives from
 :class:`.errors.RobotCosimError`.
 """

@@ -32,11 +32,13 @@ Perturbation models (bounds; ``docs/campaign.md`` explains the choice):
     as ``design``, but every mass and inertia × k · (1 + U(−2 %, +2 %)) with one factor
     k ~ U(1, 5) per sample: the campaign maps where the guarantees stop holding.
 
-Within the design is checked per sample, along the run (:func:`guarantee_checks`): the
-tube argument x_{k+1} − x̄_{k+1} = A_K (x_k − x̄_k) + w_k ∈ A_K Φ_K ⊕ W ⊆ Φ_K needs every
-REALISED one-step disturbance w_k = x̂_{k+1} − A x̂_k − B u_k to lie in W, and the bound on
-the true state needs every estimation error x_k − x̂_k to lie in V. ``w_gauge_max`` and
-``v_gauge_max`` are the largest Minkowski gauges (≤ 1: inside), ``within_design`` both ≤ 1.
+Within the design is checked per sample, along the run
+(:func:`analysis.guarantees.guarantee_checks`): the tube argument on the estimate,
+x̂_{k+1} − x̄_{k+1} = A_K (x̂_k − x̄_k) + w_k (− B d̂_k for the compensated RMPC-T) ∈ Φ, needs
+every REALISED one-step disturbance w_k = x̂_{k+1} − A x̂_k − B u_k to lie in W, and the bound
+on the true state needs every estimation error x_k − x̂_k to lie in V. ``w_gauge_max`` and
+``v_gauge_max`` are the largest Minkowski gauges (≤ 1: inside), ``within_design`` both ≤ 1;
+the summary's ``shift_step_*`` figures check the tube step itself.
 """
 
 from __future__ import annotations
@@ -335,7 +337,3 @@ def a_priori_envelope(real_overrides: Sequence[Mapping[str, float]],
         out.append({"W_ratio": (disturbance_set(config, U).raw_max / W0).tolist(),
                     "V_ratio": (estimation_error_set(config).half_widths / V0).tolist()})
     return out
-
-
-# --------------------------------------------------------------------------------------
-# campaign summary

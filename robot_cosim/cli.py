@@ -2,7 +2,8 @@
 
 ``run [SCENARIO] [--controller NAME,...|all] [--out DIR]`` co-simulates a scenario once per
 selected variant (the paper scenario names its variants after the controllers: ``rmpct``,
-``rmpc``, ``ctc``, ``ctc-nff``), building the FMUs first when they are missing or stale; per
+``rmpc``, ``ctc``, ``ctc-nff``, and ``rmpct-dc`` beyond the paper), building the FMUs first
+when they are missing or stale; per
 variant it writes ``DIR/<variant>/signals.csv`` (every signal, first column ``time``) and
 ``summary.json``, then the plots and ``report.md`` of :mod:`analysis`, and prints the
 comparison table. ``run --ssp FILE`` runs the system of an SSP archive instead.

@@ -92,8 +92,26 @@ def _spectral_radius(M: np.ndarray) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
-def _gains(A: np.ndarray, B: np.ndarray, c: CompensatedConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """K (stage weights), K_Ω (given, or from its own weights) and P, K_Ω's cost-to-go."""
+def terminal_and_tube_gains(A: np.ndarray, B: np.ndarray,
+                            c: CompensatedConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The tube gain K, the terminal gain K_Ω and P, K_Ω's cost-to-go.
+
+    Parameters
+    ----------
+    A, B : np.ndarray
+        The double integrators.
+    c : CompensatedConfig
+        K from its stage weights Q, R; K_Ω given, or from Q_Omega, R_Omega.
+
+    Returns
+    -------
+    K, K_Omega, P : np.ndarray
+
+    Raises
+    ------
+    DesignError
+        If K_Ω does not stabilise A + B K_Ω (naming ``compensated.K_Omega``).
+    """
     Q, R = np.diag(c.Q), np.diag(c.R)
     K = -np.asarray(control.dlqr(A, B, Q, R)[0], dtype=float)
     if c.K_Omega is None:
@@ -145,7 +163,7 @@ def compensated_design(A: np.ndarray, B: np.ndarray, c: CompensatedConfig, X: Po
     DesignError
         Naming the configuration key and the set when a set is empty or a check fails.
     """
-    K, K_Omega, P = _gains(A, B, c)
+    K, K_Omega, P = terminal_and_tube_gains(A, B, c)
     D = np.asarray(c.disturbance_bound, dtype=float)
     W_dc = np.asarray(W_half_widths, dtype=float) + np.abs(B) @ D  # interval hull of W ⊕ B·D̄
     A_K = A + B @ K
@@ -153,7 +171,8 @@ def compensated_design(A: np.ndarray, B: np.ndarray, c: CompensatedConfig, X: Po
         rpi = minimal_rpi_outer_approximation(A_K, W_dc, epsilon)
         Phi = decoupled_zonotope_halfspaces(rpi.zonotope, AXIS_GROUPS)
     except ValueError as exc:
-        raise DesignError(f"compensated Phi (tube for W + B D): {exc}") from None
+        raise DesignError(f"compensated (weights compensated.Q/R, bound compensated.disturbance_bound): "
+                          f"Phi, the tube for W + B D: {exc}") from None
     KPhi = rpi.zonotope.linear_map(K)
     KPhi_D = Zonotope(KPhi.center, np.hstack([KPhi.generators, np.diag(D)]))  # K Φ ⊕ D̄
     hint = "lower compensated.Q (a softer K) or compensated.disturbance_bound"
@@ -170,7 +189,10 @@ def compensated_design(A: np.ndarray, B: np.ndarray, c: CompensatedConfig, X: Po
     except DesignError as exc:
         detail = str(exc).replace("Phi_K", "Phi")
         raise DesignError(f"compensated (weights compensated.Q/R): {detail}; {hint}") from None
-    omega = tracking_set(A, B, K_Omega, M_x, M_u, Xbar, Ubar, lam, centre)
+    try:
+        omega = tracking_set(A, B, K_Omega, M_x, M_u, Xbar, Ubar, lam, centre)
+    except DesignError as exc:
+        raise DesignError(f"compensated (terminal gain compensated.K_Omega / Q_Omega, R_Omega): {exc}") from None
     hull = rpi.zonotope.interval_hull_half_widths()
     info = {
         "K": K, "K_Omega": K_Omega, "disturbance_bound": D, "W_compensated_half_widths": W_dc,

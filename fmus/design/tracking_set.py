@@ -97,8 +97,9 @@ def invariant_set_for_tracking(
     Over z = (x, θ) with x_s = M_x θ, u_s = M_u θ and ``u = K x + (M_u − K M_x) θ``.
     Constraints: x ∈ X, u ∈ U, and the λ-contracted steady state ``H_x M_x θ <= λ h_x``,
     ``H_u M_u θ <= λ h_u``. Gilbert–Tan: ``O_{t+1} = O_t ∩ {z : G A_aug^{t+1} z <= g}`` over
-    the state/input rows G z <= g; stop at the first t at which every new row is redundant
-    for O_t (one LP per row; rows are unit-normalised so ``tol`` is a distance).
+    the state/input rows G z <= g, each new row checked for redundancy in O_t (one LP per
+    row; rows are unit-normalised so ``tol`` is a distance) and only the others added; stop
+    at the first t at which every new row is redundant.
 
     Parameters
     ----------
@@ -148,20 +149,19 @@ def invariant_set_for_tracking(
     for t in range(max_iterations + 1):
         new_H = G @ power
         scale = np.linalg.norm(new_H, axis=1)
-        converged = True
         if np.any((scale == 0.0) & (g < 0.0)):
             raise ValueError(f"O_{t + 1} is empty: a zero row with a negative bound")
-        for row, offset, norm in zip(new_H, g, scale):
+        keep = np.zeros(len(new_H), dtype=bool)  # the new rows not redundant for O_t
+        for i, (row, offset, norm) in enumerate(zip(new_H, g, scale)):
             if norm == 0.0:
                 continue
             status, value, _ = maximize_linear(row / norm, H_set, h_set)
-            if not (status == "optimal" and value <= offset / norm + tol):
-                converged = False
-                break
-        if converged:
+            keep[i] = not (status == "optimal" and value <= offset / norm + tol)
+        if not np.any(keep):  # converged
             omega = Polytope(H_set, h_set)
             return TrackingSetResult(omega.without_redundant_rows(tol), t, omega.n_rows)
-        keep = scale > 0.0
+        # a row redundant for O_t leaves O_{t+1} unchanged: only the others are added, which
+        # keeps the final pruning (one LP per row) short
         H_set = np.vstack([H_set, new_H[keep] / scale[keep, None]])
         h_set = np.concatenate([h_set, g[keep] / scale[keep]])
         if Polytope(H_set, h_set).is_empty():

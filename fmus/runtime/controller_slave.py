@@ -30,7 +30,7 @@ _PREVIEW_UNITS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s2", "a
 
 
 class ControllerSlave(SlaveBase):
-    """Common variables and helpers of RmpcT, Rmpc and Ctc.
+    """Common variables and helpers of RmpcT, RmpcTDC, Rmpc and Ctc.
 
     Parameters
     ----------

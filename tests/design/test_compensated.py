@@ -10,18 +10,17 @@ import control
 import numpy as np
 import pytest
 
-from fmus.design.compensated import compensated_design
+from fmus.design.compensated import compensated_design, terminal_and_tube_gains
 from fmus.design.config import DesignError, load_design_config
 from fmus.design.invariant_sets import is_robust_positively_invariant
 from fmus.design.lp import maximize_linear
-from fmus.design.pipeline import run_design
 from fmus.design.tracking_set import augmented_dynamics, is_invariant_for_tracking
 from fmus.runtime.reference import SinusoidalReference
 
 
 @pytest.fixture(scope="module")
-def design():
-    return run_design(load_design_config())
+def design(default_design):
+    return default_design
 
 
 def _arguments(design, config):
@@ -123,6 +122,6 @@ def test_weights_that_leave_ubar_empty_name_the_parameter_and_the_set(design):
 
 def test_a_given_terminal_gain_is_used(design):
     config = load_design_config(overrides={"compensated.K_Omega": [-276.2, -25.08]}).compensated
-    result = compensated_design(*_arguments(design, config))
-    np.testing.assert_array_equal(result.K_Omega[0], [-276.2, 0.0, -25.08, 0.0])
-    np.testing.assert_array_equal(result.K_Omega[1], [0.0, -276.2, 0.0, -25.08])
+    _, K_Omega, _ = terminal_and_tube_gains(design.A, design.B, config)
+    np.testing.assert_array_equal(K_Omega[0], [-276.2, 0.0, -25.08, 0.0])
+    np.testing.assert_array_equal(K_Omega[1], [0.0, -276.2, 0.0, -25.08])

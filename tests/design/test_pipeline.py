@@ -25,8 +25,8 @@ COARSE = {"sampling.disturbance_grid": [3, 3], "sampling.disturbance_velocity_gr
 
 
 @pytest.fixture(scope="module")
-def design():
-    return run_design(load_design_config())
+def design(default_design):
+    return default_design
 
 
 def plane(Phi: Polytope, index: list[int]) -> Polytope:

@@ -1,4 +1,4 @@
-"""Run-time controllers: the tube MPC (RMPC-T and RMPC), CTC, and their feedback linearisation.
+"""Run-time controllers: the tube MPC (RMPC-T, RMPC, the compensated RMPC-T), CTC, and their feedback linearisation.
 
 Plain importable code, embedded in the controller FMUs.
 """

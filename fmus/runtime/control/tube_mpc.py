@@ -1,4 +1,4 @@
-"""Tube-based robust MPC for tracking (RMPC-T and RMPC): one warm-started DAQP solve per step.
+"""Tube-based robust MPC for tracking (RMPC-T, RMPC, RMPC-T+DC): one warm-started DAQP solve per step.
 
 :class:`TubeMpcController` solves the condensed QP of :mod:`.condensed_qp` once per control
 step. See docs/architecture.md, section 'One step of the loop' (the controller in the loop)
