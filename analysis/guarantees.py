@@ -95,9 +95,12 @@ def shift_step_gauges(result: SimulationResult, design: ControllerDesign) -> np.
     Returns
     -------
     np.ndarray or None
-        ``len(result) - 1`` gauges; ``None`` for a run without the MPC's nominal plan.
+        ``len(result) - 1`` gauges; ``None`` for a run without the MPC's nominal plan, or
+        one recorded under a Jacobi master (whose rows mix the blocks' steps).
     """
     if not (sig.is_mpc(result) and all(n in result for n in (*sig.XBAR_STATE, *sig.UBAR, *sig.EST_STATE))):
+        return None
+    if result.metadata.get("master") == "jacobi":  # the rows are not the controller's own steps there
         return None
     x_hat, x_bar, u_bar = (_stack(result, names) for names in (sig.EST_STATE, sig.XBAR_STATE, sig.UBAR))
     shifted = x_bar[:-1] @ design.A.T + u_bar[:-1] @ design.B.T

@@ -36,7 +36,7 @@ from fmus.runtime.control.design_data import ControllerDesign  # noqa: E402
 from orchestrator.files import write_atomic  # noqa: E402
 from orchestrator.results import SimulationResult  # noqa: E402
 
-from . import metrics  # noqa: E402
+from . import guarantees, metrics  # noqa: E402
 from . import signals as sig  # noqa: E402
 from .set_views import projection_2d, section_2d, support_value, vertices_2d  # noqa: E402
 
@@ -138,7 +138,7 @@ def plot_paths(results: Mapping[str, SimulationResult], design: ControllerDesign
     tube_of = next((n for n in names if sig.is_mpc(results[n])), None)
     if tube_of is not None:
         res = results[tube_of]
-        phi = projection_2d(metrics.design_for_run(design, res).sets["Phi"], (0, 1))
+        phi = projection_2d(guarantees.design_for_run(design, res).sets["Phi"], (0, 1))
         if phi is not None and len(res):
             centres = np.column_stack([res.column(sig.XBAR_X), res.column(sig.XBAR_Y)])
             idx = np.unique(np.linspace(0, len(res) - 1, min(tube_samples, len(res))).astype(int))

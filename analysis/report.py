@@ -219,7 +219,7 @@ def _design_section(design: ControllerDesign) -> list[str]:
 
 def _markdown(title: str, design: ControllerDesign, summaries: Mapping[str, Mapping[str, Any]]) -> str:
     lines = [f"# Run report: {title}", "",
-             "RMPC-T / RMPC / CTC on the 5R parallel robot (FMI co-simulation, 10 ms steps). "
+             "The controllers on the 5R parallel robot (FMI co-simulation, 10 ms steps). "
              "Regenerated from the files of this folder by `python -m analysis report`.", ""]
     lines += _settings_section(summaries)
     lines += _design_section(design)

@@ -15,9 +15,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from analysis import signals as sig
+from analysis.guarantees import design_for_run
 from fmus.builder import DEFAULT_BUILD_DIR, build_fmus
-from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, compensated, load_design
+from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, load_design
 from orchestrator.scenario import Scenario, model_description, scenario_from_dict
 
 from .errors import CommandError
@@ -136,15 +136,14 @@ def design_for_scenario(scenario: Scenario, design: ControllerDesign) -> Control
         FMU publishes the disturbance estimate (the columns :func:`analysis.signals.is_compensated`
         reads), else ``design``.
     """
+    outputs = set()
     for component in scenario.components.values():
         try:
-            outputs = {f"{component.name}.{v.name}" for v in model_description(component.fmu).modelVariables
-                       if v.causality == "output"}
+            outputs |= {f"{component.name}.{v.name}" for v in model_description(component.fmu).modelVariables
+                        if v.causality == "output"}
         except Exception:  # noqa: BLE001 - a missing or broken FMU is reported where it is loaded
             continue
-        if sig.is_compensated(outputs):
-            return compensated(design)
-    return design
+    return design_for_run(design, outputs)
 
 
 def build_step(fmu_dir: Path, log: Callable[[str], Any] | None) -> None:

@@ -102,7 +102,7 @@ def ensure_design(out_dir: Path, config: Path | None = None, force: bool = False
     if not force and target.exists() and stamp.exists() and stamp.read_text().strip() == digest:
         log(f"  {'design':<13} up to date   {target}")
         return target
-    log(f"  {'design':<13} running the offline design (about 10 s) ...")
+    log(f"  {'design':<13} running the offline design (about 11 s) ...")
     run_python_module("fmus", ["design", "--out", str(target), *(["--config", str(config)] if config else [])],
                       "the offline design")
     stamp.parent.mkdir(exist_ok=True)

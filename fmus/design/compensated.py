@@ -30,16 +30,21 @@ from typing import Any
 import control
 import numpy as np
 
+from ..runtime.control.design_data import COMPENSATED_SETS
 from .config import CompensatedConfig, DesignError
 from .invariant_sets import RpiResult, decoupled_zonotope_halfspaces, minimal_rpi_outer_approximation
 from .polytope import Polytope
-from .stages import tightened_input_set, tightened_state_set, tracking_set, verify_rpi
+from .stages import (
+    AXIS_GROUPS,
+    decoupled_lqr_gain,
+    spectral_radius,
+    tightened_input_set,
+    tightened_state_set,
+    tracking_set,
+    verify_rpi,
+)
 from .tracking_set import TrackingSetResult
 from .zonotope import Zonotope
-
-#: The sets this variant has of its own (the others are the paper design's).
-OWN_SETS = ("Phi", "Xbar", "Ubar", "Omega")
-AXIS_GROUPS = [(0, 2), (1, 3)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,11 +90,7 @@ class CompensatedDesign:
     @property
     def sets(self) -> dict[str, Polytope]:
         """The variant's own sets by their design-file names."""
-        return {name: getattr(self, name) for name in OWN_SETS}
-
-
-def _spectral_radius(M: np.ndarray) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(M))))
+        return {name: getattr(self, name) for name in COMPENSATED_SETS}
 
 
 def terminal_and_tube_gains(A: np.ndarray, B: np.ndarray,
@@ -113,13 +114,16 @@ def terminal_and_tube_gains(A: np.ndarray, B: np.ndarray,
         If K_Ω does not stabilise A + B K_Ω (naming ``compensated.K_Omega``).
     """
     Q, R = np.diag(c.Q), np.diag(c.R)
-    K = -np.asarray(control.dlqr(A, B, Q, R)[0], dtype=float)
+    try:
+        K, _ = decoupled_lqr_gain(A, B, c.Q, c.R)
+    except DesignError as exc:
+        raise DesignError(f"compensated (weights compensated.Q/R): {exc}") from None
     if c.K_Omega is None:
         K_Omega = -np.asarray(control.dlqr(A, B, np.diag(c.Q_Omega), np.diag(c.R_Omega))[0], dtype=float)
     else:
         kp, kd = c.K_Omega
         K_Omega = np.array([[kp, 0.0, kd, 0.0], [0.0, kp, 0.0, kd]])
-    rho = _spectral_radius(A + B @ K_Omega)
+    rho = spectral_radius(A + B @ K_Omega)
     if rho >= 1.0:
         raise DesignError(f"configuration key 'compensated.K_Omega' = {list(c.K_Omega or ())}: A + B K_Omega is "
                           f"not Schur stable (spectral radius {rho:.6g}), so no terminal set Omega exists for it; "
@@ -180,7 +184,8 @@ def compensated_design(A: np.ndarray, B: np.ndarray, c: CompensatedConfig, X: Po
         Xbar = tightened_state_set(X, rpi.zonotope)
         Ubar = tightened_input_set(U, KPhi_D, U_box)
     except DesignError as exc:
-        message = str(exc).replace("K Phi_K", "K Phi + D").replace("Phi_K", "Phi")
+        message = str(exc).replace("U - K Phi_K", "U - (K Phi + D)").replace("K Phi_K", "K Phi + D")
+        message = message.replace("Phi_K", "Phi")
         message = message.split("; W is too large")[0]  # here the variant's own weights and bound decide
         raise DesignError(f"compensated (weights compensated.Q/R, bound compensated.disturbance_bound): {message}; "
                           f"{hint}") from None
@@ -196,7 +201,7 @@ def compensated_design(A: np.ndarray, B: np.ndarray, c: CompensatedConfig, X: Po
     hull = rpi.zonotope.interval_hull_half_widths()
     info = {
         "K": K, "K_Omega": K_Omega, "disturbance_bound": D, "W_compensated_half_widths": W_dc,
-        "spectral_radius_A_BK": _spectral_radius(A_K), "spectral_radius_A_BK_Omega": _spectral_radius(A + B @ K_Omega),
+        "spectral_radius_A_BK": spectral_radius(A_K), "spectral_radius_A_BK_Omega": spectral_radius(A + B @ K_Omega),
         "mRPI": {"s": rpi.s, "alpha": rpi.alpha, "epsilon": rpi.epsilon, "rpi_worst_margin": margins},
         "Phi_half_widths": hull, "KPhi_plus_D_half_widths": KPhi_D.interval_hull_half_widths(),
         "Xbar_speed_bounds": [Xbar.support(np.eye(4)[2]), Xbar.support(np.eye(4)[3])],

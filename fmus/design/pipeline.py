@@ -42,6 +42,7 @@ from .robot_sets import (
     input_set,
 )
 from .stages import (
+    AXIS_GROUPS,
     check_discretisation,
     lqr_gains,
     tightened_input_set,
@@ -54,7 +55,6 @@ from .workspace import StateSetResult, state_set
 from .zonotope import Zonotope
 
 CONVENTION = "u = K x; state [x, y, vx, vy]; Omega over [x, y, vx, vy, theta_x, theta_y]"
-AXIS_GROUPS = [(0, 2), (1, 3)]
 
 
 @dataclass(frozen=True, eq=False)

@@ -16,6 +16,8 @@ from .tracking_set import TrackingSetResult, invariant_set_for_tracking
 from .zonotope import Zonotope
 
 STATE_NAMES = ("x", "y", "vx", "vy")
+#: The coordinate pairs (position, velocity) of each axis: Φ is a product of 2-D zonotopes.
+AXIS_GROUPS = [(0, 2), (1, 3)]
 
 
 def check_discretisation(A: np.ndarray, B: np.ndarray, Ts: float) -> float:
@@ -71,16 +73,49 @@ def lqr_gains(A: np.ndarray, B: np.ndarray, c: DesignConfig) -> tuple[np.ndarray
     DesignError
         If A + BK is not Schur stable or K couples the axes.
     """
-    K_lqr, _, _ = control.dlqr(A, B, np.diag(c.Q_K), np.diag(c.R_K))
+    K, rho = decoupled_lqr_gain(A, B, c.Q_K, c.R_K)
+    P, _, _ = control.dare(A, B, np.diag(c.Q), np.diag(c.R))
+    return K, np.asarray(P, dtype=float), rho
+
+
+def spectral_radius(M: np.ndarray) -> float:
+    """The largest eigenvalue modulus of ``M``."""
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def decoupled_lqr_gain(A: np.ndarray, B: np.ndarray, Q: tuple[float, ...],
+                       R: tuple[float, ...]) -> tuple[np.ndarray, float]:
+    """K = −dlqr(A, B, diag(Q), diag(R)) (u = K x), checked, and ρ(A + BK).
+
+    Parameters
+    ----------
+    A, B : np.ndarray
+        The discrete model.
+    Q, R : tuple of float
+        The diagonal weights.
+
+    Returns
+    -------
+    K : np.ndarray
+        The gain (2, 4).
+    rho : float
+        Spectral radius of A + BK.
+
+    Raises
+    ------
+    DesignError
+        If A + BK is not Schur stable or K couples the axes (Φ's exact H-representation
+        needs a K that acts per axis).
+    """
+    K_lqr, _, _ = control.dlqr(A, B, np.diag(Q), np.diag(R))
     K = -np.asarray(K_lqr, dtype=float)
-    rho = float(np.max(np.abs(np.linalg.eigvals(A + B @ K))))
+    rho = spectral_radius(A + B @ K)
     if rho >= 1.0:
         raise DesignError(f"A + BK is not Schur stable (spectral radius {rho:.6g})")
     coupling = max(abs(K[0, 1]), abs(K[0, 3]), abs(K[1, 0]), abs(K[1, 2]))
     if coupling > 1e-9 * float(np.max(np.abs(K))):
         raise DesignError(f"K couples the axes (|K_xy| = {coupling:.3g}): Phi_K needs a decoupled K")
-    P, _, _ = control.dare(A, B, np.diag(c.Q), np.diag(c.R))
-    return K, np.asarray(P, dtype=float), rho
+    return K, rho
 
 
 def verify_rpi(A_K: np.ndarray, w: np.ndarray, Phi: Polytope, zonotope: Zonotope) -> dict[str, float]:

@@ -116,7 +116,7 @@ def test_a_terminal_gain_that_does_not_stabilise_is_refused(design):
 
 def test_weights_that_leave_ubar_empty_name_the_parameter_and_the_set(design):
     stiff = dataclasses.replace(design.config.compensated, Q=(1e9, 1e9, 1.0, 1.0))  # K Phi ~ 355 m/s^2
-    with pytest.raises(DesignError, match=r"compensated.*compensated\.Q.*Ubar = U - K Phi \+ D"):
+    with pytest.raises(DesignError, match=r"compensated.*compensated\.Q.*Ubar = U - \(K Phi \+ D\) is empty"):
         compensated_design(*_arguments(design, stiff))
 
 

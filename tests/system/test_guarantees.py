@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from analysis import signals as sig
-from analysis.guarantees import gauge, guarantee_checks, phi_plus_v
-from analysis.metrics import design_for_run, shift_step_gauges, summarise_run
+from analysis.guarantees import design_for_run, gauge, guarantee_checks, phi_plus_v, shift_step_gauges
+from analysis.metrics import summarise_run
 from orchestrator.master import simulate
 from robot_cosim.campaign import SampleMetrics
 from robot_cosim.cli import main as orchestrator_main

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -123,7 +124,7 @@ class ControllerDesign:
     sets: Mapping[str, HalfSpaces]
     identified: Mapping[str, float]
     raw: Mapping[str, Any]
-    variant: str = "paper"
+    variant: str = PAPER
     disturbance_bound: tuple[float, ...] | None = None
 
 
@@ -200,11 +201,14 @@ def compensated(design: ControllerDesign) -> ControllerDesign:
     entry = design.raw.get("compensated")
     if not isinstance(entry, Mapping):
         raise DesignFileError("the design file has no 'compensated' entry (the disturbance-compensated "
-                              "RMPC-T's sets): re-run 'python -m fmus design'")
+                              "RMPC-T's sets): rebuild the FMUs with 'python -m fmus build'")
     try:
         mats = {name: np.array(entry[name], dtype=float) for name in ("K", "Q", "R", "P", "T")}
         sets = {**design.sets, **{name: _half_spaces(entry["sets"][name]) for name in COMPENSATED_SETS}}
         bound = tuple(float(v) for v in entry["disturbance_bound"])
+        if len(bound) != 2 or not all(math.isfinite(b) and b > 0.0 for b in bound):
+            raise DesignFileError(f"the design file's compensated.disturbance_bound must be two positive "
+                                  f"numbers, got {list(bound)}")
     except KeyError as exc:
         raise DesignFileError(f"the design file's 'compensated' entry lacks the key {exc.args[0]!r}") from None
     view = dataclasses.replace(design, sets=sets, variant=COMPENSATED, disturbance_bound=bound, **mats)
@@ -242,7 +246,7 @@ def load_design(path: str | Path) -> ControllerDesign:
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise DesignFileError(f"design file {path} does not exist; run 'python -m fmus design'") from None
+        raise DesignFileError(f"design file {path} does not exist; build it with 'python -m fmus build'") from None
     key = hashlib.sha256(raw).hexdigest()
     design = _LOADED.get(key)
     if design is not None:

@@ -8,6 +8,7 @@ and whenever the controller resets it (after a fallback).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -25,25 +26,26 @@ class DisturbanceEstimate:
     """
 
     def __init__(self, A: np.ndarray, B: np.ndarray, bound: Sequence[float]) -> None:
-        self._A = np.asarray(A, dtype=float)
-        self._B = np.asarray(B, dtype=float)
-        self._B_pinv = np.linalg.pinv(self._B)
+        A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+        B_pinv = np.linalg.pinv(B)
+        # d = B+ (x_hat - A x_prev - B u_prev) = B+ x_hat - B+ A x_prev - u_prev (B+ B = I): one
+        # product of [B+, -B+ A, -I] with the stacked (x_hat, x_prev, u_prev)
+        self._map = np.hstack([B_pinv, -B_pinv @ A, -B_pinv @ B])
         self.bound = tuple(float(b) for b in bound)
-        if len(self.bound) != self._B.shape[1] or min(self.bound) <= 0.0:
-            raise ValueError(f"the disturbance bound must be {self._B.shape[1]} positive numbers, got {bound}")
-        self._last: tuple[np.ndarray, np.ndarray] | None = None
+        if len(self.bound) != B.shape[1] or not all(math.isfinite(b) and b > 0.0 for b in self.bound):
+            raise ValueError(f"the disturbance bound must be {B.shape[1]} positive numbers, got {bound}")
+        self._last: np.ndarray | None = None  # (x_prev, u_prev) stacked
 
     def estimate(self, x_hat: np.ndarray) -> tuple[float, ...]:
         """d̂ for the estimated state ``x_hat`` (4,) of this step; zeros without a last step."""
         if self._last is None:
             return (0.0,) * len(self.bound)
-        x_prev, u_prev = self._last
-        w = x_hat - self._A.dot(x_prev) - self._B.dot(u_prev)
-        return tuple(min(b, max(-b, d)) for d, b in zip(self._B_pinv.dot(w).tolist(), self.bound))
+        d = self._map.dot(np.concatenate((x_hat, self._last)))
+        return tuple(min(b, max(-b, v)) for v, b in zip(d.tolist(), self.bound))
 
     def record(self, x_hat: np.ndarray, u: Sequence[float]) -> None:
         """Remember this step's estimated state and applied input for the next estimate."""
-        self._last = (np.array(x_hat, dtype=float), np.array(u, dtype=float))
+        self._last = np.concatenate((np.asarray(x_hat, dtype=float), np.asarray(u, dtype=float)))
 
     def reset(self) -> None:
         """Forget the last step: the next estimate is zero."""
@@ -51,8 +53,11 @@ class DisturbanceEstimate:
 
     def get_state(self) -> list | None:
         """The last step ``[x_hat, u]`` as lists, or ``None``."""
-        return None if self._last is None else [self._last[0].tolist(), self._last[1].tolist()]
+        if self._last is None:
+            return None
+        n = (self._map.shape[1] - len(self.bound)) // 2  # the state's size: the map is n + n + m wide
+        return [self._last[:n].tolist(), self._last[n:].tolist()]
 
     def set_state(self, state: list | None) -> None:
         """Restore :meth:`get_state`'s output."""
-        self._last = None if state is None else (np.array(state[0], dtype=float), np.array(state[1], dtype=float))
+        self._last = None if state is None else np.array([*state[0], *state[1]], dtype=float)
