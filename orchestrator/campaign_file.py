@@ -1,7 +1,8 @@
 """The result file of a campaign: ``DIR/campaign.csv`` rows, ``DIR/campaign.json`` identity, the lock.
 
 Used by :mod:`orchestrator.sweep` (see its docstring for the file's contract: rows appended
-as samples finish, a truncated last line cut off on resume, one identity per folder).
+as samples finish, a truncated last line cut off on resume, one identity per folder); the
+file is read back, as a stream, by :mod:`orchestrator.campaign_rows`.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from .errors import OrchestratorError
 from .files import write_atomic
 
 __all__ = ["CSV_NAME", "META_NAME", "META_SCHEMA", "LOCK_NAME", "FIXED_COLUMNS", "CampaignError", "RowWriter",
-           "read_rows", "check_resume", "file_digest", "label", "lock_folder", "plain", "write_json_atomic"]
+           "check_resume", "file_digest", "label", "lock_folder", "plain", "write_json_atomic"]
 
 CSV_NAME = "campaign.csv"
 META_NAME = "campaign.json"
@@ -48,70 +49,6 @@ def label(variant: str | None) -> str:
     str
     """
     return variant if variant is not None else "run"
-
-
-def read_rows(path: str | os.PathLike) -> tuple[list[str] | None, list[dict[str, str]], int]:
-    """Read a campaign CSV.
-
-    The last line is dropped when it has no newline or the wrong number of fields (a write
-    cut short). Duplicate (variant, sample_id) rows keep the first.
-
-    Parameters
-    ----------
-    path : path-like
-        The campaign CSV.
-
-    Returns
-    -------
-    header : list of str or None
-        ``None`` for a missing or empty file.
-    rows : list of dict
-        The complete rows, column -> text.
-    valid : int
-        The length in bytes of the complete part of the file.
-
-    Raises
-    ------
-    CampaignError
-        If the file cannot be read, is not a campaign file, or has a malformed line
-        other than the last.
-    """
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        return None, [], 0
-    except OSError as exc:
-        raise CampaignError(f"cannot read {path}: {exc.strerror or exc}") from None
-    if not data:
-        return None, [], 0
-    end = data.rfind(b"\n") + 1  # everything after the last newline is a truncated line
-    lines = data[:end].split(b"\n")[:-1]
-    if not lines:
-        return None, [], 0
-    try:
-        text_lines = [line.decode("utf-8") for line in lines]
-    except UnicodeDecodeError:
-        raise CampaignError(f"{path} is not a campaign file (not UTF-8 text)") from None
-    header = next(csv.reader([text_lines[0]]))
-    if tuple(header[:len(FIXED_COLUMNS)]) != FIXED_COLUMNS:
-        raise CampaignError(f"{path} is not a campaign file (its header does not start with "
-                            f"{', '.join(FIXED_COLUMNS)})")
-    rows, seen, valid = [], set(), len(lines[0]) + 1
-    for i, line in enumerate(text_lines[1:], start=2):
-        fields = next(csv.reader([line]), [])
-        if len(fields) != len(header):
-            if i == len(text_lines):  # a last line cut short inside the data
-                break
-            raise CampaignError(f"{path}: line {i} has {len(fields)} fields, the header {len(header)}; "
-                                f"the file is damaged (move it away to start afresh)")
-        valid += len(lines[i - 1]) + 1
-        row = dict(zip(header, fields))
-        key = (row["variant"], row["sample_id"])
-        if key not in seen:
-            seen.add(key)
-            rows.append(row)
-    return header, rows, valid
 
 
 def _cell(value: Any) -> str:

@@ -1,11 +1,15 @@
 """The worker side of a campaign (:mod:`orchestrator.sweep`): running samples in a process.
 
 Each worker process keeps one co-simulation per (scenario, variant) in a module-level
-cache: opened once (:func:`warm_up` does it before the samples), reset between samples
-(``fmi2Reset`` + re-initialisation) with the sample's overrides; a parameter an earlier
-sample overrode and this one does not goes back to its scenario value (or the FMU's start
-value). A lock keeps one co-simulation running per process at a time (FMUs share the
-interpreter). A sample whose co-simulation fails is a row with ``status = "failed"``.
+cache (the :data:`MAX_OPEN` most recently used): opened once (:func:`warm_up` does it
+before the samples), reset between samples (``fmi2Reset`` + re-initialisation) with the
+sample's overrides; a parameter an earlier sample overrode and this one does not goes back
+to its scenario value (or the FMU's start value). A lock keeps one co-simulation running
+per process at a time (FMUs share the interpreter). A sample whose co-simulation fails is a
+row with ``status = "failed"``.
+
+A campaign's tasks run these functions on the scenario, FMUs and files they carry by
+content, made local from the worker's cache (:mod:`orchestrator.campaign_jobs`).
 """
 
 from __future__ import annotations
@@ -25,12 +29,16 @@ from .master import CoSimulation, SimulationError
 from .results import SimulationResult
 from .scenario import Scenario, ScenarioError
 
-__all__ = ["Evaluate", "Perturb", "check_overrides", "rerun_sample", "run_sample", "run_samples", "warm_up"]
+__all__ = ["Evaluate", "MAX_OPEN", "Perturb", "check_overrides", "rerun_sample", "run_sample", "run_samples",
+           "warm_up"]
 
 #: ``perturb(sample_id, seed) -> {component: {parameter: value}}``.
 Perturb = Callable[[int, int], Mapping[str, Mapping[str, Any]]]
 #: ``evaluate(result, context) -> {name: value}``.
 Evaluate = Callable[[SimulationResult | None, Mapping[str, Any]], Mapping[str, Any]]
+
+#: The most co-simulations a worker process keeps open (the least recently used is closed).
+MAX_OPEN = 8
 
 _LOCK = threading.Lock()
 _CACHE: dict[tuple[str, str | None], CoSimulation] = {}
@@ -91,13 +99,18 @@ def _with_defaults(cs: CoSimulation, key: tuple[str, str | None],
 
 
 def _cosimulation(scenario: Scenario, variant: str | None) -> tuple[tuple[str, str | None], CoSimulation]:
+    """The cached co-simulation of ``scenario`` with ``variant`` (already applied if ``scenario.variant`` is it)."""
     key = (_scenario_key(scenario), variant)
-    cs = _CACHE.get(key)
+    cs = _CACHE.pop(key, None)
     if cs is None or cs.state == "closed":
-        cs = CoSimulation(scenario, variant=variant, workdir=_workdir())
+        applied = scenario.variant is not None and scenario.variant == variant
+        cs = CoSimulation(scenario, variant=None if applied else variant, workdir=_workdir())
         cs.open()
-        _CACHE[key] = cs
         _APPLIED[key] = set()
+    _CACHE[key] = cs  # the most recently used last
+    while len(_CACHE) > MAX_OPEN:
+        oldest = next(iter(_CACHE))
+        _drop(oldest, _CACHE[oldest])
     return key, cs
 
 
@@ -147,7 +160,8 @@ def run_sample(scenario: Scenario, variant: str | None, sample_id: int, seed: in
     Parameters
     ----------
     scenario : Scenario
-        The base scenario.
+        The base scenario, or the scenario with ``variant`` already applied (its
+        ``variant`` attribute is ``variant``).
     variant : str or None
         The variant to run.
     sample_id, seed : int
@@ -235,7 +249,7 @@ def warm_up(scenario: Scenario, variants: Sequence[str | None]) -> list[str]:
     Parameters
     ----------
     scenario : Scenario
-        The base scenario.
+        The base scenario (or one with the variant applied, as :func:`run_sample`).
     variants : sequence of str or None
         The variants to open.
 
@@ -288,3 +302,4 @@ def rerun_sample(scenario: Scenario, variant: str | None, sample_id: int, seed: 
         except SimulationError as exc:
             result = exc.result
             return (result if result is not None and len(result) else None), str(exc)
+

@@ -2,6 +2,11 @@
 
 :func:`open_client` gives the ``distributed.Client`` :func:`orchestrator.sweep.run_campaign`
 submits its tasks to; :func:`worker_addresses` lists the workers it can see.
+:func:`wait_for_worker` and :func:`check_workers` are the checks before a campaign writes
+anything (a worker is there; every worker can import what the tasks need);
+:func:`publish_files` puts the files a campaign ships by content on the scheduler (as
+Dask ``Variable`` values, which the workers fetch on their first task:
+:mod:`orchestrator.campaign_content`, :mod:`orchestrator.campaign_cache`), :func:`unpublish_files` removes them.
 """
 
 from __future__ import annotations
@@ -9,13 +14,18 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-from collections.abc import Iterator
+import time
+import uuid
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from typing import Any
 
+from .campaign_cache import variable_name
+from .campaign_content import ShippedFile
 from .campaign_file import CampaignError
 from .errors import one_line
 
-__all__ = ["open_client", "worker_addresses"]
+__all__ = ["check_workers", "on_each_worker", "open_client", "publish", "publish_files", "unpublish_files",
+           "wait_for_worker", "worker_addresses"]
 
 
 @contextlib.contextmanager
@@ -92,3 +102,187 @@ def worker_addresses(client: Any) -> list[str]:
         return list(client.scheduler_info().get("workers", {}))
     except Exception:  # noqa: BLE001 - unknown: the samples open their co-simulations lazily
         return []
+
+
+def scheduler_address(client: Any) -> str:
+    """The address of the client's scheduler, for messages."""
+    try:
+        return str(client.scheduler.address)
+    except AttributeError:
+        return "the scheduler"
+
+
+def wait_for_worker(client: Any, timeout: float = 30.0) -> None:
+    """Wait until the scheduler has a worker.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The client.
+    timeout : float, optional
+        How long to wait [s].
+
+    Raises
+    ------
+    CampaignError
+        If no worker joined in time.
+    """
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except TimeoutError:
+        address = scheduler_address(client)
+        raise CampaignError(f"no Dask worker is connected to the scheduler at {address} (waited {timeout:g} s); "
+                            f"start one: dask worker {address}") from None
+
+
+def on_each_worker(client: Any, function: Callable[..., Any], *args: Any, timeout: float,
+                   name: str = "task") -> dict[str, tuple[str, Any]]:
+    """Run ``function(*args)`` as a task on each worker, not waiting for workers that leave.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The client.
+    function : callable
+        What to run (picklable).
+    *args
+        Its arguments.
+    timeout : float
+        How long to wait for the answers [s].
+    name : str, optional
+        The tasks' key prefix.
+
+    Returns
+    -------
+    dict
+        Worker -> ``("ok", result)``, ``("error", exception)``, ``("left", None)`` (the
+        worker left before answering) or ``("timeout", None)``.
+    """
+    from distributed import wait
+
+    token = uuid.uuid4().hex[:8]
+    pending = {client.submit(function, *args, workers=[w], allow_other_workers=False, pure=False,
+                             key=f"{name}-{token}-{i}"): w for i, w in enumerate(worker_addresses(client))}
+    answers: dict[str, tuple[str, Any]] = {}
+    deadline = time.monotonic() + timeout
+    try:
+        while pending and time.monotonic() < deadline:
+            with contextlib.suppress(TimeoutError):
+                wait(list(pending), timeout=min(1.0, max(0.01, deadline - time.monotonic())),
+                     return_when="FIRST_COMPLETED")
+            present = set(worker_addresses(client))
+            for fut in [f for f in pending if f.done() or pending[f] not in present]:
+                worker = pending.pop(fut)
+                if not fut.done():
+                    answers[worker] = ("left", None)
+                elif fut.status == "finished":
+                    answers[worker] = ("ok", fut.result())
+                else:
+                    answers[worker] = ("error", fut.exception())
+        answers.update((worker, ("timeout", None)) for worker in pending.values())
+    finally:
+        for fut in pending:
+            fut.cancel()
+    return answers
+
+
+def check_workers(client: Any, modules: Iterable[str], timeout: float = 120.0,
+                  log: Callable[[str], Any] = lambda message: None) -> None:
+    """Check that every worker can import ``modules`` (what unpickling the tasks imports).
+
+    The check runs as a task on each worker (the built-in ``exec`` of an import
+    statement, so a worker without the project can run it and say what it misses).
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The client.
+    modules : iterable of str
+        Module names.
+    timeout : float, optional
+        How long to wait for the workers' answers [s]; a worker that does not answer in
+        time (busy, or gone) is logged and not waited for.
+    log : callable, optional
+        ``log(message)``.
+
+    Raises
+    ------
+    CampaignError
+        Naming the first worker that cannot import them and why.
+    """
+    names = sorted({m for m in modules if m and m != "__main__" and all(p.isidentifier() for p in m.split("."))})
+    if not names:
+        return
+    answers = on_each_worker(client, exec, "import " + ", ".join(names), {}, timeout=timeout, name="check-imports")
+    for worker, (outcome, value) in sorted(answers.items()):
+        if outcome == "error":
+            raise CampaignError(f"the Dask worker {worker} cannot run the campaign: {type(value).__name__}: "
+                                f"{one_line(value)}; every worker needs the project installed "
+                                f"({', '.join(dict.fromkeys(n.split('.')[0] for n in names))} importable)")
+        if outcome == "timeout":
+            log(f"the Dask worker {worker} did not answer the import check within {timeout:g} s; not waiting for it")
+
+
+def publish(client: Any, blobs: Mapping[str, bytes]) -> list[str]:
+    """Put ``blobs`` on the scheduler, each as a Dask ``Variable`` of its name.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The client.
+    blobs : Mapping
+        Name -> bytes.
+
+    Returns
+    -------
+    list of str
+        The names (for :func:`unpublish_files`).
+    """
+    from distributed import Variable
+
+    for name, data in blobs.items():
+        Variable(name, client=client).set(data)
+    return list(blobs)
+
+
+def publish_files(client: Any, files: Iterable[ShippedFile], store: str) -> list[str]:
+    """Put the content of ``files`` on the scheduler, under the campaign prefix ``store``.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The client.
+    files : iterable of ShippedFile
+        The files (read from their ``source``, one at a time).
+    store : str
+        The campaign's prefix.
+
+    Returns
+    -------
+    list of str
+        The variables' names (for :func:`unpublish_files`).
+    """
+    names: list[str] = []
+    for ref in dict.fromkeys(files):
+        name = variable_name(store, ref.sha256)
+        if name not in names:
+            names += publish(client, {name: ref.read()})
+    return names
+
+
+def unpublish_files(client: Any, names: Iterable[str]) -> None:
+    """Remove what :func:`publish_files` put on the scheduler (errors are ignored: it may be gone).
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The client.
+    names : iterable of str
+        The variables' names.
+    """
+    from distributed import Variable
+
+    for name in names:
+        with contextlib.suppress(Exception):
+            Variable(name, client=client).delete()
+

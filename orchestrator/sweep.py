@@ -10,41 +10,49 @@ what to perturb and what to measure, comes in as two callables):
     :class:`~orchestrator.results.SimulationResult` (the rows up to the failure when the
     co-simulation failed; ``None`` if it has no row), ``context`` holds ``sample_id``,
     ``variant``, ``seed``, ``parameters`` (the overrides), ``scenario`` (the variant's
-    :class:`~orchestrator.scenario.Scenario`), ``completed`` (ran to the stop time) and
-    ``error`` (the failure message or ``None``).
+    :class:`~orchestrator.scenario.Scenario`, its FMUs in the worker's cache),
+    ``completed`` (ran to the stop time) and ``error`` (the failure message or ``None``).
 
 Both must be picklable (module-level functions or instances of module-level classes):
-they travel to the workers.
+they travel to the workers. A callable that reads files is a :class:`WithFiles`
+(``WithFiles.of(Metrics, design_path=ShippedFile.of(path))``), built on each worker with its
+copy of the files.
+
+What travels
+    Nothing a worker runs relies on the client's paths (:mod:`orchestrator.campaign_content`,
+    :mod:`orchestrator.campaign_jobs`): the FMUs of the variants run and the callables'
+    files are published once on the scheduler by sha256, and so is each variant's job (its
+    scenario as data, the files as (name, sha256) references, the callables); a task
+    carries the job's reference and its sample ids. A worker makes them local in its cache
+    (:mod:`orchestrator.campaign_cache`: fetched by the first task that needs them,
+    verified by their hash, a corrupted entry reported in one line and fetched again). The
+    scheduler's copies are removed when the campaign ends.
 
 Execution
-    Tasks of one variant and a few samples (up to :data:`MAX_SAMPLES_PER_TASK`, about
-    :data:`TASKS_PER_WORKER` tasks per worker; :func:`run_samples`). The tasks run on Dask
-    workers (:func:`open_client`, :mod:`orchestrator.cluster`: a ``LocalCluster`` of worker
-    processes with one thread each, or any running scheduler). Before the samples, every worker opens the
-    co-simulation of each variant (the warm-up: loading the FMUs once per process); the
-    samples' phase is timed apart from it (:class:`CampaignOutcome`). Each worker process
-    keeps one co-simulation per (scenario, variant), reset between samples with the
-    sample's overrides (:mod:`orchestrator.campaign_worker`, the worker side). A sample
-    whose co-simulation fails is a result (``status = "failed"``, the message in
-    ``error``, metrics over the rows recorded), not an error of the campaign.
+    Nothing is written before the campaign is validated, a worker is connected and every
+    worker imports what the tasks need (:func:`~orchestrator.cluster.check_workers`). Tasks
+    hold one variant and up to :data:`MAX_SAMPLES_PER_TASK` samples (about
+    :data:`TASKS_PER_WORKER` tasks per worker) and are submitted as the campaign goes, at
+    most :data:`IN_FLIGHT_PER_THREAD` per worker thread ahead, so the client's memory does
+    not grow with the number of samples. Before the samples, every worker present gets the
+    files and opens the co-simulation of each variant (the warm-up, timed apart:
+    :class:`CampaignOutcome`); each worker process keeps one co-simulation per (scenario,
+    variant), reset between samples (:mod:`orchestrator.campaign_worker`). A sample whose
+    co-simulation fails is a row (``status = "failed"``), not an error of the campaign.
 
 Result file (``DIR/campaign.csv``)
-    One row per (variant, sample): ``sample_id``, ``variant``, ``seed``,
-    ``status``, ``error``, ``wall_time_s``, every override as ``component.parameter``, then
-    the metrics. The header is written once; rows are appended by the client as the tasks
-    finish (``as_completed``), each flushed to the operating system at once (a crash of
-    the client or a worker loses at most the row being written) and ``fsync``-ed at least
-    once a second and at the end (a crash of the machine loses at most the last second).
-    Re-running the same command resumes: complete rows are read and their samples skipped; a truncated
-    last line (no newline, or too few fields) is cut off before appending. A worker killed
-    mid-campaign loses only its running task, which the scheduler re-runs elsewhere (and a
-    task that raised is retried ``retries`` times); a sample that still could not be run
-    has no row and is re-run by the next invocation.
-    ``DIR/campaign.json`` records what the rows depend on (``identity``: scenario, seed,
-    perturbation model, FMU and design hashes, ...); resuming with a different identity is
-    refused, so one file never mixes two campaigns. More samples or other variants extend
-    a campaign. A lock file (``DIR/.campaign.lock``, ``flock``) keeps a second sweep from
-    appending to the same file at the same time.
+    One row per (variant, sample): ``sample_id``, ``variant``, ``seed``, ``status``,
+    ``error``, ``wall_time_s``, every override as ``component.parameter``, the metrics;
+    appended by the client as the tasks finish, each row flushed at once and ``fsync``-ed
+    at least once a second and at the end. The client keeps no row (a bit per sample says
+    which are on disk: none is written twice); summaries read the file back as a stream
+    (:mod:`orchestrator.campaign_rows`). A worker killed mid-campaign loses only its
+    running task (rows are written when a task has finished), which the scheduler re-runs
+    elsewhere (a task that raised is retried ``retries`` times); a sample that still could
+    not be run has no row. Re-running the same command resumes (a truncated last line is
+    cut off); ``DIR/campaign.json`` holds the campaign's ``identity`` and a different one
+    is refused; a lock (``DIR/.campaign.lock``) keeps a second sweep out.
+    ``docs/campaign.md`` has the whole contract.
 
 Errors are :class:`CampaignError` (one line).
 """
@@ -55,11 +63,11 @@ import contextlib
 import os
 import time
 import uuid
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from .campaign_content import ShippedFile, ShippingError, WithFiles, ship_scenario
 from .campaign_file import (
     CSV_NAME,
     FIXED_COLUMNS,
@@ -72,186 +80,133 @@ from .campaign_file import (
     label,
     lock_folder,
     plain,
-    read_rows,
     write_json_atomic,
 )
+from .campaign_jobs import JobRef, ShippedJob, pickled_job, run_shipped_samples, warm_up_shipped
+from .campaign_rows import ColumnTable, SampleSet, read_rows, read_table, scan_done
+from .campaign_spec import Campaign, CampaignOutcome, validate_campaign
 from .campaign_worker import (
     Evaluate,
     Perturb,
-    check_overrides,
     rerun_sample,
     run_sample,
     run_samples,
     warm_up,
 )
-from .cluster import open_client, worker_addresses
+from .cluster import (
+    check_workers,
+    on_each_worker,
+    open_client,
+    publish,
+    publish_files,
+    unpublish_files,
+    wait_for_worker,
+    worker_addresses,
+)
 from .errors import one_line
-from .scenario import Scenario, ScenarioError, checked_model_descriptions, parameters_problems
 
-__all__ = ["Campaign", "CampaignError", "CampaignOutcome", "CSV_NAME", "META_NAME", "FIXED_COLUMNS", "Evaluate",
-           "Perturb", "read_rows", "run_campaign", "run_sample", "run_samples", "rerun_sample", "warm_up",
-           "open_client", "file_digest", "validate_campaign", "check_resume"]
-
-
-@dataclass(frozen=True)
-class Campaign:
-    """What to run: ``samples`` samples of ``scenario`` for each of ``variants``.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        The base scenario.
-    variants : tuple of str or None
-        The variants to run (``None``: the base scenario).
-    samples : int
-        The samples per variant (ids ``0 .. samples - 1``).
-    seed : int
-        The campaign's seed, passed to ``perturb``.
-    perturb, evaluate : callable
-        See the module docstring; both picklable.
-    identity : Mapping, optional
-        Everything the rows depend on beyond the sample id and variant; stored in
-        ``campaign.json`` and must match when a campaign is resumed.
-    retries : int, optional
-        How often the scheduler retries a task that raised.
-    """
-
-    scenario: Scenario
-    variants: tuple[str | None, ...]
-    samples: int
-    seed: int
-    perturb: Perturb
-    evaluate: Evaluate
-    identity: Mapping[str, Any] = field(default_factory=dict)
-    retries: int = 2
-
-
-@dataclass
-class CampaignOutcome:
-    """What :func:`run_campaign` did.
-
-    Parameters
-    ----------
-    rows : list of dict
-        Every complete row of the file after the run (old and new), as read back.
-    new_rows : int
-        The rows this run wrote.
-    skipped : int
-        Samples that already had a row.
-    lost : list of tuple
-        ``(variant, sample_id, reason)`` of the tasks that could not be run this time.
-    csv_path : Path
-        The campaign file.
-    wall_time_s : float
-        Wall time of :func:`run_campaign` (preparation, warm-up and samples).
-    warmup_s : float, optional
-        Wall time of the workers' warm-up (opening the co-simulations).
-    samples_s : float, optional
-        Wall time of the samples' phase: first submission to the last row on disk.
-    """
-
-    rows: list[dict[str, str]]
-    new_rows: int
-    skipped: int
-    lost: list[tuple[str, int, str]]
-    csv_path: Path
-    wall_time_s: float
-    warmup_s: float = 0.0
-    samples_s: float = 0.0
-
-    @property
-    def samples_per_s(self) -> float | None:
-        """Throughput of the samples' phase (new rows per second), ``None`` without rows."""
-        return self.new_rows / self.samples_s if self.new_rows and self.samples_s > 0 else None
+__all__ = ["Campaign", "CampaignError", "CampaignOutcome", "CSV_NAME", "META_NAME", "FIXED_COLUMNS", "ColumnTable",
+           "Evaluate", "Perturb", "ShippedFile", "ShippingError", "WithFiles", "read_rows", "read_table",
+           "run_campaign", "run_sample", "run_samples", "rerun_sample", "warm_up", "open_client", "file_digest",
+           "validate_campaign", "check_resume", "scan_done"]
 
 
 #: Most samples in one task, and the fewest tasks per worker a campaign aims at.
 MAX_SAMPLES_PER_TASK = 8
 TASKS_PER_WORKER = 16
+#: Tasks submitted ahead per worker thread, and at least (the window is resized as workers come and go).
+IN_FLIGHT_PER_THREAD = 4
+MIN_IN_FLIGHT = 16
+#: How long to wait for a first worker, and for the workers' warm-up [s].
+WORKER_WAIT_S = 30.0
+WARMUP_WAIT_S = 300.0
 
 
-def _tasks(todo: Sequence[tuple[str | None, int]], workers: int) -> list[tuple[str | None, list[int]]]:
-    """Group the (variant, sample) pairs into tasks of up to :data:`MAX_SAMPLES_PER_TASK` samples of one variant.
+def _todo(campaign: Campaign, done: SampleSet, workers: int) -> tuple[int, Iterator[tuple[str | None, list[int]]]]:
+    """The number of samples to run and their tasks, made as they are needed.
 
-    Small enough that every worker gets about :data:`TASKS_PER_WORKER` of them (fewer,
-    larger tasks cut the per-task cost of the scheduler and the client; enough of them keep
-    the workers evenly loaded to the end).
+    Tasks hold up to :data:`MAX_SAMPLES_PER_TASK` samples of one variant, small enough that
+    every worker gets about :data:`TASKS_PER_WORKER` of them (fewer, larger tasks cut the
+    per-task cost of the scheduler and the client; enough of them keep the workers evenly
+    loaded to the end).
     """
-    tasks: list[tuple[str | None, list[int]]] = []
-    variants = list(dict.fromkeys(v for v, _ in todo))
-    for variant in variants:
-        sids = [s for v, s in todo if v == variant]
-        size = max(1, min(MAX_SAMPLES_PER_TASK, len(sids) // (TASKS_PER_WORKER * workers)))
-        tasks += [(variant, sids[i:i + size]) for i in range(0, len(sids), size)]
-    return tasks
+    counts = {v: campaign.samples - done.count(label(v), campaign.samples) for v in campaign.variants}
+
+    def tasks() -> Iterator[tuple[str | None, list[int]]]:
+        for variant, n in counts.items():
+            size = max(1, min(MAX_SAMPLES_PER_TASK, n // (TASKS_PER_WORKER * workers)))
+            chunk: list[int] = []
+            for sid in range(campaign.samples):
+                if (label(variant), sid) in done:
+                    continue
+                chunk.append(sid)
+                if len(chunk) == size:
+                    yield variant, chunk
+                    chunk = []
+            if chunk:
+                yield variant, chunk
+    return sum(counts.values()), tasks()
 
 
-def _warm_up_workers(client: Any, workers: Sequence[str], campaign: Campaign,
-                     variants: Sequence[str | None], log: Callable[[str], Any]) -> None:
-    futures = [client.submit(warm_up, campaign.scenario, tuple(variants), workers=[w],
-                             allow_other_workers=False, pure=False, key=f"warm-up-{uuid.uuid4().hex[:8]}")
-               for w in workers]
-    for fut in futures:
-        try:
-            problems = fut.result()
-        except Exception as exc:  # noqa: BLE001 - e.g. the worker died: the samples open lazily
-            problems = [one_line(exc)]
-        for problem in problems:
-            log(f"warm-up of a worker: {problem}")
+def _module_of(obj: Any) -> str | None:
+    if isinstance(obj, WithFiles):
+        obj = obj.factory
+    return getattr(obj, "__module__", None) or type(obj).__module__
 
 
-def validate_campaign(campaign: Campaign) -> None:
-    """Check the scenario of every variant and the perturbation of sample 0 against the FMUs.
-
-    Parameters
-    ----------
-    campaign : Campaign
-        The campaign.
-
-    Raises
-    ------
-    CampaignError
-        Naming the first problem.
-    """
-    if campaign.samples < 1:
-        raise CampaignError(f"--samples must be at least 1, got {campaign.samples}")
-    if not campaign.variants:
-        raise CampaignError("the campaign has no variant to run")
-    overrides = check_overrides(campaign.perturb(0, campaign.seed), 0)
+def _jobs(campaign: Campaign, store: str) -> dict[str | None, ShippedJob]:
+    jobs = {}
     for variant in campaign.variants:
-        sc = campaign.scenario.with_variant(variant)
         try:
-            mds = checked_model_descriptions(sc)
-        except ScenarioError as exc:
-            raise CampaignError(f"{sc.label}" + (f" (variant '{variant}')" if variant else "")
-                                + f": {exc.problems[0]}") from None
-        for comp, values in overrides.items():
-            if comp not in sc.components:
-                raise CampaignError(f"the perturbation names the component '{comp}', which the scenario "
-                                    f"does not have")
-            variables = {v.name: v for v in mds[comp].modelVariables}
-            problems = parameters_problems(comp, variables, values, sc.components[comp].fmu.name)
-            if problems:
-                raise CampaignError(f"perturbation: {problems[0]}")
+            shipped = ship_scenario(campaign.scenario, variant)
+        except OSError as exc:
+            raise CampaignError(f"cannot read an FMU of variant {label(variant)}: {exc.strerror or exc}") from None
+        jobs[variant] = ShippedJob(shipped, campaign.seed, campaign.perturb, campaign.evaluate, store)
+    return jobs
 
 
-def _prepare(campaign: Campaign, out_dir: Path) -> tuple[list[str] | None, list[dict[str, str]], int, Any]:
-    validate_campaign(campaign)
-    check_resume(out_dir, campaign.identity)  # before anything is created
-    out_dir.mkdir(parents=True, exist_ok=True)
-    lock = lock_folder(out_dir)
+def _warm_up_workers(client: Any, jobs: Sequence[JobRef], log: Callable[[str], Any],
+                     notes: list[str]) -> None:
+    """Ship the files to every worker and open the co-simulations there; not waiting for workers that leave."""
+    answers = on_each_worker(client, warm_up_shipped, list(jobs), timeout=WARMUP_WAIT_S, name="warm-up")
+    for worker, (outcome, value) in sorted(answers.items()):
+        if outcome == "ok":
+            problems = value["problems"]
+            for note in value["notes"]:
+                log(note)
+                notes.append(note)
+        else:  # e.g. the worker died: the samples open lazily where they run
+            problems = [one_line(value) if outcome == "error" else
+                        ("it left" if outcome == "left" else f"no answer within {WARMUP_WAIT_S:g} s")]
+        for problem in problems:
+            log(f"warm-up of worker {worker}: {problem}")
+
+
+def _prepare(campaign: Campaign, out_dir: Path, lock: Any) -> tuple[list[str] | None, int, SampleSet, Any]:
+    """Create the folder and take its lock (unless held), read what is done, write the identity."""
+    if lock is None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        lock = lock_folder(out_dir)
     try:
         resuming = check_resume(out_dir, campaign.identity)  # again, under the lock
-        header, rows, valid = read_rows(out_dir / CSV_NAME) if resuming else (None, [], 0)
+        header, valid, done = scan_done(out_dir / CSV_NAME) if resuming else (None, 0, SampleSet())
     except BaseException:
         lock.close()
         raise
     if not resuming:
         write_json_atomic({"schema": META_SCHEMA, "identity": plain(campaign.identity),
-                            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}, out_dir / META_NAME)
+                           "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}, out_dir / META_NAME)
         with contextlib.suppress(FileNotFoundError):
             (out_dir / CSV_NAME).unlink()  # an empty leftover
-    return header, rows, valid, lock
+    return header, valid, done, lock
+
+
+def _window(client: Any) -> int:
+    try:
+        threads = sum(client.nthreads().values())
+    except Exception:  # noqa: BLE001 - unknown: the minimum
+        threads = 0
+    return max(MIN_IN_FLIGHT, IN_FLIGHT_PER_THREAD * threads)
 
 
 def run_campaign(campaign: Campaign, out_dir: str | os.PathLike, client: Any, *,
@@ -276,7 +231,8 @@ def run_campaign(campaign: Campaign, out_dir: str | os.PathLike, client: Any, *,
         ``on_row(row)``, called after each row is on disk (tests use it to kill workers
         mid-campaign).
     log : callable, optional
-        ``log(message)`` for what the user should know (resuming, warm-up problems).
+        ``log(message)`` for what the user should know (resuming, warm-up problems, a
+        corrupted cache entry replaced on a worker).
 
     Returns
     -------
@@ -285,74 +241,104 @@ def run_campaign(campaign: Campaign, out_dir: str | os.PathLike, client: Any, *,
     Raises
     ------
     CampaignError
-        If the campaign is not valid, the folder holds another campaign or is locked, or a
-        sample raised one.
+        If the campaign is not valid, the folder holds another campaign or is locked, no
+        worker is connected or a worker cannot import what the tasks need (all before
+        anything is written), or a sample raised one.
     """
     from distributed import as_completed
 
     started = time.perf_counter()
     out_dir = Path(out_dir)
-    header, rows, valid, lock = _prepare(campaign, out_dir)
-    done = {(r["variant"], r["sample_id"]) for r in rows}
-    todo = [(v, s) for v in campaign.variants for s in range(campaign.samples)
-            if (label(v), str(s)) not in done]
-    skipped = len(campaign.variants) * campaign.samples - len(todo)
-    if skipped:
-        log(f"resuming: {skipped} sample(s) already in {out_dir / CSV_NAME}, {len(todo)} to run")
+    validate_campaign(campaign)
+    check_resume(out_dir, campaign.identity)  # before anything is created
+    lock = lock_folder(out_dir) if out_dir.is_dir() else None  # another sweep writing there: refused now
+    store = f"orchestrator-campaign-{uuid.uuid4().hex[:12]}"
+    published: list[str] = []
+    futures: dict[Any, tuple[str | None, list[int]]] = {}
+    writer = None
     try:
+        jobs = _jobs(campaign, store)
+        wait_for_worker(client, WORKER_WAIT_S)
+        check_workers(client, {_module_of(run_shipped_samples), _module_of(campaign.perturb),
+                               _module_of(campaign.evaluate)} - {None}, log=log)
+        header, valid, done, lock = _prepare(campaign, out_dir, lock)
         writer = RowWriter(out_dir / CSV_NAME, header, valid)
-    except BaseException:
-        lock.close()
-        raise
-    lost: list[tuple[str, int, str]] = []
-    new_rows = 0
-    token = uuid.uuid4().hex[:8]
-    futures = {}
-    warmup_s = samples_s = 0.0
-    try:
-        workers = worker_addresses(client)
-        if todo:
+        n_todo, tasks = _todo(campaign, done, max(1, len(worker_addresses(client))))
+        skipped = len(campaign.variants) * campaign.samples - n_todo
+        if skipped:
+            log(f"resuming: {skipped} sample(s) already in {out_dir / CSV_NAME}, {n_todo} to run")
+        lost: list[tuple[str, int, str]] = []
+        notes: list[str] = []
+        new_rows = finished = 0
+        warmup_s = samples_s = 0.0
+        refs: dict[str | None, JobRef] = {}
+        if n_todo:
             t_warm = time.perf_counter()
-            pending = {v for v, _ in todo}
-            _warm_up_workers(client, workers, campaign, [v for v in campaign.variants if v in pending], log)
+            pending = [v for v in campaign.variants if campaign.samples - done.count(label(v), campaign.samples)]
+            published = publish_files(client, {ref: None for v in pending for ref in jobs[v].files}, store)
+            for variant in pending:  # each task carries a reference to its job, published once
+                refs[variant], data = pickled_job(jobs[variant])
+                published += publish(client, {refs[variant].name: data})
+            _warm_up_workers(client, list(refs.values()), log, notes)
             warmup_s = time.perf_counter() - t_warm
         t_samples = time.perf_counter()
-        for variant, sids in _tasks(todo, max(1, len(workers))):  # grouped by variant
-            fut = client.submit(run_samples, campaign.scenario, variant, sids, campaign.seed, campaign.perturb,
-                                campaign.evaluate, key=f"samples-{label(variant)}-{sids[0]}-{sids[-1]}-{token}",
-                                retries=campaign.retries, pure=False)
-            futures[fut] = (variant, sids)
-        finished = 0
-        if progress is not None and todo:
-            progress(0, len(todo))
-        for fut in as_completed(list(futures)):
-            variant, sids = futures[fut]
+        running = as_completed()
+        limit, resized = _window(client), time.monotonic()
+
+        def submit() -> None:
+            while len(futures) < limit:
+                task = next(tasks, None)
+                if task is None:
+                    return
+                variant, sids = task
+                fut = client.submit(run_shipped_samples, refs[variant], sids, retries=campaign.retries, pure=False,
+                                    key=f"samples-{label(variant)}-{sids[0]}-{sids[-1]}-{store[-12:]}")
+                futures[fut] = task
+                running.add(fut)
+
+        submit()
+        if progress is not None and n_todo:
+            progress(0, n_todo)
+        for fut in running:
+            variant, sids = futures.pop(fut)
             try:
-                task_rows = fut.result()
+                answer = fut.result()
             except CampaignError:
                 raise
             except Exception as exc:  # noqa: BLE001 - a task that could not be run
                 text = one_line(exc)
                 lost.extend((label(variant), sid, f"{type(exc).__name__}: {text}") for sid in sids)
             else:
-                for row in task_rows:
+                for note in answer["notes"]:
+                    log(note)
+                    notes.append(note)
+                for row in answer["rows"]:
                     has_metrics = bool(row.pop("_has_metrics", True))
+                    if not done.add(label(variant), row["sample_id"]):  # never twice in the file
+                        log(f"{label(variant)} sample {row['sample_id']}: a second result ignored")
+                        continue
                     writer.write(row, has_metrics=has_metrics)
                     new_rows += 1
                     if on_row is not None:
                         on_row(row)
             finished += len(sids)
             if progress is not None:
-                progress(finished, len(todo))
+                progress(finished, n_todo)
+            if time.monotonic() - resized > 5.0:  # workers come and go
+                limit, resized = _window(client), time.monotonic()
+            submit()
         samples_s = time.perf_counter() - t_samples
     except BaseException:
         for fut in futures:
             fut.cancel()
         raise
     finally:
-        writer.close()
-        lock.close()
-    _, rows, _ = read_rows(out_dir / CSV_NAME)
-    return CampaignOutcome(rows=rows, new_rows=new_rows, skipped=skipped, lost=lost,
-                           csv_path=out_dir / CSV_NAME, wall_time_s=time.perf_counter() - started,
-                           warmup_s=warmup_s, samples_s=samples_s)
+        if writer is not None:
+            writer.close()
+        if published:
+            unpublish_files(client, published)
+        if lock is not None:
+            lock.close()
+    return CampaignOutcome(new_rows=new_rows, skipped=skipped, lost=lost, csv_path=out_dir / CSV_NAME,
+                           wall_time_s=time.perf_counter() - started, warmup_s=warmup_s, samples_s=samples_s,
+                           notes=notes)

@@ -79,8 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--workers", "-w", type=int, default=None,
                        help="worker processes of the local Dask cluster (default: the CPU count)")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="use the running Dask scheduler at ADDRESS (e.g. tcp://host:8786); its "
-                            "workers need the project installed and the FMU folder at the same path")
+                       help="run on the Dask cluster of the scheduler at ADDRESS (e.g. tcp://host:8786): "
+                            "its workers need the project installed, no shared folder (the FMUs and the "
+                            "design go to them by content; docs/campaign.md)")
     sweep.add_argument("--out", "-o", default="campaign", help="campaign folder (default: %(default)s)")
     sweep.add_argument("--seed", type=int, default=0, help="campaign seed (default: %(default)s)")
     sweep.add_argument("--perturbation", "-p", default="design", choices=("design", "beyond"),

@@ -199,8 +199,13 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
     ``DIR/campaign.json`` (what the rows depend on), and at the end ``DIR/summary.json``,
     ``DIR/mse_distribution.png`` and ``DIR/worst_<controller>.png`` (the worst sample of
     each controller, re-run here). Re-running the same command skips the samples done.
-    Everything the arguments decide is checked before anything is written.
+    Everything the arguments decide is checked before anything is written. The FMUs and
+    ``design.json`` go to the workers by content (no shared folder needed); the summary
+    reads back only the columns it needs, so the client's memory stays nearly flat in the
+    number of samples (its peak is ``settings.timing.client_peak_rss_mib``).
     """
+    import resource
+
     from analysis.campaign import format_campaign_table, plot_mse_distribution, summarise_campaign, worst_sample
     from analysis.metrics import write_summary_json
     from analysis.plots import plot_paths
@@ -237,9 +242,10 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
         "fmus_sha256": sweep.file_digest(fmu_files),
         "design_sha256": sweep.file_digest([system.design_path]),
     }
+    # the design travels by content: each worker builds the metrics on its cached copy
+    evaluate = sweep.WithFiles.of(SampleMetrics, design_path=sweep.ShippedFile.of(system.design_path))
     campaign = sweep.Campaign(scenario=scenario, variants=tuple(variants), samples=args.samples,
-                              seed=args.seed, perturb=perturb,
-                              evaluate=SampleMetrics(str(system.design_path.resolve())), identity=identity)
+                              seed=args.seed, perturb=perturb, evaluate=evaluate, identity=identity)
     sweep.validate_campaign(campaign)
     sweep.check_resume(out, identity)
 
@@ -254,28 +260,38 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
         connected = time.perf_counter()
         outcome = sweep.run_campaign(campaign, out, client, progress=progress, log=log)
     progress.end_line()
-    summary = summarise_campaign(outcome.rows, settings={
+    # only what the summary, the histogram and the worst samples read (analysis.campaign), ~9 bytes a cell
+    rows = sweep.read_table(outcome.csv_path, (
+        "sample_id", "variant", "status", "error", "mpc", "mse", "mse_estimated", "mse_estimated_settled",
+        "violations.state_outside_X", "violations.torque_over_limit", "infeasible_steps", "qp_failures",
+        "tube_violations", "shift_step_failures", "shift_step_gauge_max", "true_tube_violations", "within_design",
+        "reference_admissible", "saturation_steps", "w_gauge_max", "v_gauge_max", "plant_mass_ratio"))
+    timing = {"cluster_start_s": connected - started, "warmup_s": outcome.warmup_s,
+              "samples_s": outcome.samples_s, "samples_per_s": outcome.samples_per_s}
+    summary = summarise_campaign(rows, settings={
         "csv": str(outcome.csv_path), "identity": identity,
         "samples_requested": args.samples, "controllers_requested": [v or "run" for v in variants],
         "new_rows": outcome.new_rows, "skipped": outcome.skipped,
         "wall_time_s": time.perf_counter() - started, "lost": [list(x) for x in outcome.lost],
-        "timing": {"cluster_start_s": connected - started, "warmup_s": outcome.warmup_s,
-                   "samples_s": outcome.samples_s, "samples_per_s": outcome.samples_per_s}})
+        "notes": outcome.notes, "timing": timing})
     write_summary_json(summary, out / "summary.json")
-    plot_mse_distribution(outcome.rows, out / "mse_distribution.png")
+    plot_mse_distribution(rows, out / "mse_distribution.png")
     for variant in variants:
         label = variant or "run"
-        worst = worst_sample(outcome.rows, label)
+        worst = worst_sample(rows, label)
         if worst is None:
             continue
         sid = int(worst["sample_id"])
         result, _ = sweep.rerun_sample(scenario, variant, sid, args.seed, perturb)
         if result is not None:
             plot_paths({f"{label} (worst: sample {sid})": result}, system.design, out / f"worst_{label}.png")
+    timing["client_peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+    write_summary_json(summary, out / "summary.json")  # again, with the peak over the whole command
     rate = f" ({outcome.samples_per_s:.1f} samples/s)" if outcome.samples_per_s else ""
     log(f"  sweep    {outcome.new_rows} new row(s), {outcome.skipped} already done, "
         f"{time.perf_counter() - started:.1f} s: cluster start {connected - started:.1f} s, "
-        f"warm-up {outcome.warmup_s:.1f} s, samples {outcome.samples_s:.1f} s{rate}")
+        f"warm-up {outcome.warmup_s:.1f} s, samples {outcome.samples_s:.1f} s{rate}; "
+        f"client peak memory {timing['client_peak_rss_mib']:.0f} MiB")
     log("")
     log(format_campaign_table(summary))
     log(f"\nCampaign in {out}/ ({sweep.CSV_NAME}, summary.json, mse_distribution.png, worst_*.png)")

@@ -173,8 +173,12 @@ def test_sweep_command_writes_the_campaign_and_resumes(project_fmus, tmp_path):
     assert rmpct["samples"] == 3 and rmpct["violation_rate"] == 0 and rmpct["feasibility_rate"] == 1
     assert summary["controllers"]["ctc-nff"]["feasibility_rate"] is None
     assert set(rmpct["mse"]) >= {"p5", "p50", "p95", "mean"}
+    # the summary comes from the columns the command read back; the same as from every column of every row
+    full = json.loads(json.dumps(summarise_campaign(sweep.read_rows(out / sweep.CSV_NAME)[1])))
+    assert summary["controllers"] == full["controllers"]
     timing = summary["settings"]["timing"]  # the phases the benchmark's throughput comes from
     assert timing["cluster_start_s"] > 0 and timing["warmup_s"] > 0 and timing["samples_s"] > 0
+    assert 50 < timing["client_peak_rss_mib"] < 2000 and "client peak memory" in proc.stdout
     assert math.isclose(timing["samples_per_s"], 6 / timing["samples_s"])
     assert summary["settings"]["wall_time_s"] > timing["cluster_start_s"] + timing["samples_s"]
     for name in ("mse_distribution.png", "worst_rmpct.png", "worst_ctc-nff.png", "campaign.json"):
