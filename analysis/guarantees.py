@@ -29,7 +29,8 @@ from . import signals as sig
 __all__ = ["design_for_run", "gauge", "guarantee_checks", "phi_plus_v", "shift_step_gauges", "true_tube_violations"]
 
 
-def _stack(result: SimulationResult, names: Sequence[str]) -> np.ndarray:
+def stack_columns(result: SimulationResult, names: Sequence[str]) -> np.ndarray:
+    """The columns ``names`` of ``result`` side by side, shape (rows, len(names))."""
     return np.column_stack([result.column(n) for n in names])
 
 
@@ -102,7 +103,7 @@ def shift_step_gauges(result: SimulationResult, design: ControllerDesign) -> np.
         return None
     if result.metadata.get("master") == "jacobi":  # the rows are not the controller's own steps there
         return None
-    x_hat, x_bar, u_bar = (_stack(result, names) for names in (sig.EST_STATE, sig.XBAR_STATE, sig.UBAR))
+    x_hat, x_bar, u_bar = (stack_columns(result, names) for names in (sig.EST_STATE, sig.XBAR_STATE, sig.UBAR))
     shifted = x_bar[:-1] @ design.A.T + u_bar[:-1] @ design.B.T
     g = gauge(design.sets["Phi"], x_hat[1:] - shifted)
     had_plan = np.round(result.column(sig.QP_STATUS)[:-1]) != STATUS_FALLBACK_LQR
@@ -145,7 +146,7 @@ def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol
     """
     if not sig.is_mpc(result) or not all(n in result for n in sig.XBAR_STATE):
         return None
-    dev = _stack(result, sig.TRUE_STATE) - _stack(result, sig.XBAR_STATE)
+    dev = stack_columns(result, sig.TRUE_STATE) - stack_columns(result, sig.XBAR_STATE)
     hs = phi_plus_v(design_for_run(design, result))
     with np.errstate(invalid="ignore"):
         v = np.max(dev @ hs.H.T - hs.h, axis=1)
@@ -170,9 +171,9 @@ def guarantee_checks(result: SimulationResult, design: ControllerDesign) -> dict
         ``v_gauge_max`` / ``v_outside_V`` (the same for the estimation error x_k − x̂_k w.r.t.
         V), ``within_design`` (both gauges ≤ 1 + 1e-9) and ``true_tube_violations``.
     """
-    xh = _stack(result, sig.EST_STATE)
-    x = _stack(result, sig.TRUE_STATE)
-    u = _stack(result, (sig.U_X, sig.U_Y))
+    xh = stack_columns(result, sig.EST_STATE)
+    x = stack_columns(result, sig.TRUE_STATE)
+    u = stack_columns(result, (sig.U_X, sig.U_Y))
     w = xh[1:] - xh[:-1] @ design.A.T - u[:-1] @ design.B.T
     gw = gauge(design.sets["W"], w)
     gv = gauge(design.sets["V"], x - xh)

@@ -75,7 +75,7 @@ from orchestrator.results import SimulationResult
 
 from . import signals as sig
 from .errors import AnalysisError
-from .guarantees import design_for_run, shift_step_gauges
+from .guarantees import design_for_run, shift_step_gauges, stack_columns
 
 __all__ = ["SCHEMA", "SETTLE_TIME", "SummaryError", "compare", "read_summary_json", "summarise_run",
            "tracking_error", "write_summary_json"]
@@ -94,10 +94,6 @@ def _require(result: SimulationResult, names: tuple[str, ...] | list[str]) -> No
     missing = [n for n in names if n not in result]
     if missing:
         raise SummaryError(f"the result lacks the column(s) {', '.join(missing)}")
-
-
-def _stack(result: SimulationResult, names: tuple[str, ...]) -> np.ndarray:
-    return np.column_stack([result.column(n) for n in names])
 
 
 def _row_violations(hs: HalfSpaces, z: np.ndarray) -> np.ndarray:
@@ -149,7 +145,7 @@ def tracking_error(result: SimulationResult, *, estimated: bool = False) -> np.n
     """
     position = sig.EST_POSITION if estimated else sig.TRUE_POSITION
     _require(result, (*position, *sig.REF_POSITION))
-    return _stack(result, position) - _stack(result, sig.REF_POSITION)
+    return stack_columns(result, position) - stack_columns(result, sig.REF_POSITION)
 
 
 def summarise_run(result: SimulationResult, design: ControllerDesign, *, controller: str,
@@ -201,15 +197,15 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
     mse_est_settled = float(np.mean(sq_est[settled])) if has_est and np.any(settled) else None
 
     X = design.sets["X"]
-    v_true = _row_violations(X, _stack(result, sig.TRUE_STATE))
-    taus = np.abs(_stack(result, sig.TAUS))
+    v_true = _row_violations(X, stack_columns(result, sig.TRUE_STATE))
+    taus = np.abs(stack_columns(result, sig.TAUS))
     with np.errstate(invalid="ignore"):
         over = np.any(~(taus <= design.tau_max + TOL), axis=1)
     violations = {
         "state_outside_X": _count_outside(v_true),
         "state_outside_X_max": _max_violation(v_true),
         "torque_over_limit": int(np.count_nonzero(over)),
-        "estimate_outside_X": _count_outside(_row_violations(X, _stack(result, sig.EST_STATE)))
+        "estimate_outside_X": _count_outside(_row_violations(X, stack_columns(result, sig.EST_STATE)))
         if has_est else None,
     }
 
@@ -223,12 +219,12 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         status = result.column(sig.QP_STATUS)
         qp_failures = int(np.count_nonzero(~(np.round(status) == sig.QP_SOLVED)))
         if has_est and all(n in result for n in sig.XBAR_STATE):
-            dev = _stack(result, sig.EST_STATE) - _stack(result, sig.XBAR_STATE)
+            dev = stack_columns(result, sig.EST_STATE) - stack_columns(result, sig.XBAR_STATE)
             tube_violations = _count_outside(_row_violations(design.sets["Phi"], dev))
     timing = sig.SOLVE_TIME if mpc and sig.SOLVE_TIME in result else sig.COMPUTE_TIME
     times = result.column(timing) if timing in result else np.zeros(0)
     compute = result.column(sig.COMPUTE_TIME) if sig.COMPUTE_TIME in result else np.zeros(0)
-    vel = _stack(result, (sig.TRUE_VX, sig.TRUE_VY))
+    vel = stack_columns(result, (sig.TRUE_VX, sig.TRUE_VY))
 
     def finite_max(x: np.ndarray) -> float | None:
         x = x[np.isfinite(x)]
