@@ -19,7 +19,8 @@ import numpy as np
 
 from . import signals as sig
 
-__all__ = ["QUANTILES", "format_campaign_table", "plot_mse_distribution", "summarise_campaign", "worst_sample"]
+__all__ = ["QUANTILES", "fault_figures", "format_campaign_table", "format_fault_table", "plot_mse_distribution",
+           "summarise_campaign", "worst_sample"]
 
 
 def _num(value: Any) -> float | None:
@@ -107,6 +108,51 @@ def _rate(rows: Sequence[Mapping[str, Any]], predicate) -> float | None:
     return sum(1 for r in rows if predicate(r)) / len(rows) if rows else None
 
 
+def _truthy(value: Any) -> bool:
+    return str(value) in ("1", "True", "true", "1.0")
+
+
+def fault_figures(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
+    """The sensor-fault figures of one controller's rows (None if the rows have no fault columns).
+
+    ``injected`` (samples whose injected fault acted during the run), ``detected``, ``false_alarms`` (detected
+    with nothing injected), ``missed`` (injected, never detected) and ``missed_by_kind``,
+    ``not_at_rest`` (detected, but the true TCP was not at rest at the end), ``outside_X``
+    (samples with the true state outside X at some row), and the quantiles of
+    ``detection_delay_s``, ``time_to_rest_s``, ``stopping_distance_m`` and
+    ``max_excursion_m`` over the detected samples.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        Campaign rows of one controller.
+
+    Returns
+    -------
+    dict or None
+    """
+    if not any("fault.detected" in r for r in rows):
+        return None
+    def was_injected(r: Mapping[str, Any]) -> bool:  # the fault acted (one timed after the run's end did not)
+        return _num(r.get("fault.injected_time_s")) is not None
+
+    injected = [r for r in rows if was_injected(r)]
+    detected = [r for r in rows if _truthy(r.get("fault.detected"))]
+    missed = [r for r in injected if not _truthy(r.get("fault.detected"))]
+    by_kind: dict[str, int] = {}
+    for r in missed:
+        by_kind[str(r.get("fault_injected"))] = by_kind.get(str(r.get("fault_injected")), 0) + 1
+    return {
+        "injected": len(injected), "detected": len(detected),
+        "false_alarms": sum(1 for r in detected if not was_injected(r)),
+        "missed": len(missed), "missed_by_kind": by_kind,
+        "not_at_rest": sum(1 for r in detected if _num(r.get("fault.time_to_rest_s")) is None),
+        "outside_X": sum(1 for r in rows if _positive(r, "violations.state_outside_X")),
+        **{key: _quantiles(_num(r.get(f"fault.{key}")) for r in detected)
+           for key in ("detection_delay_s", "time_to_rest_s", "stopping_distance_m", "max_excursion_m")},
+    }
+
+
 def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str, Any] | None = None
                        ) -> dict[str, Any]:
     """The campaign summary per controller.
@@ -123,7 +169,8 @@ def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str,
     over the completed samples [m²], ``worst_sample`` and, to locate where the guarantees
     stop holding, ``mass_ratio_first_*``: the smallest ``plant_mass_ratio`` of a sample
     outside the design / with a violation or an infeasible QP / failed, and
-    ``mass_ratio_last_clean`` the largest with none of those.
+    ``mass_ratio_last_clean`` the largest with none of those; ``faults``: the sensor-fault
+    figures (:func:`fault_figures`).
 
     Parameters
     ----------
@@ -178,6 +225,7 @@ def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str,
                 _first_mass_ratio(mine, lambda r: _violating(r) or _infeasible(r)),
             "mass_ratio_first_failed": _first_mass_ratio(mine, lambda r: r.get("status") != "ok"),
             "mass_ratio_last_clean": max(clean) if clean else None,
+            "faults": fault_figures(mine),
         }
     return {"schema": "rmpct-5r.campaign-summary/1", "controllers": per, "settings": dict(settings or {})}
 
@@ -206,7 +254,36 @@ def format_campaign_table(summary: Mapping[str, Any]) -> str:
     fmt = "  ".join(f"{{:<{w}}}" if i == 0 else f"{{:>{w}}}" for i, w in enumerate(widths))
     out = [fmt.format(*head), fmt.format(*("-" * w for w in widths))]
     out += [fmt.format(*line) for line in lines]
-    return "\n".join(out)
+    faults = format_fault_table(summary)
+    return "\n".join(out) + ("\n\n" + faults if faults else "")
+
+
+def _spread(q: Mapping[str, float] | None, scale: float = 1.0, digits: int = 0) -> str:
+    if not q:
+        return "-"
+    return "/".join(f"{scale * q[k]:.{digits}f}" for k in ("p50", "p95", "p100"))
+
+
+def format_fault_table(summary: Mapping[str, Any]) -> str:
+    """A plain-text table of the sensor-fault figures per controller ('' if the campaign has none)."""
+    head = ["controller", "injected", "detected", "false alarms", "missed", "outside X", "not at rest",
+            "delay ms p50/p95/max", "to rest ms p50/p95/max", "stop mm p50/p95/max"]
+    lines = []
+    for name, s in summary["controllers"].items():
+        f = s.get("faults")
+        if not f:
+            continue
+        missed = str(f["missed"]) + (" (" + ", ".join(f"{k} {v}" for k, v in sorted(f["missed_by_kind"].items()))
+                                      + ")" if f["missed"] else "")
+        lines.append([sig.label(name), str(f["injected"]), str(f["detected"]), str(f["false_alarms"]), missed,
+                      str(f["outside_X"]), str(f["not_at_rest"]), _spread(f["detection_delay_s"], 1e3),
+                      _spread(f["time_to_rest_s"], 1e3), _spread(f["stopping_distance_m"], 1e3)])
+    if not lines:
+        return ""
+    widths = [max(len(h), *(len(line[i]) for line in lines)) for i, h in enumerate(head)]
+    fmt = "  ".join(f"{{:<{w}}}" if i == 0 else f"{{:>{w}}}" for i, w in enumerate(widths))
+    return "\n".join([fmt.format(*head), fmt.format(*("-" * w for w in widths))]
+                     + [fmt.format(*line) for line in lines])
 
 
 def plot_mse_distribution(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike) -> Path:

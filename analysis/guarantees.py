@@ -21,6 +21,7 @@ import numpy as np
 
 from fmus.design.polytope import Polytope
 from fmus.runtime.control.design_data import ControllerDesign, HalfSpaces, compensated
+from fmus.runtime.control.stop import STOP_HOLDING
 from fmus.runtime.control.tube_mpc import STATUS_FALLBACK_LQR
 from orchestrator.results import SimulationResult
 
@@ -79,12 +80,31 @@ def design_for_run(design: ControllerDesign, names: Any) -> ControllerDesign:
     return compensated(design) if sig.is_compensated(names) else design
 
 
+def planned_rows(result: SimulationResult) -> np.ndarray:
+    """Rows on which the controller acted on its MPC plan: all but those of a standstill hold.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A run.
+
+    Returns
+    -------
+    np.ndarray
+        One bool per row (``controller.stopping`` != holding; all True without the column).
+    """
+    if sig.STOPPING not in result:
+        return np.ones(len(result), dtype=bool)
+    return np.round(result.column(sig.STOPPING)) != STOP_HOLDING
+
+
 def shift_step_gauges(result: SimulationResult, design: ControllerDesign) -> np.ndarray | None:
     """The gauges w.r.t. Φ of the shift step x̂(k+1) − (A x̄*(0|k) + B ū*(0|k)), one per step.
 
     Recursive feasibility rests on this membership: the shifted nominal plan is a feasible
     start for the next QP when the next estimate lies in its tube. A gauge ≤ 1 means inside.
-    Steps on which the controller had no plan (the LQR fallback) are left out (NaN).
+    Steps on which the controller had no plan (the LQR fallback) or solved no next QP (the
+    standstill hold after a controlled stop, :func:`planned_rows`) are left out (NaN).
 
     Parameters
     ----------
@@ -107,7 +127,8 @@ def shift_step_gauges(result: SimulationResult, design: ControllerDesign) -> np.
     shifted = x_bar[:-1] @ design.A.T + u_bar[:-1] @ design.B.T
     g = gauge(design.sets["Phi"], x_hat[1:] - shifted)
     had_plan = np.round(result.column(sig.QP_STATUS)[:-1]) != STATUS_FALLBACK_LQR
-    return np.where(had_plan, g, np.nan)
+    planned = planned_rows(result)
+    return np.where(had_plan & planned[:-1] & planned[1:], g, np.nan)
 
 
 _SUM_CACHE: dict[int, tuple[ControllerDesign, np.ndarray]] = {}
@@ -128,7 +149,7 @@ def phi_plus_v(design: ControllerDesign) -> HalfSpaces:
 
 
 def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol: float = 1e-9) -> int | None:
-    """Rows whose TRUE state x violates x̄*(0) ⊕ Φ_K ⊕ V.
+    """Rows whose TRUE state x violates x̄*(0) ⊕ Φ_K ⊕ V (rows with a plan in use, :func:`planned_rows`).
 
     Parameters
     ----------
@@ -150,7 +171,7 @@ def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol
     hs = phi_plus_v(design_for_run(design, result))
     with np.errstate(invalid="ignore"):
         v = np.max(dev @ hs.H.T - hs.h, axis=1)
-    return int(np.count_nonzero(~(v <= tol)))
+    return int(np.count_nonzero(~(v <= tol) & planned_rows(result)))
 
 
 def guarantee_checks(result: SimulationResult, design: ControllerDesign) -> dict[str, Any]:

@@ -34,8 +34,8 @@ key                        meaning
 ``infeasible_steps``       final value of ``controller.infeasible_steps`` (0 if absent)
 ``qp_failures``            rows with ``qp_status != 1`` (MPC only, else null)
 ``saturation_steps``       final value of the running ``controller.saturation_count``
-``tube_violations``        rows with x̂ − x̄*(0) ∉ Φ_K (H-rep, 1e-9 tolerance; MPC only):
-                           a constraint of the QP, 0 whenever the QP is feasible
+``tube_violations``        rows with x̂ − x̄*(0) ∉ Φ_K (H-rep, 1e-9 tolerance; MPC only; not
+                           the rows of a standstill hold): a QP constraint, 0 when feasible
 ``shift_step_failures``    steps with x̂(k+1) − (A x̄*(0|k) + B ū*(0|k)) ∉ Φ (gauge > 1 + 1e-9):
                            the hypothesis recursive feasibility rests on (MPC only;
                            steps without a plan are not counted)
@@ -49,6 +49,8 @@ key                        meaning
 ``max_abs_tau``            max over rows and joints of |tau_i| [N.m]
 ``max_speed``              max over rows of the true TCP speed sqrt(vx² + vy²) [m/s]
 ``max_abs_vx``, ``max_abs_vy``  max |vx|, |vy| of the true TCP [m/s]
+``fault``                  sensor fault and controlled stop (:func:`analysis.faults.fault_summary`);
+                           null without the estimator's fault columns
 ``settings``               the ``settings`` argument, passed through
 =========================  ==========================================================
 
@@ -75,7 +77,8 @@ from orchestrator.results import SimulationResult
 
 from . import signals as sig
 from .errors import AnalysisError
-from .guarantees import design_for_run, shift_step_gauges, stack_columns
+from .faults import fault_summary
+from .guarantees import design_for_run, planned_rows, shift_step_gauges, stack_columns
 
 __all__ = ["SCHEMA", "SETTLE_TIME", "SummaryError", "compare", "read_summary_json", "summarise_run",
            "tracking_error", "write_summary_json"]
@@ -219,7 +222,8 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         status = result.column(sig.QP_STATUS)
         qp_failures = int(np.count_nonzero(~(np.round(status) == sig.QP_SOLVED)))
         if has_est and all(n in result for n in sig.XBAR_STATE):
-            dev = stack_columns(result, sig.EST_STATE) - stack_columns(result, sig.XBAR_STATE)
+            planned = planned_rows(result)  # not during a standstill hold (no plan in use)
+            dev = stack_columns(result, sig.EST_STATE)[planned] - stack_columns(result, sig.XBAR_STATE)[planned]
             tube_violations = _count_outside(_row_violations(design.sets["Phi"], dev))
     timing = sig.SOLVE_TIME if mpc and sig.SOLVE_TIME in result else sig.COMPUTE_TIME
     times = result.column(timing) if timing in result else np.zeros(0)
@@ -263,6 +267,7 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         "max_speed": finite_max(np.hypot(vel[:, 0], vel[:, 1])),
         "max_abs_vx": finite_max(np.abs(vel[:, 0])),
         "max_abs_vy": finite_max(np.abs(vel[:, 1])),
+        "fault": fault_summary(result),
         "settings": dict(settings or {}),
     }
 

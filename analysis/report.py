@@ -30,6 +30,7 @@ from orchestrator.results import SimulationResult, read_csv
 from . import metrics, plots
 from . import signals as sig
 from .errors import AnalysisError
+from .fault_plots import plot_stops
 
 __all__ = ["ReportError", "FIGURES", "load_run", "write_report", "render_report", "format_comparison_table",
            "markdown_comparison_table"]
@@ -46,6 +47,8 @@ FIGURES = {
     "torques.png": "Actuator torques with the limit ±tau_max.",
     "speed.png": "True TCP velocity with the bounds of X and X̄.",
 }
+#: The figure of the controlled stops, drawn when a run detected a sensor fault.
+STOP_FIGURE = "stop.png"
 _HEADER = ["controller", "MSE true [m²]", "MSE est. [m²]", "MSE est. t≥0.5 s [m²]", "RMS err [mm]",
            "max err [mm]", "viol. X/τ/shift", "infeasible", "solve med [µs]", "solve p99 [µs]",
            "RMPC-T red. true [%]", "RMPC-T red. est. [%]"]
@@ -217,6 +220,35 @@ def _design_section(design: ControllerDesign) -> list[str]:
     return lines + [""]
 
 
+def _ms(value: Any) -> str:
+    return "–" if value is None else f"{1e3 * float(value):.0f}"
+
+
+def _fault_section(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """The sensor faults and controlled stops of the runs (nothing if no run had one)."""
+    faulty = [(n, s["fault"]) for n, s in summaries.items()
+              if s.get("fault") and (s["fault"].get("detected") or s["fault"].get("injected_time_s") is not None)]
+    if not faulty:
+        return []
+    lines = ["## Sensor faults and controlled stops", "",
+             "| controller | injected [s] | detected [s] | kind | joint | delay [ms] | stop from [s] | "
+             "to rest [ms] | stopping distance [mm] | max |p − p̂| after [mm] |",
+             "|:---|---:|---:|:---|---:|---:|---:|---:|---:|---:|"]
+    for name, f in faulty:
+        lines.append("| " + " | ".join([
+            sig.label(name), _fmt(f.get("injected_time_s"), ".3f"), _fmt(f.get("detection_time_s"), ".3f"),
+            f.get("kind") or "not detected", _fmt(f.get("joint"), "d"), _ms(f.get("detection_delay_s")),
+            _fmt(f.get("stop_time_s"), ".3f"), _ms(f.get("time_to_rest_s")),
+            _ms(f.get("stopping_distance_m")), _fmt(None if f.get("estimate_error_max_m") is None
+                                                    else 1e3 * f["estimate_error_max_m"], ".2f")]) + " |")
+    lines += ["", "- delay: detection minus the first step the injected fault acted on; to rest: from the "
+              "detection until the true TCP speed stays below 1 mm/s (– if it does not); docs/faults.md.", ""]
+    if any(f.get("detection_time_s") is not None for _, f in faulty):
+        caption = "True TCP speed and travel after the detected fault (controlled stop)."
+        lines += [f"![{caption}]({STOP_FIGURE})", "", f"*{caption}*", ""]
+    return lines
+
+
 def _markdown(title: str, design: ControllerDesign, summaries: Mapping[str, Mapping[str, Any]]) -> str:
     lines = [f"# Run report: {title}", "",
              "The controllers on the 5R parallel robot (FMI co-simulation, 10 ms steps). "
@@ -238,6 +270,7 @@ def _markdown(title: str, design: ControllerDesign, summaries: Mapping[str, Mapp
         lines += ["Further counts: " + "; ".join(
             f"{name}: {s.get('saturation_steps', 0)} saturated steps, QP failures {_fmt(s.get('qp_failures'), 'd')}"
             for name, s in other) + ".", ""]
+    lines += _fault_section(summaries)
     lines += ["## Figures", ""]
     for file, caption in FIGURES.items():
         lines += [f"![{caption}]({file})", "", f"*{caption}*", ""]
@@ -295,5 +328,6 @@ def render_report(run_dir: str | os.PathLike, design: ControllerDesign,
         plots.plot_errors(results, staging / "errors.png", summaries=summaries)
         plots.plot_torques(results, design, staging / "torques.png")
         plots.plot_speed(results, design, staging / "speed.png")
+        plot_stops(results, summaries, staging / STOP_FIGURE)
         (staging / REPORT_FILE).write_text(text)
     return run_dir / REPORT_FILE

@@ -67,6 +67,17 @@ U_Y = "controller.u_y"
 SATURATION_COUNT = "controller.saturation_count"  # running count of clipped steps
 COMPUTE_TIME = "controller.compute_time"  # [s] wall time of the step's control computation
 
+# The controlled stop on a sensor fault (every controller).
+STOPPING = "controller.stopping"  # fmus.runtime.control.stop.STOP_*: 0 tracking, 1 braking, 2 holding
+STOP_TIME = "controller.stop_time"  # [s] start of the stop, -1 none
+
+# The estimator's fault status (TcpEstimator; analysis.faults).
+FAULT_CODE = "estimator.fault_code"  # fmus.runtime.monitor.FAULT_* codes
+FAULT_JOINT = "estimator.fault_joint_detected"
+FAULT_TIME = "estimator.fault_time"  # [s] detection, -1 none
+FAULT_ANGLE_BOUND = "estimator.fault_angle_bound"  # [rad]
+FAULT_INJECTED_TIME = "estimator.fault_injected_time"  # [s] first act of an injected fault, -1 none
+
 # MPC-only controller outputs (RmpcT, RmpcTDC, Rmpc).
 XBAR_STATE = XBAR_X, XBAR_Y, XBAR_VX, XBAR_VY = columns("controller", ("xbar_x", "xbar_y", "xbar_vx", "xbar_vy"))
 UBAR = UBAR_X, UBAR_Y = columns("controller", ("ubar_x", "ubar_y"))

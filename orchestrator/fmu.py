@@ -440,6 +440,11 @@ class FMUInstance:
         refs = [self.value_reference(n) for n in names]
         return self._call_fmpy("fmi2GetReal", self._fmu.getReal if self._fmu else None, refs)
 
+    def get_integer(self, names: Sequence[str]) -> list[int]:
+        """fmi2GetInteger of the variables ``names``; raises as :meth:`set_real` does."""
+        refs = [self.value_reference(n) for n in names]
+        return self._call_fmpy("fmi2GetInteger", self._fmu.getInteger if self._fmu else None, refs)
+
     def set_parameters(self, values: Mapping[str, Any]) -> None:
         """Set start values by name, each with the setter of its declared type.
 

@@ -38,9 +38,11 @@ from fmus.runtime.control.ctc import ComputedTorqueController
 from fmus.runtime.control.design_data import ControllerDesign, compensated
 from fmus.runtime.control.linearisation import FeedbackLinearisation
 from fmus.runtime.control.tube_mpc import TubeMpcController
+from fmus.runtime.controller_slave import STATE_INPUTS
 from fmus.runtime.estimator import TcpStateEstimator
+from fmus.runtime.monitor import PlausibilityMonitor
 from fmus.runtime.plant import RobotPlant
-from fmus.runtime.reference import PREVIEW_STEPS, SinusoidalReference
+from fmus.runtime.reference import PREVIEW_STEPS, SinusoidalReference, preview_names
 from fmus.runtime.robot import IDENTIFIED, REAL, RobotParameters
 from orchestrator.scenario import model_description
 
@@ -200,17 +202,21 @@ def time_slave_steps(fmu: Path, kind: str, parameters: dict, inputs: list[str], 
     return np.array(times)
 
 
-def _direct_block(kind: str, design: ControllerDesign, parameters: dict,
-                  step: float) -> Callable[[int, np.ndarray], object]:
-    """The in-process logic of a block as ``f(k, input_row)``, inputs in the FMU's order."""
+def _direct_block(kind: str, design: ControllerDesign, parameters: dict, step: float,
+                  inputs: list[str]) -> Callable[[int, np.ndarray], object]:
+    """The in-process logic of a block as ``f(k, input_row)``, the row's entries named by ``inputs``."""
     model = RobotParameters.from_mapping({**IDENTIFIED.as_dict(), **design.identified})
+    index = {name: i for i, name in enumerate(inputs)}
+    state_at = [index[n] for n in STATE_INPUTS if n in index]
+    preview_at = [index[n] for n in preview_names(PREVIEW_STEPS) if n in index]
     linearisation = FeedbackLinearisation(model, design.tau_max)
     if kind in ("RmpcT", "Rmpc", "RmpcTDC"):
         controller = TubeMpcController(compensated(design) if kind == "RmpcTDC" else design, preview=kind != "Rmpc",
                                        feedforward=bool(parameters.get("feedforward", 1)))
 
         def mpc(k, row):
-            x_hat, preview = np.array(row[:4]), np.array(row[4:]).reshape(6, PREVIEW_STEPS + 1)
+            x_hat = np.array([row[i] for i in state_at])
+            preview = np.array([row[i] for i in preview_at]).reshape(6, PREVIEW_STEPS + 1)
             s = controller.make_step(x_hat, preview)
             return linearisation.torque(*x_hat, *s.u)
         return mpc
@@ -219,8 +225,8 @@ def _direct_block(kind: str, design: ControllerDesign, parameters: dict,
                                        bool(parameters.get("feedforward", 1)))
 
         def ctc_step(k, row):
-            preview = np.array(row[4:]).reshape(6, PREVIEW_STEPS + 1)
-            return ctc.make_step(tuple(row[:4]), tuple(preview[:, 0]))
+            preview = np.array([row[i] for i in preview_at]).reshape(6, PREVIEW_STEPS + 1)
+            return ctc.make_step(tuple(row[i] for i in state_at), tuple(preview[:, 0]))
         return ctc_step
     if kind == "Plant5R":
         plant = RobotPlant(REAL.with_values(**{k: v for k, v in parameters.items() if k in REAL.as_dict()}),
@@ -228,7 +234,14 @@ def _direct_block(kind: str, design: ControllerDesign, parameters: dict,
         return lambda k, row: plant.step(row[0], row[1], step)
     if kind == "TcpEstimator":
         estimator = TcpStateEstimator(IDENTIFIED)
-        return lambda k, row: estimator.estimate(*row)
+        monitor = PlausibilityMonitor(estimator.resolution, design.monitor_jerk_bound)
+        joints = [index[n] for n in ("q1", "q2", "dq1", "dq2")]
+
+        def estimate(k, row):
+            q1, q2, dq1, dq2 = (row[i] for i in joints)
+            readings = (estimator.quantise(q1), estimator.quantise(q2))
+            return estimator.state_from_joints(*monitor.update(k * step, readings, (dq1, dq2)))
+        return estimate
     if kind == "Reference":
         reference = SinusoidalReference(**{k: float(v) for k, v in parameters.items()
                                            if k in SinusoidalReference.__dataclass_fields__})
@@ -315,7 +328,8 @@ def _time_block(comp, kind: str, design: ControllerDesign, result, step: float, 
     for _ in range(repeats):  # interleaved, so a drift of the machine's speed hits all three
         fmi.append(time_fmu_steps(comp.fmu, parameters, inputs, rows, step, 1))
         slave.append(time_slave_steps(comp.fmu, kind, parameters, inputs, rows, step, 1, resources))
-        direct.append(time_direct(functools.partial(_direct_block, kind, design, parameters, step), rows, 1))
+        direct.append(time_direct(functools.partial(_direct_block, kind, design, parameters, step, inputs),
+                                  rows, 1))
     entry = {"fmi": _stats(np.concatenate(fmi)), "slave_in_process": _stats(np.concatenate(slave)),
              "in_process": _stats(np.concatenate(direct))}
     entry["fmi_overhead_ratio"] = entry["fmi"]["median_us"] / entry["slave_in_process"]["median_us"]

@@ -13,9 +13,10 @@ module supplies them for the 5R scenario, plus the summary and figures:
 The campaign's summary, table and figure come from its rows (:mod:`analysis.campaign`).
 
 Randomness. Sample ``i`` of a campaign with seed ``s`` draws everything from
-``numpy.random.SeedSequence([s, i])``, spawned into four independent streams (plant
-parameters, initial position, encoder, reference): a sample is reproducible on its own, and
-changing one group's bounds does not change the values drawn for the others.
+``numpy.random.SeedSequence([s, i])``, spawned into five independent streams (plant
+parameters, initial position, encoder, reference, and the sensor fault of ``sweep --faults``):
+a sample is reproducible on its own, and changing one group's bounds (or adding the faults)
+does not change the values drawn for the others.
 
 Perturbation models (bounds; ``docs/campaign.md`` explains the choice):
 
@@ -28,6 +29,9 @@ Perturbation models (bounds; ``docs/campaign.md`` explains the choice):
     whole figure (phase_x += φ f_x / f_slow, phase_y += φ f_y / f_slow: the scenario's path,
     started at another point of it; independent phases would move the Lissajous figure into
     the cut corners of the workspace, where the reference is not admissible).
+``nominal`` (none)
+    the scenario as it is (ideal encoder, no phase shift): with ``--faults`` a campaign over
+    the fault alone.
 ``beyond`` (past the designed uncertainty)
     as ``design``, but every mass and inertia × k · (1 + U(−2 %, +2 %)) with one factor
     k ~ U(1, 5) per sample: the campaign maps where the guarantees stop holding.
@@ -63,6 +67,7 @@ from fmus.runtime.robot import REAL
 from orchestrator.results import SimulationResult
 
 from .errors import RobotCosimError
+from .fault_campaign import FaultModel, injected_fault
 from .preflight import InadmissibleReferenceError, check_reference, reference_of
 from .system import design_for_scenario
 
@@ -119,6 +124,11 @@ MODELS: dict[str, PerturbationModel] = {
         "beyond", "past the designed uncertainty: masses and inertias × k (1 ± 2 %), k ~ U(1, 5); "
                   "the rest as 'design'",
         mass_rel=(-0.02, 0.02), inertia_rel=(-0.02, 0.02), common_scale=(1.0, 5.0)),
+    "nominal": PerturbationModel(
+        "nominal", "no perturbation: the scenario's robot, start, ideal encoder and reference (with --faults: "
+                   "the fault alone varies)",
+        mass_rel=(0.0, 0.0), inertia_rel=(0.0, 0.0), length_abs=(0.0, 0.0), start_offset=0.0,
+        encoder_counts=(0,), phase_range=(0.0, 0.0)),
 }
 
 
@@ -160,12 +170,13 @@ class BoundPerturbation:
     start: tuple[float, float]
     phases: tuple[float, float] = (0.0, 0.0)
     frequencies: tuple[float, float] = (1.0, 1.0)
+    faults: FaultModel | None = None
 
     def __call__(self, sample_id: int, seed: int) -> dict[str, dict[str, Any]]:
         """The parameter overrides ``{component: {parameter: value}}`` of one sample."""
         m = self.model
-        plant_rng, start_rng, encoder_rng, reference_rng = (
-            np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), int(sample_id)]).spawn(4))
+        plant_rng, start_rng, encoder_rng, reference_rng, fault_rng = (
+            np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), int(sample_id)]).spawn(5))
         scale = 1.0 if m.common_scale is None else float(plant_rng.uniform(*m.common_scale))
         plant: dict[str, Any] = {}
         for names, (lo, hi) in ((MASS_NAMES, m.mass_rel), (INERTIA_NAMES, m.inertia_rel)):
@@ -183,12 +194,16 @@ class BoundPerturbation:
         positive = [f for f in self.frequencies if f > 0.0]
         slow = min(positive) if positive else 1.0
         phase = [math.fmod(p0 + phi * f / slow, 2.0 * math.pi) for p0, f in zip(self.phases, self.frequencies)]
+        estimator: dict[str, Any] = {"counts_per_revolution": counts}
+        if self.faults is not None:
+            estimator.update(self.faults.draw(fault_rng))
         return {self.plant: plant,
-                self.estimator: {"counts_per_revolution": counts},
+                self.estimator: estimator,
                 self.reference: {"phase_x": phase[0], "phase_y": phase[1]}}
 
 
-def perturbation_for(scenario: Any, model: str | PerturbationModel = "design") -> BoundPerturbation:
+def perturbation_for(scenario: Any, model: str | PerturbationModel = "design",
+                     faults: FaultModel | None = None) -> BoundPerturbation:
     """Bind ``model`` to ``scenario``: the picklable perturbation of a campaign.
 
     Nominal plant values: the real robot's parameter set with the scenario's plant parameters
@@ -200,6 +215,9 @@ def perturbation_for(scenario: Any, model: str | PerturbationModel = "design") -
         Must run ``Plant5R.fmu``, ``TcpEstimator.fmu`` and ``Reference.fmu``.
     model : str or PerturbationModel
         A name of :data:`MODELS` or a model.
+    faults : FaultModel, optional
+        Inject one sensor fault per sample (:mod:`robot_cosim.fault_campaign`), on the
+        scenario's step, the fault times capped 0.5 s before its stop time.
 
     Returns
     -------
@@ -228,7 +246,15 @@ def perturbation_for(scenario: Any, model: str | PerturbationModel = "design") -
     return BoundPerturbation(model, plant, component_of(scenario, ESTIMATOR_FMU),
                              component_of(scenario, REFERENCE_FMU), nominal, (float(x), float(y)),
                              (reference.phase_x, reference.phase_y),
-                             (reference.frequency_x, reference.frequency_y))
+                             (reference.frequency_x, reference.frequency_y),
+                             None if faults is None else _fault_model_for(faults, scenario))
+
+
+def _fault_model_for(faults: FaultModel, scenario: Any) -> FaultModel:
+    """``faults`` on the scenario's step, its fault times capped 0.5 s before the stop time."""
+    lo, hi = faults.time_range
+    hi = max(scenario.start_time, min(hi, scenario.stop_time - 0.5))
+    return dataclasses.replace(faults, step_size=scenario.step_size, time_range=(min(lo, hi), hi))
 
 
 # --------------------------------------------------------------------------------------
@@ -253,7 +279,9 @@ _DROPPED_SUMMARY_KEYS = ("schema", "controller", "settings", "solve_time_source"
 class SampleMetrics:
     """``evaluate`` of a campaign: the flattened run summary plus :func:`guarantee_checks`.
 
-    Also ``plant_mass_ratio`` (total mass of the sample's plant / that of the real robot
+    Also ``fault_injected`` / ``fault_injected_joint`` (the sensor fault the sample injects,
+    :func:`robot_cosim.fault_campaign.injected_fault`), ``plant_mass_ratio`` (total mass of
+    the sample's plant / that of the real robot
     the design was made for) and ``reference_admissible`` (the sample's reference passes
     :func:`robot_cosim.preflight.check_reference`). The design is read from ``design_path``
     once per process.
@@ -276,6 +304,10 @@ class SampleMetrics:
         row.update(guarantee_checks(result, design))
         parameters = context.get("parameters", {})
         scenario = context.get("scenario")
+        row["fault_injected"], row["fault_injected_joint"] = "none", 0
+        if scenario is not None:
+            estimator = dict(parameters.get(component_of(scenario, ESTIMATOR_FMU), {}))
+            row["fault_injected"], row["fault_injected_joint"] = injected_fault(estimator)
         real = design.raw.get("real") or REAL.as_dict()
         row["plant_mass_ratio"] = None
         row["reference_admissible"] = None

@@ -212,6 +212,7 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
     from orchestrator import sweep
 
     from .campaign import SampleMetrics, perturbation_for
+    from .fault_campaign import FaultModel
 
     if args.samples < 1:
         raise CommandError(f"--samples must be at least 1, got {args.samples}")
@@ -224,9 +225,15 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CommandError(f"--out {out} is a file, not a folder")
+    faults = None
+    if args.faults:
+        try:
+            faults = FaultModel() if args.faults == "all" else FaultModel(kinds=tuple(args.faults.split(",")))
+        except ValueError as exc:
+            raise CommandError(f"--faults: {exc}") from None
     system = _system(args, log)
     scenario, variants = system.scenario, system.variants
-    perturb = perturbation_for(scenario, args.perturbation)
+    perturb = perturbation_for(scenario, args.perturbation, faults)
     fmu_files = sorted({c.fmu for v in (scenario.variants or [None])
                         for c in scenario.with_variant(v).components.values()})
     missing = [str(f) for f in fmu_files if not f.is_file()]
@@ -239,6 +246,7 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
         "step_size": scenario.step_size, "master": scenario.master,
         "seed": args.seed,
         "perturbation": perturb.model.bounds(),
+        **({"faults": perturb.faults.bounds()} if perturb.faults is not None else {}),
         "fmus_sha256": sweep.file_digest(fmu_files),
         "design_sha256": sweep.file_digest([system.design_path]),
     }
@@ -253,7 +261,7 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
         f"a local Dask cluster of {args.workers or os.cpu_count() or 1} worker process(es)"
     log(f"Campaign: {args.samples} sample(s) x {len(variants)} controller(s) "
         f"({', '.join(v or 'run' for v in variants)}), {scenario.stop_time - scenario.start_time:g} s each, "
-        f"perturbation '{perturb.model.name}', seed {args.seed}, on {where}")
+        f"perturbation '{perturb.model.name}'{' with sensor faults' if faults else ''}, seed {args.seed}, on {where}")
     started = time.perf_counter()
     progress = Progress("sweep")
     with sweep.open_client(args.workers, args.scheduler) as client:
@@ -265,7 +273,9 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
         "sample_id", "variant", "status", "error", "mpc", "mse", "mse_estimated", "mse_estimated_settled",
         "violations.state_outside_X", "violations.torque_over_limit", "infeasible_steps", "qp_failures",
         "tube_violations", "shift_step_failures", "shift_step_gauge_max", "true_tube_violations", "within_design",
-        "reference_admissible", "saturation_steps", "w_gauge_max", "v_gauge_max", "plant_mass_ratio"))
+        "reference_admissible", "saturation_steps", "w_gauge_max", "v_gauge_max", "plant_mass_ratio",
+        "fault_injected", "fault.injected_time_s", "fault.detected", "fault.detection_delay_s",
+        "fault.time_to_rest_s", "fault.stopping_distance_m", "fault.max_excursion_m"))
     timing = {"cluster_start_s": connected - started, "warmup_s": outcome.warmup_s,
               "samples_s": outcome.samples_s, "samples_per_s": outcome.samples_per_s}
     summary = summarise_campaign(rows, settings={

@@ -45,6 +45,29 @@ def test_short_run_writes_signals_summaries_plots_and_report(project_fmus, tmp_p
     assert "RMPC-T" in proc.stdout and "CTC" in proc.stdout
 
 
+def test_stuck_encoder_scenario_reports_the_fault_and_the_stop(project_fmus, tmp_path):
+    out = tmp_path / "stuck"
+    proc = run_cli(ROOT / "robot_cosim" / "scenarios" / "stuck_encoder.toml", "--stop-time", "3",
+                   "--controller", "rmpct,ctc", "--out", out, "--fmu-dir", project_fmus, "--no-build")
+    assert proc.returncode == 0, proc.stderr
+    for controller in ("rmpct", "ctc"):
+        fault = json.loads((out / controller / "summary.json").read_text())["fault"]
+        assert fault["detected"] and fault["joint"] == 1 and fault["kind"] == "inconsistent"
+        assert abs(fault["injected_time_s"] - 2.37) < 1e-9 and fault["detection_delay_s"] <= 0.05
+        assert fault["time_to_rest_s"] is not None and fault["time_to_rest_s"] <= 0.5
+    report = (out / "report.md").read_text()
+    assert "## Sensor faults and controlled stops" in report and "(stop.png)" in report
+    assert (out / "stop.png").is_file()
+
+
+def test_a_run_without_faults_has_no_fault_section(project_fmus, tmp_path):
+    out = tmp_path / "plain"
+    proc = run_cli("--stop-time", "0.2", "--controller", "rmpct", "--out", out, "--fmu-dir", project_fmus,
+                   "--no-build")
+    assert proc.returncode == 0, proc.stderr
+    assert "Sensor faults" not in (out / "report.md").read_text() and not (out / "stop.png").exists()
+
+
 def _scenario_text(**replacements):
     text = default_scenario().read_text()
     for old, new in replacements.items():

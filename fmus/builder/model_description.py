@@ -26,6 +26,7 @@ UNIT_EXPONENTS: dict[str, dict[str, int]] = {
     "m/s": {"m": 1, "s": -1},
     "m/s2": {"m": 1, "s": -2},
     "rad/s": {"rad": 1, "s": -1},
+    "rad/s3": {"rad": 1, "s": -3},
     "N.m": {"kg": 1, "m": 2, "s": -2},
     "kg.m2": {"kg": 1, "m": 2},
     "1/s": {"s": -1},

@@ -58,7 +58,7 @@ class FmuSpec:
 
 FMU_SPECS: tuple[FmuSpec, ...] = (
     FmuSpec("Plant5R", "fmu_plant5r.py", capabilities=FMU_STATE),
-    FmuSpec("TcpEstimator", "fmu_tcp_estimator.py", capabilities=FMU_STATE),
+    FmuSpec("TcpEstimator", "fmu_tcp_estimator.py", needs_design=True, capabilities=FMU_STATE),
     FmuSpec("Reference", "fmu_reference.py", capabilities=FMU_STATE),
     FmuSpec("RmpcT", "fmu_rmpct.py", needs_design=True, capabilities=FMU_STATE),
     FmuSpec("RmpcTDC", "fmu_rmpctdc.py", needs_design=True, capabilities=FMU_STATE),

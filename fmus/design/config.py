@@ -4,7 +4,9 @@
 is documented there), overlays an optional user TOML file and an optional mapping of
 overrides, and returns a validated, immutable :class:`DesignConfig`. Any problem (unknown
 section or key, wrong type, value out of range, unreadable file) raises
-:class:`DesignError` naming the key.
+:class:`DesignError` naming the key. (A little over 400 lines: one frozen dataclass per
+configuration section, with its attributes documented, beside the one loader that validates
+them all; split, the sections would lose the loader that checks their keys together.)
 """
 
 from __future__ import annotations
@@ -91,6 +93,35 @@ class CompensatedConfig:
 
 
 @dataclass(frozen=True)
+class MonitorConfig:
+    """The sensor-fault monitor's and the controlled stop's design (section ``[monitor]``).
+
+    Attributes
+    ----------
+    jerk_samples : int
+        Samples (position in the polygon, velocity in the speed box, torque in the
+        τ_max box) of the joint jerk under held torque.
+    jerk_margin : float
+        Factor (>= 1) on the sampled maximum: the bound J the estimator's monitor uses.
+    stop_fraction : float
+        The controlled stop decelerates at this fraction (0, 1] of Ū's inner box.
+    hold_kp : float
+        Position gain [1/s²] of the standstill hold after the stop (>= 0).
+    hold_after : float
+        Seconds from the braking reference's rest to the standstill hold (>= 0).
+    seed : int
+        Seed of the jerk sampling.
+    """
+
+    jerk_samples: int
+    jerk_margin: float
+    stop_fraction: float
+    hold_kp: float
+    hold_after: float
+    seed: int
+
+
+@dataclass(frozen=True)
 class DesignConfig:
     """Validated design configuration (SI units; weights are diagonals).
 
@@ -119,6 +150,7 @@ class DesignConfig:
     w_margin: float
     sampling: SamplingConfig
     compensated: CompensatedConfig
+    monitor: MonitorConfig
 
     @property
     def working_mode_signs(self) -> tuple[int, int]:
@@ -150,6 +182,7 @@ class DesignConfig:
             "sets": {"lambda": self.lam, "epsilon": self.epsilon, "w_margin": self.w_margin},
             "sampling": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(s).items()},
             "compensated": {k: [] if v is None else list(v) for k, v in asdict(self.compensated).items()},
+            "monitor": asdict(self.monitor),
         }
 
 
@@ -367,4 +400,11 @@ def load_design_config(path: str | Path | None = None,
         w_margin=_number(data, "sets", "w_margin", 1.0),
         sampling=sampling,
         compensated=_compensated(data),
+        monitor=MonitorConfig(
+            jerk_samples=_integer(data, "monitor", "jerk_samples", 100),
+            jerk_margin=_number(data, "monitor", "jerk_margin", 1.0),
+            stop_fraction=_number(data, "monitor", "stop_fraction", 0.0, 1.0, low_open=True),
+            hold_kp=_number(data, "monitor", "hold_kp", 0.0),
+            hold_after=_number(data, "monitor", "hold_after", 0.0, 10.0),
+            seed=_integer(data, "monitor", "seed", 0)),
     )

@@ -31,6 +31,7 @@ from .invariant_sets import (
     decoupled_zonotope_halfspaces,
     minimal_rpi_outer_approximation,
 )
+from .monitor_bounds import MonitorBounds, monitor_bounds
 from .polytope import Polytope
 from .robot_sets import (
     DisturbanceSetResult,
@@ -77,6 +78,9 @@ class Design:
         What the computations of Φ_K and Ω report.
     compensated : CompensatedDesign
         The disturbance-compensated RMPC-T's gains, weights and sets (:mod:`.compensated`).
+    monitor : MonitorBounds
+        The sensor-fault monitor's jerk bound and the controlled stop's deceleration
+        (:mod:`.monitor_bounds`).
     info : dict
         Figures of every step, as plain JSON data (``design.json``'s ``info``).
     """
@@ -107,6 +111,7 @@ class Design:
     rpi: RpiResult
     omega: TrackingSetResult
     compensated: CompensatedDesign
+    monitor: MonitorBounds
     info: dict
 
     @property
@@ -202,6 +207,9 @@ def run_design(config: DesignConfig | None = None,
 
     phi_hull = rpi.zonotope.interval_hull_half_widths()
     ubar_box = Ubar.largest_inner_box_half_widths(np.ones(2), center=np.zeros(2))
+    say("sampling the joint jerk bound of the sensor-fault monitor")
+    monitor = monitor_bounds(c, ubar_box)
+    lap("monitor")
     info = _plain({
         "c2d_mismatch": c2d_mismatch,
         "spectral_radius_A_BK": rho,
@@ -240,7 +248,7 @@ def run_design(config: DesignConfig | None = None,
     })
     return Design(c, A, B, K, P, np.diag(c.Q), np.diag(c.R), np.diag(c.T), M_x, M_u,
                   X_res.X, V_res.V, W_res.W, U_res.U, Phi, Xbar, Ubar, omega.polytope, rpi.zonotope,
-                  X_res, V_res, U_res, W_res, rpi, omega, compensated, info)
+                  X_res, V_res, U_res, W_res, rpi, omega, compensated, monitor, info)
 
 
 def design_document(design: Design) -> dict[str, Any]:
@@ -273,6 +281,7 @@ def design_document(design: Design) -> dict[str, Any]:
         "assembly_mode": c.assembly_mode_sign,
         "info": design.info,
         "compensated": compensated_document(design.compensated),
+        "monitor": design.monitor.to_dict(),
     })
 
 
@@ -324,6 +333,10 @@ def format_summary(design: Design) -> str:
         f"{info['samples']['U_positions']} U positions, {info['samples']['W']} W "
         f"({info['samples']['W_skipped']} skipped)",
         _compensated_summary(design),
+        f"  monitor: joint jerk bound J = {design.monitor.joint_jerk_bound:.4g} rad/s^3 (sampled max "
+        f"{design.monitor.sampled_max:.4g} x {c.monitor.jerk_margin:g}, {design.monitor.samples} samples; "
+        f"allowance {c.Ts ** 3 * design.monitor.joint_jerk_bound / 12:.3g} rad per step); stop deceleration "
+        f"{design.monitor.stop_deceleration:.4g} m/s^2",
         "  timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in info["timings_s"].items())
         + f" (total {sum(info['timings_s'].values()):.1f} s)",
     ]

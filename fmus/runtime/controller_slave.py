@@ -1,9 +1,12 @@
 """The interface every controller FMU shares: estimated state and preview in, torques out.
 
-Inputs: ``x_hat, y_hat, vx_hat, vy_hat`` and the reference preview (``x_ref_0 ..
-ay_ref_3``, see :mod:`fmus.runtime.reference`). Outputs: ``tau1, tau2``, the virtual input ``u_x,
-u_y`` and diagnostics. The design file embedded as a resource supplies the defaults of the
-torque limit and the identified model.
+Inputs: ``x_hat, y_hat, vx_hat, vy_hat``, the reference preview (``x_ref_0 ..
+ay_ref_3``, see :mod:`fmus.runtime.reference`) and the estimator's ``fault_time``. Outputs:
+``tau1, tau2``, the virtual input ``u_x, u_y`` and diagnostics. The design file embedded as
+a resource supplies the defaults of the torque limit, the identified model and the stop's
+deceleration. On a detected sensor fault (``fault_time >= 0``) every controller tracks the
+braking reference of :mod:`fmus.runtime.control.stop` instead of the preview, and stays
+stopped.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 
 from .control.design_data import compensated, load_design
 from .control.linearisation import FeedbackLinearisation
+from .control.stop import STOP_BRAKING, STOP_HOLDING, ControlledStop
 from .control.tube_mpc import STATUS_FALLBACK_LQR, STATUS_FALLBACK_SHIFTED, STATUS_OPTIMAL, TubeMpcController
 from .reference import PREVIEW_STEPS, preview_names
 from .robot import IDENTIFIED, PARAMETER_INFO, RobotParameters
@@ -54,19 +58,137 @@ class ControllerSlave(SlaveBase):
         for name in self.preview_inputs:
             quantity, _, j = name.rsplit("_", 2)
             self.add_real(name, "input", _PREVIEW_UNITS[quantity], f"reference {quantity} at t + {j} steps")
+        self.add_real("fault_time", "input", "s", "time a sensor fault was detected (negative: none); "
+                      "on a fault the controller brings the robot to a controlled stop", -1.0)
         self.add_real("tau1", "output", "N.m", "torque command of joint 1 (saturated at tau_max)")
         self.add_real("tau2", "output", "N.m", "torque command of joint 2 (saturated at tau_max)")
         self.add_real("u_x", "output", "m/s2", "applied virtual input (TCP acceleration) along x")
         self.add_real("u_y", "output", "m/s2", "applied virtual input (TCP acceleration) along y")
         self.add_integer("saturation_count", "output", "1", "steps whose torque had to be clipped at tau_max")
         self.add_real("compute_time", "output", "s", "wall time of this step's control computation")
+        self.add_integer("stopping", "output", "1", f"controlled stop after a sensor fault (latched): 0 tracking the "
+                         f"reference, {STOP_BRAKING} braking, {STOP_HOLDING} holding still (the MPC's plan not in use)")
+        self.add_real("stop_time", "output", "s", "time the controlled stop started (-1: none)", -1.0)
         self.add_real("tau_max", "parameter", "N.m", "torque limit of each actuator", self.design.tau_max)
+        self.add_real("stop_deceleration", "parameter", "m/s2", "deceleration of the controlled stop on a "
+                      "sensor fault (the design's: a fraction of Ubar's inner box)", self.design.stop_deceleration)
+        self.add_real("hold_kp", "parameter", "1/s2", "position gain of the standstill hold after the stop "
+                      "(the design's)", self.design.hold_kp)
+        self.add_real("hold_kd", "parameter", "1/s", "velocity gain of the standstill hold (the design's K)",
+                      -float(self.design.K[0][2]))
+        self.add_real("hold_after", "parameter", "s", "time from the braking reference's rest to the standstill "
+                      "hold (the design's)", self.design.hold_after)
         names = IDENTIFIED.as_dict()
         identified = IDENTIFIED.with_values(**{k: v for k, v in self.design.identified.items() if k in names})
         for name, value in identified.as_dict().items():
             unit, text = PARAMETER_INFO[name]
             self.add_real(f"model_{name}", "parameter", unit, f"identified model: {text}", value)
         self.linearisation = None
+        self.stop = None
+        self.controller = None
+
+    def exit_initialization_mode(self) -> None:
+        """Build the feedback linearisation, the stop and the control law from the parameters."""
+        self.linearisation = self.build_linearisation()
+        self.stop = self.build_stop()
+        self.build_controller()
+
+    def build_stop(self) -> ControlledStop:
+        """The controlled stop from the parameters (``stop_deceleration``, ``hold_*``)."""
+        return ControlledStop(self.stop_deceleration, self.hold_kp, self.hold_kd, self.hold_after)
+
+    def build_controller(self) -> None:
+        """Build ``self.controller`` from the parameters (the linearisation is built)."""
+        raise NotImplementedError
+
+    def controller_state(self) -> Any:
+        """The control law's dynamic state, as JSON types."""
+        raise NotImplementedError
+
+    def restore_controller(self, state: Any) -> None:
+        """Put :meth:`controller_state`'s output back (the linearisation is rebuilt)."""
+        raise NotImplementedError
+
+    def get_internal_state(self) -> dict[str, Any]:
+        """The stop's and the control law's dynamic state.
+
+        Returns
+        -------
+        dict
+            ``{"stop": state, "controller": state}``, both ``None`` before initialisation.
+            Counters and diagnostics are variables and restored as such.
+        """
+        if self.controller is None:
+            return {"stop": None, "controller": None}
+        return {"stop": self.stop.get_state(), "controller": self.controller_state()}
+
+    def set_internal_state(self, internal: dict[str, Any]) -> None:
+        """Rebuild from the restored parameters and put the dynamic state back.
+
+        Parameters
+        ----------
+        internal : dict
+            From :meth:`get_internal_state`.
+        """
+        if internal["controller"] is None:
+            self.controller = self.linearisation = self.stop = None
+            return
+        self.linearisation = self.build_linearisation()  # from the restored parameters
+        self.stop = self.build_stop()
+        self.stop.set_state(internal["stop"])
+        self.restore_controller(internal["controller"])
+
+    def reference_preview(self, current_time: float, x_hat: Sequence[float]) -> np.ndarray:
+        """The preview to track: the reference's, or the braking reference after a sensor fault.
+
+        A ``fault_time`` that is not negative (a time, or NaN: a broken fault signal) starts
+        the controlled stop from ``x_hat``; it stays latched.
+
+        Parameters
+        ----------
+        current_time : float
+            Time of the step [s].
+        x_hat : sequence of float
+            Estimated state ``(x, y, vx, vy)``.
+
+        Returns
+        -------
+        np.ndarray
+            Shape ``(6, N+1)``, rows x, y, vx, vy, ax, ay.
+        """
+        if not self.stop.active:
+            if self.fault_time < 0.0:
+                return self.read_preview()
+            self.stop.start(current_time, tuple(x_hat))
+            self.stopping, self.stop_time = STOP_BRAKING, current_time
+            x_stop, y_stop = self.stop.stop_point
+            self.log(f"t = {current_time:.6g} s: sensor fault (detected at t = {self.fault_time:.6g} s); "
+                     f"controlled stop at ({x_stop:.4f}, {y_stop:.4f}) m in {self.stop.braking_time:.3f} s")
+        return self.stop.preview(current_time, self.design.Ts, PREVIEW_STEPS)
+
+    def hold_still(self, current_time: float, x_hat: Sequence[float], started: float) -> bool:
+        """Apply the standstill hold if the stop has reached it (then the step is done).
+
+        Parameters
+        ----------
+        current_time : float
+            Time of the step [s].
+        x_hat : sequence of float
+            Estimated state ``(x, y, vx, vy)``.
+        started : float
+            ``time.perf_counter()`` at the start of the step.
+
+        Returns
+        -------
+        bool
+            Whether the hold's torque was applied.
+        """
+        if not self.stop.holding(current_time):
+            return False
+        ux, uy = self.stop.hold_input(tuple(x_hat))
+        self.stopping = STOP_HOLDING
+        self.apply_torque(x_hat, ux, uy, started)
+        return True
 
     def build_linearisation(self) -> FeedbackLinearisation:
         """Feedback linearisation from the current parameter values.
@@ -192,38 +314,18 @@ class TubeMpcSlave(ControllerSlave):
         if self.uses_preview:
             self.add_integer("feedforward", "parameter", "1",
                              "1: previewed velocity/acceleration as stage targets; 0: steady-state targets only", 1)
-        self.controller = None
 
-    def exit_initialization_mode(self) -> None:
-        """Build the feedback linearisation and the MPC from the parameters."""
-        self.linearisation = self.build_linearisation()
+    def build_controller(self) -> None:
+        """Build the MPC from the parameters."""
         self.controller = TubeMpcController(self.design, preview=self.uses_preview,
                                             feedforward=bool(getattr(self, "feedforward", 0)))
 
-    def get_internal_state(self) -> dict[str, Any]:
-        """The MPC's dynamic state (previous plan, DAQP working set, fallback count).
+    def controller_state(self) -> dict[str, Any]:
+        """The MPC's dynamic state (previous plan, DAQP working set, fallback count)."""
+        return self.controller.get_state()
 
-        Returns
-        -------
-        dict
-            ``{"controller": state}``, ``None`` before initialisation. Counters and
-            diagnostics are variables and restored as such.
-        """
-        return {"controller": None if self.controller is None else self.controller.get_state()}
-
-    def set_internal_state(self, internal: dict[str, Any]) -> None:
-        """Rebuild the MPC from the restored parameters and put its dynamic state back.
-
-        Parameters
-        ----------
-        internal : dict
-            ``{"controller": state or None}``, from :meth:`get_internal_state`.
-        """
-        state = internal["controller"]
-        if state is None:
-            self.controller = self.linearisation = None
-            return
-        self.linearisation = self.build_linearisation()  # from the restored parameters
+    def restore_controller(self, state: dict[str, Any]) -> None:
+        """Rebuild the MPC if its variant changed and put its dynamic state back."""
         feedforward = bool(getattr(self, "feedforward", 0)) and self.uses_preview
         if self.controller is None or self.controller.feedforward != feedforward:
             self.controller = TubeMpcController(self.design, preview=self.uses_preview,
@@ -242,7 +344,10 @@ class TubeMpcSlave(ControllerSlave):
         """
         started = time.perf_counter()
         x_hat = self.read_state()
-        result = self.controller.make_step(x_hat, self.read_preview())
+        preview = self.reference_preview(current_time, x_hat)
+        if self.hold_still(current_time, x_hat, started):
+            return
+        result = self.controller.make_step(x_hat, preview)
         self.xbar_x, self.xbar_y, self.xbar_vx, self.xbar_vy = result.x_bar0
         self.ubar_x, self.ubar_y = result.u_bar0
         self.theta_x, self.theta_y = result.theta0

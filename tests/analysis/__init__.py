@@ -65,6 +65,7 @@ def synthetic_design_dict() -> dict:
         "identified": {"L1": 0.8},
         "workspace": {"polygon": polygon, "speed_max": SPEED_MAX},
         "info": {"note": "synthetic design for the analysis tests"},
+        "monitor": {"joint_jerk_bound": 4.0e4, "stop_deceleration": 30.0, "hold_kp": 100.0, "hold_after": 0.1},
     }
 
 

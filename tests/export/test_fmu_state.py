@@ -64,7 +64,17 @@ def plant_inputs(k):
 
 
 def estimator_inputs(k):
+    """Rates that do not match the angles' motion: the monitor detects a fault at once."""
     x, y, vx, vy = 0.1 * math.sin(3 * k * TS), 0.95 + 0.05 * math.cos(2 * k * TS), 0.3, -0.1
+    q = inverse_kinematics(REAL, x, y)
+    return dict(zip(("q1", "q2", "dq1", "dq2"), (*q, *joint_rates(REAL, x, y, vx, vy, *q))))
+
+
+def consistent_estimator_inputs(k):
+    """A motion whose rates match its angles: the monitor stays healthy until a fault is injected."""
+    t = k * TS
+    x, y = 0.1 * math.sin(3 * t), 0.95 + 0.05 * math.cos(2 * t)
+    vx, vy = 0.3 * math.cos(3 * t), -0.1 * math.sin(2 * t)
     q = inverse_kinematics(REAL, x, y)
     return dict(zip(("q1", "q2", "dq1", "dq2"), (*q, *joint_rates(REAL, x, y, vx, vy, *q))))
 
@@ -83,14 +93,25 @@ def controller_inputs(k):
             **dict(zip(preview_names(), preview.reshape(-1)))}
 
 
+def stopping_controller_inputs(k):
+    """The controller inputs with a sensor fault reported from step START - 3: the stop is in the state."""
+    return {**controller_inputs(k), "fault_time": 0.1 if k >= START - 3 else -1.0}
+
+
+#: FMU[:case] -> (inputs, parameters of the first instance, of the second).
 CASES = {
     "Plant5R": (plant_inputs, {"x0": 0.05, "y0": 0.95}, {"x0": -0.1, "y0": 1.0}),
     "TcpEstimator": (estimator_inputs, {"counts_per_revolution": 4096}, {}),
+    "TcpEstimator:stuck": (consistent_estimator_inputs,
+                           {"counts_per_revolution": 65536, "fault_joint": 2, "fault_stuck_after": (START - 4) * TS},
+                           {}),
     "Reference": (lambda k: {}, {"amplitude_x": 0.25, "ramp_time": 0.5}, {}),
     "RmpcT": (controller_inputs, {}, {"feedforward": 0}),
     "Rmpc": (controller_inputs, {}, {}),
     "RmpcTDC": (controller_inputs, {}, {"feedforward": 0}),
     "Ctc": (controller_inputs, {"kp": 400.0, "kd": 40.0, "feedforward": 0}, {"feedforward": 1}),
+    "RmpcT:stop": (stopping_controller_inputs, {}, {}),
+    "Ctc:stop": (stopping_controller_inputs, {}, {"stop_kp": 100.0}),
 }
 
 
@@ -108,9 +129,10 @@ def stepper(s, variables, inputs):
     return step, [v.name for v in outputs if v.type == "Real"] + [v.name for v in outputs if v.type == "Integer"]
 
 
-@pytest.mark.parametrize("model", list(CASES))
-def test_restore_and_deserialise_continue_bit_for_bit(project_fmus, model):
-    inputs, parameters, other_parameters = CASES[model]
+@pytest.mark.parametrize("case", list(CASES))
+def test_restore_and_deserialise_continue_bit_for_bit(project_fmus, case):
+    inputs, parameters, other_parameters = CASES[case]
+    model, _, kind = case.partition(":")
     fmu = project_fmus / f"{model}.fmu"
     with slave(fmu, f"{model}_a", parameters) as (s, md, variables):
         assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
@@ -130,6 +152,12 @@ def test_restore_and_deserialise_continue_bit_for_bit(project_fmus, model):
     if model == "RmpcTDC":  # the disturbance estimate's memory travels with the state
         assert saved["internal"]["controller"]["disturbance"] is not None
         assert any(row[names.index("dhat_x")] != 0.0 for row in first), "the estimate was never exercised"
+    if kind == "stuck":  # the monitor detected the fault before the snapshot: its degraded track travels
+        assert saved["internal"]["monitor"]["status"][0] == 1 and saved["internal"]["monitor"]["joints"][1][4]
+        assert saved["internal"]["faults"]["stuck_value"] is not None
+    if kind == "stop":  # the controlled stop started before the snapshot
+        assert saved["internal"]["stop"]["start_time"] is not None
+        assert {row[names.index("stopping")] for row in first} == {1, 2}  # braking, then the standstill hold
     if model in ("RmpcT", "Rmpc", "RmpcTDC"):
         assert saved["internal"]["controller"]["active_set"], "snapshot with an empty working set"
         assert saved["internal"]["controller"]["previous"] is not None

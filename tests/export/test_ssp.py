@@ -97,7 +97,8 @@ def test_archive_holds_the_system_exactly_as_the_orchestrator_runs_it(exported, 
                                for name, v in comp.parameters.items()}
     connections = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
                    for c in system.find(q("ssd", "Connections"))]
-    assert connections == expand_connections(scenario, mds) and len(connections) == 4 + 4 + 24 + 2
+    # plant → estimator (q, dq), estimator → controller (x̂ and fault_time), reference → controller, controller → plant
+    assert connections == expand_connections(scenario, mds) and len(connections) == 4 + (4 + 1) + 24 + 2
     experiment = root.find(q("ssd", "DefaultExperiment"))
     assert float(experiment.get("startTime")) == 0.0 and float(experiment.get("stopTime")) == STOP_TIME
     fixed = experiment.find(f".//{q('osp', 'FixedStepAlgorithm')}")

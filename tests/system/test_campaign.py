@@ -28,6 +28,7 @@ from robot_cosim.campaign import (
     perturbation_for,
 )
 from robot_cosim.cli import main as orchestrator_main
+from robot_cosim.fault_campaign import FaultModel, injected_fault
 
 from .conftest import paper_scenario
 
@@ -63,6 +64,55 @@ def test_design_perturbation_is_reproducible_bounded_and_per_group(project_fmus)
     assert wider(5, 7)["plant"]["m_c"] == perturb(5, 7)["plant"]["m_c"]
     assert wider(5, 7)["plant"]["L1"] != perturb(5, 7)["plant"]["L1"]
     assert wider(5, 7)["estimator"] == perturb(5, 7)["estimator"]
+
+
+def test_fault_family_draws_one_fault_per_sample_without_moving_the_other_draws(project_fmus):
+    scenario = paper_scenario(project_fmus)
+    plain, faulty = perturbation_for(scenario, "design"), perturbation_for(scenario, "design", FaultModel())
+    kinds = set()
+    for sid in range(80):
+        p, q = plain(sid, 3), faulty(sid, 3)
+        assert q["plant"] == p["plant"] and q["reference"] == p["reference"]  # the fault has its own stream
+        assert q["estimator"]["counts_per_revolution"] == p["estimator"]["counts_per_revolution"]
+        est = q["estimator"]
+        assert set(est) == {"counts_per_revolution", "fault_joint", "fault_stuck_after", "fault_drop_every",
+                            "fault_noise_after", "fault_noise_std", "fault_noise_seed", "fault_jump_at",
+                            "fault_jump_size"}  # every sample the same columns
+        kind, joint = injected_fault(est)
+        kinds.add(kind)
+        times = [est[k] for k in ("fault_stuck_after", "fault_noise_after", "fault_jump_at") if est[k] >= 0]
+        if kind == "drop":
+            assert times == [] and 0.5 <= 0.01 * est["fault_drop_every"] <= 5.5 and joint == 0
+        else:
+            assert len(times) == 1 and 0.5 <= times[0] <= 5.5 and joint in (1, 2)
+        if kind == "noise":
+            assert 1e-3 <= est["fault_noise_std"] <= 3e-2
+        if kind == "jump":
+            assert 0.01 <= abs(est["fault_jump_size"]) <= 0.1
+    assert kinds == {"stuck", "drop", "noise", "jump"}
+    stuck_only = perturbation_for(scenario, "nominal", FaultModel(kinds=("stuck",)))
+    assert {injected_fault(stuck_only(s, 0)["estimator"])[0] for s in range(20)} == {"stuck"}
+    short = perturbation_for(paper_scenario(project_fmus, stop_time=2.0), "design", FaultModel())
+    assert all(max(v for k, v in short(s, 0)["estimator"].items() if k.endswith(("_after", "_at")))
+               <= 1.5 for s in range(40))  # capped 0.5 s before the stop time
+    with pytest.raises(ValueError, match="stuk"):
+        FaultModel(kinds=("stuk",))
+
+
+def test_sweep_with_faults_reports_them(project_fmus, tmp_path):
+    out = tmp_path / "faults"
+    cmd = _command(project_fmus, out, "--samples", "4", "--controller", "rmpct", "--workers", "1",
+                   "--stop-time", "1.5", "--faults", "stuck,jump")
+    proc = _run(cmd)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = _raw_rows(out / sweep.CSV_NAME)
+    assert {r["fault_injected"] for r in rows} <= {"stuck", "jump"}
+    for r in rows:  # each fault acts before the (shortened) end and is detected
+        assert r["fault.detected"] == "1" and r["violations.state_outside_X"] == "0", r
+    f = json.loads((out / "summary.json").read_text())["controllers"]["rmpct"]["faults"]
+    assert f["injected"] == f["detected"] == 4 and f["false_alarms"] == 0 and f["missed"] == 0
+    assert "false alarms" in proc.stdout and "sensor faults" in proc.stdout
+    assert json.loads((out / "campaign.json").read_text())["identity"]["faults"]["kinds"] == ["stuck", "jump"]
 
 
 def test_beyond_perturbation_scales_every_mass_together(project_fmus):
@@ -271,6 +321,7 @@ def test_killed_worker_loses_no_sample_and_a_rerun_completes(project_fmus, tmp_p
     (["missing.toml", "--samples", "2"], "does not exist"),
     (["--samples", "2", "--stop-time", "0.005"], "stop_time"),
     (["--samples", "2", "--scheduler", "not-an-address"], "cannot connect to the Dask scheduler"),
+    (["--samples", "2", "--faults", "stuck,wobble"], "--faults: unknown fault kind(s) wobble"),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(project_fmus, tmp_path, capsys, args, message):
     out = tmp_path / "campaign"

@@ -1,10 +1,11 @@
 """Faults and limits, each with the behaviour documented in docs/faults.md.
 
-- a stuck encoder (TcpEstimator ``fault_stuck_after``): not detected by the controllers;
-  the true TCP runs away while x̂ looks fine, and the plant stops the run at the edge of its
-  reach (SimulationError naming the plant and the time; the partial result is summarised);
-- a dropped sample (``fault_drop_every``): the estimate is held one step; the realised
-  disturbance leaves W (outside the design), the MPC runs stay feasible and in X;
+- sensor faults (TcpEstimator fault injection): the plausibility monitor detects a stuck
+  encoder of either joint, a jump, a noisy encoder and a lost measurement; every controller
+  brings the robot to a controlled stop inside X within the torque limit, and the run
+  completes with the fault in the summary; with the monitor off (the paper's system) a stuck
+  encoder drives the robot out of its reach;
+- bad fault parameters are refused at initialisation, naming the parameter;
 - torque saturation (the controllers' ``tau_max`` below what the reference needs): the
   torque is clipped (``saturation_count`` > 0), never exceeds the limit, the run ends;
 - a plant beyond the designed uncertainty (masses and inertias × 1.5 and × 5): the
@@ -17,16 +18,19 @@ import numpy as np
 import pytest
 
 from analysis import signals as sig
+from analysis.faults import REST_SPEED
 from analysis.metrics import summarise_run
 from fmus.runtime.robot import REAL, inverse_kinematics, joint_rates
 from orchestrator.master import CoSimulation, SimulationError
 from robot_cosim.campaign import INERTIA_NAMES, MASS_NAMES, guarantee_checks
+from robot_cosim.system import SCENARIO_DIR, read_scenario
 from tests.conftest import fmu_instance
 
 from .conftest import paper_scenario
 
 INPUTS = ["q1", "q2", "dq1", "dq2"]
 OUTPUTS = ["x_hat", "y_hat", "vx_hat", "vy_hat"]
+VARIANTS = ["rmpct", "rmpc", "ctc", "ctc-nff", "rmpct-dc"]
 
 
 def _measurements(k):
@@ -45,32 +49,68 @@ def _estimates(inst, steps=8):
     return np.array(out)
 
 
-def test_estimator_faults_are_off_by_default_and_act_through_fmi(project_fmus, tmp_path):
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, name="healthy") as est:
+def test_fault_injection_is_off_by_default_and_acts_through_fmi(project_fmus, tmp_path):
+    raw = {"monitor": 0}  # the injection itself, not what the monitor makes of it
+    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, raw, name="healthy") as est:
         healthy = _estimates(est)
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {"fault_stuck_after": 0.03}, name="stuck") as est:
+    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {**raw, "fault_stuck_after": 0.03},
+                      name="stuck") as est:
         stuck = _estimates(est)
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {"fault_drop_every": 3}, name="drop") as est:
+    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {**raw, "fault_drop_every": 3}, name="drop") as est:
         dropped = _estimates(est)
+    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {**raw, "fault_jump_at": 0.03, "fault_joint": 2,
+                                                               "fault_jump_size": 0.01}, name="jump") as est:
+        jumped = _estimates(est)
     assert np.all(np.diff(healthy[:, 0]) > 0.004)  # x̂ follows the TCP
     np.testing.assert_array_equal(stuck[:3], healthy[:3])  # healthy before 0.03 s
     assert not np.allclose(stuck[4:], healthy[4:], atol=1e-4)  # q1 frozen from t = 0.03 s
     for k in range(8):  # steps 3 and 6 hold the previous estimate, the others are fresh
         np.testing.assert_array_equal(dropped[k], dropped[k - 1] if k in (3, 6) else healthy[k])
+    np.testing.assert_array_equal(jumped[:3], healthy[:3])
+    assert np.all(np.hypot(*(jumped[3:, :2] - healthy[3:, :2]).T) > 1e-3)  # 0.01 rad on q2: millimetres
 
 
-def test_estimator_rejects_bad_fault_parameters(project_fmus, tmp_path):
+@pytest.mark.parametrize("parameter, value", [
+    ("fault_stuck_after", -0.5), ("fault_jump_at", -2.0), ("fault_noise_after", float("inf")),
+    ("fault_drop_every", 1), ("fault_drop_every", -1), ("fault_joint", 3), ("fault_joint", 0),
+    ("fault_noise_std", 0.0), ("monitor_jerk_bound", -1.0), ("monitor", 2)])
+def test_estimator_rejects_bad_fault_parameters(project_fmus, tmp_path, parameter, value):
     from orchestrator.fmu import FMUError
 
-    with pytest.raises(FMUError, match="fault_drop_every"):
-        with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {"fault_drop_every": -1}):
+    with pytest.raises(FMUError, match=parameter):
+        with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {parameter: value}):
             pass
 
 
-def _run(project_fmus, design, variant, parameters, stop_time=None):
-    """(result, summary, error) of the paper scenario with ``parameters`` overrides."""
+@pytest.mark.parametrize("counts", [0, 2 ** 16])
+def test_a_non_finite_reading_is_a_reported_fault_not_an_fmi_error(project_fmus, tmp_path, counts):
+    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {"counts_per_revolution": counts}) as est:
+        for k in range(3):
+            est.set_real(INPUTS, _measurements(k))
+            est.do_step(0.01 * k, 0.01)
+        est.set_real(INPUTS, [float("nan"), *_measurements(3)[1:]])
+        est.do_step(0.03, 0.01)  # succeeds: q1 carried on by its rate
+        assert est.get_integer(["fault_code", "fault_joint_detected"]) == [2, 1]
+        assert est.get_real(["fault_time"]) == [pytest.approx(0.03)]
+        assert all(np.isfinite(est.get_real(OUTPUTS)))
+        est.set_real(INPUTS, [float("nan"), _measurements(4)[1], float("nan"), _measurements(4)[3]])
+        with pytest.raises(Exception, match="neither its angle"):  # nothing left for joint 1: the step fails
+            est.do_step(0.04, 0.01)
+
+
+def test_controller_rejects_a_bad_stop_deceleration(project_fmus, tmp_path):
+    from orchestrator.fmu import FMUError
+
+    with pytest.raises(FMUError, match="stop_deceleration"):
+        with fmu_instance(project_fmus, "RmpcT", tmp_path, {"stop_deceleration": 0.0}):
+            pass
+
+
+def _run(project_fmus, design, variant, parameters, stop_time=None, scenario=None):
+    """(result, summary, error) of the paper (or another) scenario with ``parameters`` overrides."""
     error = None
-    with CoSimulation(paper_scenario(project_fmus, stop_time), variant=variant) as cs:
+    sc = paper_scenario(project_fmus, stop_time) if scenario is None else scenario
+    with CoSimulation(sc, variant=variant) as cs:
         for component, values in parameters.items():
             cs.set_parameters(component, values)
         cs.initialise()
@@ -82,32 +122,102 @@ def _run(project_fmus, design, variant, parameters, stop_time=None):
     return result, summary, error
 
 
-@pytest.mark.parametrize("variant", ["rmpct", "rmpc"])
-def test_stuck_encoder_is_not_detected_and_the_plant_stops_the_run(project_fmus, design, variant):
-    result, summary, error = _run(project_fmus, design, variant, {"estimator": {"fault_stuck_after": 1.0}})
-    assert error is not None, "the run was expected to stop when the robot leaves its reach"
-    assert error.component == "plant" and error.function == "fmi2DoStep"
-    assert 1.0 < error.time < 2.0, error.time
-    assert "out of reach" in str(error)
-    # the controllers keep believing x̂ (nothing flags the frozen q1); the true TCP leaves X
-    assert summary["violations"]["state_outside_X"] > 0
-    assert summary["max_error"] > 0.1
-    print(f"{variant}: stuck encoder at 1.0 s -> run stopped at t = {error.time:.2f} s; rows outside X "
-          f"{summary['violations']['state_outside_X']}, max error {summary['max_error']:.3f} m, "
-          f"infeasible {summary['infeasible_steps']}")
+def _transient(project_fmus):
+    return read_scenario(SCENARIO_DIR / "transient.toml", project_fmus)
 
 
-@pytest.mark.parametrize("variant", ["rmpct", "rmpc"])
-def test_dropped_samples_leave_the_design_but_the_mpc_copes(project_fmus, design, variant):
-    result, summary, error = _run(project_fmus, design, variant, {"estimator": {"fault_drop_every": 5}})
-    checks = guarantee_checks(result, design)
+# stuck times spread over the run, not on the reference's symmetric points
+_STUCK = {"paper": (0.5, 2.37, 4.11, 5.5), "transient": (1.03, 3.31)}
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+@pytest.mark.parametrize("scenario", ["paper", "transient"])
+def test_stuck_encoder_is_detected_and_the_robot_stopped_inside_X(project_fmus, design, variant, scenario):
+    sc = paper_scenario(project_fmus) if scenario == "paper" else _transient(project_fmus)
+    worst = {"delay": 0.0, "to_rest": 0.0, "excursion": 0.0}
+    for joint in (1, 2):
+        for t_fault in _STUCK[scenario]:
+            result, summary, error = _run(project_fmus, design, variant,
+                                          {"estimator": {"fault_stuck_after": t_fault, "fault_joint": joint}},
+                                          scenario=sc)
+            f = summary["fault"]
+            where = f"{variant} {scenario} joint {joint} stuck at {t_fault} s"
+            assert error is None and len(result) == sc.n_steps, where  # the run completes
+            assert f["detected"] and f["kind"] == "inconsistent" and f["joint"] == joint, (where, f)
+            assert f["injected_time_s"] == pytest.approx(t_fault, abs=0.0051), (where, f)
+            assert 0.0 <= f["detection_delay_s"] <= 0.05 + 1e-9, (where, f)
+            assert f["stop_time_s"] == pytest.approx(f["detection_time_s"]), (where, f)  # stopped at once
+            assert f["time_to_rest_s"] is not None and f["time_to_rest_s"] <= 0.5, (where, f)
+            assert f["final_speed"] < REST_SPEED, (where, f)  # and stays at rest
+            assert summary["violations"]["state_outside_X"] == 0, (where, summary["violations"])
+            assert summary["violations"]["torque_over_limit"] == 0, where
+            if summary["mpc"]:
+                assert summary["qp_failures"] == 0, where
+            worst = {"delay": max(worst["delay"], f["detection_delay_s"]),
+                     "to_rest": max(worst["to_rest"], f["time_to_rest_s"]),
+                     "excursion": max(worst["excursion"], f["max_excursion_m"])}
+    print(f"{variant} {scenario}: stuck encoders detected within {1e3 * worst['delay']:.0f} ms, at rest within "
+          f"{1e3 * worst['to_rest']:.0f} ms, travelled at most {1e3 * worst['excursion']:.0f} mm; 0 rows outside X")
+
+
+def test_a_stuck_encoder_at_a_turning_point_is_detected_once_observable(project_fmus, design):
+    """The hardest case the stuck campaign found: joint 1 frozen as it slows down to turn.
+
+    Each step's motion stays below the monitor's allowance ε = h³J/12 for 60 ms, so no
+    reading contradicts its rate; the fault counts as observable once the frozen reading is
+    off the true angle by more than ε, and it must be detected within 50 ms of that.
+    """
+    t_fault = 4.538914871149325
+    result, summary, error = _run(project_fmus, design, "rmpct",
+                                  {"estimator": {"fault_stuck_after": t_fault, "fault_joint": 1}})
+    eps = 0.01 ** 3 * design.monitor_jerk_bound / 12.0
+    t, q = result.time, result.column(sig.Q1)
+    k0 = int(np.searchsorted(t, t_fault - 1e-9))
+    offset = np.abs(q[k0:] - q[k0])
+    observable = t[k0 + int(np.argmax(offset > eps))]
+    detected = summary["fault"]["detection_time_s"]
+    assert error is None and summary["fault"]["joint"] == 1
+    assert summary["fault"]["detection_delay_s"] > 0.05  # slower than 50 ms from the injection ...
+    assert 0.0 <= detected - observable <= 0.05 + 1e-9, (observable, detected)  # ... not from observability
+    assert summary["violations"]["state_outside_X"] == 0
+
+
+def test_without_the_monitor_a_stuck_encoder_drives_the_robot_out_of_reach(project_fmus, design):
+    """The paper's system (no plausibility check): the controllers track a wrong x̂."""
+    result, summary, error = _run(project_fmus, design, "rmpct",
+                                  {"estimator": {"fault_stuck_after": 1.0, "monitor": 0}})
+    assert error is not None and error.component == "plant" and error.function == "fmi2DoStep"
+    assert 1.0 < error.time < 2.0 and "out of reach" in str(error)
+    assert summary["violations"]["state_outside_X"] > 0 and summary["max_error"] > 0.1
+    assert not summary["fault"]["detected"]
+    print(f"monitor off: stuck encoder at 1.0 s -> run stopped at t = {error.time:.2f} s; rows outside X "
+          f"{summary['violations']['state_outside_X']}, max error {summary['max_error']:.3f} m")
+
+
+@pytest.mark.parametrize("variant", ["rmpct", "ctc"])
+@pytest.mark.parametrize("fault, kind", [
+    ({"fault_drop_every": 123}, "lost"),
+    ({"fault_jump_at": 2.0, "fault_jump_size": -0.03, "fault_joint": 2}, "inconsistent"),
+    ({"fault_noise_after": 3.0, "fault_noise_std": 0.01, "fault_joint": 1}, "inconsistent")])
+def test_dropped_jumping_and_noisy_encoders_end_in_a_controlled_stop(project_fmus, design, variant, fault, kind):
+    result, summary, error = _run(project_fmus, design, variant, {"estimator": fault})
+    f = summary["fault"]
     assert error is None and len(result) == 600
-    assert checks["w_gauge_max"] > 1.0  # a stale x̂ is a disturbance the design did not plan for
-    assert not checks["within_design"]
+    assert f["detected"] and f["kind"] == kind, f
+    assert f["detection_delay_s"] <= 0.05 + 1e-9, f
+    assert f["time_to_rest_s"] is not None and f["time_to_rest_s"] <= 0.5, f
     assert summary["violations"]["state_outside_X"] == 0 and summary["violations"]["torque_over_limit"] == 0
-    assert summary["infeasible_steps"] == 0 and summary["qp_failures"] == 0
-    print(f"{variant}: every 5th sample dropped -> w gauge {checks['w_gauge_max']:.1f}, MSE {summary['mse']:.3g}, "
-          f"0 violations, 0 infeasible")
+    print(f"{variant} {fault}: detected ({kind}) after {1e3 * f['detection_delay_s']:.0f} ms, at rest after "
+          f"{1e3 * f['time_to_rest_s']:.0f} ms, stopping distance {1e3 * f['stopping_distance_m']:.0f} mm")
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_no_false_alarm_on_the_shipped_scenarios(project_fmus, design, variant):
+    for sc in (paper_scenario(project_fmus), _transient(project_fmus)):
+        result, summary, error = _run(project_fmus, design, variant, {}, scenario=sc)
+        assert error is None and not summary["fault"]["detected"], summary["fault"]
+        assert summary["fault"]["stop_time_s"] is None
+        assert np.all(result.column(sig.STOPPING) == 0)
 
 
 @pytest.mark.parametrize("variant", ["rmpct", "ctc"])

@@ -106,6 +106,13 @@ class ControllerDesign:
     disturbance_bound : tuple of float or None
         D̄ [m/s²] per axis of the compensated variant's disturbance estimate; ``None`` for the
         paper's controllers.
+    monitor_jerk_bound : float
+        J [rad/s³], the joint jerk bound of the estimator's plausibility monitor.
+    stop_deceleration : float
+        Deceleration [m/s²] of the controllers' controlled stop on a sensor fault.
+    hold_kp, hold_after : float
+        Position gain [1/s²] of the standstill hold after the stop, and its delay [s] after
+        the braking reference's rest.
     """
 
     Ts: float
@@ -126,6 +133,10 @@ class ControllerDesign:
     raw: Mapping[str, Any]
     variant: str = PAPER
     disturbance_bound: tuple[float, ...] | None = None
+    monitor_jerk_bound: float = math.nan
+    stop_deceleration: float = math.nan
+    hold_kp: float = math.nan
+    hold_after: float = math.nan
 
 
 class DesignFileError(FmusError, ValueError):
@@ -155,9 +166,13 @@ def design_from_dict(data: Mapping[str, Any]) -> ControllerDesign:
     try:
         mats = {name: np.array(data[name], dtype=float) for name in MATRIX_NAMES}
         sets = {name: _half_spaces(data["sets"][name]) for name in SET_NAMES}
+        monitor = data["monitor"]
         return ControllerDesign(Ts=float(data["Ts"]), horizon=int(data["horizon"]), lam=float(data["lambda"]),
                                 tau_max=float(data["tau_max"]), sets=sets,
-                                identified=dict(data["identified"]), raw=data, **mats)
+                                identified=dict(data["identified"]), raw=data,
+                                monitor_jerk_bound=float(monitor["joint_jerk_bound"]),
+                                stop_deceleration=float(monitor["stop_deceleration"]),
+                                hold_kp=float(monitor["hold_kp"]), hold_after=float(monitor["hold_after"]), **mats)
     except KeyError as exc:
         raise DesignFileError(f"design file lacks the key {exc.args[0]!r}") from None
 

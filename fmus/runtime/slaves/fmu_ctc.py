@@ -17,7 +17,7 @@ class Ctc(ControllerSlave):
     """
 
     description = ("CTC: tau = D_hat (a_ref + Kd e' + Kp e) + H_hat with the identified 5R model, "
-                   "saturated at tau_max")
+                   "saturated at tau_max; on a sensor fault a controlled stop with the design's gain K")
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -26,46 +26,45 @@ class Ctc(ControllerSlave):
         self.add_real("kd", "parameter", "1/s", "derivative gain (2 zeta omega_n)", gains.get("kd", 56.0))
         self.add_integer("feedforward", "parameter", "1", "1: add the reference acceleration; 0: feedback only",
                          int(gains.get("feedforward", 1)))
-        self.controller = None
+        # the stop's gains: the design's tube gain K (u = K x), a well-damped sampled loop (spectral
+        # radius of A + BK 0.67 with the default design); the tracking gains need not be (omega_n =
+        # 100 1/s at 10 ms puts a pole of the sampled double integrator at -1)
+        kp_stop, kd_stop = -float(self.design.K[0][0]), -float(self.design.K[0][2])
+        self.add_real("stop_kp", "parameter", "1/s2", "proportional gain of the controlled stop (the design's K)",
+                      kp_stop)
+        self.add_real("stop_kd", "parameter", "1/s", "derivative gain of the controlled stop (the design's K)",
+                      kd_stop)
+        self.stop_law = None
 
-    def exit_initialization_mode(self) -> None:
-        """Build the feedback linearisation and the controller from the parameters."""
-        self.require_finite(("kp", "kd"), what="parameter")
-        self.linearisation = self.build_linearisation()
+    def build_controller(self) -> None:
+        """Build the controller from the gains."""
+        self.require_finite(("kp", "kd", "stop_kp", "stop_kd"), what="parameter")
         self.controller = ComputedTorqueController(self.linearisation, self.kp, self.kd, bool(self.feedforward))
+        self.stop_law = ComputedTorqueController(self.linearisation, self.stop_kp, self.stop_kd, True)
 
-    def get_internal_state(self) -> dict[str, Any]:
-        """Stateless between steps (the saturation count is a variable): only whether it was built.
+    def controller_state(self) -> dict[str, Any]:
+        """Stateless between steps (the saturation count is a variable): an empty state."""
+        return {}
 
-        Returns
-        -------
-        dict
-            ``{"initialised": bool}``.
-        """
-        return {"initialised": self.controller is not None}
-
-    def set_internal_state(self, internal: dict[str, Any]) -> None:
-        """Rebuild the controller from the restored parameters if it had been built.
-
-        Parameters
-        ----------
-        internal : dict
-            ``{"initialised": bool}``, from :meth:`get_internal_state`.
-        """
-        self.controller = self.linearisation = None
-        if internal["initialised"]:
-            self.exit_initialization_mode()  # rebuilt from the restored parameters
+    def restore_controller(self, state: Any) -> None:
+        """Rebuild the controller from the restored parameters."""
+        self.build_controller()
 
     def step(self, current_time: float, step_size: float) -> None:
-        """One CTC step on the estimated state and the reference's first preview point.
+        """One CTC step on the estimated state and the first point of the reference (or the stop).
 
         Parameters
         ----------
-        current_time, step_size : float
+        current_time : float
+            Time of the step [s].
+        step_size : float
             Unused: the control law is static.
         """
         started = time.perf_counter()
         x_hat = self.read_state()
-        preview = self.read_preview()
-        ux, uy = self.controller.virtual_input(x_hat, tuple(preview[:, 0].tolist()))
+        preview = self.reference_preview(current_time, x_hat)
+        if self.hold_still(current_time, x_hat, started):
+            return
+        law = self.stop_law if self.stop.active else self.controller
+        ux, uy = law.virtual_input(x_hat, tuple(preview[:, 0].tolist()))
         self.apply_torque(x_hat, ux, uy, started)

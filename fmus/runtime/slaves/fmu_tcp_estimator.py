@@ -1,32 +1,66 @@
-"""FMI slave ``TcpEstimator``: TCP state from the encoders (thin wrapper of :mod:`fmus.runtime.estimator`)."""
+"""FMI slave ``TcpEstimator``: TCP state from the encoders, with the plausibility monitor.
 
-import math
+A thin wrapper of :mod:`fmus.runtime.estimator` (forward kinematics), :mod:`fmus.runtime.monitor`
+(the encoders checked against the drives' rates; the fault status) and
+:mod:`fmus.runtime.sensor_faults` (fault injection).
+"""
+
+import os
 from typing import Any
 
-from fmus.runtime.estimator import MeasurementFaults, TcpStateEstimator
+from fmus.runtime.control.design_data import load_design
+from fmus.runtime.estimator import TcpStateEstimator
+from fmus.runtime.monitor import PlausibilityMonitor
 from fmus.runtime.robot import GEOMETRY_NAMES, IDENTIFIED, PARAMETER_INFO
+from fmus.runtime.sensor_faults import OFF, MeasurementFaults
 from fmus.runtime.slave_base import SlaveBase
 
 _INPUTS = (("q1", "rad", "measured angle of joint 1"), ("q2", "rad", "measured angle of joint 2"),
            ("dq1", "rad/s", "measured rate of joint 1"), ("dq2", "rad/s", "measured rate of joint 2"))
 _OUTPUTS = (("x_hat", "m", "estimated TCP x position"), ("y_hat", "m", "estimated TCP y position"),
             ("vx_hat", "m/s", "estimated TCP x velocity"), ("vy_hat", "m/s", "estimated TCP y velocity"))
+#: Fault injection parameters: (name, Real or Integer, unit, text, start).
+_FAULT_PARAMETERS = (
+    ("fault_joint", int, "1", "fault injection: the joint (1 or 2) whose encoder the stuck, jump and noise "
+                              "faults act on", 1),
+    ("fault_stuck_after", float, "s", "fault injection: the encoder is stuck from this time on (-1: off)", OFF),
+    ("fault_jump_at", float, "s", "fault injection: the reading jumps by fault_jump_size from this time on "
+                                  "(-1: off)", OFF),
+    ("fault_jump_size", float, "rad", "fault injection: size of the jump", 0.05),
+    ("fault_noise_after", float, "s", "fault injection: Gaussian noise on the reading from this time on (-1: off)",
+     OFF),
+    ("fault_noise_std", float, "rad", "fault injection: standard deviation of the noise", 0.01),
+    ("fault_noise_seed", int, "1", "fault injection: seed of the noise", 1),
+    ("fault_drop_every", int, "1", "fault injection: every N-th measurement is lost (0: off; N >= 2)", 0),
+)
+_STATUS_OUTPUTS = (
+    ("fault_code", int, "1", "first detected fault: 0 none, 1 reading inconsistent with the rate (stuck, "
+                             "jump, noise), 2 non-finite value, 3 lost measurement"),
+    ("fault_joint_detected", int, "1", "joint of the detected fault (1, 2; 0: none or both)"),
+    ("fault_time", float, "s", "time the fault was detected (-1: none); the controllers stop the robot on it"),
+    ("fault_angle_bound", float, "rad", "bound of the error of the joint angle carried on by its rate "
+                                        "after a detection (0: none)"),
+    ("fault_injected_time", float, "s", "time the injected fault first acted (-1: none; for analysis only)"),
+)
 
 
 class TcpEstimator(SlaveBase):
-    """Forward kinematics and Jacobian with the identified geometry; optional encoder quantisation.
+    """Forward kinematics with the identified geometry, quantisation, monitor and fault injection.
 
     Parameters
     ----------
     **kwargs
-        pythonfmu's slave arguments.
+        pythonfmu's slave arguments; the monitor's jerk bound defaults to the embedded
+        ``design.json``'s ``monitor.joint_jerk_bound``.
     """
 
     description = ("TCP position and velocity estimated from the actuated joints by forward "
-                   "kinematics and the Jacobian of the identified geometry")
+                   "kinematics and the Jacobian of the identified geometry; each encoder checked "
+                   "against its drive's rate signal")
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
+        design = load_design(os.path.join(self.resources or ".", "design.json"))
         for name, unit, text in _INPUTS:
             self.add_real(name, "input", unit, text)
         for name, unit, text in _OUTPUTS:
@@ -36,18 +70,23 @@ class TcpEstimator(SlaveBase):
             self.add_real(name, "parameter", unit, f"identified geometry: {text}", getattr(IDENTIFIED, name))
         self.add_integer("counts_per_revolution", "parameter", "1",
                          "encoder resolution in counts per revolution (0: ideal, no quantisation)", 0)
-        # fault injection (docs/faults.md); off by default
-        self.add_real("fault_stuck_after", "parameter", "s",
-                      "fault injection: the encoder of joint 1 is stuck (q1 frozen) from this time on "
-                      "(negative: off)", -1.0)
-        self.add_integer("fault_drop_every", "parameter", "1",
-                         "fault injection: every N-th measurement is lost and the previous estimate "
-                         "is held (0: off)", 0)
+        self.add_integer("monitor", "parameter", "1",
+                         "1: check each encoder against its rate signal and report faults; 0: off", 1)
+        self.add_real("monitor_jerk_bound", "parameter", "rad/s3",
+                      "bound of the joint jerk under held torque (the design's, sampled over X and |tau| <= "
+                      "tau_max); fixes the monitor's per-step allowance h^3 J / 12",
+                      design.monitor_jerk_bound)
+        for name, kind, unit, text, start in _FAULT_PARAMETERS:
+            (self.add_integer if kind is int else self.add_real)(name, "parameter", unit, text, start)
+        for name, kind, unit, text in _STATUS_OUTPUTS:
+            start = -1.0 if name.endswith("_time") else 0
+            (self.add_integer if kind is int else self.add_real)(name, "output", unit, text, start)
         self.estimator = None
         self.faults = None
+        self.monitor_state = None
 
     def exit_initialization_mode(self) -> None:
-        """Build the estimator and the fault injection; estimate from the inputs set so far."""
+        """Build the estimator, monitor and fault injection; estimate from the inputs set so far."""
         self._build()
         self._initial_estimate()
 
@@ -57,61 +96,75 @@ class TcpEstimator(SlaveBase):
         The estimate from the inputs set in initialization mode, so that a master which
         exchanges the initialisation outputs (Jacobi, libcosim) hands the controller a real
         pose at t_0. Inputs that do not give a pose (not set yet) leave the outputs at 0; the
-        step checks.
+        step checks. The monitor starts at the first step.
         """
         try:
             self.require_finite(("q1", "q2", "dq1", "dq2"))
             estimate = self.estimator.estimate(self.q1, self.q2, self.dq1, self.dq2)
         except (ValueError, ArithmeticError):
             return
-        if all(math.isfinite(v) for v in estimate):
-            self.x_hat, self.y_hat, self.vx_hat, self.vy_hat = estimate
+        self.x_hat, self.y_hat, self.vx_hat, self.vy_hat = estimate
 
     def _build(self):
         self.require_finite(GEOMETRY_NAMES, what="parameter")
         geometry = IDENTIFIED.with_values(**{n: getattr(self, n) for n in GEOMETRY_NAMES})
         self.estimator = TcpStateEstimator(geometry, self.counts_per_revolution)
-        self.faults = MeasurementFaults(self.fault_stuck_after, self.fault_drop_every)
+        self.faults = MeasurementFaults(
+            self.fault_stuck_after, self.fault_drop_every, self.fault_joint, self.fault_jump_at,
+            self.fault_jump_size, self.fault_noise_after, self.fault_noise_std, self.fault_noise_seed)
+        if self.monitor not in (0, 1):
+            raise ValueError(f"monitor = {self.monitor} must be 0 (off) or 1 (on)")
+        self.monitor_state = PlausibilityMonitor(self.estimator.resolution, self.monitor_jerk_bound,
+                                                 enabled=bool(self.monitor))
 
     def get_internal_state(self) -> dict[str, Any]:
-        """Whether the estimator was built, and the fault-injection state.
+        """Whether the estimator was built, the fault-injection and the monitor's state.
 
         Returns
         -------
         dict
-            ``{"initialised": bool, "faults": state}`` (step count and frozen q1, ``None``
-            before initialisation).
+            ``{"initialised": bool, "faults": state, "monitor": state}`` (``None`` before
+            initialisation).
         """
-        return {"initialised": self.estimator is not None,
-                "faults": None if self.faults is None else self.faults.get_state()}
+        built = self.estimator is not None
+        return {"initialised": built, "faults": self.faults.get_state() if built else None,
+                "monitor": self.monitor_state.get_state() if built else None}
 
     def set_internal_state(self, internal: dict[str, Any]) -> None:
-        """Rebuild the estimator from the restored parameters and put the fault state back.
+        """Rebuild the estimator from the restored parameters and put the dynamic state back.
 
         Parameters
         ----------
         internal : dict
-            ``{"initialised": bool, "faults": state}``, from :meth:`get_internal_state`.
+            From :meth:`get_internal_state`.
         """
         self.estimator = None
         if internal["initialised"]:
             self._build()  # rebuilt from the restored parameters (outputs were restored)
-            if internal.get("faults") is not None:
-                self.faults.set_state(internal["faults"])
+            self.faults.set_state(internal["faults"])
+            self.monitor_state.set_state(internal["monitor"])
 
     def step(self, current_time: float, step_size: float) -> None:
-        """Estimate the TCP state from this step's joint measurements (or hold it if lost).
+        """Check and estimate from this step's joint measurements; publish the fault status.
 
         Parameters
         ----------
         current_time : float
-            Time of the measurement [s], the fault injection's clock.
+            Time of the measurement [s] (the monitor's and the fault injection's clock).
         step_size : float
-            Unused: the estimate is static.
+            Unused: the monitor measures the time between measurements itself.
         """
-        self.require_finite(("q1", "q2", "dq1", "dq2"))
-        q1 = self.faults.measure(current_time, self.q1)
-        if q1 is None:  # lost measurement: hold the previous estimate
-            return
-        self.x_hat, self.y_hat, self.vx_hat, self.vy_hat = self.estimator.estimate(
-            q1, self.q2, self.dq1, self.dq2)
+        readings = self.faults.measure(current_time, (self.q1, self.q2))
+        if readings is not None:
+            readings = tuple(self.estimator.quantise(q) for q in readings)
+        joints = self.monitor_state.update(current_time, readings, (self.dq1, self.dq2))
+        if joints is not None:
+            estimate = self.estimator.state_from_joints(*joints)
+            self.x_hat, self.y_hat, self.vx_hat, self.vy_hat = estimate
+        status = self.monitor_state.status
+        if status.code and not self.fault_code:
+            self.log(f"t = {current_time:.6g} s: sensor fault detected (code {status.code}, joint {status.joint})")
+        self.fault_code, self.fault_joint_detected, self.fault_time = status.code, status.joint, status.time
+        self.fault_angle_bound = self.monitor_state.angle_bound
+        first = self.faults.first_fault_time
+        self.fault_injected_time = -1.0 if first is None else first
