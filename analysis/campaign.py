@@ -115,12 +115,13 @@ def _truthy(value: Any) -> bool:
 def fault_figures(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
     """The sensor-fault figures of one controller's rows (None if the rows have no fault columns).
 
-    ``injected`` (samples whose injected fault acted during the run), ``detected``, ``false_alarms`` (detected
-    with nothing injected), ``missed`` (injected, never detected) and ``missed_by_kind``,
-    ``not_at_rest`` (detected, but the true TCP was not at rest at the end), ``outside_X``
-    (samples with the true state outside X at some row), and the quantiles of
+    ``injected`` (samples whose injected fault acted during the run), ``detected``,
+    ``false_alarms`` (detected with nothing injected, or before the injected fault acted),
+    ``missed`` (injected, never detected) and ``missed_by_kind``, ``not_at_rest`` (detected,
+    but the true TCP was not at rest at the end), ``outside_X`` (samples with the true state
+    outside X at some row), and the quantiles of
     ``detection_delay_s``, ``time_to_rest_s``, ``stopping_distance_m`` and
-    ``max_excursion_m`` over the detected samples.
+    ``max_excursion_m`` over the detected samples (the delay over those that are no false alarm).
 
     Parameters
     ----------
@@ -136,6 +137,10 @@ def fault_figures(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
     def was_injected(r: Mapping[str, Any]) -> bool:  # the fault acted (one timed after the run's end did not)
         return _num(r.get("fault.injected_time_s")) is not None
 
+    def false_alarm(r: Mapping[str, Any]) -> bool:  # nothing injected, or detected before it acted
+        delay = _num(r.get("fault.detection_delay_s"))
+        return not was_injected(r) or (delay is not None and delay < -1e-9)
+
     injected = [r for r in rows if was_injected(r)]
     detected = [r for r in rows if _truthy(r.get("fault.detected"))]
     missed = [r for r in injected if not _truthy(r.get("fault.detected"))]
@@ -144,12 +149,14 @@ def fault_figures(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
         by_kind[str(r.get("fault_injected"))] = by_kind.get(str(r.get("fault_injected")), 0) + 1
     return {
         "injected": len(injected), "detected": len(detected),
-        "false_alarms": sum(1 for r in detected if not was_injected(r)),
+        "false_alarms": sum(1 for r in detected if false_alarm(r)),
         "missed": len(missed), "missed_by_kind": by_kind,
         "not_at_rest": sum(1 for r in detected if _num(r.get("fault.time_to_rest_s")) is None),
         "outside_X": sum(1 for r in rows if _positive(r, "violations.state_outside_X")),
+        "detection_delay_s": _quantiles(_num(r.get("fault.detection_delay_s")) for r in detected
+                                        if not false_alarm(r)),
         **{key: _quantiles(_num(r.get(f"fault.{key}")) for r in detected)
-           for key in ("detection_delay_s", "time_to_rest_s", "stopping_distance_m", "max_excursion_m")},
+           for key in ("time_to_rest_s", "stopping_distance_m", "max_excursion_m")},
     }
 
 

@@ -32,7 +32,8 @@ key                        meaning
   ``torque_over_limit``    rows with |tau1| or |tau2| > tau_max + 1e-9
   ``estimate_outside_X``   rows whose x̂ violates X by > 1e-9; null without x̂
 ``infeasible_steps``       final value of ``controller.infeasible_steps`` (0 if absent)
-``qp_failures``            rows with ``qp_status != 1`` (MPC only, else null)
+``qp_failures``            rows with ``qp_status != 1`` (MPC only, else null; not the rows of a
+                           standstill hold, which solve no QP: nor are the solve times)
 ``saturation_steps``       final value of the running ``controller.saturation_count``
 ``tube_violations``        rows with x̂ − x̄*(0) ∉ Φ_K (H-rep, 1e-9 tolerance; MPC only; not
                            the rows of a standstill hold): a QP constraint, 0 when feasible
@@ -218,15 +219,15 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         checked = shift[~np.isnan(shift)]
         shift_failures = int(np.count_nonzero(~(checked <= 1.0 + TOL)))
         shift_gauge_max = float(np.max(checked)) if checked.size else None
+    planned = planned_rows(result)  # the rows of a standstill hold solve no QP
     if mpc:
-        status = result.column(sig.QP_STATUS)
+        status = result.column(sig.QP_STATUS)[planned]
         qp_failures = int(np.count_nonzero(~(np.round(status) == sig.QP_SOLVED)))
         if has_est and all(n in result for n in sig.XBAR_STATE):
-            planned = planned_rows(result)  # not during a standstill hold (no plan in use)
             dev = stack_columns(result, sig.EST_STATE)[planned] - stack_columns(result, sig.XBAR_STATE)[planned]
             tube_violations = _count_outside(_row_violations(design.sets["Phi"], dev))
     timing = sig.SOLVE_TIME if mpc and sig.SOLVE_TIME in result else sig.COMPUTE_TIME
-    times = result.column(timing) if timing in result else np.zeros(0)
+    times = result.column(timing)[planned] if timing in result else np.zeros(0)
     compute = result.column(sig.COMPUTE_TIME) if sig.COMPUTE_TIME in result else np.zeros(0)
     vel = stack_columns(result, (sig.TRUE_VX, sig.TRUE_VY))
 

@@ -86,9 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--seed", type=int, default=0, help="campaign seed (default: %(default)s)")
     sweep.add_argument("--perturbation", "-p", default="design", choices=("design", "beyond", "nominal"),
                        help="perturbation model (docs/campaign.md; default: %(default)s)")
-    sweep.add_argument("--faults", nargs="?", const="all", default=None, metavar="KINDS",
-                       help="inject one sensor fault per sample at a random time and joint: stuck, drop, noise, "
-                            "jump (comma-separated; no value: all four; docs/faults.md)")
+    sweep.add_argument("--faults", default=None, metavar="KINDS",
+                       help="inject one sensor fault per sample at a random time and joint: 'all', or some of "
+                            "stuck, drop, noise, jump, comma-separated (docs/faults.md)")
     sweep.set_defaults(handler=commands.command_sweep)
 
     bench = sub.add_parser("bench", help="benchmark: per-block step cost through FMI and in-process, whole runs")

@@ -226,9 +226,10 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
     if out.exists() and not out.is_dir():
         raise CommandError(f"--out {out} is a file, not a folder")
     faults = None
-    if args.faults:
+    if args.faults is not None:
         try:
-            faults = FaultModel() if args.faults == "all" else FaultModel(kinds=tuple(args.faults.split(",")))
+            kinds = tuple(k.strip() for k in args.faults.split(",") if k.strip())
+            faults = FaultModel() if kinds == ("all",) else FaultModel(kinds=kinds)
         except ValueError as exc:
             raise CommandError(f"--faults: {exc}") from None
     system = _system(args, log)

@@ -28,7 +28,24 @@ KINDS = ("stuck", "drop", "noise", "jump")
 
 @dataclass(frozen=True)
 class FaultModel:
-    """Bounds of the injected fault of one sample (see the module docstring)."""
+    """Bounds of the injected fault of one sample (see the module docstring).
+
+    Attributes
+    ----------
+    time_range : (float, float)
+        Fault times [s], uniform.
+    noise_std_range, jump_size_range : (float, float)
+        Noise level (log-uniform) and jump size (uniform, random sign) [rad].
+    step_size : float
+        The scenario's step [s] (the drop period in steps).
+    kinds : tuple of str
+        The kinds drawn from, uniformly (:data:`KINDS` or some of them).
+
+    Raises
+    ------
+    ValueError
+        For an unknown or no kind.
+    """
 
     time_range: tuple[float, float] = (0.5, 5.5)
     noise_std_range: tuple[float, float] = (1e-3, 3e-2)
@@ -40,7 +57,7 @@ class FaultModel:
         unknown = [k for k in self.kinds if k not in KINDS]
         if unknown or not self.kinds:
             raise ValueError(f"unknown fault kind(s) {', '.join(unknown) or '(none given)'}; "
-                             f"known: {', '.join(KINDS)}")
+                             f"give 'all' or some of {', '.join(KINDS)}")
 
     def bounds(self) -> dict[str, Any]:
         """The bounds as plain data (for campaign.json and the docs)."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..runtime.plant import RobotPlant
-from ..runtime.robot import KinematicsError, RobotParameters, inverse_kinematics, joint_rates
+from ..runtime.robot import KinematicsError, inverse_kinematics, joint_rates
 from .config import DesignConfig, DesignError
 
 
@@ -45,7 +45,7 @@ class MonitorBounds:
     hold_kp: float
     hold_after: float
 
-    def to_dict(self) -> dict[str, float]:
+    def to_dict(self) -> dict[str, float | int]:
         """The ``design.json`` entry ``monitor``."""
         return {"joint_jerk_bound": self.joint_jerk_bound, "jerk_sampled_max": self.sampled_max,
                 "jerk_samples": self.samples, "stop_deceleration": self.stop_deceleration,
@@ -67,20 +67,18 @@ def _rk4(plant: RobotPlant, s: tuple, tau: tuple[float, float], h: float) -> tup
     return tuple(a + h / 6.0 * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(s, k1, k2, k3, k4))
 
 
-def joint_jerk(params: RobotParameters, state: tuple[float, float, float, float],
-               tau: tuple[float, float], working_mode: tuple[int, int], h: float = 1e-4) -> np.ndarray:
+def joint_jerk(plant: RobotPlant, state: tuple[float, float, float, float],
+               tau: tuple[float, float], h: float = 1e-4) -> np.ndarray:
     """The joint jerk (d³q/dt³ of both actuated joints) at ``state`` under the held ``tau``.
 
     Parameters
     ----------
-    params : RobotParameters
-        The robot.
+    plant : RobotPlant
+        The robot (its parameters, working mode and ``derivative``; its own state is unused).
     state : (float, float, float, float)
         TCP state ``(x, y, vx, vy)``.
     tau : (float, float)
         Held torques [N.m].
-    working_mode : (int, int)
-        Working mode of the inverse kinematics.
     h : float
         Difference step [s].
 
@@ -94,8 +92,7 @@ def joint_jerk(params: RobotParameters, state: tuple[float, float, float, float]
     KinematicsError
         If a state of the difference stencil is out of reach.
     """
-    plant = RobotPlant.__new__(RobotPlant)  # the flow only: no initial pose to check
-    plant.params, plant.working_mode = params, working_mode
+    params, working_mode = plant.params, plant.working_mode
 
     def rates(s):
         q = inverse_kinematics(params, s[0], s[1], working_mode)
@@ -133,6 +130,11 @@ def monitor_bounds(config: DesignConfig, ubar_inner_box: np.ndarray) -> MonitorB
     rng = np.random.default_rng(m.seed)
     polygon = np.asarray(config.polygon, dtype=float)
     low, high = polygon.min(axis=0), polygon.max(axis=0)
+    centre = polygon.mean(axis=0)
+    try:  # the plant supplies the flow; its own state (at rest at the centre) is not used
+        plant = RobotPlant(config.real, float(centre[0]), float(centre[1]), working_mode=config.working_mode_signs)
+    except KinematicsError as exc:
+        raise DesignError(f"monitor: the workspace centre is not a valid pose: {exc}") from None
     largest, evaluated, tries = 0.0, 0, 0
     while evaluated < m.jerk_samples and tries < 4 * m.jerk_samples:
         tries += 1
@@ -146,8 +148,8 @@ def monitor_bounds(config: DesignConfig, ubar_inner_box: np.ndarray) -> MonitorB
         tau = np.where(faces[2:], np.sign(tau) * config.tau_max, tau)
         state = (*position.tolist(), *velocity.tolist())
         try:
-            jerk = joint_jerk(config.real, state, tuple(tau.tolist()), config.working_mode_signs)
-        except (KinematicsError, ValueError, ArithmeticError):
+            jerk = joint_jerk(plant, state, tuple(tau.tolist()))
+        except (KinematicsError, ArithmeticError):  # a stencil point out of reach or singular
             continue
         largest = max(largest, float(np.max(np.abs(jerk))))
         evaluated += 1

@@ -21,7 +21,7 @@ import numpy as np
 
 from .control.design_data import compensated, load_design
 from .control.linearisation import FeedbackLinearisation
-from .control.stop import STOP_BRAKING, STOP_HOLDING, ControlledStop
+from .control.stop import STOP_BRAKING, STOP_HOLDING, STOP_NONE, ControlledStop
 from .control.tube_mpc import STATUS_FALLBACK_LQR, STATUS_FALLBACK_SHIFTED, STATUS_OPTIMAL, TubeMpcController
 from .reference import PREVIEW_STEPS, preview_names
 from .robot import IDENTIFIED, PARAMETER_INFO, RobotParameters
@@ -66,8 +66,9 @@ class ControllerSlave(SlaveBase):
         self.add_real("u_y", "output", "m/s2", "applied virtual input (TCP acceleration) along y")
         self.add_integer("saturation_count", "output", "1", "steps whose torque had to be clipped at tau_max")
         self.add_real("compute_time", "output", "s", "wall time of this step's control computation")
-        self.add_integer("stopping", "output", "1", f"controlled stop after a sensor fault (latched): 0 tracking the "
-                         f"reference, {STOP_BRAKING} braking, {STOP_HOLDING} holding still (the MPC's plan not in use)")
+        self.add_integer("stopping", "output", "1", f"controlled stop after a sensor fault (latched): {STOP_NONE} "
+                         f"tracking the reference, {STOP_BRAKING} braking, {STOP_HOLDING} holding still (the MPC's "
+                         f"plan not in use)", STOP_NONE)
         self.add_real("stop_time", "output", "s", "time the controlled stop started (-1: none)", -1.0)
         self.add_real("tau_max", "parameter", "N.m", "torque limit of each actuator", self.design.tau_max)
         self.add_real("stop_deceleration", "parameter", "m/s2", "deceleration of the controlled stop on a "
@@ -94,7 +95,18 @@ class ControllerSlave(SlaveBase):
         self.build_controller()
 
     def build_stop(self) -> ControlledStop:
-        """The controlled stop from the parameters (``stop_deceleration``, ``hold_*``)."""
+        """The controlled stop from the parameters.
+
+        Returns
+        -------
+        ControlledStop
+            With ``stop_deceleration``, ``hold_kp``, ``hold_kd`` and ``hold_after``.
+
+        Raises
+        ------
+        ValueError
+            Naming a parameter out of range.
+        """
         return ControlledStop(self.stop_deceleration, self.hold_kp, self.hold_kd, self.hold_after)
 
     def build_controller(self) -> None:

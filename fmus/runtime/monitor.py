@@ -23,9 +23,11 @@ from the reading's last change dead-reckoned by the rate if the reading had stop
 (a stuck encoder: the frozen steps before the detection do not pull the anchor; error bound
 δ/2 + n ε after n unchanged steps), else from the middle of the interval the earlier readings
 allow (bound: its half-width); the bound then grows by ε per step
-(:attr:`PlausibilityMonitor.angle_bound`). A non-finite rate with a
-finite reading is replaced by the backward difference of the readings. The first fault is
-latched (:attr:`PlausibilityMonitor.status`): the controllers stop the robot on it.
+(:attr:`PlausibilityMonitor.angle_bound`; a lost measurement on top of it is not covered). A
+non-finite rate with a finite reading is replaced by the backward difference of the readings.
+When nothing is left to carry a joint on with (both of its values non-finite, its rate failing
+after its reading, no finite reading yet) the step fails. The first fault is latched
+(:attr:`PlausibilityMonitor.status`): the controllers stop the robot on it.
 """
 
 from __future__ import annotations
@@ -162,6 +164,8 @@ class PlausibilityMonitor:
             the rate of a joint is finite (nothing to carry it on with).
         """
         h = 0.0 if self.time is None else t - self.time
+        if h < 0.0:
+            raise ValueError(f"measurement time {t} s is before the previous one ({self.time} s)")
         if readings is None:
             if not self.enabled or self.time is None:
                 return None
@@ -189,6 +193,9 @@ class PlausibilityMonitor:
                 raise ValueError(f"joint {joint}: neither its angle ({reading}) nor its rate ({rate}) is "
                                  f"finite; the estimate cannot be carried on")
             if not rate_ok:  # the reading stays, the rate from its backward difference
+                if track.degraded:  # the reading was judged faulty before: neither channel is left
+                    raise ValueError(f"joint {joint}: its rate ({rate}) failed after its reading; the estimate "
+                                     f"cannot be carried on")
                 rate = 0.0 if track.reading is None or h <= 0.0 else (reading - track.reading) / h
                 if not math.isfinite(rate):
                     raise ValueError(f"joint {joint}: its rate is not finite and no finite earlier reading is "
@@ -198,7 +205,7 @@ class PlausibilityMonitor:
                     track.reading, track.rate = reading, rate
                     return reading, rate
             elif not track.degraded:
-                self._degrade(track, rate)
+                self._degrade(track, joint, rate)
         if track.degraded:
             step = 0.0 if track.rate is None else 0.5 * h * (track.rate + rate)
             track.angle += step
@@ -233,20 +240,26 @@ class PlausibilityMonitor:
         track.rate, track.reading = rate, reading
         return reading, rate
 
-    def _degrade(self, track: _JointTrack, rate: float) -> None:
+    def _degrade(self, track: _JointTrack, joint: int, rate: float) -> None:
         """Start carrying the angle on from the last consistent interval (the reading is not finite)."""
+        if track.reading is None or not math.isfinite(track.reading):
+            raise ValueError(f"joint {joint}: no finite reading yet to carry its angle on from")
         track.degraded = True
-        if track.lo is None:  # no interval: from the last reading
-            base = track.reading if track.reading is not None else 0.0
-            track.lo = track.hi = base
-        track.angle = 0.5 * (track.lo + track.hi)
-        track.bound = 0.5 * (track.hi - track.lo)
+        if track.lo is None:  # no interval (after a lost step or a failed rate): from the last reading
+            track.angle, track.bound = track.reading, self.half_resolution
+        else:
+            track.angle = 0.5 * (track.lo + track.hi)
+            track.bound = 0.5 * (track.hi - track.lo)
         if track.rate is None:
             track.rate = rate
         # the step from the previous measurement to this one is added by the caller's update
 
     def _predict_lost(self, h: float) -> tuple[float, float, float, float]:
-        """Joint values for a lost measurement: each angle advanced with its last rate, held."""
+        """Joint values for a lost measurement: each angle advanced with its last rate, held.
+
+        The prediction's error (about h² q̈ / 2) has no bound under H1–H3, so a carried-on
+        angle's published bound does not cover a lost step (a second fault on top of the first).
+        """
         out = [0.0, 0.0, 0.0, 0.0]
         for i, track in enumerate(self.joints):
             rate = track.rate or 0.0

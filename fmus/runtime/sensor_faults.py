@@ -74,7 +74,7 @@ class MeasurementFaults:
     joint : int
         The joint (1 or 2) whose encoder the stuck, jump and noise faults act on.
     jump_size : float
-        Offset of the jump [rad], finite.
+        Offset of the jump [rad], finite and non-zero.
     noise_std : float
         Standard deviation of the noise [rad], > 0.
     noise_seed : int
@@ -97,8 +97,8 @@ class MeasurementFaults:
                              f"N >= 2 (every N-th measurement lost)")
         if int(joint) not in (1, 2):
             raise ValueError(f"fault_joint = {joint} is not a joint of the 5R robot: give 1 or 2")
-        if not math.isfinite(jump_size):
-            raise ValueError(f"fault_jump_size = {jump_size} is not finite")
+        if not (math.isfinite(jump_size) and jump_size != 0.0):
+            raise ValueError(f"fault_jump_size = {jump_size} must be a finite, non-zero angle [rad]")
         if not (math.isfinite(noise_std) and noise_std > 0.0):
             raise ValueError(f"fault_noise_std = {noise_std} must be a finite value > 0 rad")
         self.drop_every = int(drop_every)

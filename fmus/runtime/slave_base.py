@@ -17,7 +17,7 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
 #: Identifies the layout of the FMU states written by :meth:`SlaveBase._get_fmu_state`.
-STATE_SCHEMA = "rmpct-5r.fmu-state/1"
+STATE_SCHEMA = "rmpct-5r.fmu-state/2"
 
 _CAUSALITY = {
     "parameter": Fmi2Causality.parameter,

@@ -29,3 +29,9 @@ def test_rows_without_fault_columns_have_no_fault_figures():
     rows = [{"sample_id": "0", "variant": "rmpct", "status": "ok", "mse": "1e-5"}]
     assert fault_figures(rows) is None
     assert format_fault_table(summarise_campaign(rows)) == ""
+
+
+def test_a_detection_before_the_injected_fault_acted_is_a_false_alarm():
+    rows = [_row(0, "stuck", "True", "-0.5", "0.2"), _row(1, "stuck", "True", "0.02", "0.2")]
+    f = fault_figures(rows)
+    assert f["false_alarms"] == 1 and f["detection_delay_s"]["p0"] == pytest.approx(0.02)

@@ -9,9 +9,11 @@ import pytest
 
 from fmus.runtime.control.stop import ControlledStop
 
+HOLD = {"hold_kp": 100.0, "hold_kd": 65.5, "hold_after": 0.1}
+
 
 def test_braking_reference_decelerates_along_the_velocity_and_holds_its_end_point():
-    stop = ControlledStop(40.0)
+    stop = ControlledStop(40.0, **HOLD)
     assert not stop.active
     stop.start(1.0, (0.1, 0.9, 1.2, -1.6))  # 2 m/s
     stop.start(2.0, (0.0, 0.0, 0.0, 0.0))  # latched: a second start is ignored
@@ -33,12 +35,12 @@ def test_braking_reference_decelerates_along_the_velocity_and_holds_its_end_poin
 
 
 def test_preview_and_state_round_trip():
-    stop = ControlledStop(30.0)
+    stop = ControlledStop(30.0, **HOLD)
     stop.start(0.5, (0.0, 0.95, 0.0, 0.0))
     preview = stop.preview(0.6, 0.01, 3)
     assert preview.shape == (6, 4)
     np.testing.assert_array_equal(preview[:2], [[0.0] * 4, [0.95] * 4])  # at rest: hold the point
-    other = ControlledStop(30.0)
+    other = ControlledStop(30.0, **HOLD)
     other.set_state(stop.get_state())
     np.testing.assert_array_equal(other.preview(0.6, 0.01, 3), preview)
 
@@ -46,11 +48,11 @@ def test_preview_and_state_round_trip():
 @pytest.mark.parametrize("value", [0.0, -1.0, math.nan, math.inf])
 def test_a_bad_deceleration_is_refused(value):
     with pytest.raises(ValueError, match="stop_deceleration"):
-        ControlledStop(value)
+        ControlledStop(value, **HOLD)
 
 
 def test_standstill_hold_starts_after_the_braking_and_holds_the_point():
-    stop = ControlledStop(40.0, hold_kp=100.0, hold_kd=65.5, hold_after=0.1)
+    stop = ControlledStop(40.0, **HOLD)
     stop.start(1.0, (0.0, 0.95, 2.0, 0.0))  # t_b = 0.05 s
     assert not stop.holding(1.149) and stop.holding(1.15)
     ux, uy = stop.hold_input((0.05, 0.951, 0.001, 0.0))  # fixes the hold point here
@@ -58,7 +60,7 @@ def test_standstill_hold_starts_after_the_braking_and_holds_the_point():
     assert (ux, uy) == pytest.approx((-65.5 * 0.001, 0.0))
     ux, uy = stop.hold_input((0.0501, 0.951, 0.0, 0.0))  # a count away: a soft pull back
     assert ux == pytest.approx(-100.0 * 1e-4) and uy == 0.0
-    other = ControlledStop(40.0)
+    other = ControlledStop(40.0, **HOLD)
     other.set_state(stop.get_state())
     assert other.hold_point == stop.hold_point
 
@@ -67,4 +69,4 @@ def test_standstill_hold_starts_after_the_braking_and_holds_the_point():
                                           ({"hold_after": math.nan}, "hold_after")])
 def test_bad_hold_parameters_are_refused(kwargs, name):
     with pytest.raises(ValueError, match=name):
-        ControlledStop(40.0, **kwargs)
+        ControlledStop(40.0, **{**HOLD, **kwargs})

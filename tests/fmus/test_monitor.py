@@ -168,3 +168,13 @@ def test_a_degraded_joint_whose_rate_fails_too_is_an_error_not_a_nan(healthy):
     monitor.update(5 * TS, (math.nan, q[5, 1]), tuple(dq[5]))  # joint 1 carried on by its rate
     with pytest.raises(ValueError, match="joint 1"):
         monitor.update(6 * TS, (q[6, 0], q[6, 1]), (math.nan, dq[6, 1]))
+
+
+def test_nothing_made_up_a_non_finite_first_reading_and_time_going_back_are_errors(healthy):
+    q, dq = healthy
+    with pytest.raises(ValueError, match="no finite reading yet"):
+        PlausibilityMonitor(0.0, JERK).update(0.0, (math.nan, q[0, 1]), tuple(dq[0]))
+    monitor = PlausibilityMonitor(0.0, JERK)
+    monitor.update(0.02, tuple(q[0]), tuple(dq[0]))
+    with pytest.raises(ValueError, match="before the previous one"):
+        monitor.update(0.01, tuple(q[1]), tuple(dq[1]))

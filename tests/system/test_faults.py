@@ -73,7 +73,7 @@ def test_fault_injection_is_off_by_default_and_acts_through_fmi(project_fmus, tm
 @pytest.mark.parametrize("parameter, value", [
     ("fault_stuck_after", -0.5), ("fault_jump_at", -2.0), ("fault_noise_after", float("inf")),
     ("fault_drop_every", 1), ("fault_drop_every", -1), ("fault_joint", 3), ("fault_joint", 0),
-    ("fault_noise_std", 0.0), ("monitor_jerk_bound", -1.0), ("monitor", 2)])
+    ("fault_noise_std", 0.0), ("fault_jump_size", 0.0), ("monitor_jerk_bound", -1.0), ("monitor", 2)])
 def test_estimator_rejects_bad_fault_parameters(project_fmus, tmp_path, parameter, value):
     from orchestrator.fmu import FMUError
 
@@ -98,11 +98,14 @@ def test_a_non_finite_reading_is_a_reported_fault_not_an_fmi_error(project_fmus,
             est.do_step(0.04, 0.01)
 
 
-def test_controller_rejects_a_bad_stop_deceleration(project_fmus, tmp_path):
+@pytest.mark.parametrize("model, parameter, value", [
+    ("RmpcT", "stop_deceleration", 0.0), ("Rmpc", "hold_kp", -1.0), ("RmpcTDC", "hold_after", -0.1),
+    ("Ctc", "hold_kd", 0.0), ("Ctc", "stop_kp", 0.0), ("Ctc", "stop_kd", -5.0)])
+def test_controllers_reject_bad_stop_parameters(project_fmus, tmp_path, model, parameter, value):
     from orchestrator.fmu import FMUError
 
-    with pytest.raises(FMUError, match="stop_deceleration"):
-        with fmu_instance(project_fmus, "RmpcT", tmp_path, {"stop_deceleration": 0.0}):
+    with pytest.raises(FMUError, match=parameter):
+        with fmu_instance(project_fmus, model, tmp_path, {parameter: value}):
             pass
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import FmusError
 
-SCHEMA = "rmpct-5r.design/1"
+SCHEMA = "rmpct-5r.design/2"
 #: :attr:`ControllerDesign.variant` of the paper's controllers and of the compensated RMPC-T.
 PAPER, COMPENSATED = "paper", "compensated"
 #: The sets the compensated variant has of its own (X, V, W, U are shared).
@@ -162,7 +162,8 @@ def design_from_dict(data: Mapping[str, Any]) -> ControllerDesign:
         If the schema is another or a key is missing.
     """
     if data.get("schema") != SCHEMA:
-        raise DesignFileError(f"design file schema is {data.get('schema')!r}, expected {SCHEMA!r}")
+        raise DesignFileError(f"design file schema is {data.get('schema')!r}, expected {SCHEMA!r}; re-run "
+                              f"'python -m fmus design' (or 'python -m fmus build')")
     try:
         mats = {name: np.array(data[name], dtype=float) for name in MATRIX_NAMES}
         sets = {name: _half_spaces(data["sets"][name]) for name in SET_NAMES}

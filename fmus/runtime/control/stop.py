@@ -17,8 +17,8 @@ point.
 standstill hold u = k_p (p_h − p̂) − k_d v̂ about the estimated position p_h at the hand-over:
 a soft position gain (``hold_kp``, the design's, 100 1/s²) so that an encoder count of
 position does not make the robot dither (the stiff tracking gains turn each count of a
-2^14-count encoder into millimetres per second of speed), and the tube gain's velocity part
-(``hold_kd``) on the rate signal, which is not quantised. Its inputs are a few mm/s² at rest,
+2^14-count encoder into millimetres per second of speed), and the paper design's tube gain's
+velocity part (``hold_kd``, 65.5 1/s) on the rate signal, which is not quantised. Its inputs are a few mm/s² at rest,
 far inside Ū. The stop is latched: the controllers stay stopped until reset.
 """
 
@@ -50,8 +50,7 @@ class ControlledStop:
         Naming the first parameter out of range.
     """
 
-    def __init__(self, deceleration: float, hold_kp: float = 100.0, hold_kd: float = 65.5,
-                 hold_after: float = 0.1) -> None:
+    def __init__(self, deceleration: float, hold_kp: float, hold_kd: float, hold_after: float) -> None:
         for name, value, low_open in (("stop_deceleration", deceleration, True), ("hold_kp", hold_kp, False),
                                       ("hold_kd", hold_kd, True), ("hold_after", hold_after, False)):
             if not (math.isfinite(value) and (value > 0.0 if low_open else value >= 0.0)):
@@ -162,7 +161,14 @@ class ControlledStop:
         return (self.hold_kp * (px - x) - self.hold_kd * vx, self.hold_kp * (py - y) - self.hold_kd * vy)
 
     def get_state(self) -> dict:
-        """``start_time`` (None if inactive), ``start_state`` and ``hold_point`` (JSON types)."""
+        """The stop's dynamic state.
+
+        Returns
+        -------
+        dict
+            ``start_time`` (None if inactive), ``start_state`` and ``hold_point`` (None until
+            the hold), JSON types.
+        """
         return {"start_time": self.start_time, "start_state": list(self.start_state),
                 "hold_point": None if self.hold_point is None else list(self.hold_point)}
 

@@ -39,6 +39,9 @@ class Ctc(ControllerSlave):
     def build_controller(self) -> None:
         """Build the controller from the gains."""
         self.require_finite(("kp", "kd", "stop_kp", "stop_kd"), what="parameter")
+        for name in ("stop_kp", "stop_kd"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"{name} = {getattr(self, name)} must be > 0 (the stop's gains)")
         self.controller = ComputedTorqueController(self.linearisation, self.kp, self.kd, bool(self.feedforward))
         self.stop_law = ComputedTorqueController(self.linearisation, self.stop_kp, self.stop_kd, True)
 
@@ -47,7 +50,7 @@ class Ctc(ControllerSlave):
         return {}
 
     def restore_controller(self, state: Any) -> None:
-        """Rebuild the controller from the restored parameters."""
+        """Rebuild the controller from the restored parameters (``state`` is empty: nothing else to restore)."""
         self.build_controller()
 
     def step(self, current_time: float, step_size: float) -> None:

@@ -52,7 +52,7 @@ class Plant5R(SlaveBase):
         """Build the plant from the final parameter values."""
         self._build()
 
-    def _build(self):
+    def _build(self) -> None:
         self.require_finite(("x0", "y0"), what="parameter")
         params = RobotParameters.from_mapping({n: getattr(self, n) for n in REAL.as_dict()})
         self.plant = RobotPlant(params, self.x0, self.y0, substeps=self.substeps)

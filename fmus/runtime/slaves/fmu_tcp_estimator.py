@@ -90,7 +90,7 @@ class TcpEstimator(SlaveBase):
         self._build()
         self._initial_estimate()
 
-    def _initial_estimate(self):
+    def _initial_estimate(self) -> None:
         """Outputs valid from initialisation on (they are InitialUnknowns).
 
         The estimate from the inputs set in initialization mode, so that a master which
@@ -105,7 +105,7 @@ class TcpEstimator(SlaveBase):
             return
         self.x_hat, self.y_hat, self.vx_hat, self.vy_hat = estimate
 
-    def _build(self):
+    def _build(self) -> None:
         self.require_finite(GEOMETRY_NAMES, what="parameter")
         geometry = IDENTIFIED.with_values(**{n: getattr(self, n) for n in GEOMETRY_NAMES})
         self.estimator = TcpStateEstimator(geometry, self.counts_per_revolution)
