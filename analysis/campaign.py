@@ -33,6 +33,10 @@ def _num(value: Any) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def _truthy(value: Any) -> bool:
+    return str(value) in ("1", "True", "true", "1.0")
+
+
 def _positive(row: Mapping[str, Any], key: str) -> bool:
     x = _num(row.get(key))
     return x is not None and x > 0
@@ -87,7 +91,7 @@ def worst_sample(rows: Sequence[Mapping[str, Any]], controller: str) -> Mapping[
 
 
 def _outside_design(row: Mapping[str, Any]) -> bool:
-    return str(row.get("within_design")) not in ("1", "True", "true")
+    return not _truthy(row.get("within_design"))
 
 
 def _bad(row: Mapping[str, Any]) -> bool:
@@ -106,10 +110,6 @@ def _first_mass_ratio(rows: Sequence[Mapping[str, Any]], predicate) -> float | N
 
 def _rate(rows: Sequence[Mapping[str, Any]], predicate) -> float | None:
     return sum(1 for r in rows if predicate(r)) / len(rows) if rows else None
-
-
-def _truthy(value: Any) -> bool:
-    return str(value) in ("1", "True", "true", "1.0")
 
 
 def fault_figures(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
@@ -196,7 +196,7 @@ def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str,
     for name in controllers:
         mine = [r for r in rows if r.get("variant") == name]
         ok = [r for r in mine if r.get("status") == "ok"]
-        mpc = any(str(r.get("mpc")) in ("1", "True", "true") for r in mine)
+        mpc = any(_truthy(r.get("mpc")) for r in mine)
         worst = worst_sample(mine, name)
 
         clean = _mass_ratios(mine, lambda r: not _bad(r))
@@ -213,7 +213,7 @@ def summarise_campaign(rows: Sequence[Mapping[str, Any]], settings: Mapping[str,
             if mpc else None,
             "true_tube_violation_rate": _rate(mine, lambda r: _positive(r, "true_tube_violations")) if mpc else None,
             "within_design_rate": _rate(mine, lambda r: not _outside_design(r)),
-            "reference_admissible_rate": _rate(mine, lambda r: str(r.get("reference_admissible")) in ("1", "True")),
+            "reference_admissible_rate": _rate(mine, lambda r: _truthy(r.get("reference_admissible"))),
             "rows_outside_X": int(sum(_num(r.get("violations.state_outside_X")) or 0 for r in mine)),
             "rows_over_tau_max": int(sum(_num(r.get("violations.torque_over_limit")) or 0 for r in mine)),
             "infeasible_steps": int(sum(_num(r.get("infeasible_steps")) or 0 for r in mine)),

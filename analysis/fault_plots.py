@@ -41,7 +41,7 @@ def plot_stops(results: Mapping[str, SimulationResult], summaries: Mapping[str, 
         ``path``, written; None (nothing written) if no run detected a fault.
     """
     plt = plots.plt
-    names = [n for n in plots._order(list(results))
+    names = [n for n in plots.controller_order(list(results))
              if (summaries.get(n) or {}).get("fault") and summaries[n]["fault"].get("detection_time_s") is not None]
     if not names:
         return None

@@ -59,7 +59,8 @@ def controller_color(name: str, order: Sequence[str]) -> str:
     return extra[others.index(name) % len(extra)] if name in others else "tab:gray"
 
 
-def _order(names: Sequence[str]) -> list[str]:
+def controller_order(names: Sequence[str]) -> list[str]:
+    """``names`` with the shipped controllers first, in report order (:data:`analysis.signals.CONTROLLERS`)."""
     return [n for n in sig.CONTROLLERS if n in names] + [n for n in names if n not in sig.CONTROLLERS]
 
 
@@ -132,7 +133,7 @@ def plot_paths(results: Mapping[str, SimulationResult], design: ControllerDesign
         ``path``.
     """
     fig, ax = plt.subplots(figsize=(7.5, 6.5))
-    names = _order(list(results))
+    names = controller_order(list(results))
     _draw(ax, _workspace(design), "X (workspace)", "X")
     _draw(ax, section_2d(design.sets["Xbar"], (0, 1), np.zeros(4)), r"$\bar{X} = X \ominus \Phi_K$", "Xbar")
     tube_of = next((n for n in names if sig.is_mpc(results[n])), None)
@@ -255,7 +256,7 @@ def plot_errors(results: Mapping[str, SimulationResult], path: str | os.PathLike
     Path
         ``path``.
     """
-    names = _order(list(results))
+    names = controller_order(list(results))
     fig, (ax, bx) = plt.subplots(2, 1, figsize=(9, 7.5), gridspec_kw={"height_ratios": [3, 2]})
     true_mse, est_mse = [], []
     for name in names:
@@ -304,7 +305,7 @@ def plot_errors(results: Mapping[str, SimulationResult], path: str | os.PathLike
 
 def _time_plot(results: Mapping[str, SimulationResult], columns: Sequence[str], ylabels: Sequence[str],
                bounds: Sequence[list[tuple[float, str, str]]], title: str, path: str | os.PathLike) -> Path:
-    names = _order(list(results))
+    names = controller_order(list(results))
     fig, axes = plt.subplots(len(columns), 1, figsize=(9, 3.2 * len(columns)), sharex=True)
     for ax, column, ylabel, lines in zip(np.atleast_1d(axes), columns, ylabels, bounds):
         for name in names:

@@ -3,7 +3,7 @@
 :func:`joint_jerk_bound` samples the joint jerk of the real robot under a held torque, the
 quantity whose bound J fixes the monitor's allowance h³ J / 12 on the trapezoid rule
 (:mod:`fmus.runtime.monitor`). The jerk is the second time derivative of the joint rates
-along the plant's own flow (``RobotPlant.derivative``), taken by central differences of two
+along the plant's own flow (``RobotPlant.step``), taken by central differences of two
 RK4 steps of ±``h`` (exact to O(h²); h = 1e-4 s keeps the rounding at 1e-7 of the value).
 """
 
@@ -16,6 +16,7 @@ import numpy as np
 from ..runtime.plant import RobotPlant
 from ..runtime.robot import KinematicsError, inverse_kinematics, joint_rates
 from .config import DesignConfig, DesignError
+from .planar import polygon_polytope
 
 
 @dataclass(frozen=True)
@@ -52,21 +53,6 @@ class MonitorBounds:
                 "hold_kp": self.hold_kp, "hold_after": self.hold_after}
 
 
-def _inside(polygon: np.ndarray, point: np.ndarray) -> bool:
-    edges = np.roll(polygon, -1, axis=0) - polygon
-    rel = point - polygon
-    return bool(np.all(edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0] >= 0.0))
-
-
-def _rk4(plant: RobotPlant, s: tuple, tau: tuple[float, float], h: float) -> tuple:
-    f = plant.derivative
-    k1 = f(s, *tau)
-    k2 = f(tuple(a + 0.5 * h * b for a, b in zip(s, k1)), *tau)
-    k3 = f(tuple(a + 0.5 * h * b for a, b in zip(s, k2)), *tau)
-    k4 = f(tuple(a + h * b for a, b in zip(s, k3)), *tau)
-    return tuple(a + h / 6.0 * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(s, k1, k2, k3, k4))
-
-
 def joint_jerk(plant: RobotPlant, state: tuple[float, float, float, float],
                tau: tuple[float, float], h: float = 1e-4) -> np.ndarray:
     """The joint jerk (d³q/dt³ of both actuated joints) at ``state`` under the held ``tau``.
@@ -74,7 +60,8 @@ def joint_jerk(plant: RobotPlant, state: tuple[float, float, float, float],
     Parameters
     ----------
     plant : RobotPlant
-        The robot (its parameters, working mode and ``derivative``; its own state is unused).
+        The robot with one RK4 sub-step (its parameters, working mode and ``step``); its state
+        is overwritten.
     state : (float, float, float, float)
         TCP state ``(x, y, vx, vy)``.
     tau : (float, float)
@@ -98,7 +85,10 @@ def joint_jerk(plant: RobotPlant, state: tuple[float, float, float, float],
         q = inverse_kinematics(params, s[0], s[1], working_mode)
         return np.array(joint_rates(params, *s, *q))
 
-    ahead, behind = _rk4(plant, state, tau, h), _rk4(plant, state, tau, -h)
+    plant.state = state
+    ahead = plant.step(*tau, h)
+    plant.state = state
+    behind = plant.step(*tau, -h)
     return (rates(ahead) - 2.0 * rates(state) + rates(behind)) / h ** 2
 
 
@@ -129,6 +119,7 @@ def monitor_bounds(config: DesignConfig, ubar_inner_box: np.ndarray) -> MonitorB
     m = config.monitor
     rng = np.random.default_rng(m.seed)
     polygon = np.asarray(config.polygon, dtype=float)
+    region = polygon_polytope(polygon)
     low, high = polygon.min(axis=0), polygon.max(axis=0)
     centre = polygon.mean(axis=0)
     try:  # the plant supplies the flow; its own state (at rest at the centre) is not used
@@ -139,7 +130,7 @@ def monitor_bounds(config: DesignConfig, ubar_inner_box: np.ndarray) -> MonitorB
     while evaluated < m.jerk_samples and tries < 4 * m.jerk_samples:
         tries += 1
         position = rng.uniform(low, high)
-        if not _inside(polygon, position):
+        if not region.contains(position, tol=0.0):
             continue
         velocity = rng.uniform(-config.speed_max, config.speed_max, 2)
         tau = rng.uniform(-config.tau_max, config.tau_max, 2)

@@ -76,7 +76,7 @@ class ControllerSlave(SlaveBase):
         self.add_real("hold_kp", "parameter", "1/s2", "position gain of the standstill hold after the stop "
                       "(the design's)", self.design.hold_kp)
         self.add_real("hold_kd", "parameter", "1/s", "velocity gain of the standstill hold (the design's K)",
-                      -float(self.design.K[0][2]))
+                      self.design.axis_gains[1])
         self.add_real("hold_after", "parameter", "s", "time from the braking reference's rest to the standstill "
                       "hold (the design's)", self.design.hold_after)
         names = IDENTIFIED.as_dict()
@@ -180,6 +180,9 @@ class ControllerSlave(SlaveBase):
 
     def hold_still(self, current_time: float, x_hat: Sequence[float], started: float) -> bool:
         """Apply the standstill hold if the stop has reached it (then the step is done).
+
+        Checked before :meth:`reference_preview`: a stop holds only well after it started, and
+        the hold needs no preview.
 
         Parameters
         ----------
@@ -356,10 +359,9 @@ class TubeMpcSlave(ControllerSlave):
         """
         started = time.perf_counter()
         x_hat = self.read_state()
-        preview = self.reference_preview(current_time, x_hat)
         if self.hold_still(current_time, x_hat, started):
             return
-        result = self.controller.make_step(x_hat, preview)
+        result = self.controller.make_step(x_hat, self.reference_preview(current_time, x_hat))
         self.xbar_x, self.xbar_y, self.xbar_vx, self.xbar_vy = result.x_bar0
         self.ubar_x, self.ubar_y = result.u_bar0
         self.theta_x, self.theta_y = result.theta0

@@ -138,6 +138,11 @@ class ControllerDesign:
     hold_kp: float = math.nan
     hold_after: float = math.nan
 
+    @property
+    def axis_gains(self) -> tuple[float, float]:
+        """``(kp, kd)`` of the tube gain per axis: u_x = −kp x − kd vx (K is decoupled, the same on both axes)."""
+        return -float(self.K[0][0]), -float(self.K[0][2])
+
 
 class DesignFileError(FmusError, ValueError):
     """The design file is missing, malformed, or of another schema."""

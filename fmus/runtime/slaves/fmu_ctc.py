@@ -29,7 +29,7 @@ class Ctc(ControllerSlave):
         # the stop's gains: the design's tube gain K (u = K x), a well-damped sampled loop (spectral
         # radius of A + BK 0.67 with the default design); the tracking gains need not be (omega_n =
         # 100 1/s at 10 ms puts a pole of the sampled double integrator at -1)
-        kp_stop, kd_stop = -float(self.design.K[0][0]), -float(self.design.K[0][2])
+        kp_stop, kd_stop = self.design.axis_gains
         self.add_real("stop_kp", "parameter", "1/s2", "proportional gain of the controlled stop (the design's K)",
                       kp_stop)
         self.add_real("stop_kd", "parameter", "1/s", "derivative gain of the controlled stop (the design's K)",
@@ -65,9 +65,9 @@ class Ctc(ControllerSlave):
         """
         started = time.perf_counter()
         x_hat = self.read_state()
-        preview = self.reference_preview(current_time, x_hat)
         if self.hold_still(current_time, x_hat, started):
             return
+        preview = self.reference_preview(current_time, x_hat)
         law = self.stop_law if self.stop.active else self.controller
         ux, uy = law.virtual_input(x_hat, tuple(preview[:, 0].tolist()))
         self.apply_torque(x_hat, ux, uy, started)

@@ -83,7 +83,7 @@ class TcpEstimator(SlaveBase):
             (self.add_integer if kind is int else self.add_real)(name, "output", unit, text, start)
         self.estimator = None
         self.faults = None
-        self.monitor_state = None
+        self.plausibility = None
 
     def exit_initialization_mode(self) -> None:
         """Build the estimator, monitor and fault injection; estimate from the inputs set so far."""
@@ -114,7 +114,7 @@ class TcpEstimator(SlaveBase):
             self.fault_jump_size, self.fault_noise_after, self.fault_noise_std, self.fault_noise_seed)
         if self.monitor not in (0, 1):
             raise ValueError(f"monitor = {self.monitor} must be 0 (off) or 1 (on)")
-        self.monitor_state = PlausibilityMonitor(self.estimator.resolution, self.monitor_jerk_bound,
+        self.plausibility = PlausibilityMonitor(self.estimator.resolution, self.monitor_jerk_bound,
                                                  enabled=bool(self.monitor))
 
     def get_internal_state(self) -> dict[str, Any]:
@@ -128,7 +128,7 @@ class TcpEstimator(SlaveBase):
         """
         built = self.estimator is not None
         return {"initialised": built, "faults": self.faults.get_state() if built else None,
-                "monitor": self.monitor_state.get_state() if built else None}
+                "monitor": self.plausibility.get_state() if built else None}
 
     def set_internal_state(self, internal: dict[str, Any]) -> None:
         """Rebuild the estimator from the restored parameters and put the dynamic state back.
@@ -142,7 +142,7 @@ class TcpEstimator(SlaveBase):
         if internal["initialised"]:
             self._build()  # rebuilt from the restored parameters (outputs were restored)
             self.faults.set_state(internal["faults"])
-            self.monitor_state.set_state(internal["monitor"])
+            self.plausibility.set_state(internal["monitor"])
 
     def step(self, current_time: float, step_size: float) -> None:
         """Check and estimate from this step's joint measurements; publish the fault status.
@@ -156,15 +156,16 @@ class TcpEstimator(SlaveBase):
         """
         readings = self.faults.measure(current_time, (self.q1, self.q2))
         if readings is not None:
-            readings = tuple(self.estimator.quantise(q) for q in readings)
-        joints = self.monitor_state.update(current_time, readings, (self.dq1, self.dq2))
+            quantise = self.estimator.quantise
+            readings = (quantise(readings[0]), quantise(readings[1]))
+        joints = self.plausibility.update(current_time, readings, (self.dq1, self.dq2))
         if joints is not None:
             estimate = self.estimator.state_from_joints(*joints)
             self.x_hat, self.y_hat, self.vx_hat, self.vy_hat = estimate
-        status = self.monitor_state.status
+        status = self.plausibility.status
         if status.code and not self.fault_code:
             self.log(f"t = {current_time:.6g} s: sensor fault detected (code {status.code}, joint {status.joint})")
         self.fault_code, self.fault_joint_detected, self.fault_time = status.code, status.joint, status.time
-        self.fault_angle_bound = self.monitor_state.angle_bound
+        self.fault_angle_bound = self.plausibility.angle_bound
         first = self.faults.first_fault_time
         self.fault_injected_time = -1.0 if first is None else first
