@@ -1,12 +1,17 @@
 """The design's hypotheses checked along a recorded run: gauges in the sets the proofs rest on.
 
+Every check is made on the controller's samples (:mod:`analysis.samples`): x̂_k below is the
+state the controller acted on at sample k (the estimate carried over the loop delay to the
+application instant; the estimate itself without delay) and x_k the true state at that
+instant.
+
 - :func:`shift_step_gauges`: x̂(k+1) − (A x̄*(0|k) + B ū*(0|k)) ∈ Φ, the step recursive
   feasibility rests on (the shifted plan is a feasible start of the next QP);
 - :func:`guarantee_checks`: the realised one-step disturbance w_k = x̂_{k+1} − A x̂_k − B u_k
   in W (the tube's invariance needs it), the estimation error x_k − x̂_k in V (the bound on
   the true state needs it), and the true state in x̄* ⊕ Φ ⊕ V;
-- :func:`design_for_run`: the sets a run's controller used (the compensated RMPC-T has its
-  own Φ, X̄, Ū, Ω).
+- :func:`design_for_run`: the sets a run's controller used (the design for its loop delay;
+  the compensated RMPC-T has its own Φ, X̄, Ū, Ω).
 
 x̂ − x̄*(0) ∈ Φ itself is a constraint of the QP: it holds whenever the QP is feasible, so
 it is no check of the tube; these are.
@@ -26,6 +31,7 @@ from fmus.runtime.control.tube_mpc import STATUS_FALLBACK_LQR
 from orchestrator.results import SimulationResult
 
 from . import signals as sig
+from .samples import application_rows, controlled_state, sample_rows
 
 __all__ = ["design_for_run", "gauge", "guarantee_checks", "phi_plus_v", "shift_step_gauges", "true_tube_violations"]
 
@@ -61,22 +67,30 @@ def gauge(hs: HalfSpaces, z: np.ndarray) -> np.ndarray:
 
 
 def design_for_run(design: ControllerDesign, names: Any) -> ControllerDesign:
-    """The design a run's controller used: the compensated variant's if the run has its columns.
+    """The design a run's controller used: for its loop delay, the compensated variant's if it has its columns.
 
     Parameters
     ----------
     design : ControllerDesign
         The design file's (paper) design.
     names : container of str
-        The run's column names (anything supporting ``in``).
+        The run's column names (anything supporting ``in``); a :class:`SimulationResult`
+        with ``controller.loop_delay`` also selects the design for that delay.
 
     Returns
     -------
     ControllerDesign
-        :func:`fmus.runtime.control.design_data.compensated` of ``design`` for a run of the
-        disturbance-compensated RMPC-T (:func:`analysis.signals.is_compensated`), else
-        ``design``.
+        :meth:`~fmus.runtime.control.design_data.ControllerDesign.for_delay` of the run's
+        loop delay, and of that :func:`fmus.runtime.control.design_data.compensated` for a
+        run of the disturbance-compensated RMPC-T (:func:`analysis.signals.is_compensated`).
+
+    Raises
+    ------
+    DesignFileError
+        If the design file has no design for the run's loop delay.
     """
+    if isinstance(names, SimulationResult) and sig.LOOP_DELAY in names and len(names):
+        design = design.for_delay(float(names.column(sig.LOOP_DELAY)[-1]))
     return compensated(design) if sig.is_compensated(names) else design
 
 
@@ -99,12 +113,13 @@ def planned_rows(result: SimulationResult) -> np.ndarray:
 
 
 def shift_step_gauges(result: SimulationResult, design: ControllerDesign) -> np.ndarray | None:
-    """The gauges w.r.t. Φ of the shift step x̂(k+1) − (A x̄*(0|k) + B ū*(0|k)), one per step.
+    """The gauges w.r.t. Φ of the shift step x̂(k+1) − (A x̄*(0|k) + B ū*(0|k)), one per sample.
 
     Recursive feasibility rests on this membership: the shifted nominal plan is a feasible
-    start for the next QP when the next estimate lies in its tube. A gauge ≤ 1 means inside.
-    Steps on which the controller had no plan (the LQR fallback) or solved no next QP (the
-    standstill hold after a controlled stop, :func:`planned_rows`) are left out (NaN).
+    start for the next QP when the next state the controller acts on lies in its tube. A
+    gauge ≤ 1 means inside. Samples on which the controller had no plan (the LQR fallback)
+    or solved no next QP (the standstill hold after a controlled stop, :func:`planned_rows`)
+    are left out (NaN).
 
     Parameters
     ----------
@@ -116,18 +131,17 @@ def shift_step_gauges(result: SimulationResult, design: ControllerDesign) -> np.
     Returns
     -------
     np.ndarray or None
-        ``len(result) - 1`` gauges; ``None`` for a run without the MPC's nominal plan, or
-        one recorded under a Jacobi master (whose rows mix the blocks' steps).
+        One gauge per sample but the last; ``None`` for a run without the MPC's nominal plan.
     """
     if not (sig.is_mpc(result) and all(n in result for n in (*sig.XBAR_STATE, *sig.UBAR, *sig.EST_STATE))):
         return None
-    if result.metadata.get("master") == "jacobi":  # the rows are not the controller's own steps there
-        return None
-    x_hat, x_bar, u_bar = (stack_columns(result, names) for names in (sig.EST_STATE, sig.XBAR_STATE, sig.UBAR))
+    rows = sample_rows(result)
+    x_hat = controlled_state(result, rows)
+    x_bar, u_bar = (stack_columns(result, names)[rows] for names in (sig.XBAR_STATE, sig.UBAR))
     shifted = x_bar[:-1] @ design.A.T + u_bar[:-1] @ design.B.T
     g = gauge(design.sets["Phi"], x_hat[1:] - shifted)
-    had_plan = np.round(result.column(sig.QP_STATUS)[:-1]) != STATUS_FALLBACK_LQR
-    planned = planned_rows(result)
+    had_plan = np.round(result.column(sig.QP_STATUS)[rows][:-1]) != STATUS_FALLBACK_LQR
+    planned = planned_rows(result)[rows]
     return np.where(had_plan & planned[:-1] & planned[1:], g, np.nan)
 
 
@@ -149,14 +163,15 @@ def phi_plus_v(design: ControllerDesign) -> HalfSpaces:
 
 
 def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol: float = 1e-9) -> int | None:
-    """Rows whose TRUE state x violates x̄*(0) ⊕ Φ_K ⊕ V (rows with a plan in use, :func:`planned_rows`).
+    """Samples whose TRUE state at the application instant violates x̄*(0) ⊕ Φ_K ⊕ V (plan in use).
 
     Parameters
     ----------
     result : SimulationResult
         An MPC run.
     design : ControllerDesign
-        Supplies Φ_K (the compensated variant's for its runs) and V.
+        Supplies Φ_K (the compensated variant's for its runs) and V (the predicted state's
+        error for a loop with delay).
     tol : float
         Tolerance on the gauge.
 
@@ -167,37 +182,46 @@ def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol
     """
     if not sig.is_mpc(result) or not all(n in result for n in sig.XBAR_STATE):
         return None
-    dev = stack_columns(result, sig.TRUE_STATE) - stack_columns(result, sig.XBAR_STATE)
+    rows = sample_rows(result)
+    applied = application_rows(result, rows)
+    rows, applied = rows[applied >= 0], applied[applied >= 0]
+    dev = stack_columns(result, sig.TRUE_STATE)[applied] - stack_columns(result, sig.XBAR_STATE)[rows]
     hs = phi_plus_v(design_for_run(design, result))
     with np.errstate(invalid="ignore"):
         v = np.max(dev @ hs.H.T - hs.h, axis=1)
-    return int(np.count_nonzero(~(v <= tol) & planned_rows(result)))
+    return int(np.count_nonzero(~(v <= tol) & planned_rows(result)[rows]))
 
 
 def guarantee_checks(result: SimulationResult, design: ControllerDesign) -> dict[str, Any]:
-    """The design's hypotheses along one run.
+    """The design's hypotheses along one run, on the controller's samples.
 
     Parameters
     ----------
     result : SimulationResult
         The run.
     design : ControllerDesign
-        Supplies A, B, W and V.
+        The design file's design; A, B, W and V come from its design for the run's loop
+        delay (:func:`design_for_run`).
 
     Returns
     -------
     dict
         ``w_gauge_max`` / ``w_outside_W`` (largest gauge and count of the realised
-        w_k = x̂_{k+1} − A x̂_k − B u_k w.r.t. W; u = the controller's ``u_x, u_y``),
-        ``v_gauge_max`` / ``v_outside_V`` (the same for the estimation error x_k − x̂_k w.r.t.
-        V), ``within_design`` (both gauges ≤ 1 + 1e-9) and ``true_tube_violations``.
+        w_k = x̂_{k+1} − A x̂_k − B u_k w.r.t. W over consecutive samples; x̂ the state the
+        controller acted on, u its ``u_x, u_y``), ``v_gauge_max`` / ``v_outside_V`` (the same
+        for the error x_k − x̂_k w.r.t. V, x_k the true state at the application instant),
+        ``control_samples`` (how many), ``within_design`` (both gauges ≤ 1 + 1e-9) and
+        ``true_tube_violations``.
     """
-    xh = stack_columns(result, sig.EST_STATE)
-    x = stack_columns(result, sig.TRUE_STATE)
-    u = stack_columns(result, (sig.U_X, sig.U_Y))
+    design = design_for_run(design, result)
+    rows = sample_rows(result)
+    xh = controlled_state(result, rows)
+    u = stack_columns(result, (sig.U_X, sig.U_Y))[rows]
     w = xh[1:] - xh[:-1] @ design.A.T - u[:-1] @ design.B.T
+    applied = application_rows(result, rows)
+    x = stack_columns(result, sig.TRUE_STATE)[applied[applied >= 0]]
     gw = gauge(design.sets["W"], w)
-    gv = gauge(design.sets["V"], x - xh)
+    gv = gauge(design.sets["V"], x - xh[applied >= 0])
     w_max = float(np.max(gw)) if gw.size else 0.0
     v_max = float(np.max(gv)) if gv.size else 0.0
     return {
@@ -205,8 +229,7 @@ def guarantee_checks(result: SimulationResult, design: ControllerDesign) -> dict
         "w_outside_W": int(np.count_nonzero(gw > 1.0 + 1e-9)),
         "v_gauge_max": v_max,
         "v_outside_V": int(np.count_nonzero(gv > 1.0 + 1e-9)),
+        "control_samples": int(len(rows)),
         "within_design": bool(w_max <= 1.0 + 1e-9 and v_max <= 1.0 + 1e-9),
         "true_tube_violations": true_tube_violations(result, design),
     }
-
-

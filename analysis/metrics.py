@@ -80,6 +80,7 @@ from . import signals as sig
 from .errors import AnalysisError
 from .faults import fault_summary
 from .guarantees import design_for_run, planned_rows, shift_step_gauges, stack_columns
+from .samples import controlled_state, reference_at, sample_rows
 
 __all__ = ["SCHEMA", "SETTLE_TIME", "SummaryError", "compare", "read_summary_json", "summarise_run",
            "tracking_error", "write_summary_json"]
@@ -145,11 +146,12 @@ def tracking_error(result: SimulationResult, *, estimated: bool = False) -> np.n
     Returns
     -------
     np.ndarray
-        ``[x − x_ref_0, y − y_ref_0]`` per row.
+        ``[x − r_x, y − r_y]`` per row, r the reference at the row's time
+        (:func:`analysis.samples.reference_at`: NaN before the first preview for it).
     """
     position = sig.EST_POSITION if estimated else sig.TRUE_POSITION
     _require(result, (*position, *sig.REF_POSITION))
-    return stack_columns(result, position) - stack_columns(result, sig.REF_POSITION)
+    return stack_columns(result, position) - reference_at(result, result.time)
 
 
 def summarise_run(result: SimulationResult, design: ControllerDesign, *, controller: str,
@@ -192,13 +194,22 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
     mpc = sig.is_mpc(result)
     has_est = all(n in result for n in sig.EST_STATE)
 
-    e = tracking_error(result)[keep]
+    e_all = tracking_error(result)
+    keep &= np.all(np.isfinite(reference_at(result, t)), axis=1)  # a lead: no reference for the first rows
+    if not np.any(keep):
+        raise SummaryError("no row has a reference for its own time")
+    e = e_all[keep]
     sq = np.sum(e ** 2, axis=1)
     mse = float(np.mean(sq))
-    sq_est = np.sum(tracking_error(result, estimated=True) ** 2, axis=1) if has_est else None
-    mse_est = float(np.mean(sq_est[keep])) if has_est else None
-    settled = t >= max(skip_time, SETTLE_TIME) - 1e-12
-    mse_est_settled = float(np.mean(sq_est[settled])) if has_est and np.any(settled) else None
+    rows = sample_rows(result)
+    mse_est = mse_est_settled = None
+    if has_est:  # the state each control sample acted on against the reference at its application instant
+        applied = result.column(sig.APPLICATION_TIME)[rows] if sig.APPLICATION_TIME in result else t[rows]
+        sq_est = np.sum((controlled_state(result, rows)[:, :2] - reference_at(result, applied)) ** 2, axis=1)
+        evaluated = (applied >= skip_time - 1e-12 * max(1.0, abs(skip_time))) & np.isfinite(sq_est)
+        settled = evaluated & (applied >= max(skip_time, SETTLE_TIME) - 1e-12)
+        mse_est = float(np.mean(sq_est[evaluated])) if np.any(evaluated) else None
+        mse_est_settled = float(np.mean(sq_est[settled])) if np.any(settled) else None
 
     X = design.sets["X"]
     v_true = _row_violations(X, stack_columns(result, sig.TRUE_STATE))
@@ -219,16 +230,16 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         checked = shift[~np.isnan(shift)]
         shift_failures = int(np.count_nonzero(~(checked <= 1.0 + TOL)))
         shift_gauge_max = float(np.max(checked)) if checked.size else None
-    planned = planned_rows(result)  # the rows of a standstill hold solve no QP
+    planned = rows[planned_rows(result)[rows]]  # the samples of a standstill hold solve no QP
     if mpc:
         status = result.column(sig.QP_STATUS)[planned]
         qp_failures = int(np.count_nonzero(~(np.round(status) == sig.QP_SOLVED)))
         if has_est and all(n in result for n in sig.XBAR_STATE):
-            dev = stack_columns(result, sig.EST_STATE)[planned] - stack_columns(result, sig.XBAR_STATE)[planned]
+            dev = controlled_state(result, planned) - stack_columns(result, sig.XBAR_STATE)[planned]
             tube_violations = _count_outside(_row_violations(design.sets["Phi"], dev))
     timing = sig.SOLVE_TIME if mpc and sig.SOLVE_TIME in result else sig.COMPUTE_TIME
     times = result.column(timing)[planned] if timing in result else np.zeros(0)
-    compute = result.column(sig.COMPUTE_TIME) if sig.COMPUTE_TIME in result else np.zeros(0)
+    compute = result.column(sig.COMPUTE_TIME)[rows] if sig.COMPUTE_TIME in result else np.zeros(0)
     vel = stack_columns(result, (sig.TRUE_VX, sig.TRUE_VY))
 
     def finite_max(x: np.ndarray) -> float | None:

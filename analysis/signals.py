@@ -3,7 +3,8 @@
 A result CSV (:func:`orchestrator.results.write_csv`) has a ``time`` column and one
 ``component.variable`` column per recorded signal. The component names are fixed by the
 paper scenario: ``reference``, ``estimator``, ``controller`` and ``plant``. Every row
-belongs to the same communication point t_k.
+belongs to the same communication point t_k; the controller's own samples and instants
+are read by :mod:`analysis.samples`.
 """
 
 from __future__ import annotations
@@ -49,10 +50,11 @@ def reference(quantity: str, j: int = 0) -> str:
     return f"reference.{quantity}_ref_{j}"
 
 
-# Reference at t_k (j = 0).
+# Reference at t_k + lead (j = 0), and the time it is for (t_k + lead; t_k without a lead).
 REF_X = reference("x")
 REF_Y = reference("y")
 REF_POSITION = (REF_X, REF_Y)
+PREVIEW_TIME = "reference.preview_time"
 
 # Estimated TCP state x̂ (TcpEstimator, identified geometry).
 EST_STATE = EST_X, EST_Y, EST_VX, EST_VY = columns("estimator", ("x_hat", "y_hat", "vx_hat", "vy_hat"))
@@ -66,6 +68,11 @@ U_X = "controller.u_x"
 U_Y = "controller.u_y"
 SATURATION_COUNT = "controller.saturation_count"  # running count of clipped steps
 COMPUTE_TIME = "controller.compute_time"  # [s] wall time of the step's control computation
+# The controller's samples (analysis.samples): the state it acted on, their count and instants.
+PRED_STATE = columns("controller", ("x_pred", "y_pred", "vx_pred", "vy_pred"))
+SAMPLE_COUNT = "controller.sample_count"
+APPLICATION_TIME = "controller.application_time"  # [s] sample instant + actuation delay
+LOOP_DELAY = "controller.loop_delay"  # [s] measurement + actuation delay the controller compensates
 
 # The controlled stop on a sensor fault (every controller).
 STOPPING = "controller.stopping"  # fmus.runtime.control.stop.STOP_*: 0 tracking, 1 braking, 2 holding

@@ -29,13 +29,20 @@ def format_benchmark(report: dict) -> str:
         lines.append(f"| RMPC-T loop ({' + '.join(e['blocks'])}) | {e['fmi_median_sum_us']:.1f} | "
                      f"{e['slave_in_process_median_sum_us']:.1f} | {e['fmi_overhead_ratio']:.2f} | "
                      f"{e['in_process_median_sum_us']:.1f} | {e['fmi_and_slave_ratio']:.2f} |")
-    lines += ["", "| co-simulation | wall time incl. loading [s] | real-time factor | stepping only [s] "
-              "| real-time factor | µs per 10 ms step | first run in the process [s] |",
-              "|---|---|---|---|---|---|---|"]
-    for name, e in report["cosimulation"].items():
-        lines.append(f"| {name} | {e['wall_s_median']:.3f} | {e['real_time_factor']:.1f} | "
-                     f"{e['stepping_s_median']:.3f} | {e['stepping_real_time_factor']:.1f} | "
-                     f"{e['step_us_median_of_runs']:.0f} | {e['first_run_s']:.3f} |")
+    lines += ["", "| co-simulation | master, step | wall time incl. loading [s] | real-time factor "
+              "| stepping only [s] | real-time factor | µs per step | first run in the process [s] |",
+              "|---|---|---|---|---|---|---|---|"]
+    ratios = report.get("jacobi_over_gauss_seidel", {})
+    for key in ("cosimulation", "cosimulation_jacobi"):
+        for name, e in report.get(key, {}).items():
+            master = f"{e.get('master', 'gauss-seidel')}, {e.get('step_size', report['step_size']) * 1000:g} ms"
+            first = f"{e['first_run_s']:.3f}" if e.get("first_run_s") is not None else ""
+            lines.append(f"| {name} | {master} | {e['wall_s_median']:.3f} | {e['real_time_factor']:.1f} | "
+                         f"{e['stepping_s_median']:.3f} | {e['stepping_real_time_factor']:.1f} | "
+                         f"{e['step_us_median_of_runs']:.0f} | {first} |")
+    if ratios:
+        lines.append("| stepping time Jacobi / Gauss-Seidel | " + ", ".join(f"{n} {r:.2f}" for n, r in ratios.items())
+                     + " | | | | | | |")
     if "sweep" in report:
         sw = report["sweep"]
         lines += ["", "| sweep | samples | samples' phase [s] | samples/s | command end to end [s] "

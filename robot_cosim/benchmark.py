@@ -46,6 +46,8 @@ from fmus.runtime.reference import PREVIEW_STEPS, SinusoidalReference, preview_n
 from fmus.runtime.robot import IDENTIFIED, REAL, RobotParameters
 from orchestrator.scenario import model_description
 
+from .bench_cosim import time_cosimulations
+
 
 def machine_probe_ms(repeats: int = 5) -> float:
     """Median wall time [ms] of a fixed pure-Python loop: the machine's momentary speed.
@@ -278,47 +280,6 @@ def time_direct(make_block: Callable[[], Callable[[int, np.ndarray], object]], r
     return np.array(times)
 
 
-def _time_cosimulations(scenario, variants: list, repeats: int, report: dict,
-                        log: Callable[[str], object]) -> dict:
-    """Whole co-simulations per variant into ``report["cosimulation"]``.
-
-    Returns the first run of each variant, which also records the blocks' inputs.
-    """
-    from orchestrator.master import CoSimulation, simulate
-
-    recorded, first = {}, {}
-    for variant in variants:  # the first load of each variant's FMUs in this process; the blocks' inputs
-        t0 = time.perf_counter()
-        recorded[variant] = simulate(scenario.with_variant(variant), record_inputs=True)
-        first[variant] = time.perf_counter() - t0
-    walls: dict = {v: [] for v in variants}
-    loops: dict = {v: [] for v in variants}
-    for _ in range(repeats):  # the variants interleaved, so a drift of the machine's speed hits all
-        for variant in variants:
-            sc = scenario.with_variant(variant)
-            t0 = time.perf_counter()
-            simulate(sc)
-            walls[variant].append(time.perf_counter() - t0)
-            with CoSimulation(sc) as cs:  # the stepping loop alone, FMUs loaded and initialised
-                cs.initialise()
-                t1 = time.perf_counter()
-                cs.run()
-                loops[variant].append(time.perf_counter() - t1)
-    for variant in variants:
-        sc = scenario.with_variant(variant)
-        wall, loop = float(np.median(walls[variant])), float(np.median(loops[variant]))
-        simulated = sc.stop_time - sc.start_time
-        report["cosimulation"][variant or "run"] = {
-            "wall_s_median": wall, "real_time_factor": simulated / wall,
-            "stepping_s_median": loop, "stepping_real_time_factor": simulated / loop,
-            "step_us_median_of_runs": loop / sc.n_steps * 1e6, "simulated_s": simulated,
-            "first_run_s": first[variant]}
-        log(f"  co-simulation {variant or 'run':<8} {wall:6.3f} s wall incl. loading (real-time factor "
-            f"{simulated / wall:5.1f}); stepping {loop:6.3f} s (real-time factor {simulated / loop:5.1f}); "
-            f"first run in this process {first[variant]:6.3f} s")
-    return recorded
-
-
 def _time_block(comp, kind: str, design: ControllerDesign, result, step: float, repeats: int,
                 resources: Path) -> dict:
     """One block three ways (through FMI, slave in-process, model in-process), interleaved."""
@@ -338,7 +299,7 @@ def _time_block(comp, kind: str, design: ControllerDesign, result, step: float, 
 
 
 def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats: int = 3,
-                  log: Callable[[str], object] = print) -> dict:
+                  log: Callable[[str], object] = print, jacobi=None) -> dict:
     """Measure every block and every variant of ``scenario``.
 
     Parameters
@@ -353,11 +314,14 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
         Passes per measurement.
     log : callable
         Receives one progress line per measurement.
+    jacobi : Scenario, optional
+        The scenario's Jacobi-ready configuration, co-simulated beside it.
 
     Returns
     -------
     dict
-        The report (``machine``, ``blocks``, ``cosimulation``, ``rmpct_loop``, ``machine_probe_ms``).
+        The report (``machine``, ``blocks``, ``cosimulation``, ``cosimulation_jacobi``,
+        ``jacobi_over_gauss_seidel``, ``rmpct_loop``, ``machine_probe_ms``).
     """
     resources = Path(design_path).parent
     report = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
@@ -367,7 +331,7 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
               "machine_probe_ms": {"start": machine_probe_ms()}}
     log(f"  machine probe (fixed pure-Python loop): {report['machine_probe_ms']['start']:.1f} ms")
     variants = scenario.variants or [None]
-    recorded = _time_cosimulations(scenario, variants, repeats, report, log)
+    recorded = time_cosimulations(scenario, variants, repeats, report, log, jacobi)
     for variant in variants:
         sc, result = scenario.with_variant(variant), recorded[variant]
         for comp in sc.components.values():

@@ -7,7 +7,8 @@ when they are missing or stale; per
 variant it writes ``DIR/<variant>/signals.csv`` (every signal, first column ``time``) and
 ``summary.json``, then the plots and ``report.md`` of :mod:`analysis`, and prints the
 comparison table. ``run --ssp FILE`` runs the system of an SSP archive instead.
-``export`` writes the FMUs and one SSP 1.0 archive per variant (default ``build/ssp``);
+``export`` writes the FMUs and two SSP 1.0 archives per variant (default ``build/ssp``: the
+Jacobi-ready system for any master, and the Gauss-Seidel one for ours);
 ``sweep`` runs a Monte-Carlo campaign on Dask; ``bench`` measures the step costs;
 ``tune-ctc`` searches the CTC gains. The handlers are in :mod:`.commands`.
 
@@ -63,10 +64,12 @@ def build_parser() -> argparse.ArgumentParser:
                      help="run the system of an SSP archive instead of a TOML scenario "
                           "(FMUs from the archive; --fmu-dir and --no-build do not apply)")
     run.add_argument("--master", choices=("gauss-seidel", "jacobi"), default=None,
-                     help="override the master algorithm of the scenario or SSP")
+                     help="override the master algorithm of the scenario or SSP (jacobi on a scenario at the "
+                          "sample period: the Jacobi-ready 1 ms configuration)")
     run.set_defaults(handler=commands.command_run)
 
-    export = sub.add_parser("export", help="write the FMUs and an SSP 1.0 archive per variant, "
+    export = sub.add_parser("export", help="write the FMUs and two SSP 1.0 archives per variant (Jacobi-ready, "
+                                           "and Gauss-Seidel for our master), "
                                            "for other co-simulation tools")
     _common(export)
     export.add_argument("--out", "-o", default=DEFAULT_EXPORT_DIR, help="output folder (default: %(default)s)")
@@ -84,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "design go to them by content; docs/campaign.md)")
     sweep.add_argument("--out", "-o", default="campaign", help="campaign folder (default: %(default)s)")
     sweep.add_argument("--seed", type=int, default=0, help="campaign seed (default: %(default)s)")
+    sweep.add_argument("--master", choices=("gauss-seidel", "jacobi"), default=None,
+                       help="override the master algorithm of the scenario (jacobi: the Jacobi-ready configuration)")
     sweep.add_argument("--perturbation", "-p", default="design", choices=("design", "beyond", "nominal"),
                        help="perturbation model (docs/campaign.md; default: %(default)s)")
     sweep.add_argument("--faults", default=None, metavar="KINDS",

@@ -16,11 +16,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from fmus.runtime.control.design_data import load_design
 from orchestrator.files import staged_output
 from orchestrator.master import simulate
 from orchestrator.results import write_csv
 
 from .errors import CommandError
+from .preflight import check_reference
 from .progress import Progress
 from .system import (
     RobotSystem,
@@ -89,8 +91,6 @@ def command_run_ssp(args: argparse.Namespace, log: Log = print) -> int:
     from analysis.report import format_comparison_table, write_report
     from orchestrator.ssp import open_ssp
 
-    from .preflight import check_reference
-
     if args.scenario:
         raise CommandError("give either a SCENARIO or --ssp FILE, not both")
     if args.controller not in (None, "all"):
@@ -129,39 +129,56 @@ def command_run_ssp(args: argparse.Namespace, log: Log = print) -> int:
     return 0
 
 
+#: The configurations ``export`` writes: file suffix, master, and what the SSP is for.
+EXPORTED_MASTERS = (("", "jacobi", "Jacobi-ready: any master"),
+                    ("-gauss-seidel", "gauss-seidel", "Gauss-Seidel at the sample period: our master"))
+
+
 def command_export(args: argparse.Namespace, log: Log = print) -> int:
-    """``export``: the FMUs, ``design.json`` and one SSP 1.0 archive per selected variant."""
+    """``export``: the FMUs, ``design.json`` and two SSP 1.0 archives per selected variant.
+
+    ``<variant>.ssp`` is the Jacobi-ready system (:func:`robot_cosim.loop_timing.configure_loop`:
+    1 ms steps, the blocks configured for the loop delay a master that exchanges after every
+    FMU stepped puts on every connection): it runs in libcosim or any such master as it is.
+    ``<variant>-gauss-seidel.ssp`` is the system at the sample period for our Gauss-Seidel
+    master (its order in the orchestrator annotation).
+    """
     from orchestrator.ssp import write_ssp
 
     scenario_path = Path(args.scenario) if args.scenario else default_scenario()
     fmu_dir = Path(args.fmu_dir)
     if not args.no_build:
         build_step(fmu_dir, log)
-    scenario = read_scenario(scenario_path, fmu_dir, args.stop_time)
-    variants = select_variants(scenario, args.controller)
+    configurations = [(suffix, read_scenario(scenario_path, fmu_dir, args.stop_time, master), text)
+                      for suffix, master, text in EXPORTED_MASTERS]
+    design = load_design(fmu_dir / "design.json") if (fmu_dir / "design.json").is_file() else None
+    variants = select_variants(configurations[0][1], args.controller)
     out = Path(args.out)
     copied: dict[str, Path] = {}
     with staged_output(out) as stage:
         for variant in variants:
-            sc = scenario.with_variant(variant)
             label = variant or scenario_path.stem
-            target = stage / f"{label}.ssp"
-            write_ssp(sc, target, name=f"{scenario_path.stem}-{label}",
-                      description=scenario_path.name + (f", variant {variant}" if variant else ""))
-            log(f"  {target.name:<13} written      {out / target.name}")
-            for component in sc.components.values():
-                source = component.fmu.resolve()
-                previous = copied.get(component.fmu.name)
-                if previous is not None and previous != source:
-                    raise CommandError(f"two different FMUs are named {component.fmu.name}: "
-                                       f"{previous} and {source}")
-                if previous is None:
-                    shutil.copy2(source, stage / component.fmu.name)
-                    copied[component.fmu.name] = source
-        design = fmu_dir / "design.json"
-        if design.is_file():
-            shutil.copy2(design, stage / "design.json")
-    log(f"FMUs ({', '.join(sorted(copied))}) and {len(variants)} SSP file(s) in {out}/")
+            for suffix, scenario, text in configurations:
+                sc = scenario.with_variant(variant)
+                if design is not None:
+                    check_reference(sc, design_for_scenario(sc, design))
+                target = stage / f"{label}{suffix}.ssp"
+                write_ssp(sc, target, name=f"{scenario_path.stem}-{label}{suffix}",
+                          description=scenario_path.name + (f", variant {variant}" if variant else "")
+                          + f"; {text}, {sc.step_size * 1000:g} ms steps")
+                log(f"  {target.name:<26} written      {out / target.name} ({text}, {sc.step_size * 1000:g} ms)")
+                for component in sc.components.values():
+                    source = component.fmu.resolve()
+                    previous = copied.get(component.fmu.name)
+                    if previous is not None and previous != source:
+                        raise CommandError(f"two different FMUs are named {component.fmu.name}: "
+                                           f"{previous} and {source}")
+                    if previous is None:
+                        shutil.copy2(source, stage / component.fmu.name)
+                        copied[component.fmu.name] = source
+        if design is not None:
+            shutil.copy2(fmu_dir / "design.json", stage / "design.json")
+    log(f"FMUs ({', '.join(sorted(copied))}) and {len(variants) * len(configurations)} SSP file(s) in {out}/")
     return 0
 
 
@@ -181,7 +198,11 @@ def command_bench(args: argparse.Namespace, log: Log = print) -> int:
                                   stop_time=args.stop_time, log=None)
     scenario = system.scenario
     log(f"Benchmark of {scenario.label} ({scenario.n_steps} steps per run, {args.repeats} passes):")
-    report = run_benchmark(scenario, system.design, system.design_path, repeats=args.repeats, log=log)
+    jacobi = None
+    if scenario.master != "jacobi":  # the Jacobi-ready configuration beside it
+        jacobi = read_scenario(system.scenario_path, system.fmu_dir, args.stop_time, "jacobi")
+    report = run_benchmark(scenario, system.design, system.design_path, repeats=args.repeats, log=log,
+                           jacobi=jacobi)
     if args.sweep_samples > 0:
         add_sweep_throughput(report, scenario.path, system.fmu_dir, samples=args.sweep_samples,
                              pairs=args.sweep_pairs, log=log)
@@ -232,7 +253,7 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
             faults = FaultModel() if kinds == ("all",) else FaultModel(kinds=kinds)
         except ValueError as exc:
             raise CommandError(f"--faults: {exc}") from None
-    system = _system(args, log)
+    system = _system(args, log, master=args.master)
     scenario, variants = system.scenario, system.variants
     perturb = perturbation_for(scenario, args.perturbation, faults)
     fmu_files = sorted({c.fmu for v in (scenario.variants or [None])

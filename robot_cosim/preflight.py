@@ -29,7 +29,7 @@ def reference_of(scenario) -> SinusoidalReference | None:
     for component in scenario.components.values():
         if component.fmu.name == REFERENCE_FMU:
             fields = SinusoidalReference.__dataclass_fields__
-            unknown = [k for k in component.parameters if k not in fields and k != "preview_step"]
+            unknown = [k for k in component.parameters if k not in fields and k not in ("preview_step", "preview_lead")]
             if unknown:
                 raise InadmissibleReferenceError(f"component '{component.name}': unknown reference parameter(s) "
                                             f"{', '.join(unknown)}")

@@ -21,6 +21,7 @@ from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, 
 from orchestrator.scenario import Scenario, model_description, scenario_from_dict
 
 from .errors import CommandError
+from .loop_timing import configure_loop, loop_delay_of
 from .preflight import check_reference
 
 DEFAULT_FMU_DIR = DEFAULT_BUILD_DIR
@@ -47,7 +48,7 @@ def display_path(path: Path) -> str:
 
 
 def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
-                  master: str | None = None) -> Scenario:
+                  master: str | None = None, log: Callable[[str], Any] | None = None) -> Scenario:
     """Load the scenario at ``path`` with its FMUs resolved against ``fmu_dir``.
 
     Parameters
@@ -59,7 +60,11 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
     stop_time : float, optional
         Replaces the scenario's ``[simulation] stop_time``.
     master : str, optional
-        Replaces the scenario's ``[simulation] master``.
+        Replaces the scenario's ``[simulation] master``; the loop is then configured for
+        the master (:func:`robot_cosim.loop_timing.configure_loop`: under Jacobi the
+        Jacobi-ready step and delays).
+    log : callable, optional
+        Told when the communication step is changed for the master.
 
     Returns
     -------
@@ -85,7 +90,18 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
             simulation["stop_time"] = stop_time
         if master is not None:
             simulation["master"] = master
+        period = _sample_period(fmu_dir)
+        if period is not None:
+            configure_loop(data, fmu_dir, path.parent, period, log)
     return scenario_from_dict(data, base_dir=path.parent, path=path)
+
+
+def _sample_period(fmu_dir: Path) -> float | None:
+    """The blocks' sample period: the design's Ts (``None`` without a readable design file)."""
+    try:
+        return load_design(Path(fmu_dir) / "design.json").Ts
+    except DesignFileError:
+        return None
 
 
 def select_variants(scenario: Scenario, requested: str | None) -> list[str | None]:
@@ -132,9 +148,16 @@ def design_for_scenario(scenario: Scenario, design: ControllerDesign) -> Control
     Returns
     -------
     ControllerDesign
-        :func:`fmus.runtime.control.design_data.compensated` of ``design`` when a component's
-        FMU publishes the disturbance estimate (the columns :func:`analysis.signals.is_compensated`
-        reads), else ``design``.
+        The design for the controller's loop delay
+        (:meth:`~fmus.runtime.control.design_data.ControllerDesign.for_delay`), and of that
+        :func:`fmus.runtime.control.design_data.compensated` when a component's FMU
+        publishes the disturbance estimate (the columns :func:`analysis.signals.is_compensated`
+        reads).
+
+    Raises
+    ------
+    DesignFileError, CommandError
+        If the design file has no design for the loop delay, or a delay is negative.
     """
     outputs = set()
     for component in scenario.components.values():
@@ -143,7 +166,7 @@ def design_for_scenario(scenario: Scenario, design: ControllerDesign) -> Control
                         if v.causality == "output"}
         except Exception:  # noqa: BLE001 - a missing or broken FMU is reported where it is loaded
             continue
-    return design_for_run(design, outputs)
+    return design_for_run(design.for_delay(loop_delay_of(scenario)), outputs)
 
 
 def build_step(fmu_dir: Path, log: Callable[[str], Any] | None) -> None:
@@ -216,7 +239,7 @@ def prepare_robot_system(scenario: str | None, fmu_dir: str | Path, *, controlle
     if not no_build:
         build_step(fmu_dir, log)
     scenario_path = Path(scenario) if scenario else default_scenario()
-    sc = read_scenario(scenario_path, fmu_dir, stop_time, master)
+    sc = read_scenario(scenario_path, fmu_dir, stop_time, master, log)
     variants = select_variants(sc, controller)
     design = load_design(fmu_dir / "design.json")
     for variant in variants:

@@ -83,6 +83,10 @@ def _scenario_text(**replacements):
     ("missing-fmu", "Nothing.fmu"),
     ("inadmissible", "leaves the admissible set"),
     ("unknown-controller", "unknown controller"),
+    ("step-not-dividing", "the communication step 3 ms does not divide"),
+    ("negative-delay", "measurement_delay = -0.001 must be a non-negative time"),
+    ("undesigned-delay", "the loop delay 4 ms (measurement_delay + actuation_delay) has no design"),
+    ("jacobi-undesigned-step", "the loop delay 10 ms (measurement_delay + actuation_delay) has no design"),
 ])
 def test_bad_input_is_one_line_nonzero_and_leaves_results_alone(project_fmus, tmp_path, case, words):
     scenario = tmp_path / "scenario.toml"
@@ -94,8 +98,18 @@ def test_bad_input_is_one_line_nonzero_and_leaves_results_alone(project_fmus, tm
         scenario.write_text(_scenario_text(**{'fmu = "TcpEstimator.fmu"': 'fmu = "Nothing.fmu"'}))
     elif case == "inadmissible":
         scenario.write_text(_scenario_text(**{"center_y = 0.95": "center_y = 1.25"}))
-    elif case == "unknown-controller":
+    elif case in ("unknown-controller",):
         scenario.write_text(_scenario_text())
+    elif case == "step-not-dividing":
+        scenario.write_text(_scenario_text(**{"step_size = 0.01": "step_size = 0.003"}))
+    elif case in ("negative-delay", "undesigned-delay"):
+        delays = "-0.001, actuation_delay = 0.0" if case == "negative-delay" else "0.002, actuation_delay = 0.002"
+        scenario.write_text(_scenario_text(**{'[components.controller]\nfmu = "RmpcT.fmu"':
+                                              '[components.controller]\nfmu = "RmpcT.fmu"\nparameters = '
+                                              f'{{ measurement_delay = {delays} }}'}))
+    elif case == "jacobi-undesigned-step":  # Jacobi at 5 ms: a loop delay of 10 ms, not designed
+        scenario.write_text(_scenario_text(**{"step_size = 0.01": "step_size = 0.005",
+                                              'master = "gauss-seidel"': 'master = "jacobi"'}))
     out = tmp_path / "results"
     out.mkdir()
     (out / "previous.txt").write_text("kept")

@@ -29,7 +29,8 @@ FMUS_DIR = RUNTIME_DIR.parent
 #: Everything the offline design depends on (besides a user configuration file).
 DESIGN_INPUTS: tuple[Path, ...] = (
     FMUS_DIR / "design", RUNTIME_DIR / "robot", RUNTIME_DIR / "plant.py", RUNTIME_DIR / "estimator.py",
-    RUNTIME_DIR / "errors.py", RUNTIME_DIR / "control" / "design_data.py", Path(__file__),
+    RUNTIME_DIR / "errors.py", RUNTIME_DIR / "control" / "design_data.py", RUNTIME_DIR / "control" / "delay.py",
+    Path(__file__),
 )
 DEFAULT_DESIGN_FILE = Path("build") / "design.json"
 
@@ -102,7 +103,7 @@ def ensure_design(out_dir: Path, config: Path | None = None, force: bool = False
     if not force and target.exists() and stamp.exists() and stamp.read_text().strip() == digest:
         log(f"  {'design':<13} up to date   {target}")
         return target
-    log(f"  {'design':<13} running the offline design (about 11 s) ...")
+    log(f"  {'design':<13} running the offline design (about 45 s) ...")
     run_python_module("fmus", ["design", "--out", str(target), *(["--config", str(config)] if config else [])],
                       "the offline design")
     stamp.parent.mkdir(exist_ok=True)

@@ -148,9 +148,13 @@ def model_description_xml(slave, guid: str, generation_tool: str,
 
     structure = SubElement(root, "ModelStructure")
     if outputs:
+        index_of = {var.name: index for index, var in enumerate(variables, start=1)}
+        dependencies = slave.output_dependencies()
         out = SubElement(structure, "Outputs")
         for index in outputs:
-            SubElement(out, "Unknown", {"index": str(index)})
+            inputs = dependencies[variables[index - 1].name]
+            SubElement(out, "Unknown", {"index": str(index),
+                                        "dependencies": " ".join(str(index_of[n]) for n in inputs)})
         init = SubElement(structure, "InitialUnknowns")
         for index in outputs:
             SubElement(init, "Unknown", {"index": str(index)})

@@ -122,6 +122,24 @@ class MonitorConfig:
 
 
 @dataclass(frozen=True)
+class DelayConfig:
+    """The loop delays the design makes sets for besides zero (section ``[delay]``).
+
+    Attributes
+    ----------
+    loop_delays : tuple of float
+        Delays d [s], each in (0, Ts]: the estimate's age plus the actuation delay of a
+        loop under a master that exchanges after every FMU stepped (2 communication steps).
+    previous_input_directions : int
+        Inputs held over the delay in the W sampling: 0 and the maximisers of this many
+        directions over U.
+    """
+
+    loop_delays: tuple[float, ...]
+    previous_input_directions: int
+
+
+@dataclass(frozen=True)
 class DesignConfig:
     """Validated design configuration (SI units; weights are diagonals).
 
@@ -151,6 +169,7 @@ class DesignConfig:
     sampling: SamplingConfig
     compensated: CompensatedConfig
     monitor: MonitorConfig
+    delay: DelayConfig
 
     @property
     def working_mode_signs(self) -> tuple[int, int]:
@@ -183,6 +202,8 @@ class DesignConfig:
             "sampling": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(s).items()},
             "compensated": {k: [] if v is None else list(v) for k, v in asdict(self.compensated).items()},
             "monitor": asdict(self.monitor),
+            "delay": {"loop_delays": list(self.delay.loop_delays),
+                      "previous_input_directions": self.delay.previous_input_directions},
         }
 
 
@@ -278,6 +299,22 @@ def _compensated(data: dict) -> CompensatedConfig:
                           f"[kp, kd], the terminal gain per axis, got {gain!r}")
     return CompensatedConfig(K_Omega=tuple(float(v) for v in gain) if gain else None,
                              disturbance_bound=tuple(float(v) for v in value), **weights)
+
+
+def _delay(data: dict, Ts: float) -> DelayConfig:
+    """The ``[delay]`` section, validated against the sampling time."""
+    value = data["delay"]["loop_delays"]
+    if (not isinstance(value, list)
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in value)):
+        raise DesignError(f"configuration key 'delay.loop_delays' must be a list of delays [s], got {value!r}")
+    for v in value:
+        if not 0.0 < v <= Ts:
+            raise DesignError(f"configuration key 'delay.loop_delays' has {v}: each delay must be in "
+                              f"(0, Ts = {Ts:g}] s (zero is always designed)")
+    if len(set(value)) != len(value):
+        raise DesignError(f"configuration key 'delay.loop_delays' repeats a delay: {value!r}")
+    return DelayConfig(tuple(float(v) for v in value),
+                       _integer(data, "delay", "previous_input_directions", 0))
 
 
 def _grid(data: dict, key: str) -> tuple[int, int]:
@@ -382,8 +419,9 @@ def load_design_config(path: str | Path | None = None,
         disturbance_input_directions=_integer(data, "sampling", "disturbance_input_directions", 0),
         plant_substeps=_integer(data, "sampling", "plant_substeps", 1),
     )
+    Ts = _number(data, "model", "Ts", 0.0, 1.0, low_open=True)
     return DesignConfig(
-        Ts=_number(data, "model", "Ts", 0.0, 1.0, low_open=True),
+        Ts=Ts,
         working_mode=_choice(data, "working_mode", WORKING_MODES),
         assembly_mode=_choice(data, "assembly_mode", ASSEMBLY_MODES),
         real=_parameters(REAL, data["robot"]["real"], "real"),
@@ -407,4 +445,5 @@ def load_design_config(path: str | Path | None = None,
             hold_kp=_number(data, "monitor", "hold_kp", 0.0),
             hold_after=_number(data, "monitor", "hold_after", 0.0, 10.0),
             seed=_integer(data, "monitor", "seed", 0)),
+        delay=_delay(data, Ts),
     )

@@ -24,12 +24,11 @@ from typing import Any
 import numpy as np
 
 from ..runtime.control.design_data import MATRIX_NAMES, SCHEMA, SET_NAMES
-from .compensated import CompensatedDesign, compensated_design, compensated_document
-from .config import DesignConfig, DesignError, load_design_config
+from .compensated import CompensatedDesign, compensated_document
+from .config import DesignConfig, load_design_config
+from .delay_sets import delayed_sets
 from .invariant_sets import (
     RpiResult,
-    decoupled_zonotope_halfspaces,
-    minimal_rpi_outer_approximation,
 )
 from .monitor_bounds import MonitorBounds, monitor_bounds
 from .polytope import Polytope
@@ -43,15 +42,11 @@ from .robot_sets import (
     input_set,
 )
 from .stages import (
-    AXIS_GROUPS,
     check_discretisation,
     lqr_gains,
-    tightened_input_set,
-    tightened_state_set,
-    tracking_set,
-    verify_rpi,
 )
 from .tracking_set import TrackingSetResult
+from .tube import DelayDesign, tube_sets
 from .workspace import StateSetResult, state_set
 from .zonotope import Zonotope
 
@@ -83,6 +78,8 @@ class Design:
         (:mod:`.monitor_bounds`).
     info : dict
         Figures of every step, as plain JSON data (``design.json``'s ``info``).
+    delays : tuple of DelayDesign
+        The designs for the configured loop delays (``[delay] loop_delays``).
     """
 
     config: DesignConfig
@@ -113,6 +110,7 @@ class Design:
     compensated: CompensatedDesign
     monitor: MonitorBounds
     info: dict
+    delays: tuple = ()
 
     @property
     def sets(self) -> dict[str, Polytope]:
@@ -167,7 +165,6 @@ def run_design(config: DesignConfig | None = None,
     A, B = double_integrator_matrices(c.Ts)
     c2d_mismatch = check_discretisation(A, B, c.Ts)
     K, P, rho = lqr_gains(A, B, c)
-    A_K = A + B @ K
     lap("gains")
     say("checking the workspace polygon against both singularity types")
     X_res = state_set(c)
@@ -182,34 +179,25 @@ def run_design(config: DesignConfig | None = None,
     W_res = disturbance_set(c, U_res.U)
     lap("W")
 
-    say("computing Phi_K, Xbar, Ubar")
-    try:
-        rpi = minimal_rpi_outer_approximation(A_K, W_res.half_widths, c.epsilon)
-        Phi = decoupled_zonotope_halfspaces(rpi.zonotope, AXIS_GROUPS)
-    except ValueError as exc:
-        raise DesignError(f"Phi_K: {exc}") from None
-    KPhi = rpi.zonotope.linear_map(K)
-    Xbar = tightened_state_set(X_res.X, rpi.zonotope)
-    Ubar = tightened_input_set(U_res.U, KPhi, U_res.inner_box_half_widths)
-    rpi_margins = verify_rpi(A_K, W_res.half_widths, Phi, rpi.zonotope)
-    lap("Phi")
-
-    say("computing Omega (Gilbert-Tan iteration, one LP per row)")
     M_x, M_u = np.vstack([np.eye(2), np.zeros((2, 2))]), np.zeros((2, 2))
     centre = np.mean(np.asarray(c.polygon), axis=0)
-    omega = tracking_set(A, B, K, M_x, M_u, Xbar, Ubar, c.lam, centre)
-    lap("Omega")
-
-    say("computing the disturbance-compensated variant's Phi, Xbar, Ubar and Omega")
-    compensated = compensated_design(A, B, c.compensated, X_res.X, U_res.U, W_res.half_widths,
-                                     U_res.inner_box_half_widths, M_x, M_u, c.lam, c.epsilon, centre)
-    lap("compensated")
+    tube = tube_sets(c, A, B, K, X_res.X, U_res, W_res.half_widths, M_x, M_u, centre, say, lap)
+    rpi, Phi, KPhi, Xbar, Ubar, rpi_margins, omega, compensated = (
+        tube[k] for k in ("rpi", "Phi", "KPhi", "Xbar", "Ubar", "rpi_margins", "omega", "compensated"))
 
     phi_hull = rpi.zonotope.interval_hull_half_widths()
     ubar_box = Ubar.largest_inner_box_half_widths(np.ones(2), center=np.zeros(2))
     say("sampling the joint jerk bound of the sensor-fault monitor")
     monitor = monitor_bounds(c, ubar_box)
     lap("monitor")
+    delays = []
+    for delay in c.delay.loop_delays:
+        say(f"sampling W and V for the loop delay {delay * 1000:g} ms and computing its sets")
+        delayed = delayed_sets(c, U_res.U, V_res.half_widths, delay)
+        sets = tube_sets(c, A, B, K, X_res.X, U_res, delayed.disturbance.half_widths, M_x, M_u, centre,
+                          lambda message: None, lambda name: None)
+        delays.append(DelayDesign(delay, delayed, sets))
+        lap(f"delay {delay * 1000:g} ms")
     info = _plain({
         "c2d_mismatch": c2d_mismatch,
         "spectral_radius_A_BK": rho,
@@ -248,7 +236,7 @@ def run_design(config: DesignConfig | None = None,
     })
     return Design(c, A, B, K, P, np.diag(c.Q), np.diag(c.R), np.diag(c.T), M_x, M_u,
                   X_res.X, V_res.V, W_res.W, U_res.U, Phi, Xbar, Ubar, omega.polytope, rpi.zonotope,
-                  X_res, V_res, U_res, W_res, rpi, omega, compensated, monitor, info)
+                  X_res, V_res, U_res, W_res, rpi, omega, compensated, monitor, info, tuple(delays))
 
 
 def design_document(design: Design) -> dict[str, Any]:
@@ -282,6 +270,8 @@ def design_document(design: Design) -> dict[str, Any]:
         "info": design.info,
         "compensated": compensated_document(design.compensated),
         "monitor": design.monitor.to_dict(),
+        "loop_delay": 0.0,
+        "delay_designs": [d.document(c.speed_max) for d in design.delays],
     })
 
 
@@ -296,6 +286,14 @@ def _compensated_summary(design: Design) -> str:
             f" Phi {cd.Phi.n_rows} rows, half-widths {_vector(ci['Phi_half_widths'])}; Xbar speed bounds "
             f"{_vector(ci['Xbar_speed_bounds'])} m/s; Ubar = U - (K Phi + D) inner box "
             f"{_vector(ci['Ubar_inner_box'])} m/s^2; Omega {cd.Omega.n_rows} rows")
+
+
+def _delay_summary(delay: DelayDesign) -> str:
+    info = delay.document(0.0)["info"]
+    w = delay.sampled.disturbance
+    return (f"  loop delay {delay.delay * 1000:g} ms: W half-widths {_vector(w.half_widths)} ({w.n_samples} samples), "
+            f"V {_vector(delay.sampled.V_half_widths)}, Phi half-widths {_vector(info['Phi_half_widths'])}, "
+            f"Ubar inner box {_vector(info['Ubar_inner_box'])} m/s^2, Omega {delay.sets['Omega'].n_rows} rows")
 
 
 def format_summary(design: Design) -> str:
@@ -333,6 +331,7 @@ def format_summary(design: Design) -> str:
         f"{info['samples']['U_positions']} U positions, {info['samples']['W']} W "
         f"({info['samples']['W_skipped']} skipped)",
         _compensated_summary(design),
+        *(_delay_summary(d) for d in design.delays),
         f"  monitor: joint jerk bound J = {design.monitor.joint_jerk_bound:.4g} rad/s^3 (sampled max "
         f"{design.monitor.sampled_max:.4g} x {c.monitor.jerk_margin:g}, {design.monitor.samples} samples; "
         f"allowance {c.Ts ** 3 * design.monitor.joint_jerk_bound / 12:.3g} rad per step); stop deceleration "

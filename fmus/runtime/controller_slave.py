@@ -7,6 +7,11 @@ a resource supplies the defaults of the torque limit, the identified model and t
 deceleration. On a detected sensor fault (``fault_time >= 0``) every controller tracks the
 braking reference of :mod:`fmus.runtime.control.stop` instead of the preview, and stays
 stopped.
+
+Every controller is a sampled-data block (:mod:`fmus.runtime.sampling`): it computes at
+``t = measurement_delay + k * sample_period`` and holds its outputs in between, and it acts
+on the state predicted over the loop delay ``measurement_delay + actuation_delay``
+(:mod:`fmus.runtime.control.delay`), with the design made for that delay.
 """
 
 from __future__ import annotations
@@ -19,18 +24,20 @@ from typing import Any
 
 import numpy as np
 
-from .control.design_data import compensated, load_design
+from .control.delay import DelayPrediction
+from .control.design_data import ControllerDesign, load_design
 from .control.linearisation import FeedbackLinearisation
 from .control.stop import STOP_BRAKING, STOP_HOLDING, STOP_NONE, ControlledStop
-from .control.tube_mpc import STATUS_FALLBACK_LQR, STATUS_FALLBACK_SHIFTED, STATUS_OPTIMAL, TubeMpcController
 from .reference import PREVIEW_STEPS, preview_names
 from .robot import IDENTIFIED, PARAMETER_INFO, RobotParameters
+from .sampling import SampleClock
 from .slave_base import SlaveBase
 
 STATE_INPUTS = ("x_hat", "y_hat", "vx_hat", "vy_hat")
 _STATE_TEXT = {"x_hat": ("m", "estimated TCP x position"), "y_hat": ("m", "estimated TCP y position"),
                "vx_hat": ("m/s", "estimated TCP x velocity"), "vy_hat": ("m/s", "estimated TCP y velocity")}
 _PREVIEW_UNITS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s2", "ay": "m/s2"}
+PREDICTED_STATE = ("x_pred", "y_pred", "vx_pred", "vy_pred")
 
 
 class ControllerSlave(SlaveBase):
@@ -47,6 +54,8 @@ class ControllerSlave(SlaveBase):
     DesignFileError
         If the embedded ``design.json`` is missing or malformed.
     """
+
+    independent_outputs = ("loop_delay", "sample_count", "application_time")
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -70,6 +79,21 @@ class ControllerSlave(SlaveBase):
                          f"tracking the reference, {STOP_BRAKING} braking, {STOP_HOLDING} holding still (the MPC's "
                          f"plan not in use)", STOP_NONE)
         self.add_real("stop_time", "output", "s", "time the controlled stop started (-1: none)", -1.0)
+        for name, (unit, text) in zip(PREDICTED_STATE, (_STATE_TEXT[n] for n in STATE_INPUTS)):
+            self.add_real(name, "output", unit, text.replace("estimated", "predicted") + " at the application "
+                          "instant (the estimate carried over the loop delay; the estimate itself without delay)")
+        self.add_real("loop_delay", "output", "s", "loop delay the controller compensates and its design was "
+                      "made for: measurement_delay + actuation_delay")
+        self.add_integer("sample_count", "output", "1", "control samples computed (one per sample_period)")
+        self.add_real("application_time", "output", "s", "time the last sample's torque starts to act: its sample "
+                      "instant + actuation_delay (-1: no sample yet)", -1.0)
+        self.add_real("sample_period", "parameter", "s", "sample period: the controller computes at "
+                      "measurement_delay + k sample_period and holds its outputs in between (the design's Ts)",
+                      self.design.Ts)
+        self.add_real("measurement_delay", "parameter", "s", "age of the estimate when the controller computes "
+                      "(0 under our Gauss-Seidel master; one communication step under a Jacobi master)", 0.0)
+        self.add_real("actuation_delay", "parameter", "s", "time from the computation to the torque acting on "
+                      "the plant (0 under our Gauss-Seidel master; one communication step under Jacobi)", 0.0)
         self.add_real("tau_max", "parameter", "N.m", "torque limit of each actuator", self.design.tau_max)
         self.add_real("stop_deceleration", "parameter", "m/s2", "deceleration of the controlled stop on a "
                       "sensor fault (the design's: a fraction of Ubar's inner box)", self.design.stop_deceleration)
@@ -87,12 +111,40 @@ class ControllerSlave(SlaveBase):
         self.linearisation = None
         self.stop = None
         self.controller = None
+        self.clock = None
+        self.prediction = None
+        self.loop_design = None
 
     def exit_initialization_mode(self) -> None:
-        """Build the feedback linearisation, the stop and the control law from the parameters."""
+        """Build the timing, the feedback linearisation, the stop and the control law from the parameters."""
+        self.build_timing()
         self.linearisation = self.build_linearisation()
         self.stop = self.build_stop()
         self.build_controller()
+
+    def build_timing(self) -> None:
+        """The sample clock, the delay prediction and the design for the loop delay, from the parameters.
+
+        Raises
+        ------
+        ValueError
+            Naming a sample period other than the design's, a negative delay, or a delay
+            the design file has no design for.
+        """
+        self.require_finite(("sample_period", "measurement_delay", "actuation_delay"), what="parameter")
+        if abs(self.sample_period - self.design.Ts) > 1e-9 * self.design.Ts:
+            raise ValueError(f"sample_period = {self.sample_period:.9g} s differs from the design's Ts = "
+                             f"{self.design.Ts:.9g} s (the MPC's model and sets are made for Ts)")
+        prediction = DelayPrediction(self.identified_model(), self.sample_period, self.measurement_delay,
+                                     self.actuation_delay)
+        self.clock = SampleClock(self.sample_period, self.measurement_delay)
+        self.loop_design = self.design.for_delay(prediction.delay)
+        self.prediction = prediction
+        self.loop_delay = prediction.delay
+
+    def control_design(self) -> ControllerDesign:
+        """The design the control law uses: the design file's for the loop delay (after :meth:`build_timing`)."""
+        return self.loop_design
 
     def build_stop(self) -> ControlledStop:
         """The controlled stop from the parameters.
@@ -110,8 +162,44 @@ class ControllerSlave(SlaveBase):
         return ControlledStop(self.stop_deceleration, self.hold_kp, self.hold_kd, self.hold_after)
 
     def build_controller(self) -> None:
-        """Build ``self.controller`` from the parameters (the linearisation is built)."""
+        """Build ``self.controller`` from the parameters (the timing and the linearisation are built)."""
         raise NotImplementedError
+
+    def control_step(self, apply_time: float, x: tuple[float, float, float, float], started: float) -> None:
+        """The control law's step on the state ``x`` at the application instant (publishes the torques)."""
+        raise NotImplementedError
+
+    def step(self, current_time: float, step_size: float) -> None:
+        """On a sample instant: predict the state over the loop delay, control it, record the torque.
+
+        Between two sample instants the outputs are held. At an instant the estimate is
+        carried over the loop delay (:class:`~fmus.runtime.control.delay.DelayPrediction`),
+        the standstill hold or :meth:`control_step` acts on the predicted state at the
+        application instant ``current_time + actuation_delay``, and the torque sent joins
+        the prediction's history.
+
+        Parameters
+        ----------
+        current_time : float
+            Communication point at the start of the step [s].
+        step_size : float
+            Communication step [s]; it must not pass a sample instant.
+
+        Raises
+        ------
+        ValueError
+            If the step passes a sample instant, or an input is not finite.
+        """
+        if not self.clock.is_instant(current_time, step_size):
+            return
+        started = time.perf_counter()
+        x = self.prediction.predict(self.read_state())
+        self.x_pred, self.y_pred, self.vx_pred, self.vy_pred = x
+        self.sample_count += 1
+        self.application_time = apply_time = current_time + self.actuation_delay
+        if not self.hold_still(apply_time, x, started):
+            self.control_step(apply_time, x, started)
+        self.prediction.record(self.tau1, self.tau2)
 
     def controller_state(self) -> Any:
         """The control law's dynamic state, as JSON types."""
@@ -131,8 +219,9 @@ class ControllerSlave(SlaveBase):
             Counters and diagnostics are variables and restored as such.
         """
         if self.controller is None:
-            return {"stop": None, "controller": None}
-        return {"stop": self.stop.get_state(), "controller": self.controller_state()}
+            return {"stop": None, "controller": None, "prediction": None}
+        return {"stop": self.stop.get_state(), "controller": self.controller_state(),
+                "prediction": self.prediction.get_state()}
 
     def set_internal_state(self, internal: dict[str, Any]) -> None:
         """Rebuild from the restored parameters and put the dynamic state back.
@@ -143,9 +232,11 @@ class ControllerSlave(SlaveBase):
             From :meth:`get_internal_state`.
         """
         if internal["controller"] is None:
-            self.controller = self.linearisation = self.stop = None
+            self.controller = self.linearisation = self.stop = self.prediction = self.clock = None
             return
-        self.linearisation = self.build_linearisation()  # from the restored parameters
+        self.build_timing()  # from the restored parameters
+        self.prediction.set_state(internal["prediction"])
+        self.linearisation = self.build_linearisation()
         self.stop = self.build_stop()
         self.stop.set_state(internal["stop"])
         self.restore_controller(internal["controller"])
@@ -218,10 +309,20 @@ class ControllerSlave(SlaveBase):
         ValueError
             If a parameter is not finite or out of range.
         """
+        self.require_finite(["tau_max"], what="parameter")
+        return FeedbackLinearisation(self.identified_model(), self.tau_max)
+
+    def identified_model(self) -> RobotParameters:
+        """The identified model from the ``model_*`` parameters.
+
+        Raises
+        ------
+        ValueError
+            If a parameter is not finite or out of range.
+        """
         names = IDENTIFIED.as_dict()
-        self.require_finite([f"model_{n}" for n in names] + ["tau_max"], what="parameter")
-        model = RobotParameters.from_mapping({n: getattr(self, f"model_{n}") for n in names})
-        return FeedbackLinearisation(model, self.tau_max)
+        self.require_finite([f"model_{n}" for n in names], what="parameter")
+        return RobotParameters.from_mapping({n: getattr(self, f"model_{n}") for n in names})
 
     def read_state(self) -> tuple[float, float, float, float]:
         """The estimated state input.
@@ -285,94 +386,3 @@ class ControllerSlave(SlaveBase):
         self.tau1, self.tau2, self.u_x, self.u_y = tau1, tau2, ux, uy
         self.saturation_count += int(clipped)
         self.compute_time = time.perf_counter() - started
-
-
-_MPC_OUTPUTS = (
-    ("xbar_x", "m", "nominal initial state x*(0): x"), ("xbar_y", "m", "nominal initial state x*(0): y"),
-    ("xbar_vx", "m/s", "nominal initial state x*(0): vx"), ("xbar_vy", "m/s", "nominal initial state x*(0): vy"),
-    ("ubar_x", "m/s2", "nominal input u*(0): x"), ("ubar_y", "m/s2", "nominal input u*(0): y"),
-    ("theta_x", "m", "artificial reference theta*(0): x"), ("theta_y", "m", "artificial reference theta*(0): y"),
-    ("qp_cost", "1", "optimal value of the MPC cost (NaN-free: 0 on fallback)"),
-    ("solve_time", "s", "wall time of the QP solver call"),
-)
-
-
-class TubeMpcSlave(ControllerSlave):
-    """Common slave of RmpcT (``uses_preview = True``), Rmpc (``False``) and RmpcTDC.
-
-    RmpcTDC (``compensated = True``) runs the disturbance-compensated RMPC-T on the design's
-    ``compensated`` entry and publishes its disturbance estimate as ``dhat_x``, ``dhat_y``.
-
-    Parameters
-    ----------
-    **kwargs
-        pythonfmu's slave arguments, as for :class:`ControllerSlave`.
-    """
-
-    uses_preview = True
-    compensated = False
-
-    def __init__(self, **kwargs) -> None:
-        super().__init__(**kwargs)
-        if self.compensated:
-            self.design = compensated(self.design)
-        for name, unit, text in _MPC_OUTPUTS:
-            self.add_real(name, "output", unit, text)
-        if self.compensated:
-            self.add_real("dhat_x", "output", "m/s2", "disturbance estimate d (clipped to the design's bound), x")
-            self.add_real("dhat_y", "output", "m/s2", "disturbance estimate d (clipped to the design's bound), y")
-        self.add_integer("qp_status", "output", "1",
-                         f"{STATUS_OPTIMAL}: QP solved; {STATUS_FALLBACK_SHIFTED}: infeasible/failed, shifted "
-                         f"previous plan used; {STATUS_FALLBACK_LQR}: no plan yet, LQR used")
-        self.add_integer("qp_iterations", "output", "1", "active-set iterations of the QP solver")
-        self.add_integer("infeasible_steps", "output", "1", "steps on which the QP failed and a fallback was used")
-        if self.uses_preview:
-            self.add_integer("feedforward", "parameter", "1",
-                             "1: previewed velocity/acceleration as stage targets; 0: steady-state targets only", 1)
-
-    def build_controller(self) -> None:
-        """Build the MPC from the parameters."""
-        self.controller = TubeMpcController(self.design, preview=self.uses_preview,
-                                            feedforward=bool(getattr(self, "feedforward", 0)))
-
-    def controller_state(self) -> dict[str, Any]:
-        """The MPC's dynamic state (previous plan, DAQP working set, fallback count)."""
-        return self.controller.get_state()
-
-    def restore_controller(self, state: dict[str, Any]) -> None:
-        """Rebuild the MPC if its variant changed and put its dynamic state back."""
-        feedforward = bool(getattr(self, "feedforward", 0)) and self.uses_preview
-        if self.controller is None or self.controller.feedforward != feedforward:
-            self.controller = TubeMpcController(self.design, preview=self.uses_preview,
-                                                feedforward=feedforward)
-        self.controller.set_state(state)
-
-    def step(self, current_time: float, step_size: float) -> None:
-        """One MPC step: read the state and preview, solve, publish torques and diagnostics.
-
-        Parameters
-        ----------
-        current_time : float
-            Time at the start of the step [s], for the log.
-        step_size : float
-            Unused: the MPC's sampling time is the design's Ts.
-        """
-        started = time.perf_counter()
-        x_hat = self.read_state()
-        if self.hold_still(current_time, x_hat, started):
-            return
-        result = self.controller.make_step(x_hat, self.reference_preview(current_time, x_hat))
-        self.xbar_x, self.xbar_y, self.xbar_vx, self.xbar_vy = result.x_bar0
-        self.ubar_x, self.ubar_y = result.u_bar0
-        self.theta_x, self.theta_y = result.theta0
-        solved = result.status == STATUS_OPTIMAL
-        self.qp_cost = result.cost if solved else 0.0
-        self.solve_time = result.solve_time
-        self.qp_status, self.qp_iterations = result.status, result.iterations
-        if self.compensated:
-            self.dhat_x, self.dhat_y = result.disturbance
-        if not solved:
-            self.infeasible_steps += 1
-            self.log(f"t = {current_time:.6g} s: QP failed (DAQP exit flag {result.solver_exitflag}); "
-                     f"fallback {result.status} used")
-        self.apply_torque(x_hat, result.u[0], result.u[1], started)

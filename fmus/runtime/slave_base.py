@@ -17,7 +17,7 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
 #: Identifies the layout of the FMU states written by :meth:`SlaveBase._get_fmu_state`.
-STATE_SCHEMA = "rmpct-5r.fmu-state/2"
+STATE_SCHEMA = "rmpct-5r.fmu-state/3"
 
 _CAUSALITY = {
     "parameter": Fmi2Causality.parameter,
@@ -123,6 +123,25 @@ class SlaveBase(Fmi2Slave):
         """
         self._add_variable(Integer, Fmi2Variability.discrete, self._integer_attributes,
                            name, causality, unit, description, int(start))
+
+    #: Outputs that depend on no input (constants, counters of time, analysis-only truths).
+    independent_outputs: tuple[str, ...] = ()
+
+    def output_dependencies(self) -> dict[str, tuple[str, ...]]:
+        """The inputs each output depends on, for modelDescription.xml's ModelStructure.
+
+        An output is computed by ``doStep(t)`` from the inputs set at ``t`` and read after
+        it (no output changes between two steps): it depends on every input, except the
+        outputs named in :attr:`independent_outputs`, which depend on none.
+
+        Returns
+        -------
+        dict
+            Output name -> input names (empty: no dependency).
+        """
+        inputs = tuple(v.name for v in self.vars.values() if v.causality == Fmi2Causality.input)
+        return {v.name: (() if v.name in self.independent_outputs else inputs)
+                for v in self.vars.values() if v.causality == Fmi2Causality.output}
 
     def _add_variable(self, kind: type, variability: Fmi2Variability, attributes: dict[int, str],
                       name: str, causality: str, unit: str, description: str, start: float | int) -> None:

@@ -15,9 +15,11 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
+from analysis.metrics import summarise_run
 from fmus.builder import FMU_SPECS
 from fmus.builder.model_description import UNIT_EXPONENTS
-from orchestrator.master import SimulationError, simulate
+from fmus.runtime.control.design_data import load_design
+from orchestrator.master import simulate
 from orchestrator.results import read_csv
 from orchestrator.scenario import expand_connections, read_model_descriptions, scenario_from_dict
 from orchestrator.ssp import ANNOTATION_TYPE, NS, SSD_NAME, SspError, read_ssp, write_ssp
@@ -26,6 +28,13 @@ from tests.export.conftest import ROOT, STOP_TIME, WALL_TIME, run_cli
 
 VARIANTS = ("rmpct", "rmpc", "ctc", "ctc-nff", "rmpct-dc")
 RUNNER = Path(__file__).with_name("libcosim_runner.py")
+#: The two systems ``export`` writes per variant: file suffix and master.
+CONFIGURATIONS = (("", "jacobi"), ("-gauss-seidel", "gauss-seidel"))
+STEP = {"jacobi": 0.001, "gauss-seidel": 0.01}
+#: Outputs that amplify the last-bit differences of the time libcosim hands the FMUs beyond
+#: 1e-9: the QP's optimal value (weights up to 1e8 on the offset theta - r: measured 1.2e-9
+#: relative for RMPC-T+DC over 6 s, every state, torque and plan within 2e-12).
+ILL_CONDITIONED = {"qp_cost": 1e-8}
 
 
 def q(prefix: str, tag: str) -> str:
@@ -33,8 +42,10 @@ def q(prefix: str, tag: str) -> str:
 
 
 @pytest.fixture(scope="module")
-def toml_scenario(project_fmus):
-    return read_scenario(default_scenario(), project_fmus, STOP_TIME)
+def toml_scenarios(project_fmus):
+    """The paper scenario as ``export`` configures it, by master."""
+    return {master: read_scenario(default_scenario(), project_fmus, STOP_TIME, master)
+            for _, master in CONFIGURATIONS}
 
 
 def rewrite(src: Path, dst: Path, *, ssd=None, drop=(), replace=None) -> Path:
@@ -59,12 +70,14 @@ def rewrite(src: Path, dst: Path, *, ssd=None, drop=(), replace=None) -> Path:
 # the archive
 
 
+@pytest.mark.parametrize("suffix, master", CONFIGURATIONS)
 @pytest.mark.parametrize("variant", VARIANTS)
-def test_archive_holds_the_system_exactly_as_the_orchestrator_runs_it(exported, toml_scenario, variant):
-    scenario = toml_scenario.with_variant(variant)
+def test_archive_holds_the_system_exactly_as_the_orchestrator_runs_it(exported, toml_scenarios, variant, suffix,
+                                                                      master):
+    scenario = toml_scenarios[master].with_variant(variant)
     mds, problems = read_model_descriptions(scenario)
     assert not problems
-    with zipfile.ZipFile(exported / f"{variant}.ssp") as archive:
+    with zipfile.ZipFile(exported / f"{variant}{suffix}.ssp") as archive:
         names = set(archive.namelist())
         raw = archive.read(SSD_NAME)
         ssvs = {n: archive.read(n) for n in names if n.endswith(".ssv")}
@@ -102,18 +115,23 @@ def test_archive_holds_the_system_exactly_as_the_orchestrator_runs_it(exported, 
     experiment = root.find(q("ssd", "DefaultExperiment"))
     assert float(experiment.get("startTime")) == 0.0 and float(experiment.get("stopTime")) == STOP_TIME
     fixed = experiment.find(f".//{q('osp', 'FixedStepAlgorithm')}")
-    assert int(float(fixed.get("baseStepSize")) * 1e9) == 10_000_000  # libcosim truncates to ns
+    assert int(float(fixed.get("baseStepSize")) * 1e9) == round(STEP[master] * 1e9)  # libcosim truncates to ns
     (ours,) = [a for a in root.iter(q("ssc", "Annotation")) if a.get("type") == ANNOTATION_TYPE]
-    master = ours.find(q("orc", "Master"))
-    assert master.get("algorithm") == "gauss-seidel" and master.get("order").split() == list(scenario.order)
-    assert {c.get("name"): c.get("outputTime") for c in master} == \
+    settings = ours.find(q("orc", "Master"))
+    assert settings.get("algorithm") == master and settings.get("order").split() == list(scenario.order)
+    assert {c.get("name"): c.get("outputTime") for c in settings} == \
         {n: c.output_time for n, c in scenario.components.items()}
+    # the Jacobi-ready system: the controller computes one step after the estimate and predicts over two
+    delays = {"measurement_delay": 0.001, "actuation_delay": 0.001} if master == "jacobi" else {}
+    assert {k: v for k, v in scenario.components["controller"].parameters.items() if k.endswith("_delay")} == delays
+    assert scenario.components["reference"].parameters.get("preview_lead", 0.0) == (0.002 if delays else 0.0)
 
 
+@pytest.mark.parametrize("suffix, master", CONFIGURATIONS)
 @pytest.mark.parametrize("variant", VARIANTS)
-def test_read_ssp_gives_back_the_scenario(exported, toml_scenario, tmp_path, variant):
-    expected = toml_scenario.with_variant(variant)
-    scenario = read_ssp(exported / f"{variant}.ssp", tmp_path)
+def test_read_ssp_gives_back_the_scenario(exported, toml_scenarios, tmp_path, variant, suffix, master):
+    expected = toml_scenarios[master].with_variant(variant)
+    scenario = read_ssp(exported / f"{variant}{suffix}.ssp", tmp_path)
     for attr in ("step_size", "stop_time", "start_time", "master", "order"):
         assert getattr(scenario, attr) == getattr(expected, attr), attr
     assert list(scenario.components) == list(expected.order)
@@ -151,21 +169,22 @@ def test_exported_fmus_validate_and_declare_state_support(exported):
 # runs
 
 
-def test_run_ssp_reproduces_the_toml_run(exported, project_fmus, tmp_path):
-    toml = run_cli("run", "--controller", "rmpct", "--stop-time", str(STOP_TIME), "--fmu-dir",
+@pytest.mark.parametrize("suffix, master", CONFIGURATIONS)
+def test_run_ssp_reproduces_the_toml_run(exported, project_fmus, tmp_path, suffix, master):
+    toml = run_cli("run", "--controller", "rmpct", "--master", master, "--fmu-dir",
                    str(project_fmus), "--no-build", "--out", str(tmp_path / "toml"))
     assert toml.returncode == 0, toml.stderr
-    ssp = run_cli("run", "--ssp", str(exported / "rmpct.ssp"), "--out", str(tmp_path / "ssp"))
+    ssp = run_cli("run", "--ssp", str(exported / f"rmpct{suffix}.ssp"), "--out", str(tmp_path / "ssp"))
     assert ssp.returncode == 0, ssp.stderr
     a = read_csv(tmp_path / "toml" / "rmpct" / "signals.csv")
-    b = read_csv(tmp_path / "ssp" / "rmpct" / "signals.csv")
-    assert a.names == b.names and len(a) == len(b) == round(STOP_TIME / 0.01)
+    b = read_csv(tmp_path / "ssp" / f"rmpct{suffix}" / "signals.csv")
+    assert a.names == b.names and len(a) == len(b) == round(STOP_TIME / STEP[master])
     compared = [n for n in a.names if n.rsplit(".", 1)[1] not in WALL_TIME]
     assert len(compared) == len(a.names) - 2
     for name in ["time", *compared]:
         assert np.array_equal(a[name], b[name]), name  # bit for bit
     # the robot-specific summary and report apply to the SSP run too
-    assert (tmp_path / "ssp" / "rmpct" / "summary.json").is_file()
+    assert (tmp_path / "ssp" / f"rmpct{suffix}" / "summary.json").is_file()
     assert (tmp_path / "ssp" / "report.md").is_file() and (tmp_path / "ssp" / "design.json").is_file()
 
 
@@ -176,12 +195,26 @@ def _libcosim(ssp: Path, steps: int, out: Path) -> dict:
     return json.loads(out.read_text())
 
 
-def test_libcosim_runs_the_exported_ssp_like_our_jacobi_master(exported, tmp_path):
-    """libcosim's fixed_step_algorithm is a Jacobi master: compare with ours, every output.
+def _mse_and_limits(result, design) -> dict:
+    summary = summarise_run(result, design, controller="run", settings={})
+    return {"mse": summary["mse"], "outside_X": summary["violations"]["state_outside_X"],
+            "over_tau": summary["violations"]["torque_over_limit"], "infeasible": summary["infeasible_steps"],
+            "shift": summary["shift_step_failures"]}
 
-    Every output (but the wall-time diagnostics) agrees to 1e-9 of its magnitude, and bit for
-    bit until libcosim's nanosecond clock first hands the FMUs a step that is not exactly h
-    (``to_double_duration``: t_{k+1} - t_k in doubles; 0.03 - 0.02 != 0.01).
+
+@pytest.mark.parametrize("which", ["paper", "transient"])
+def test_libcosim_runs_each_exported_ssp_to_the_end_like_our_jacobi_master(exported, exported_transient, tmp_path,
+                                                                           which):
+    """libcosim's fixed_step_algorithm is a Jacobi master: the Jacobi-ready SSPs hold in it, whole runs.
+
+    Each variant's ``<variant>.ssp`` runs the scenario's whole 6 s in libcosim and in our
+    Jacobi master; every output (but the wall-time diagnostics) agrees to 1e-9 of its
+    magnitude (the QP's optimal value to 1e-8: :data:`ILL_CONDITIONED`), bit for bit until
+    libcosim's nanosecond clock first hands the FMUs a step that is not exactly h
+    (``to_double_duration``: t_{k+1} - t_k in doubles). The loop holds: no
+    state outside X, no torque over tau_max, no infeasible QP, no failed shift step, and the
+    true-TCP MSE is within 5 % (MPCs) or 10 % (CTCs) of the Gauss-Seidel run at 10 ms of
+    ``<variant>-gauss-seidel.ssp``.
 
     Alignment: our row k (time t_k) holds, for a ``step_start`` component, the outputs of its
     doStep(t_k), which libcosim's observer shows after step k+1; for a ``step_end`` component
@@ -191,27 +224,24 @@ def test_libcosim_runs_the_exported_ssp_like_our_jacobi_master(exported, tmp_pat
         import libcosimpy  # noqa: F401
     except ImportError:
         pytest.fail("libcosimpy is a test dependency (pyproject.toml [test] extra): pip install -e '.[test]'")
-    outcomes = {}
-    per_variant = {}
+    folder = exported if which == "paper" else exported_transient
+    design = load_design(folder / "design.json")
+    report = []
     for variant in VARIANTS:
-        ssp = exported / f"{variant}.ssp"
+        ssp = folder / f"{variant}.ssp"
         scenario = read_ssp(ssp, tmp_path / variant, master="jacobi")
-        try:
-            ours, failed = simulate(scenario), None
-        except SimulationError as exc:  # CTC's gains do not stand the Jacobi delays
-            ours, failed = exc.result, round((exc.time - scenario.start_time) / scenario.step_size)
+        assert scenario.step_size == 0.001 and scenario.stop_time == STOP_TIME
+        ours = simulate(scenario)  # raises on a failed step
         n = len(ours)
+        assert n == scenario.n_steps == 6000
         theirs = _libcosim(ssp, scenario.n_steps, tmp_path / f"{variant}.json")
-        # the same step fails in both (libcosim counts steps from 1), or none
-        assert theirs["failed_step"] == (None if failed is None else failed + 1), variant
-        assert n >= 10 and theirs["times_ns"][:n] == [10_000_000 * (k + 1) for k in range(n)]
+        assert theirs["failed_step"] is None, variant
+        assert theirs["times_ns"] == [1_000_000 * (k + 1) for k in range(n)]
         assert set(theirs["slaves"]) == set(scenario.components)
-        # libcosim counts time in ns and hands the FMUs t_k = k ns / 1e9 and the step
-        # t_{k+1} - t_k (both doubles); we hand t_k = start + k h and h. They first part at:
-        t = [k * 10_000_000 / 1e9 for k in range(n + 1)]
+        t = [k * 1_000_000 / 1e9 for k in range(n + 1)]
         exact = next(k for k in range(n) if t[k + 1] - t[k] != scenario.step_size)
         assert exact >= 2 and all(t[k] == k * scenario.step_size for k in range(exact + 1))
-        compared = 0
+        compared, worst_of_run = 0, (0.0, "")
         for comp, slave in theirs["slaves"].items():
             samples = np.array(slave["samples"])
             step_start = scenario.components[comp].output_time == "step_start"
@@ -223,19 +253,23 @@ def test_libcosim_runs_the_exported_ssp_like_our_jacobi_master(exported, tmp_pat
                 mine = mine if step_start else mine[1:]
                 scale = max(1.0, float(np.max(np.abs(mine))))  # the signal's own magnitude
                 worst = float(np.max(np.abs(other - mine))) / scale
-                assert worst <= 1e-9, f"{variant}: {comp}.{name} differs by {worst:.3g} (relative)"
-                # bit for bit up to the first step whose libcosim step size is not h
+                limit = ILL_CONDITIONED.get(name, 1e-9)
+                assert worst <= limit, f"{variant}: {comp}.{name} differs by {worst:.3g} (relative)"
                 rows = exact + 1 if step_start else exact
                 assert np.array_equal(other[:rows], mine[:rows]), f"{variant}: {comp}.{name}"
-                if worst >= per_variant.get(variant, (0.0, ""))[0]:
-                    per_variant[variant] = (worst, f"{comp}.{name}")
+                worst_of_run = max(worst_of_run, (worst, f"{comp}.{name}"))
                 compared += 1
-        # every output but the wall times
         assert compared == len([c for c in ours.names if c.rsplit(".", 1)[1] not in WALL_TIME]) > 40
-        outcomes[variant] = "ran" if failed is None else f"failed at step {failed}"
-    assert "ran" in outcomes.values(), outcomes  # at least one whole run compared
-    print("libcosim vs orchestrator (Jacobi), largest difference relative to max(1, max |signal|): "
-          + ", ".join(f"{v} {w:.3g} ({n}; {outcomes[v]})" for v, (w, n) in per_variant.items()))
+        jacobi = _mse_and_limits(ours, design)
+        gauss_seidel = read_ssp(folder / f"{variant}-gauss-seidel.ssp", tmp_path / f"{variant}-gs")
+        reference = _mse_and_limits(simulate(gauss_seidel), design)
+        assert jacobi["outside_X"] == jacobi["over_tau"] == jacobi["infeasible"] == 0, (variant, jacobi)
+        assert jacobi["shift"] in (0, None), (variant, jacobi)
+        tolerance = 0.10 if variant.startswith("ctc") else 0.05
+        ratio = jacobi["mse"] / reference["mse"]
+        assert abs(ratio - 1.0) <= tolerance, f"{variant}: MSE {jacobi['mse']:.4g} vs {reference['mse']:.4g}"
+        report.append(f"{variant} MSE ratio {ratio:.4f}, largest difference {worst_of_run[0]:.3g} ({worst_of_run[1]})")
+    print(f"libcosim vs orchestrator (Jacobi, {which}): " + "; ".join(report))
 
 
 def test_foreign_ssp_runs_with_the_documented_defaults(exported, tmp_path):
@@ -249,7 +283,7 @@ def test_foreign_ssp_runs_with_the_documented_defaults(exported, tmp_path):
     scenario = read_ssp(no_ours, tmp_path / "a")
     assert scenario.master == "jacobi" and scenario.order == ("reference", "estimator", "controller", "plant")
     assert {c.output_time for c in scenario.components.values()} == {"step_end"}
-    assert scenario.step_size == 0.01 and scenario.stop_time == STOP_TIME
+    assert scenario.step_size == 0.001 and scenario.stop_time == STOP_TIME  # libcosim's own annotation
     bare = rewrite(no_ours, tmp_path / "bare.ssp",
                    ssd=lambda t: strip(t, "<ssd:Annotations>", "</ssd:Annotations>")
                    .replace(f' stopTime="{STOP_TIME!r}"', ""))

@@ -20,12 +20,17 @@ import numpy as np
 
 from ..errors import FmusError
 
-SCHEMA = "rmpct-5r.design/2"
+SCHEMA = "rmpct-5r.design/3"
 #: :attr:`ControllerDesign.variant` of the paper's controllers and of the compensated RMPC-T.
 PAPER, COMPENSATED = "paper", "compensated"
 #: The sets the compensated variant has of its own (X, V, W, U are shared).
 COMPENSATED_SETS = ("Phi", "Xbar", "Ubar", "Omega")
 SET_NAMES = ("X", "V", "W", "U", "Phi", "Xbar", "Ubar", "Omega")
+#: The sets a design for a loop delay has of its own (X and U are shared; V becomes the
+#: error of the predicted state).
+DELAY_SETS = ("V", "W", "Phi", "Xbar", "Ubar", "Omega")
+#: Loop delays closer than this [s] are the same.
+DELAY_TOLERANCE = 1e-9
 MATRIX_NAMES = ("A", "B", "K", "Q", "R", "P", "T", "M_x", "M_u")
 
 
@@ -113,6 +118,8 @@ class ControllerDesign:
     hold_kp, hold_after : float
         Position gain [1/s²] of the standstill hold after the stop, and its delay [s] after
         the braking reference's rest.
+    loop_delay : float
+        The loop delay [s] the sets are made for (:meth:`for_delay`).
     """
 
     Ts: float
@@ -137,6 +144,62 @@ class ControllerDesign:
     stop_deceleration: float = math.nan
     hold_kp: float = math.nan
     hold_after: float = math.nan
+    loop_delay: float = 0.0
+
+    @property
+    def loop_delays(self) -> list[float]:
+        """The loop delays [s] the design file has designs for, the file's own first."""
+        return [float(self.raw.get("loop_delay", 0.0))] + [float(e["loop_delay"])
+                                                            for e in self.raw.get("delay_designs", ())]
+
+    def for_delay(self, delay: float) -> ControllerDesign:
+        """The design for the loop delay ``delay``: its own V, W, Φ, X̄, Ū, Ω and compensated variant.
+
+        Parameters
+        ----------
+        delay : float
+            measurement_delay + actuation_delay [s].
+
+        Returns
+        -------
+        ControllerDesign
+            This design when it is made for ``delay``, else the file's design for it (one
+            shared object per delay).
+
+        Raises
+        ------
+        DesignFileError
+            If the file has no design for ``delay``, naming the delays it has.
+        """
+        if abs(delay - self.loop_delay) <= DELAY_TOLERANCE:
+            return self
+        root = _ROOTS.get(id(self.raw), self)
+        if abs(delay - root.loop_delay) <= DELAY_TOLERANCE:
+            return root
+        key = (id(root), round(delay / DELAY_TOLERANCE))
+        cached = _DELAYED.get(key)
+        if cached is not None and cached[0] is root:
+            return cached[1]
+        for entry in root.raw.get("delay_designs", ()):
+            if abs(float(entry["loop_delay"]) - delay) <= DELAY_TOLERANCE:
+                break
+        else:
+            made = ", ".join(f"{d * 1000:g} ms" for d in root.loop_delays)
+            raise DesignFileError(
+                f"the loop delay {delay * 1000:.6g} ms (measurement_delay + actuation_delay) has no design: "
+                f"design.json is made for {made}; add {delay:.9g} to [delay] loop_delays of a design "
+                f"configuration and rebuild (python -m fmus build --design-config FILE)")
+        try:
+            sets = {**root.sets, **{name: _half_spaces(entry["sets"][name]) for name in DELAY_SETS}}
+            raw = {**root.raw, "loop_delay": float(entry["loop_delay"]), "compensated": entry["compensated"],
+                   "info": {**root.raw["info"], **entry["info"]},
+                   "sets": {**root.raw["sets"], **entry["sets"]}}
+        except KeyError as exc:
+            raise DesignFileError(f"the design for the loop delay {delay:g} s lacks the key {exc.args[0]!r}") from None
+        view = dataclasses.replace(root, sets=sets, raw=raw, loop_delay=float(entry["loop_delay"]))
+        _ROOTS[id(raw)] = root
+        _DELAYED[key] = (root, view)
+        return view
 
     @property
     def axis_gains(self) -> tuple[float, float]:
@@ -178,7 +241,8 @@ def design_from_dict(data: Mapping[str, Any]) -> ControllerDesign:
                                 identified=dict(data["identified"]), raw=data,
                                 monitor_jerk_bound=float(monitor["joint_jerk_bound"]),
                                 stop_deceleration=float(monitor["stop_deceleration"]),
-                                hold_kp=float(monitor["hold_kp"]), hold_after=float(monitor["hold_after"]), **mats)
+                                hold_kp=float(monitor["hold_kp"]), hold_after=float(monitor["hold_after"]),
+                                loop_delay=float(data["loop_delay"]), **mats)
     except KeyError as exc:
         raise DesignFileError(f"design file lacks the key {exc.args[0]!r}") from None
 
@@ -188,6 +252,11 @@ def _half_spaces(entry: Mapping[str, Any]) -> HalfSpaces:
     H = np.array(entry["H"], dtype=float).reshape(len(entry["h"]), -1)
     return HalfSpaces(H, np.array(entry["h"], dtype=float))
 
+
+#: Views for a loop delay made by this process: ``(id(root), delay key) -> (root, view)``, and
+#: the root design of each view's ``raw`` (the designs are kept, so their ids are not reused).
+_DELAYED: dict[tuple[int, int], tuple[ControllerDesign, ControllerDesign]] = {}
+_ROOTS: dict[int, ControllerDesign] = {}
 
 #: Compensated views made by this process: ``id(design) -> (design, view)`` (the design is kept,
 #: so its id is not reused).

@@ -1,6 +1,5 @@
 """FMI slave ``Ctc``: computed torque control (thin wrapper of :mod:`fmus.runtime.control.ctc`)."""
 
-import time
 from typing import Any
 
 from fmus.runtime.control.ctc import ComputedTorqueController
@@ -53,21 +52,19 @@ class Ctc(ControllerSlave):
         """Rebuild the controller from the restored parameters (``state`` is empty: nothing else to restore)."""
         self.build_controller()
 
-    def step(self, current_time: float, step_size: float) -> None:
-        """One CTC step on the estimated state and the first point of the reference (or the stop).
+    def control_step(self, apply_time: float, x: tuple[float, float, float, float], started: float) -> None:
+        """One CTC step on the (predicted) state and the first point of the reference (or the stop).
 
         Parameters
         ----------
-        current_time : float
-            Time of the step [s].
-        step_size : float
-            Unused: the control law is static.
+        apply_time : float
+            The application instant [s].
+        x : (float, float, float, float)
+            The state at the application instant.
+        started : float
+            ``time.perf_counter()`` at the start of the step.
         """
-        started = time.perf_counter()
-        x_hat = self.read_state()
-        if self.hold_still(current_time, x_hat, started):
-            return
-        preview = self.reference_preview(current_time, x_hat)
+        preview = self.reference_preview(apply_time, x)
         law = self.stop_law if self.stop.active else self.controller
-        ux, uy = law.virtual_input(x_hat, tuple(preview[:, 0].tolist()))
-        self.apply_torque(x_hat, ux, uy, started)
+        ux, uy = law.virtual_input(x, tuple(preview[:, 0].tolist()))
+        self.apply_torque(x, ux, uy, started)

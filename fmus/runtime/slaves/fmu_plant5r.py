@@ -30,6 +30,9 @@ class Plant5R(SlaveBase):
     description = ("5R parallel robot with the real parameters of Table 1; task-space dynamics tau = D(c) c'' "
                    "+ H(c, c') (c = (x, y), the TCP position) integrated by RK4 with the torque held over each step")
 
+    #: The outputs are the state at the communication point: no direct feedthrough of the torques.
+    independent_outputs = tuple(name for name, _, _ in _OUTPUTS)
+
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         self.add_real("tau1", "input", "N.m", "torque of actuated joint 1")

@@ -1,5 +1,6 @@
 """FMI slave ``Reference``: the trajectory generator with preview (thin wrapper of :mod:`fmus.runtime.reference`)."""
 
+import math
 from typing import Any
 
 from fmus.runtime.reference import PREVIEW_STEPS, SinusoidalReference, preview_names
@@ -18,7 +19,7 @@ _PARAMETERS = (
 
 
 class Reference(SlaveBase):
-    """Sinusoidal XY reference; outputs r(t_k + j Ts), j = 0..3, with velocity and acceleration.
+    """Sinusoidal XY reference; outputs r(t_k + L + j Ts), j = 0..3, with velocity and acceleration.
 
     Parameters
     ----------
@@ -35,14 +36,18 @@ class Reference(SlaveBase):
             quantity, _, j = name.rsplit("_", 2)
             self.add_real(name, "output", _UNITS[quantity],
                           f"reference TCP {_TEXT[quantity]} at t + {j} preview steps")
+        self.add_real("preview_time", "output", "s", "time the preview's first point is for: t + preview_lead")
         defaults = SinusoidalReference()
         for name, unit, text in _PARAMETERS:
             self.add_real(name, "parameter", unit, text, getattr(defaults, name))
         self.add_real("preview_step", "parameter", "s", "time between preview samples", 0.01)
+        self.add_real("preview_lead", "parameter", "s", "lead L of the preview: at t it publishes r(t + L + j "
+                      "preview_step), for a receiver that acts L later (the loop delay; 0 under our Gauss-Seidel "
+                      "master)", 0.0)
         self.reference = None
 
     def exit_initialization_mode(self) -> None:
-        """Build the reference from the parameters and publish the preview at t = 0."""
+        """Build the reference from the parameters and publish the preview at t = 0 (plus the lead)."""
         self._configure()
         self._publish(0.0)
 
@@ -50,6 +55,8 @@ class Reference(SlaveBase):
         self.reference = SinusoidalReference(**{n: getattr(self, n) for n, _, _ in _PARAMETERS})
         if not self.preview_step > 0:
             raise ValueError(f"preview_step must be positive, got {self.preview_step}")
+        if not (math.isfinite(self.preview_lead) and self.preview_lead >= 0.0):
+            raise ValueError(f"preview_lead = {self.preview_lead} must be a non-negative time [s]")
 
     def get_internal_state(self) -> dict[str, Any]:
         """Stateless between steps (the preview is a function of time): only whether it was built.
@@ -74,10 +81,11 @@ class Reference(SlaveBase):
             self._configure()  # rebuilt from the restored parameters; outputs were restored
 
     def _publish(self, t):
+        t = self.preview_time = t + self.preview_lead
         self.__dict__.update(zip(self.names, self.reference.preview(t, self.preview_step, PREVIEW_STEPS)))
 
     def step(self, current_time: float, step_size: float) -> None:
-        """Publish the preview at the start of the step, ``current_time``.
+        """Publish the preview for the start of the step, ``current_time`` (plus the lead).
 
         Parameters
         ----------

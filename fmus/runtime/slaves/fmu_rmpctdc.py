@@ -1,6 +1,6 @@
 """FMI slave ``RmpcTDC``: the disturbance-compensated RMPC-T (beyond the paper)."""
 
-from fmus.runtime.controller_slave import TubeMpcSlave
+from fmus.runtime.tube_mpc_slave import TubeMpcSlave
 
 
 class RmpcTDC(TubeMpcSlave):

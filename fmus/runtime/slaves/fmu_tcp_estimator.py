@@ -12,6 +12,7 @@ from fmus.runtime.control.design_data import load_design
 from fmus.runtime.estimator import TcpStateEstimator
 from fmus.runtime.monitor import PlausibilityMonitor
 from fmus.runtime.robot import GEOMETRY_NAMES, IDENTIFIED, PARAMETER_INFO
+from fmus.runtime.sampling import SampleClock
 from fmus.runtime.sensor_faults import OFF, MeasurementFaults
 from fmus.runtime.slave_base import SlaveBase
 
@@ -58,6 +59,8 @@ class TcpEstimator(SlaveBase):
                    "kinematics and the Jacobian of the identified geometry; each encoder checked "
                    "against its drive's rate signal")
 
+    independent_outputs = ("fault_injected_time",)
+
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         design = load_design(os.path.join(self.resources or ".", "design.json"))
@@ -76,6 +79,8 @@ class TcpEstimator(SlaveBase):
                       "bound of the joint jerk under held torque (the design's, sampled over X and |tau| <= "
                       "tau_max); fixes the monitor's per-step allowance h^3 J / 12",
                       design.monitor_jerk_bound)
+        self.add_real("sample_period", "parameter", "s", "sample period: the estimator reads the encoders at k "
+                      "sample_period and holds its outputs in between (the design's Ts)", design.Ts)
         for name, kind, unit, text, start in _FAULT_PARAMETERS:
             (self.add_integer if kind is int else self.add_real)(name, "parameter", unit, text, start)
         for name, kind, unit, text in _STATUS_OUTPUTS:
@@ -84,6 +89,7 @@ class TcpEstimator(SlaveBase):
         self.estimator = None
         self.faults = None
         self.plausibility = None
+        self.clock = None
 
     def exit_initialization_mode(self) -> None:
         """Build the estimator, monitor and fault injection; estimate from the inputs set so far."""
@@ -106,7 +112,8 @@ class TcpEstimator(SlaveBase):
         self.x_hat, self.y_hat, self.vx_hat, self.vy_hat = estimate
 
     def _build(self) -> None:
-        self.require_finite(GEOMETRY_NAMES, what="parameter")
+        self.require_finite(GEOMETRY_NAMES + ("sample_period",), what="parameter")
+        self.clock = SampleClock(self.sample_period)
         geometry = IDENTIFIED.with_values(**{n: getattr(self, n) for n in GEOMETRY_NAMES})
         self.estimator = TcpStateEstimator(geometry, self.counts_per_revolution)
         self.faults = MeasurementFaults(
@@ -152,8 +159,11 @@ class TcpEstimator(SlaveBase):
         current_time : float
             Time of the measurement [s] (the monitor's and the fault injection's clock).
         step_size : float
-            Unused: the monitor measures the time between measurements itself.
+            Communication step [s]: the estimator computes only on its sample instants
+            (the monitor measures the time between them itself).
         """
+        if not self.clock.is_instant(current_time, step_size):
+            return
         readings = self.faults.measure(current_time, (self.q1, self.q2))
         if readings is not None:
             quantise = self.estimator.quantise

@@ -1,0 +1,75 @@
+"""Sample instants of a sampled-data block: compute at ``t = offset + k T``, hold in between.
+
+The estimator and the controllers compute only at their sample instants and hold their
+outputs over the communication steps in between, so a master may step them at any divisor
+of their sample period (1, 2, 5, 10 ms for the 10 ms design) and the loop still runs at the
+design's period. A communication step that would pass a sample instant without stopping on
+it is refused: the block could not sample there.
+"""
+
+from __future__ import annotations
+
+import math
+
+#: Times closer than this fraction of the sample period to an instant are on it.
+RELATIVE_TOLERANCE = 1e-7
+
+
+class SampleClock:
+    """The sample instants ``offset + k * period`` (k = 0, 1, ...) of a block.
+
+    Parameters
+    ----------
+    period : float
+        Sample period T [s] (> 0).
+    offset : float
+        Time of the first instant [s] (>= 0).
+
+    Raises
+    ------
+    ValueError
+        If the period is not positive or the offset negative (naming the value).
+    """
+
+    def __init__(self, period: float, offset: float = 0.0) -> None:
+        if not (math.isfinite(period) and period > 0.0):
+            raise ValueError(f"sample_period = {period} must be a positive time")
+        if not (math.isfinite(offset) and offset >= 0.0):
+            raise ValueError(f"the sample offset {offset} must be a non-negative time")
+        self.period = float(period)
+        self.offset = float(offset)
+        self.tolerance = RELATIVE_TOLERANCE * self.period
+
+    def is_instant(self, t: float, step_size: float) -> bool:
+        """Whether the step ``[t, t + step_size]`` starts on a sample instant.
+
+        Parameters
+        ----------
+        t : float
+            Communication point at the start of the step [s].
+        step_size : float
+            Communication step [s].
+
+        Returns
+        -------
+        bool
+            True on an instant (the block computes), False between two.
+
+        Raises
+        ------
+        ValueError
+            If the step would pass an instant strictly inside it, naming the step and the instant.
+        """
+        if t < self.offset - self.tolerance:
+            k_next = 0
+        else:
+            k = round((t - self.offset) / self.period)
+            if abs(t - (self.offset + k * self.period)) <= self.tolerance:
+                return True
+            k_next = math.floor((t - self.offset) / self.period) + 1
+        instant = self.offset + k_next * self.period
+        if instant < t + step_size - self.tolerance:
+            raise ValueError(f"the communication step {step_size:.9g} s from t = {t:.9g} s passes the sample instant "
+                             f"{instant:.9g} s: use a step that divides sample_period = {self.period:.9g} s "
+                             f"(and the offset {self.offset:.9g} s)")
+        return False
