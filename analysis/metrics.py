@@ -13,12 +13,16 @@ key                        meaning
 ``steps``                  number of rows (communication points) in the run
 ``duration_s``             last minus first time [s]
 ``skip_time_s``            rows with t < skip_time are left out of the error figures [s]
-``rows_evaluated``         rows with t ≥ skip_time
+``rows_evaluated``         rows with t ≥ skip_time and a reference for their time
 ``mse``                    mean over evaluated rows of |p − r|², p = TRUE TCP
-                           (``plant.x/y``), r = ``reference.x_ref_0/y_ref_0`` [m²]
-``mse_estimated``          the same with p = x̂ (``estimator.x_hat/y_hat``) [m²];
-                           null without estimator columns
-``mse_estimated_settled``  the same over the rows with t ≥ ``settle_time_s`` [m²]
+                           (``plant.x/y``), r = the reference at the row's time (the row
+                           whose ``reference.preview_time`` is it: the reference leads its
+                           preview by the loop delay) [m²]
+``mse_estimated``          the same over the controller's samples with p = x̂, the state the
+                           controller acted on (its ``x_pred``: the estimate itself without
+                           delay), and r at the sample's ``application_time``
+                           (:mod:`analysis.samples`) [m²]; null without estimator columns
+``mse_estimated_settled``  the same over the samples applied at t ≥ ``settle_time_s`` [m²]
 ``settle_time_s``          max(skip_time, :data:`SETTLE_TIME`) [s]
 ``rms_error``              sqrt(mse) [m]
 ``rms_error_estimated``    sqrt(mse_estimated) [m]
@@ -32,21 +36,21 @@ key                        meaning
   ``torque_over_limit``    rows with |tau1| or |tau2| > tau_max + 1e-9
   ``estimate_outside_X``   rows whose x̂ violates X by > 1e-9; null without x̂
 ``infeasible_steps``       final value of ``controller.infeasible_steps`` (0 if absent)
-``qp_failures``            rows with ``qp_status != 1`` (MPC only, else null; not the rows of a
-                           standstill hold, which solve no QP: nor are the solve times)
+``qp_failures``            samples with ``qp_status != 1`` (MPC only, else null; not the samples
+                           of a standstill hold, which solve no QP: nor are the solve times)
 ``saturation_steps``       final value of the running ``controller.saturation_count``
-``tube_violations``        rows with x̂ − x̄*(0) ∉ Φ_K (H-rep, 1e-9 tolerance; MPC only; not
-                           the rows of a standstill hold): a QP constraint, 0 when feasible
+``tube_violations``        samples with x̂ − x̄*(0) ∉ Φ_K (H-rep, 1e-9 tolerance; MPC only; not
+                           those of a standstill hold): a QP constraint, 0 when feasible
 ``shift_step_failures``    steps with x̂(k+1) − (A x̄*(0|k) + B ū*(0|k)) ∉ Φ (gauge > 1 + 1e-9):
                            the hypothesis recursive feasibility rests on (MPC only;
                            steps without a plan are not counted)
 ``shift_step_gauge_max``   the largest of those gauges (≤ 1: inside) (MPC only)
 ``design_variant``         ``paper`` or ``compensated``: whose Φ, X̄, Ū, Ω were used
 ``solve_time_median_s``    median of ``controller.solve_time`` (MPC) or
-                           ``controller.compute_time`` (otherwise), all rows [s]
+                           ``controller.compute_time`` (otherwise), over the samples [s]
 ``solve_time_p99_s``       99th percentile of the same (linear interpolation) [s]
 ``solve_time_source``      the column the two figures above come from
-``compute_time_median_s``  median of ``controller.compute_time`` [s]
+``compute_time_median_s``  median of ``controller.compute_time`` over the samples [s]
 ``max_abs_tau``            max over rows and joints of |tau_i| [N.m]
 ``max_speed``              max over rows of the true TCP speed sqrt(vx² + vy²) [m/s]
 ``max_abs_vx``, ``max_abs_vy``  max |vx|, |vy| of the true TCP [m/s]

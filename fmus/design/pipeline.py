@@ -240,7 +240,7 @@ def run_design(config: DesignConfig | None = None,
 
 
 def design_document(design: Design) -> dict[str, Any]:
-    """The ``design.json`` content (schema ``rmpct-5r.design/2``) as plain JSON data.
+    """The ``design.json`` content (schema ``rmpct-5r.design/3``) as plain JSON data.
 
     Parameters
     ----------

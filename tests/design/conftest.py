@@ -1,4 +1,4 @@
-"""The default offline design, run once for the design tests (about 11 s)."""
+"""The default offline design, run once for the design tests (about 55 s)."""
 
 import pytest
 

@@ -45,11 +45,19 @@ def test_gains_and_terminal_weight(design):
     assert abs(cd.K_Omega[0, 0]) < 0.1 * abs(cd.K[0, 0])
 
 
-def test_tube_is_invariant_for_w_plus_b_d(design):
+def _variant(design, which: int):
+    """The variant's design and its W: without delay (0) or for the 2 ms loop delay (1)."""
+    if which == 0:
+        return design.compensated, design.disturbance.half_widths
+    delay = design.delays[which - 1]
+    return delay.tube["compensated"], delay.sampled.disturbance.half_widths
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_tube_is_invariant_for_w_plus_b_d(design, which):
     """A_K Φ ⊕ (W ⊕ B·D̄) ⊆ Φ: vertices and random points of Φ under every vertex of W and of D̄."""
-    cd = design.compensated
+    cd, w = _variant(design, which)
     A_K = design.A + design.B @ cd.K
-    w = design.disturbance.half_widths
     d = cd.disturbance_bound
     np.testing.assert_allclose(cd.W_compensated, w + np.abs(design.B) @ d)
     invariant, margin = is_robust_positively_invariant(A_K, cd.W_compensated, cd.Phi, tol=1e-12)
@@ -78,8 +86,9 @@ def test_tightened_sets_leave_room_for_the_tube_and_the_estimate(design):
         assert status == "optimal" and used <= bound + 1e-9 * max(1.0, abs(bound))
 
 
-def test_terminal_set_is_admissible_and_invariant_for_its_own_gain(design):
-    cd = design.compensated
+@pytest.mark.parametrize("which", [0, 1])
+def test_terminal_set_is_admissible_and_invariant_for_its_own_gain(design, which):
+    cd, _ = _variant(design, which)
     A_aug = augmented_dynamics(design.A, design.B, cd.K_Omega, design.M_x, design.M_u)
     input_map = np.hstack([cd.K_Omega, design.M_u - cd.K_Omega @ design.M_x])
     rows = [(np.hstack([row, np.zeros(2)]), h) for row, h in zip(cd.Xbar.H, cd.Xbar.h)]

@@ -1,6 +1,6 @@
 """Tests of the robot-specific offline design (fmus.design.pipeline, robot_sets, config).
 
-The default design runs once per module (~10 s); the error cases stop early or use coarse
+The default design runs once per session (~55 s); the error cases stop early or use coarse
 sampling.
 """
 
@@ -61,11 +61,23 @@ def test_gain_is_stable_decoupled_and_matches_the_design_brief(design):
     np.testing.assert_allclose(design.P, P_dare)
 
 
-def test_phi_is_robust_positively_invariant(design):
+def _tubes(design):
+    """(label, W half-widths, Φ, Φ's zonotope, X̄, Ū, Ω) of the design without delay and of each loop delay."""
+    tubes = [("no delay", design.disturbance.half_widths, design.Phi, design.Phi_zonotope, design.Xbar,
+              design.Ubar, design.Omega)]
+    for d in design.delays:
+        t = d.tube
+        tubes.append((f"delay {d.delay * 1000:g} ms", d.sampled.disturbance.half_widths, t["Phi"],
+                      t["rpi"].zonotope, t["Xbar"], t["Ubar"], t["omega"].polytope))
+    return tubes
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_phi_is_robust_positively_invariant(design, which):
+    assert len(design.delays) == 1  # the default design: no delay and 2 ms
+    label, w, Phi, zonotope, _, _, _ = _tubes(design)[which]
     A_K = design.A + design.B @ design.K
-    w = design.disturbance.half_widths
     W_vertices = np.array(list(itertools.product(*[(-v, v) for v in w])))
-    Phi = design.Phi
     tol = 1e-12 * float(np.max(np.abs(Phi.h)))
     px = plane(Phi, [0, 2]).vertices_2d()
     py = plane(Phi, [1, 3]).vertices_2d()
@@ -73,27 +85,49 @@ def test_phi_is_robust_positively_invariant(design):
     vertices = np.column_stack([px[np.arange(n) % len(px), 0], py[np.arange(n) % len(py), 0],
                                 px[np.arange(n) % len(px), 1], py[np.arange(n) % len(py), 1]])
     rng = np.random.default_rng(0)
-    G = design.Phi_zonotope.generators
+    G = zonotope.generators
     random_points = (G @ rng.uniform(-1.0, 1.0, (G.shape[1], 500))).T
     points = np.vstack([vertices, random_points])
-    assert Phi.contains_all(points, tol=tol)
+    assert Phi.contains_all(points, tol=tol), label
     for w_vertex in W_vertices:
-        assert Phi.contains_all(points @ A_K.T + w_vertex, tol=tol)
+        assert Phi.contains_all(points @ A_K.T + w_vertex, tol=tol), label
     invariant, margin = is_robust_positively_invariant(A_K, w, Phi, tol=1e-12)
-    assert invariant, margin
+    assert invariant, (label, margin)
 
 
-def test_omega_is_admissible_and_invariant(design):
+@pytest.mark.parametrize("which", [0, 1])
+def test_omega_is_admissible_and_invariant(design, which):
+    label, _, _, _, Xbar, Ubar, Omega = _tubes(design)[which]
     A_aug = augmented_dynamics(design.A, design.B, design.K, design.M_x, design.M_u)
-    Omega = design.Omega
     input_map = np.hstack([design.K, design.M_u - design.K @ design.M_x])
-    rows = [(np.hstack([row, np.zeros(2)]), h) for row, h in zip(design.Xbar.H, design.Xbar.h)]
-    rows += [(row @ input_map, h) for row, h in zip(design.Ubar.H, design.Ubar.h)]
+    rows = [(np.hstack([row, np.zeros(2)]), h) for row, h in zip(Xbar.H, Xbar.h)]
+    rows += [(row @ input_map, h) for row, h in zip(Ubar.H, Ubar.h)]
     for row, bound in rows:
         status, value, _ = maximize_linear(row, Omega.H, Omega.h)
-        assert status == "optimal" and value <= bound + 1e-9 * max(1.0, abs(bound))
+        assert status == "optimal" and value <= bound + 1e-9 * max(1.0, abs(bound)), label
     invariant, margin = is_invariant_for_tracking(A_aug, Omega, tol=1e-9)
-    assert invariant, margin
+    assert invariant, (label, margin)
+
+
+def test_the_delay_design_tightens_for_what_it_samples(design):
+    """The 2 ms loop's W and V are sampled on the real plant; its sets are tighter than without delay."""
+    (delay,) = design.delays
+    assert delay.delay == 0.002
+    W0, Wd = design.disturbance.half_widths, delay.sampled.disturbance.half_widths
+    V0, Vd = design.estimation.half_widths, delay.sampled.V_half_widths
+    assert np.all(Vd >= np.array([V0[0] + 0.002 * V0[2], V0[1] + 0.002 * V0[3], V0[2], V0[3]]) - 1e-15)
+    # five held torques per sample of W (0 and the maximisers of 4 directions over U)
+    assert delay.sampled.disturbance.n_samples == 5 * design.disturbance.n_samples
+    # measured: the delayed loop's W is larger in every component (x by 40 %, vx by 6 %), and so its tube
+    assert np.all(Wd > W0)
+    assert np.all(delay.tube["rpi"].zonotope.interval_hull_half_widths()
+                  > design.Phi_zonotope.interval_hull_half_widths())
+    assert not delay.tube["Xbar"].is_empty() and not delay.tube["Ubar"].is_empty()
+    reference = SinusoidalReference()
+    samples = np.array([reference.sample(t) for t in np.linspace(0.0, 2.0, 401)])
+    assert delay.tube["Xbar"].contains_all(samples[:, :4], tol=0.0)
+    assert delay.tube["Ubar"].contains_all(samples[:, 4:], tol=0.0)
+    print(f"loop delay 2 ms: W {Wd} (no delay {W0}); V {Vd} (no delay {V0})")
 
 
 def test_reference_fits_the_tightened_sets(design):
@@ -125,6 +159,13 @@ def test_design_json_round_trip(design, tmp_path):
     assert loaded.identified == design.config.identified.as_dict()
     assert raw["working_mode"] == [1, -1] and raw["assembly_mode"] == 1
     assert raw["info"]["mRPI"]["s"] == design.rpi.s
+    assert raw["loop_delay"] == 0.0 and [d["loop_delay"] for d in raw["delay_designs"]] == [0.002]
+    delayed = loaded.for_delay(0.002)
+    assert delayed.loop_delay == 0.002 and delayed is loaded.for_delay(0.002) and loaded.for_delay(0.0) is loaded
+    for name, polytope in design.delays[0].sets.items():
+        np.testing.assert_array_equal(delayed.sets[name].H, polytope.H)
+        np.testing.assert_array_equal(delayed.sets[name].h, polytope.h)
+    assert delayed.sets["X"] is loaded.sets["X"] and delayed.sets["U"] is loaded.sets["U"]
     summary = format_summary(design)
     assert "Omega" in summary and "Ubar" in summary and "timings" in summary
 

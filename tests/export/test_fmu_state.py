@@ -112,6 +112,9 @@ CASES = {
     "Ctc": (controller_inputs, {"kp": 400.0, "kd": 40.0, "feedforward": 0}, {"feedforward": 1}),
     "RmpcT:stop": (stopping_controller_inputs, {}, {}),
     "Ctc:stop": (stopping_controller_inputs, {}, {"stop_kp": 100.0}),
+    # a loop delay of 2 ms (the designed one): the torque sent last is in the state
+    "RmpcT:delayed": (controller_inputs, {"actuation_delay": 0.002}, {}),
+    "Ctc:delayed": (controller_inputs, {"actuation_delay": 0.002}, {}),
 }
 
 
@@ -155,6 +158,11 @@ def test_restore_and_deserialise_continue_bit_for_bit(project_fmus, case):
     if kind == "stuck":  # the monitor detected the fault before the snapshot: its degraded track travels
         assert saved["internal"]["monitor"]["status"][0] == 1 and saved["internal"]["monitor"]["joints"][1][4]
         assert saved["internal"]["faults"]["stuck_value"] is not None
+    if kind == "delayed":  # the prediction's torque history travels with the state
+        (torque,) = saved["internal"]["prediction"]["torques"]
+        assert torque != [0.0, 0.0]
+        predicted = [row[names.index("x_pred")] for row in first]
+        assert all(p != inputs(k)["x_hat"] for p, k in zip(predicted, range(START, START + AFTER)))
     if kind == "stop":  # the controlled stop started before the snapshot
         assert saved["internal"]["stop"]["start_time"] is not None
         assert {row[names.index("stopping")] for row in first} == {1, 2}  # braking, then the standstill hold
