@@ -33,7 +33,8 @@ from orchestrator.results import SimulationResult
 from . import signals as sig
 from .samples import application_rows, controlled_state, sample_rows
 
-__all__ = ["design_for_run", "gauge", "guarantee_checks", "phi_plus_v", "shift_step_gauges", "true_tube_violations"]
+__all__ = ["design_for_delay_of", "design_for_run", "gauge", "guarantee_checks",
+           "phi_plus_v", "shift_step_gauges", "true_tube_violations"]
 
 
 def stack_columns(result: SimulationResult, names: Sequence[str]) -> np.ndarray:
@@ -92,6 +93,27 @@ def design_for_run(design: ControllerDesign, names: Any) -> ControllerDesign:
     if isinstance(names, SimulationResult) and sig.LOOP_DELAY in names and len(names):
         design = design.for_delay(float(names.column(sig.LOOP_DELAY)[-1]))
     return compensated(design) if sig.is_compensated(names) else design
+
+
+def design_for_delay_of(design: ControllerDesign, results: Any) -> ControllerDesign:
+    """The paper design for the loop delay of a set of runs (they share their master and timing).
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        The design file's design.
+    results : iterable of SimulationResult
+        The runs; the first with ``controller.loop_delay`` decides.
+
+    Returns
+    -------
+    ControllerDesign
+        ``design.for_delay(d)``, or ``design`` for runs without the column.
+    """
+    for result in results:
+        if sig.LOOP_DELAY in result and len(result):
+            return design.for_delay(float(result.column(sig.LOOP_DELAY)[-1]))
+    return design
 
 
 def planned_rows(result: SimulationResult) -> np.ndarray:

@@ -120,7 +120,7 @@ def plot_paths(results: Mapping[str, SimulationResult], design: ControllerDesign
     results : mapping of str to SimulationResult
         Controller name → run.
     design : ControllerDesign
-        Supplies X (workspace polygon), X̄ and Φ_K.
+        Supplies X (workspace polygon), X̄ and Φ_K (those for the runs' loop delay).
     path : path-like
         PNG to write.
     tube_samples : int
@@ -132,6 +132,7 @@ def plot_paths(results: Mapping[str, SimulationResult], design: ControllerDesign
     Path
         ``path``.
     """
+    design = guarantees.design_for_delay_of(design, results.values())
     fig, ax = plt.subplots(figsize=(7.5, 6.5))
     names = controller_order(list(results))
     _draw(ax, _workspace(design), "X (workspace)", "X")
@@ -356,7 +357,8 @@ def plot_speed(results: Mapping[str, SimulationResult], design: ControllerDesign
     results : mapping of str to SimulationResult
         The runs by controller name, with the plant's true velocity columns.
     design : ControllerDesign
-        Supplies X and X̄ (bounds = their support functions along ±vx, ±vy).
+        Supplies X and X̄ (bounds = their support functions along ±vx, ±vy; for the runs'
+        loop delay).
     path : path-like
         Where the PNG goes.
 
@@ -365,6 +367,7 @@ def plot_speed(results: Mapping[str, SimulationResult], design: ControllerDesign
     Path
         ``path``, written.
     """
+    design = guarantees.design_for_delay_of(design, results.values())
     bounds = []
     for axis, name in ((2, "vx"), (3, "vy")):
         lines = []

@@ -27,7 +27,7 @@ from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, 
 from orchestrator.files import staged_output
 from orchestrator.results import SimulationResult, read_csv
 
-from . import metrics, plots
+from . import guarantees, metrics, plots
 from . import signals as sig
 from .errors import AnalysisError
 from .fault_plots import plot_stops
@@ -321,6 +321,7 @@ def render_report(run_dir: str | os.PathLike, design: ControllerDesign,
         The path of ``report.md``.
     """
     run_dir = Path(run_dir)
+    design = guarantees.design_for_delay_of(design, results.values())  # the sets the runs' controllers used
     text = _markdown(title or run_dir.resolve().name, design, summaries)
     with staged_output(run_dir) as staging:
         plots.plot_paths(results, design, staging / "paths.png")

@@ -60,13 +60,15 @@ def check_step(step: float, period: float) -> None:
 
 
 def configure_loop(data: dict[str, Any], fmu_dir: Path, base_dir: Path, period: float,
-                   log: Callable[[str], Any] | None = None) -> None:
+                   log: Callable[[str], Any] | None = None, force: bool = False) -> None:
     """Set a scenario's raw data for its master, in place (see the module docstring).
 
     Under Jacobi a scenario at the sample period (10 ms, written for Gauss-Seidel) gets the
     Jacobi-ready step :data:`JACOBI_STEP`; any step that divides the period is kept. The
     controllers' ``measurement_delay`` and ``actuation_delay`` and the reference's
-    ``preview_lead`` are set unless the scenario sets them itself.
+    ``preview_lead`` are set for the master (h, h, 2h under Jacobi; 0 under Gauss-Seidel):
+    with ``force`` (the master was chosen on the command line) always, else unless the
+    scenario sets them itself.
 
     Parameters
     ----------
@@ -78,44 +80,60 @@ def configure_loop(data: dict[str, Any], fmu_dir: Path, base_dir: Path, period: 
         The blocks' sample period (the design's Ts) [s].
     log : callable, optional
         Told when the step is changed.
+    force : bool
+        Replace the scenario's own timing parameters.
 
     Raises
     ------
     CommandError
-        If the step does not divide the period.
+        If the step does not divide the period, or the start time or a controller's
+        ``measurement_delay`` is off the grid of communication points.
     """
     simulation = data.get("simulation", {})
     master = simulation.get("master", "gauss-seidel")
     step = simulation.get("step_size")
     if not isinstance(step, (int, float)) or isinstance(step, bool) or not math.isfinite(step) or step <= 0:
         return  # the scenario's own validation names it
-    if master != "jacobi":
-        check_step(float(step), period)
-        return
-    if abs(step - period) <= 1e-12:
+    jacobi = master == "jacobi"
+    if jacobi and abs(step - period) <= 1e-12:
         step = JACOBI_STEP
         simulation["step_size"] = step
         if log is not None:
             log(f"Jacobi master: {step * 1000:g} ms communication steps, the controller predicting over "
                 f"{2 * step * 1000:g} ms (the Jacobi-ready configuration; set [simulation] step_size to choose)")
-    check_step(float(step), period)
+    step = float(step)
+    check_step(step, period)
+    start = simulation.get("start_time", 0.0)
+    if isinstance(start, (int, float)) and not isinstance(start, bool) and not divides(step, start) and start != 0:
+        raise CommandError(f"the start time {start:g} s is not a whole number of communication steps "
+                           f"({step * 1000:g} ms): the blocks sample at multiples of {period * 1000:g} ms")
+    timing = {"measurement_delay": step if jacobi else 0.0, "actuation_delay": step if jacobi else 0.0,
+              "preview_lead": 2.0 * step if jacobi else 0.0}
     folder = Path(simulation.get("fmu_dir", fmu_dir))
     if not folder.is_absolute():
         folder = base_dir / folder
     tables = [data.get("components", {})]
     tables += [v.get("components", {}) for v in data.get("variants", {}).values() if isinstance(v, Mapping)]
     for components in tables:
-        for table in components.values():
-            if not isinstance(table, dict) or "fmu" not in table:
+        for name, table in components.items():
+            if not isinstance(table, dict):
                 continue
-            fmu = Path(table["fmu"])
-            names = _parameters_of(fmu if fmu.is_absolute() else folder / fmu)
             parameters = table.setdefault("parameters", {})
-            if CONTROLLER_PARAMETER in names:
-                parameters.setdefault("measurement_delay", float(step))
-                parameters.setdefault("actuation_delay", float(step))
-            if REFERENCE_PARAMETER in names:
-                parameters.setdefault("preview_lead", 2.0 * float(step))
+            if "fmu" in table:
+                fmu = Path(table["fmu"])
+                names = _parameters_of(fmu if fmu.is_absolute() else folder / fmu)
+                keys = (["measurement_delay", "actuation_delay"] if CONTROLLER_PARAMETER in names else []) + (
+                    ["preview_lead"] if REFERENCE_PARAMETER in names else [])
+                for key in keys:
+                    if force:
+                        parameters[key] = timing[key]
+                    else:
+                        parameters.setdefault(key, timing[key])
+            offset = parameters.get("measurement_delay", 0.0)
+            if (isinstance(offset, (int, float)) and not isinstance(offset, bool) and offset > 0
+                    and not divides(step, offset)):
+                raise CommandError(f"component '{name}': measurement_delay = {offset:g} s is not a whole number of "
+                                   f"communication steps ({step * 1000:g} ms): the controller samples at it")
 
 
 def loop_delay_of(scenario: Scenario) -> float:

@@ -4,11 +4,13 @@ The tube MPC can only promise its guarantees for a reference whose state stays i
 tightened set X̄, whose acceleration stays in Ū and whose positions are admissible steady
 states ((x_s(θ), θ) ∈ Ω). :func:`check_reference` samples the reference of a scenario (the
 component running ``Reference.fmu``, with the trajectory model of :mod:`fmus.runtime.reference`)
-over the whole run at the communication step and raises :class:`InadmissibleReferenceError`
-naming the first violation.
+over the whole run and the last preview's reach (its lead and span) at the communication
+step and raises :class:`InadmissibleReferenceError` naming the first violation.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -67,7 +69,10 @@ def check_reference(scenario, design: ControllerDesign, tol: float = 1e-9) -> in
     if reference is None:
         return 0
     step = scenario.step_size
-    n = scenario.n_steps + PREVIEW_STEPS
+    parameters = next(c.parameters for c in scenario.components.values() if c.fmu.name == REFERENCE_FMU)
+    # the last preview point published: the stop time, plus the lead, plus the preview's span
+    reach = float(parameters.get("preview_lead", 0.0)) + PREVIEW_STEPS * float(parameters.get("preview_step", 0.01))
+    n = scenario.n_steps + math.ceil(reach / step - 1e-9)
     xbar, ubar, omega = design.sets["Xbar"], design.sets["Ubar"], design.sets["Omega"]
     for k in range(n + 1):
         t = scenario.start_time + k * step

@@ -92,7 +92,7 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
             simulation["master"] = master
         period = _sample_period(fmu_dir)
         if period is not None:
-            configure_loop(data, fmu_dir, path.parent, period, log)
+            configure_loop(data, fmu_dir, path.parent, period, log, force=master is not None)
     return scenario_from_dict(data, base_dir=path.parent, path=path)
 
 

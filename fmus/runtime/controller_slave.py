@@ -210,13 +210,13 @@ class ControllerSlave(SlaveBase):
         raise NotImplementedError
 
     def get_internal_state(self) -> dict[str, Any]:
-        """The stop's and the control law's dynamic state.
+        """The stop's, the control law's and the delay prediction's dynamic state.
 
         Returns
         -------
         dict
-            ``{"stop": state, "controller": state}``, both ``None`` before initialisation.
-            Counters and diagnostics are variables and restored as such.
+            ``{"stop": state, "controller": state, "prediction": state}``, all ``None``
+            before initialisation. Counters and diagnostics are variables and restored as such.
         """
         if self.controller is None:
             return {"stop": None, "controller": None, "prediction": None}

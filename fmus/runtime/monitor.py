@@ -5,13 +5,18 @@ A healthy channel of joint i satisfies three hypotheses between two measurements
 
 - (H1) the reading is the true angle rounded to the encoder resolution δ: |q̃ − q| ≤ δ/2;
 - (H2) the rate signal is the true joint rate;
-- (H3) the torque is held over the step and the joint jerk is bounded by J (the design's
-  ``monitor.joint_jerk_bound``, sampled over X and |τ| ≤ τ_max), so the trapezoid rule errs by
-  at most ε = h³ J / 12: q(t_k) − q(t_{k−1}) = h (q̇(t_{k−1}) + q̇(t_k)) / 2 + e, |e| ≤ ε.
+- (H3) the torque is held over each communication step and the joint jerk is bounded by J
+  (the design's ``monitor.joint_jerk_bound``, sampled over X and |τ| ≤ τ_max), so the
+  trapezoid rule errs by at most ε = h³ J / 12 over a step of h:
+  q(t_k) − q(t_{k−1}) = h (q̇(t_{k−1}) + q̇(t_k)) / 2 + e, |e| ≤ ε.
 
 Under them the true angle lies in the interval ``I_k = (I_{k−1} + s_k ± ε) ∩ [q̃_k ± δ/2]``
 (``s_k`` the trapezoid of the rates), a set-membership observer that accumulates the
-evidence of every reading. An empty intersection proves that a hypothesis failed: the joint's
+evidence of every reading. When the communication step is finer than the estimator's sample
+period, the rates of the communication points in between (:meth:`PlausibilityMonitor.rate_sample`)
+make s_k a composite trapezoid and ε the sum of the steps' h³ J / 12: the torque may change at
+every communication point (under a Jacobi master it changes between two readings), and over
+each step it is held. An empty intersection proves that a hypothesis failed: the joint's
 channel is faulty (code :data:`FAULT_INCONSISTENT`: a stuck, jumping or noisy encoder, or a
 wrong rate). A non-finite value is :data:`FAULT_NON_FINITE`; a lost measurement
 :data:`FAULT_LOST`. Healthy channels never raise an alarm (nothing is tuned to a run: δ, h
@@ -123,6 +128,8 @@ class PlausibilityMonitor:
         self.status = FaultStatus()
         self.time: float | None = None
         self.joints = (_JointTrack(), _JointTrack())
+        # the rates since the last measurement: [time, ε so far, step 1, step 2, rate 1, rate 2]
+        self.partial: list | None = None
 
     @property
     def angle_bound(self) -> float:
@@ -132,6 +139,33 @@ class PlausibilityMonitor:
     def allowance(self, h: float) -> float:
         """ε = h³ J / 12, the trapezoid rule's error bound over a step of ``h`` seconds."""
         return h ** 3 * self.jerk_bound / 12.0
+
+    def rate_sample(self, t: float, rates: tuple[float, float]) -> None:
+        """Take the rate signals of a communication point between two measurements.
+
+        The composite trapezoid of the rates and its allowance accumulate until the next
+        :meth:`update`. A non-finite rate is skipped (the next sample spans the gap).
+
+        Parameters
+        ----------
+        t : float
+            The communication point [s], after the last measurement.
+        rates : (float, float)
+            The rate signals there [rad/s].
+        """
+        if not self.enabled or self.time is None or not all(math.isfinite(r) for r in rates):
+            return
+        if self.partial is None:
+            if any(track.rate is None for track in self.joints):
+                return
+            last, eps, steps, last_rates = self.time, 0.0, [0.0, 0.0], [track.rate for track in self.joints]
+        else:
+            last, eps, steps, last_rates = self.partial[0], self.partial[1], self.partial[2:4], self.partial[4:6]
+        h = t - last
+        if not h > 0.0:
+            return
+        steps = [steps[i] + 0.5 * h * (last_rates[i] + rates[i]) for i in range(2)]
+        self.partial = [t, eps + self.allowance(h), *steps, float(rates[0]), float(rates[1])]
 
     def _detect(self, code: int, joint: int, t: float) -> None:
         if self.status.code == FAULT_NONE:
@@ -166,6 +200,7 @@ class PlausibilityMonitor:
         h = 0.0 if self.time is None else t - self.time
         if h < 0.0:
             raise ValueError(f"measurement time {t} s is before the previous one ({self.time} s)")
+        partial, self.partial = self.partial, None
         if readings is None:
             if not self.enabled or self.time is None:
                 return None
@@ -177,15 +212,28 @@ class PlausibilityMonitor:
             if not all(math.isfinite(v) for v in values):
                 raise ValueError(f"joint measurement {values} is not finite")
             return values
-        eps = self.allowance(h)
+        if partial is None:
+            eps = self.allowance(h)
+        else:  # the composite trapezoid over the communication steps since the last measurement
+            rest = t - partial[0]
+            eps = partial[1] + self.allowance(rest)
         out = [0.0, 0.0, 0.0, 0.0]
         for i, track in enumerate(self.joints):
-            out[i], out[2 + i] = self._joint(track, i + 1, t, h, eps, readings[i], rates[i])
+            prior = None if partial is None else (partial[2 + i], partial[4 + i], rest)
+            out[i], out[2 + i] = self._joint(track, i + 1, t, h, eps, readings[i], rates[i], prior)
         self.time = t
         return out[0], out[1], out[2], out[3]
 
+    @staticmethod
+    def _step(track: _JointTrack, h: float, rate: float, prior: tuple[float, float, float] | None) -> float:
+        """The rate's trapezoid since the last measurement (composite with the samples in between)."""
+        if prior is None:
+            return 0.5 * h * (track.rate + rate)
+        so_far, last_rate, rest = prior
+        return so_far + 0.5 * rest * (last_rate + rate)
+
     def _joint(self, track: _JointTrack, joint: int, t: float, h: float, eps: float,
-               reading: float, rate: float) -> tuple[float, float]:
+               reading: float, rate: float, prior: tuple[float, float, float] | None = None) -> tuple[float, float]:
         reading_ok, rate_ok = math.isfinite(reading), math.isfinite(rate)
         if not (reading_ok and rate_ok):
             self._detect(FAULT_NON_FINITE, joint, t)
@@ -207,7 +255,7 @@ class PlausibilityMonitor:
             elif not track.degraded:
                 self._degrade(track, joint, rate)
         if track.degraded:
-            step = 0.0 if track.rate is None else 0.5 * h * (track.rate + rate)
+            step = 0.0 if track.rate is None else self._step(track, h, rate, prior)
             track.angle += step
             track.bound += eps
             track.rate, track.reading = rate, reading
@@ -218,7 +266,7 @@ class PlausibilityMonitor:
             track.lo, track.hi = reading - half, reading + half
             track.held, track.held_steps = reading, 0
         else:
-            step = 0.5 * h * (track.rate + rate)
+            step = self._step(track, h, rate, prior)
             lo, hi = track.lo + step - eps - tol, track.hi + step + eps + tol
             new_lo, new_hi = max(lo, reading - half), min(hi, reading + half)
             unchanged = reading == track.reading
@@ -281,12 +329,13 @@ class PlausibilityMonitor:
         Returns
         -------
         dict
-            ``status`` ``[code, joint, time]``, ``time`` (of the last measurement) and
-            ``joints`` (each joint's interval, last rate and reading, degraded angle and bound).
+            ``status`` ``[code, joint, time]``, ``time`` (of the last measurement),
+            ``joints`` (each joint's interval, last rate and reading, degraded angle and bound)
+            and ``partial`` (the rates' trapezoid since the last measurement, or None).
         """
         s = self.status
         return {"status": [s.code, s.joint, s.time], "time": self.time,
-                "joints": [j.state() for j in self.joints]}
+                "joints": [j.state() for j in self.joints], "partial": self.partial}
 
     def set_state(self, state: dict) -> None:
         """Restore :meth:`get_state`'s output.
@@ -301,3 +350,4 @@ class PlausibilityMonitor:
         self.time = state["time"]
         for track, values in zip(self.joints, state["joints"]):
             track.restore(list(values))
+        self.partial = None if state["partial"] is None else [float(v) for v in state["partial"]]

@@ -58,18 +58,19 @@ class SampleClock:
         Raises
         ------
         ValueError
-            If the step would pass an instant strictly inside it, naming the step and the instant.
+            If the step would pass an instant strictly inside it (a step longer than the
+            period included), naming the step and the instant.
         """
+        on_instant = False
         if t < self.offset - self.tolerance:
             k_next = 0
         else:
             k = round((t - self.offset) / self.period)
-            if abs(t - (self.offset + k * self.period)) <= self.tolerance:
-                return True
-            k_next = math.floor((t - self.offset) / self.period) + 1
+            on_instant = abs(t - (self.offset + k * self.period)) <= self.tolerance
+            k_next = k + 1 if on_instant else math.floor((t - self.offset) / self.period) + 1
         instant = self.offset + k_next * self.period
         if instant < t + step_size - self.tolerance:
             raise ValueError(f"the communication step {step_size:.9g} s from t = {t:.9g} s passes the sample instant "
                              f"{instant:.9g} s: use a step that divides sample_period = {self.period:.9g} s "
                              f"(and the offset {self.offset:.9g} s)")
-        return False
+        return on_instant

@@ -18,7 +18,14 @@ from fmus.design.lp import maximize_linear
 from fmus.design.pipeline import format_summary, run_design
 from fmus.design.polytope import Polytope
 from fmus.design.tracking_set import augmented_dynamics, is_invariant_for_tracking
-from fmus.runtime.control.design_data import MATRIX_NAMES, SCHEMA, SET_NAMES, load_design
+from fmus.runtime.control.design_data import (
+    MATRIX_NAMES,
+    SCHEMA,
+    SET_NAMES,
+    DesignFileError,
+    compensated,
+    load_design,
+)
 from fmus.runtime.reference import SinusoidalReference
 
 COARSE = {"sampling.disturbance_grid": [3, 3], "sampling.disturbance_velocity_grid": 3}
@@ -166,6 +173,15 @@ def test_design_json_round_trip(design, tmp_path):
         np.testing.assert_array_equal(delayed.sets[name].H, polytope.H)
         np.testing.assert_array_equal(delayed.sets[name].h, polytope.h)
     assert delayed.sets["X"] is loaded.sets["X"] and delayed.sets["U"] is loaded.sets["U"]
+    assert delayed.loop_delays == loaded.loop_delays == [0.0, 0.002]
+    # the compensated variant for either delay, from either side
+    variant, variant_delayed = compensated(loaded), compensated(delayed)
+    assert variant.for_delay(0.002) is variant_delayed and variant_delayed.for_delay(0.0) is variant
+    for name in ("Phi", "Xbar", "Ubar", "Omega"):
+        np.testing.assert_array_equal(variant_delayed.sets[name].h,
+                                      design.delays[0].tube["compensated"].sets[name].h)
+    with pytest.raises(DesignFileError, match=r"loop delay 3 ms .* made for 0 ms, 2 ms"):
+        loaded.for_delay(0.003)
     summary = format_summary(design)
     assert "Omega" in summary and "Ubar" in summary and "timings" in summary
 

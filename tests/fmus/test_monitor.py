@@ -178,3 +178,67 @@ def test_nothing_made_up_a_non_finite_first_reading_and_time_going_back_are_erro
     monitor.update(0.02, tuple(q[0]), tuple(dq[0]))
     with pytest.raises(ValueError, match="before the previous one"):
         monitor.update(0.01, tuple(q[1]), tuple(dq[1]))
+
+
+def _jacobi_run(steps=150, seed=3):
+    """(t, q, dq) of the real plant at 1 ms whose torque changes 2 ms after every 10 ms reading.
+
+    Under a Jacobi master the torque a controller computed from the reading at k Ts acts from
+    k Ts + 2 ms: between two readings the torque jumps.
+    """
+    rng = np.random.default_rng(seed)
+    plant = RobotPlant(REAL, 0.0, 0.95)
+    linearisation = FeedbackLinearisation(REAL, 200.0)
+    t, q, dq, tau = [], [], [], (0.0, 0.0)
+    for k in range(steps * 10):
+        if k % 10 == 2:  # a figure tracked with alternating accelerations of about 120 m/s² on top
+            x, y, vx, vy = plant.state
+            s = k * 0.001
+            rx, ry = 0.15 * math.sin(2 * math.pi * 1.5 * s), 0.95 + 0.1 * math.sin(2 * math.pi * 2.0 * s)
+            kick = (-1.0) ** (k // 10) * rng.uniform(100.0, 140.0, 2)
+            ux, uy = 900.0 * np.array([rx - x, ry - y]) - 60.0 * np.array([vx, vy]) + kick
+            tau = linearisation.torque(x, y, vx, vy, ux, uy)[:2]
+        m = plant.joint_measurements()
+        t.append(k * 0.001)
+        q.append(m[:2])
+        dq.append(m[2:])
+        plant.step(*tau, 0.001)
+    return t, q, dq
+
+
+def test_rates_between_readings_keep_a_torque_change_from_alarming():
+    t, q, dq = _jacobi_run()
+    coarse, fine = PlausibilityMonitor(0.0, JERK), PlausibilityMonitor(0.0, JERK)
+    for k in range(len(t)):
+        if k % 10 == 0:
+            coarse.update(t[k], q[k], dq[k])
+            fine.update(t[k], q[k], dq[k])
+        else:
+            fine.rate_sample(t[k], dq[k])
+    # the two-point trapezoid over 10 ms does not cover a torque jump inside the step ...
+    assert coarse.status.code == FAULT_INCONSISTENT
+    # ... the composite one over the 1 ms communication steps does, with an allowance 100 times smaller
+    assert fine.status.code == FAULT_NONE
+    assert 10 * fine.allowance(0.001) == pytest.approx(fine.allowance(0.01) / 100)
+
+
+def test_with_rates_between_readings_a_stuck_encoder_is_caught_sooner():
+    t, q, dq = _jacobi_run(steps=60, seed=4)
+    monitor, frozen = PlausibilityMonitor(2 * math.pi / 2 ** 16, JERK), None
+    for k in range(len(t)):
+        if k % 10:
+            monitor.rate_sample(t[k], dq[k])
+            continue
+        if k == 300:
+            frozen = q[k]
+        reading = (frozen[0], q[k][1]) if frozen is not None else q[k]
+        monitor.update(t[k], reading, dq[k])
+        if monitor.status.code:
+            break
+    assert monitor.status.code == FAULT_INCONSISTENT and monitor.status.joint == 1
+    assert monitor.status.time - 0.3 <= 0.02 + 1e-12
+    # the partial trapezoid is part of the state
+    state = monitor.get_state()
+    other = PlausibilityMonitor(2 * math.pi / 2 ** 16, JERK)
+    other.set_state(state)
+    assert other.get_state() == state

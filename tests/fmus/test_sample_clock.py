@@ -25,6 +25,13 @@ def test_a_step_over_an_instant_is_refused():
     assert not clock.is_instant(0.0, 0.001)  # before the first instant
 
 
+@pytest.mark.parametrize("t", [0.0, 0.02])
+def test_a_step_longer_than_the_period_is_refused_on_an_instant_too(t):
+    with pytest.raises(ValueError, match=rf"the communication step 0\.02 s from t = {t:g} s passes"):
+        SampleClock(0.01).is_instant(t, 0.02)
+    assert SampleClock(0.01).is_instant(t, 0.01)  # a step of exactly the period ends on the next instant
+
+
 @pytest.mark.parametrize("period, offset, words", [(0.0, 0.0, "sample_period = 0.0 must be"),
                                                    (0.01, -0.001, "offset -0.001 must be")])
 def test_bad_timing_is_refused(period, offset, words):

@@ -148,9 +148,13 @@ class ControllerDesign:
 
     @property
     def loop_delays(self) -> list[float]:
-        """The loop delays [s] the design file has designs for, the file's own first."""
-        return [float(self.raw.get("loop_delay", 0.0))] + [float(e["loop_delay"])
-                                                            for e in self.raw.get("delay_designs", ())]
+        """The loop delays [s] the design file has designs for, the file's own (0) first."""
+        root = self._root()
+        return [root.loop_delay] + [float(e["loop_delay"]) for e in root.raw.get("delay_designs", ())]
+
+    def _root(self) -> ControllerDesign:
+        """The file's own design (the paper variant, for its own loop delay) this design comes from."""
+        return _ROOTS.get(id(self.raw), self)
 
     def for_delay(self, delay: float) -> ControllerDesign:
         """The design for the loop delay ``delay``: its own V, W, Φ, X̄, Ū, Ω and compensated variant.
@@ -173,7 +177,9 @@ class ControllerDesign:
         """
         if abs(delay - self.loop_delay) <= DELAY_TOLERANCE:
             return self
-        root = _ROOTS.get(id(self.raw), self)
+        root = self._root()
+        if self.variant == COMPENSATED:  # the same variant for the other delay
+            return compensated(root.for_delay(delay))
         if abs(delay - root.loop_delay) <= DELAY_TOLERANCE:
             return root
         key = (id(root), round(delay / DELAY_TOLERANCE))
@@ -188,7 +194,7 @@ class ControllerDesign:
             raise DesignFileError(
                 f"the loop delay {delay * 1000:.6g} ms (measurement_delay + actuation_delay) has no design: "
                 f"design.json is made for {made}; add {delay:.9g} to [delay] loop_delays of a design "
-                f"configuration and rebuild (python -m fmus build --design-config FILE)")
+                f"configuration (delays up to Ts) and rebuild (python -m fmus build --design-config FILE)")
         try:
             sets = {**root.sets, **{name: _half_spaces(entry["sets"][name]) for name in DELAY_SETS}}
             raw = {**root.raw, "loop_delay": float(entry["loop_delay"]), "compensated": entry["compensated"],
@@ -236,7 +242,7 @@ def design_from_dict(data: Mapping[str, Any]) -> ControllerDesign:
         mats = {name: np.array(data[name], dtype=float) for name in MATRIX_NAMES}
         sets = {name: _half_spaces(data["sets"][name]) for name in SET_NAMES}
         monitor = data["monitor"]
-        return ControllerDesign(Ts=float(data["Ts"]), horizon=int(data["horizon"]), lam=float(data["lambda"]),
+        design = ControllerDesign(Ts=float(data["Ts"]), horizon=int(data["horizon"]), lam=float(data["lambda"]),
                                 tau_max=float(data["tau_max"]), sets=sets,
                                 identified=dict(data["identified"]), raw=data,
                                 monitor_jerk_bound=float(monitor["joint_jerk_bound"]),
@@ -245,6 +251,8 @@ def design_from_dict(data: Mapping[str, Any]) -> ControllerDesign:
                                 loop_delay=float(data["loop_delay"]), **mats)
     except KeyError as exc:
         raise DesignFileError(f"design file lacks the key {exc.args[0]!r}") from None
+    _ROOTS[id(data)] = design  # the root of its views (for_delay, compensated)
+    return design
 
 
 def _half_spaces(entry: Mapping[str, Any]) -> HalfSpaces:

@@ -163,6 +163,7 @@ class TcpEstimator(SlaveBase):
             (the monitor measures the time between them itself).
         """
         if not self.clock.is_instant(current_time, step_size):
+            self.plausibility.rate_sample(current_time, (self.dq1, self.dq2))  # the rates between readings
             return
         readings = self.faults.measure(current_time, (self.q1, self.q2))
         if readings is not None:
