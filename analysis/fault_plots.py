@@ -14,7 +14,7 @@ from orchestrator.results import SimulationResult
 from . import plots
 from . import signals as sig
 from .faults import REST_SPEED
-from .guarantees import stack_columns
+from .samples import stack_columns
 
 __all__ = ["plot_stops"]
 

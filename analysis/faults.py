@@ -36,7 +36,7 @@ from fmus.runtime.monitor import FAULT_NAMES, FAULT_NONE
 from orchestrator.results import SimulationResult
 
 from . import signals as sig
-from .guarantees import stack_columns
+from .samples import stack_columns
 
 __all__ = ["REST_SPEED", "fault_summary", "has_fault_columns"]
 

@@ -19,7 +19,6 @@ it is no check of the tube; these are.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -31,15 +30,10 @@ from fmus.runtime.control.tube_mpc import STATUS_FALLBACK_LQR
 from orchestrator.results import SimulationResult
 
 from . import signals as sig
-from .samples import application_rows, controlled_state, sample_rows
+from .samples import application_rows, controlled_state, sample_rows, stack_columns
 
 __all__ = ["design_for_delay_of", "design_for_run", "gauge", "guarantee_checks",
            "phi_plus_v", "shift_step_gauges", "true_tube_violations"]
-
-
-def stack_columns(result: SimulationResult, names: Sequence[str]) -> np.ndarray:
-    """The columns ``names`` of ``result`` side by side, shape (rows, len(names))."""
-    return np.column_stack([result.column(n) for n in names])
 
 
 def gauge(hs: HalfSpaces, z: np.ndarray) -> np.ndarray:

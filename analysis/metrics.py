@@ -83,8 +83,8 @@ from orchestrator.results import SimulationResult
 from . import signals as sig
 from .errors import AnalysisError
 from .faults import fault_summary
-from .guarantees import design_for_run, planned_rows, shift_step_gauges, stack_columns
-from .samples import controlled_state, reference_at, sample_rows
+from .guarantees import design_for_run, planned_rows, shift_step_gauges
+from .samples import controlled_state, reference_at, sample_rows, stack_columns
 
 __all__ = ["SCHEMA", "SETTLE_TIME", "SummaryError", "compare", "read_summary_json", "summarise_run",
            "tracking_error", "write_summary_json"]

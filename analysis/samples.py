@@ -20,6 +20,8 @@ as every row a sample at its own time.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from orchestrator.results import SimulationResult
@@ -27,8 +29,8 @@ from orchestrator.results import SimulationResult
 from . import signals as sig
 
 
-def stack(result: SimulationResult, names) -> np.ndarray:
-    """The columns ``names`` side by side, shape (rows, len(names))."""
+def stack_columns(result: SimulationResult, names: Sequence[str]) -> np.ndarray:
+    """The columns ``names`` of ``result`` side by side, shape (rows, len(names))."""
     return np.column_stack([result.column(n) for n in names])
 
 
@@ -95,7 +97,7 @@ def controlled_state(result: SimulationResult, rows: np.ndarray) -> np.ndarray:
         Shape (len(rows), 4).
     """
     names = sig.PRED_STATE if all(n in result for n in sig.PRED_STATE) else sig.EST_STATE
-    return stack(result, names)[rows]
+    return stack_columns(result, names)[rows]
 
 
 def reference_at(result: SimulationResult, times: np.ndarray) -> np.ndarray:
@@ -114,7 +116,7 @@ def reference_at(result: SimulationResult, times: np.ndarray) -> np.ndarray:
         Shape (len(times), 2); NaN where no row's preview is for the time (before the
         first preview, with a lead). Without ``reference.preview_time`` each row's own.
     """
-    reference = stack(result, sig.REF_POSITION)
+    reference = stack_columns(result, sig.REF_POSITION)
     if sig.PREVIEW_TIME not in result:
         return reference[_row_of(result.time, np.asarray(times, dtype=float), _tolerance(result))]
     rows = _row_of(result.column(sig.PREVIEW_TIME), np.asarray(times, dtype=float), _tolerance(result))

@@ -66,9 +66,9 @@ def configure_loop(data: dict[str, Any], fmu_dir: Path, base_dir: Path, period: 
     Under Jacobi a scenario at the sample period (10 ms, written for Gauss-Seidel) gets the
     Jacobi-ready step :data:`JACOBI_STEP`; any step that divides the period is kept. The
     controllers' ``measurement_delay`` and ``actuation_delay`` and the reference's
-    ``preview_lead`` are set for the master (h, h, 2h under Jacobi; 0 under Gauss-Seidel):
-    with ``force`` (the master was chosen on the command line) always, else unless the
-    scenario sets them itself.
+    ``preview_lead`` are set for the master (h, h, 2h under Jacobi; 0 under Gauss-Seidel,
+    their defaults): with ``force`` (the master was chosen on the command line) always, else
+    unless the scenario sets them itself.
 
     Parameters
     ----------
@@ -125,9 +125,9 @@ def configure_loop(data: dict[str, Any], fmu_dir: Path, base_dir: Path, period: 
                 keys = (["measurement_delay", "actuation_delay"] if CONTROLLER_PARAMETER in names else []) + (
                     ["preview_lead"] if REFERENCE_PARAMETER in names else [])
                 for key in keys:
-                    if force:
+                    if force and (jacobi or key in parameters):  # Gauss-Seidel's are the defaults (0)
                         parameters[key] = timing[key]
-                    else:
+                    elif jacobi:
                         parameters.setdefault(key, timing[key])
             offset = parameters.get("measurement_delay", 0.0)
             if (isinstance(offset, (int, float)) and not isinstance(offset, bool) and offset > 0

@@ -103,7 +103,7 @@ def test_bad_input_is_one_line_nonzero_and_leaves_results_alone(project_fmus, tm
     elif case == "step-not-dividing":
         scenario.write_text(_scenario_text(**{"step_size = 0.01": "step_size = 0.003"}))
     elif case in ("negative-delay", "undesigned-delay"):
-        delays = "-0.001, actuation_delay = 0.0" if case == "negative-delay" else "0.002, actuation_delay = 0.002"
+        delays = "-0.001, actuation_delay = 0.0" if case == "negative-delay" else "0.0, actuation_delay = 0.004"
         scenario.write_text(_scenario_text(**{'[components.controller]\nfmu = "RmpcT.fmu"':
                                               '[components.controller]\nfmu = "RmpcT.fmu"\nparameters = '
                                               f'{{ measurement_delay = {delays} }}'}))

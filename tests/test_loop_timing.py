@@ -41,13 +41,13 @@ def test_jacobi_at_a_finer_step_keeps_it_and_delays_by_it(project_fmus):
 
 
 def test_gauss_seidel_has_no_delay_and_a_forced_master_replaces_the_scenario_s_own(project_fmus):
-    assert _timing(_configured(project_fmus)) == (0.01, 0.0, 0.0, 0.0)
+    assert _timing(_configured(project_fmus)) == (0.01, None, None, None)  # the defaults (0), not written
     data = copy.deepcopy(PAPER)
     data["simulation"].update(master="jacobi", step_size=0.001)
     data["components"]["controller"]["parameters"] = {"measurement_delay": 0.001, "actuation_delay": 0.001}
     data["simulation"]["master"] = "gauss-seidel"  # what `--master gauss-seidel` does to it
     configure_loop(data, project_fmus, default_scenario().parent, 0.01, force=True)
-    assert _timing(data) == (0.001, 0.0, 0.0, 0.0)
+    assert _timing(data) == (0.001, 0.0, 0.0, None)  # the reference kept its default lead (0)
 
 
 @pytest.mark.parametrize("simulation, words", [

@@ -27,18 +27,17 @@ import numpy as np
 from ..runtime.control.delay import DelayPrediction
 from ..runtime.estimator import TcpStateEstimator
 from ..runtime.plant import RobotPlant
-from ..runtime.robot import (
-    KinematicsError,
-    dynamics_matrices,
-    forward_kinematics,
-    inverse_kinematics,
-    joint_rates,
-    tcp_velocity,
-)
+from ..runtime.robot import KinematicsError, forward_kinematics, inverse_kinematics, joint_rates, tcp_velocity
 from .config import DesignConfig, DesignError
-from .planar import clip_polygon, polygon_polytope, pull_inside, sample_positions, speed_grid, vertex_samples
+from .planar import vertex_samples
 from .polytope import Polytope
-from .robot_sets import DisturbanceSetResult, double_integrator_matrices
+from .robot_sets import (
+    DisturbanceSetResult,
+    disturbance_result,
+    disturbance_samples,
+    double_integrator_matrices,
+    identified_torque,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,14 +61,6 @@ class DelayedSetsResult:
     disturbance: DisturbanceSetResult
     V: Polytope
     V_half_widths: np.ndarray
-
-
-def _torque(params, state, u, mode):
-    """τ = D̂(x) u + Ĥ(x) of the identified model ``params`` at ``state``."""
-    x, y, vx, vy = state
-    q1, q2 = inverse_kinematics(params, x, y, mode)
-    d11, d12, d21, d22, h1, h2 = dynamics_matrices(params, x, y, vx, vy, q1, q2)
-    return d11 * u[0] + d12 * u[1] + h1, d21 * u[0] + d22 * u[1] + h2
 
 
 def delayed_sets(config: DesignConfig, U: Polytope, V_half_widths: np.ndarray, delay: float) -> DelayedSetsResult:
@@ -96,7 +87,7 @@ def delayed_sets(config: DesignConfig, U: Polytope, V_half_widths: np.ndarray, d
         If no sample stayed in the reachable workspace.
     """
     Ts, real, ident, mode = config.Ts, config.real, config.identified, config.working_mode_signs
-    s, assembly = config.speed_max, config.assembly_mode_sign
+    assembly = config.assembly_mode_sign
     A, B = double_integrator_matrices(Ts)
     estimator = TcpStateEstimator(ident, assembly_mode=assembly)
     centre = np.mean(np.asarray(config.polygon), axis=0)
@@ -105,65 +96,44 @@ def delayed_sets(config: DesignConfig, U: Polytope, V_half_widths: np.ndarray, d
     # over the short delay one RK4 step is as exact as the plant's sub-steps over Ts (error ~ h^5)
     short = RobotPlant(real, float(centre[0]), float(centre[1]), substeps=1, working_mode=mode)
     prediction = DelayPrediction(ident, Ts, delay, 0.0)
-    poly = polygon_polytope(config.polygon)
-    vertices = vertex_samples(U, config.sampling.disturbance_input_directions)
     previous = np.vstack([np.zeros((1, 2)), vertex_samples(U, config.delay.previous_input_directions)])
-    residuals, true_residuals, errors, samples, n_skipped, max_torque = [], [], [], [], 0, 0.0
-    for px, py in sample_positions(config.polygon, config.sampling.disturbance_grid):
-        for vx, vy in speed_grid(s, config.sampling.disturbance_velocity_grid):
-            admissible = vertices
-            for normal, offset in (((1.0, 0.0), s - vx), ((-1.0, 0.0), s + vx),
-                                   ((0.0, 1.0), s - vy), ((0.0, -1.0), s + vy)):
-                admissible = clip_polygon(admissible, np.array(normal), offset / Ts)
-            for u in np.vstack([admissible, np.zeros((1, 2))]):
-                t = pull_inside(poly, np.array([px, py]), Ts * np.array([vx, vy]) + 0.5 * Ts**2 * u, centre)
-                if t > 1.0:
-                    n_skipped += len(previous)
-                    continue
-                x, y = px + t * (centre[0] - px), py + t * (centre[1] - py)
-                x_hat = (x, y, vx, vy)
-                for u_prev in previous:
-                    try:
-                        q1, q2 = inverse_kinematics(ident, x, y, mode)
-                        dq1, dq2 = joint_rates(ident, x, y, vx, vy, q1, q2)
-                        xt, yt = forward_kinematics(real, q1, q2, assembly)
-                        x_true = (xt, yt, *tcp_velocity(real, xt, yt, q1, q2, dq1, dq2))
-                        tau_prev = _torque(ident, x_hat, u_prev, mode)
-                        prediction.history = [tau_prev] * len(prediction.history)
-                        z = np.array(prediction.predict(x_hat))
-                        short.state = x_true
-                        x_apply = np.array(short.step(*tau_prev, delay))
-                        tau = _torque(ident, z, u, mode)
-                        plant.state = tuple(x_apply)
-                        if Ts - delay > 0.0:
-                            plant.step(*tau, Ts - delay)
-                        xh_next = estimator.estimate(*plant.joint_measurements())
-                        prediction.history = [tau] * len(prediction.history)
-                        z_next = np.array(prediction.predict(xh_next))
-                        short.state = plant.state
-                        x_apply_next = np.array(short.step(*tau, delay))
-                    except (KinematicsError, FloatingPointError):
-                        n_skipped += 1
-                        continue
-                    max_torque = max(max_torque, *(abs(v) for v in (*tau, *tau_prev)))
-                    residuals.append(z_next - A @ z - B @ u)
-                    true_residuals.append(x_apply_next - A @ x_apply - B @ u)
-                    errors += [x_apply - z, x_apply_next - z_next]
-                    samples.append((z, u))
+    placed, n_unplaced, n_inputs = disturbance_samples(config, U)
+    residuals, true_residuals, errors, samples, max_torque = [], [], [], [], 0.0
+    n_skipped = n_unplaced * len(previous)
+    for x_hat, u in placed:
+        x, y, vx, vy = (float(v) for v in x_hat)
+        for u_prev in previous:
+            try:
+                q1, q2 = inverse_kinematics(ident, x, y, mode)
+                dq1, dq2 = joint_rates(ident, x, y, vx, vy, q1, q2)
+                xt, yt = forward_kinematics(real, q1, q2, assembly)
+                x_true = (xt, yt, *tcp_velocity(real, xt, yt, q1, q2, dq1, dq2))
+                tau_prev = identified_torque(ident, (x, y, vx, vy), (q1, q2), u_prev)
+                prediction.history = [tau_prev] * len(prediction.history)
+                z = np.array(prediction.predict((x, y, vx, vy)))
+                short.state = x_true
+                x_apply = np.array(short.step(*tau_prev, delay))
+                tau = identified_torque(ident, z, inverse_kinematics(ident, z[0], z[1], mode), u)
+                plant.state = tuple(x_apply)
+                if Ts - delay > 0.0:
+                    plant.step(*tau, Ts - delay)
+                xh_next = estimator.estimate(*plant.joint_measurements())
+                prediction.history = [tau] * len(prediction.history)
+                z_next = np.array(prediction.predict(xh_next))
+                short.state = plant.state
+                x_apply_next = np.array(short.step(*tau, delay))
+            except (KinematicsError, FloatingPointError):
+                n_skipped += 1
+                continue
+            max_torque = max(max_torque, *(abs(v) for v in (*tau, *tau_prev)))
+            residuals.append(z_next - A @ z - B @ u)
+            true_residuals.append(x_apply_next - A @ x_apply - B @ u)
+            errors += [x_apply - z, x_apply_next - z_next]
+            samples.append((z, u))
     if not residuals:
         raise DesignError(f"no W sample for the loop delay {delay:g} s stayed in the reachable workspace")
-    w, w_true = np.array(residuals), np.array(true_residuals)
-    raw = np.max(np.abs(w), axis=0)
-    worst = []
-    for i, name in enumerate(("x", "y", "vx", "vy")):
-        k = int(np.argmax(np.abs(w[:, i])))
-        worst.append({"component": name, "w": float(w[k, i]), "x_pred": samples[k][0].tolist(),
-                      "u": samples[k][1].tolist()})
-    half = config.w_margin * raw
-    W = Polytope.box(-half, half)
-    disturbance = DisturbanceSetResult(W, half, raw, np.max(np.abs(w_true), axis=0),
-                                       np.max(np.abs(w - w_true), axis=0), worst, len(w), n_skipped,
-                                       len(vertices), max_torque)
+    disturbance = disturbance_result(config, residuals, true_residuals, samples, n_skipped, n_inputs, max_torque,
+                                     state_key="x_pred")
     v = np.asarray(V_half_widths, dtype=float)
     carried = np.array([v[0] + delay * v[2], v[1] + delay * v[3], v[2], v[3]])
     v_half = np.maximum(config.w_margin * np.max(np.abs(np.array(errors)), axis=0), carried)

@@ -286,15 +286,65 @@ def disturbance_set(config: DesignConfig, U: Polytope) -> DisturbanceSetResult:
         If no sample stayed in the reachable workspace.
     """
     Ts, real, ident, mode = config.Ts, config.real, config.identified, config.working_mode_signs
-    s, assembly = config.speed_max, config.assembly_mode_sign
+    assembly = config.assembly_mode_sign
     A, B = double_integrator_matrices(Ts)
     estimator = TcpStateEstimator(ident, assembly_mode=assembly)
     centre = np.mean(np.asarray(config.polygon), axis=0)
     plant = RobotPlant(real, float(centre[0]), float(centre[1]), substeps=config.sampling.plant_substeps,
                        working_mode=mode)
+    placed, n_skipped, n_inputs = disturbance_samples(config, U)
+    residuals, true_residuals, samples, max_torque = [], [], [], 0.0
+    for x_hat, u in placed:
+        x, y, vx, vy = x_hat
+        try:
+            q1, q2 = inverse_kinematics(ident, x, y, mode)
+            dq1, dq2 = joint_rates(ident, x, y, vx, vy, q1, q2)
+            xt, yt = forward_kinematics(real, q1, q2, assembly)
+            x_true = np.array([xt, yt, *tcp_velocity(real, xt, yt, q1, q2, dq1, dq2)])
+            tau1, tau2 = identified_torque(ident, x_hat, (q1, q2), u)
+            plant.state = tuple(float(v) for v in x_true)
+            x_next = np.array(plant.step(tau1, tau2, Ts))
+            xh_next = np.array(estimator.estimate(*plant.joint_measurements()))
+        except (KinematicsError, FloatingPointError):
+            n_skipped += 1
+            continue
+        max_torque = max(max_torque, abs(tau1), abs(tau2))
+        residuals.append(xh_next - A @ x_hat - B @ u)
+        true_residuals.append(x_next - A @ x_true - B @ u)
+        samples.append((x_hat, u))
+    if not residuals:
+        raise DesignError("no W sample stayed in the reachable workspace over one step")
+    return disturbance_result(config, residuals, true_residuals, samples, n_skipped, n_inputs, max_torque)
+
+
+def identified_torque(params: RobotParameters, state, joints: tuple[float, float], u) -> tuple[float, float]:
+    """τ = D̂(x) u + Ĥ(x) of the model ``params`` at ``state`` (joint angles ``joints``), as the controllers apply it."""
+    x, y, vx, vy = state
+    d11, d12, d21, d22, h1, h2 = dynamics_matrices(params, x, y, vx, vy, *joints)
+    return d11 * u[0] + d12 * u[1] + h1, d21 * u[0] + d22 * u[1] + h2
+
+
+def disturbance_samples(config: DesignConfig, U: Polytope) -> tuple[list[tuple[np.ndarray, np.ndarray]], int, int]:
+    """The (x̂, u) pairs W is sampled at (see :func:`disturbance_set`), placed in the polygon.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        The grids (``sampling.disturbance_*``), the speed bound and the polygon.
+    U : Polytope
+        The input set whose vertices are the inputs.
+
+    Returns
+    -------
+    (list of (np.ndarray, np.ndarray), int, int)
+        The pairs in sampling order, how many could not be placed (the polygon too thin for
+        the step), and how many of U's vertices are used as inputs.
+    """
+    Ts, s = config.Ts, config.speed_max
+    centre = np.mean(np.asarray(config.polygon), axis=0)
     poly = polygon_polytope(config.polygon)
     vertices = vertex_samples(U, config.sampling.disturbance_input_directions)
-    residuals, true_residuals, samples, n_skipped, max_torque = [], [], [], 0, 0.0
+    placed, n_skipped = [], 0
     for px, py in sample_positions(config.polygon, config.sampling.disturbance_grid):
         for vx, vy in speed_grid(s, config.sampling.disturbance_velocity_grid):
             admissible = vertices
@@ -307,35 +357,41 @@ def disturbance_set(config: DesignConfig, U: Polytope) -> DisturbanceSetResult:
                     n_skipped += 1
                     continue
                 x, y = px + t * (centre[0] - px), py + t * (centre[1] - py)
-                x_hat = np.array([x, y, vx, vy])
-                try:
-                    q1, q2 = inverse_kinematics(ident, x, y, mode)
-                    dq1, dq2 = joint_rates(ident, x, y, vx, vy, q1, q2)
-                    xt, yt = forward_kinematics(real, q1, q2, assembly)
-                    x_true = np.array([xt, yt, *tcp_velocity(real, xt, yt, q1, q2, dq1, dq2)])
-                    d11, d12, d21, d22, h1, h2 = dynamics_matrices(ident, x, y, vx, vy, q1, q2)
-                    tau1 = d11 * u[0] + d12 * u[1] + h1
-                    tau2 = d21 * u[0] + d22 * u[1] + h2
-                    plant.state = tuple(float(v) for v in x_true)
-                    x_next = np.array(plant.step(tau1, tau2, Ts))
-                    xh_next = np.array(estimator.estimate(*plant.joint_measurements()))
-                except (KinematicsError, FloatingPointError):
-                    n_skipped += 1
-                    continue
-                max_torque = max(max_torque, abs(tau1), abs(tau2))
-                residuals.append(xh_next - A @ x_hat - B @ u)
-                true_residuals.append(x_next - A @ x_true - B @ u)
-                samples.append((x_hat, u))
-    if not residuals:
-        raise DesignError("no W sample stayed in the reachable workspace over one step")
+                placed.append((np.array([x, y, vx, vy]), u))
+    return placed, n_skipped, len(vertices)
+
+
+def disturbance_result(config: DesignConfig, residuals: list, true_residuals: list, samples: list, n_skipped: int,
+                       n_inputs: int, max_torque: float, state_key: str = "x_hat") -> DisturbanceSetResult:
+    """The box W (× ``w_margin``) of sampled residuals, with where each component's maximum occurs.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        Supplies ``w_margin``.
+    residuals, true_residuals : list of np.ndarray
+        The residuals of the controller's state and of the true state, one per sample.
+    samples : list of (np.ndarray, np.ndarray)
+        The (state, input) of each sample.
+    n_skipped, n_inputs : int
+        Samples skipped; U's vertices used as inputs.
+    max_torque : float
+        The largest |τ_i| applied [N.m].
+    state_key : str
+        The name of the sample's state in ``worst_samples``.
+
+    Returns
+    -------
+    DisturbanceSetResult
+    """
     w, w_true = np.array(residuals), np.array(true_residuals)
     raw = np.max(np.abs(w), axis=0)
     worst = []
     for i, name in enumerate(("x", "y", "vx", "vy")):
         k = int(np.argmax(np.abs(w[:, i])))
-        worst.append({"component": name, "w": float(w[k, i]), "x_hat": samples[k][0].tolist(),
-                      "u": samples[k][1].tolist()})
+        worst.append({"component": name, "w": float(w[k, i]), state_key: np.asarray(samples[k][0]).tolist(),
+                      "u": np.asarray(samples[k][1]).tolist()})
     half = config.w_margin * raw
     return DisturbanceSetResult(_box(half), half, raw, np.max(np.abs(w_true), axis=0),
                                 np.max(np.abs(w - w_true), axis=0), worst, len(w), n_skipped,
-                                len(vertices), max_torque)
+                                n_inputs, max_torque)
