@@ -2,10 +2,14 @@
 
 - :mod:`.robot`: the shared 5R model (parameter sets, kinematics, task-space dynamics);
 - :mod:`.plant`, :mod:`.estimator`, :mod:`.reference`: the logic of Plant5R, TcpEstimator
-  and Reference;
+  and Reference; :mod:`.monitor`, :mod:`.sensor_faults`: the estimator's plausibility
+  monitor and fault injection; :mod:`.sampling`: the sample instants of the sampled-data
+  blocks;
 - :mod:`.control`: the controllers (condensed tube MPC on DAQP, CTC, feedback
-  linearisation) and :mod:`.control.design_data`, the one reader of ``design.json``;
-- :mod:`.slave_base`, :mod:`.controller_slave`: the FMI plumbing shared by the slaves;
+  linearisation, the controlled stop, the delay prediction) and
+  :mod:`.control.design_data`, the one reader of ``design.json``;
+- :mod:`.slave_base`, :mod:`.controller_slave`, :mod:`.tube_mpc_slave`: the FMI plumbing
+  shared by the slaves;
 - ``slaves/``: one thin slave script per FMU (the FMUs' entry modules).
 
 The code imports only relative to this package (and numpy, daqp, pythonfmu), because the

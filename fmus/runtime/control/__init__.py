@@ -1,4 +1,4 @@
-"""Run-time controllers: the tube MPC (RMPC-T, RMPC, the compensated RMPC-T), CTC, and their feedback linearisation.
+"""Run-time controllers: tube MPC (RMPC-T, RMPC, compensated RMPC-T), CTC, linearisation, stop, delay prediction.
 
 Plain importable code, embedded in the controller FMUs.
 """
