@@ -124,11 +124,13 @@ def configure_loop(data: dict[str, Any], fmu_dir: Path, base_dir: Path, period: 
                 names = _parameters_of(fmu if fmu.is_absolute() else folder / fmu)
                 keys = (["measurement_delay", "actuation_delay"] if CONTROLLER_PARAMETER in names else []) + (
                     ["preview_lead"] if REFERENCE_PARAMETER in names else [])
-                for key in keys:
-                    if force and (jacobi or key in parameters):  # Gauss-Seidel's are the defaults (0)
-                        parameters[key] = timing[key]
-                    elif jacobi:
-                        parameters.setdefault(key, timing[key])
+            else:  # a variant's parameters for the base component's FMU: the timing it sets itself
+                keys = [key for key in timing if key in parameters]
+            for key in keys:
+                if force and (jacobi or key in parameters):  # Gauss-Seidel's are the defaults (0)
+                    parameters[key] = timing[key]
+                elif jacobi:
+                    parameters.setdefault(key, timing[key])
             offset = parameters.get("measurement_delay", 0.0)
             if (isinstance(offset, (int, float)) and not isinstance(offset, bool) and offset > 0
                     and not divides(step, offset)):

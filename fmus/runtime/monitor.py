@@ -144,7 +144,8 @@ class PlausibilityMonitor:
         """Take the rate signals of a communication point between two measurements.
 
         The composite trapezoid of the rates and its allowance accumulate until the next
-        :meth:`update`. A non-finite rate is skipped (the next sample spans the gap).
+        :meth:`update`. A non-finite rate is a fault (:data:`FAULT_NON_FINITE`, latched) and
+        its sample is skipped (the next one spans the gap).
 
         Parameters
         ----------
@@ -153,7 +154,11 @@ class PlausibilityMonitor:
         rates : (float, float)
             The rate signals there [rad/s].
         """
-        if not self.enabled or self.time is None or not all(math.isfinite(r) for r in rates):
+        if not self.enabled or self.time is None:
+            return
+        bad = [i + 1 for i, r in enumerate(rates) if not math.isfinite(r)]
+        if bad:
+            self._detect(FAULT_NON_FINITE, bad[0] if len(bad) == 1 else 0, t)
             return
         if self.partial is None:
             if any(track.rate is None for track in self.joints):

@@ -242,3 +242,11 @@ def test_with_rates_between_readings_a_stuck_encoder_is_caught_sooner():
     other = PlausibilityMonitor(2 * math.pi / 2 ** 16, JERK)
     other.set_state(state)
     assert other.get_state() == state
+
+
+def test_a_non_finite_rate_between_readings_is_a_fault():
+    monitor = PlausibilityMonitor(0.0, JERK)
+    monitor.update(0.0, (0.1, 0.2), (0.5, -0.5))
+    monitor.rate_sample(0.001, (0.5, -0.5))
+    monitor.rate_sample(0.002, (0.5, math.nan))
+    assert (monitor.status.code, monitor.status.joint, monitor.status.time) == (FAULT_NON_FINITE, 2, 0.002)
