@@ -163,6 +163,34 @@ def test_stuck_encoder_is_detected_and_the_robot_stopped_inside_X(project_fmus, 
           f"{1e3 * worst['to_rest']:.0f} ms, travelled at most {1e3 * worst['excursion']:.0f} mm; 0 rows outside X")
 
 
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_under_jacobi_a_stuck_encoder_is_detected_and_the_robot_stopped_inside_X(project_fmus, design, variant):
+    """The Jacobi-ready configuration (1 ms steps, the 2 ms loop delay): the same guarantees.
+
+    The monitor takes the rates of the communication points between its 10 ms readings (the
+    torque changes 2 ms after each); the controller starts the stop at its first sample after
+    the detection, 1 ms later, and the stop acts 1 ms after that.
+    """
+    sc = paper_scenario(project_fmus, master="jacobi")
+    assert sc.step_size == 0.001
+    for joint, t_fault in ((1, 0.5), (2, 2.37), (1, 4.11)):
+        result, summary, error = _run(project_fmus, design, variant,
+                                      {"estimator": {"fault_stuck_after": t_fault, "fault_joint": joint}}, scenario=sc)
+        f = summary["fault"]
+        where = f"{variant} Jacobi joint {joint} stuck at {t_fault} s"
+        assert error is None and len(result) == sc.n_steps, where
+        assert f["detected"] and f["kind"] == "inconsistent" and f["joint"] == joint, (where, f)
+        assert 0.0 <= f["detection_delay_s"] <= 0.05 + 1e-9, (where, f)
+        assert f["stop_time_s"] == pytest.approx(f["detection_time_s"] + 0.002, abs=1e-9), (where, f)
+        assert f["time_to_rest_s"] is not None and f["time_to_rest_s"] <= 0.5, (where, f)
+        assert f["final_speed"] < REST_SPEED, (where, f)
+        assert summary["violations"]["state_outside_X"] == 0 and summary["violations"]["torque_over_limit"] == 0
+        if summary["mpc"]:
+            assert summary["qp_failures"] == 0, where
+    healthy, summary, error = _run(project_fmus, design, variant, {}, scenario=sc)
+    assert error is None and not summary["fault"]["detected"], summary["fault"]  # no false alarm
+
+
 def test_a_stuck_encoder_at_a_turning_point_is_detected_once_observable(project_fmus, design):
     """The hardest case the stuck campaign found: joint 1 frozen as it slows down to turn.
 
