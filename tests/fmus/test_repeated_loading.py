@@ -1,4 +1,8 @@
-"""Every FMU can be loaded, run and freed many times in one process (as campaigns do)."""
+"""Every FMU can be loaded, run and freed many times in one process (as campaigns do).
+
+The process then ends without the interpreter's teardown, as the application's do (README,
+"Known limits": pythonfmu 0.7 can leave a heap that glibc rejects at teardown).
+"""
 
 import subprocess
 import sys
@@ -20,7 +24,11 @@ SCRIPT = textwrap.dedent("""
                 inst.exit_initialization_mode()
                 inst.close()
             gc.collect()
-    print("loaded", 3 * (len(sys.argv) - 2), "instances")
+    print("loaded", 3 * (len(sys.argv) - 2), "instances", flush=True)
+    # end as the application does (robot_cosim.cli.run_and_exit): pythonfmu 0.7's teardown of
+    # the interpreter can abort on a heap it left inconsistent, after every instance is freed
+    import os
+    os._exit(0)
 """)
 
 

@@ -120,6 +120,10 @@ class ControllerDesign:
         the braking reference's rest.
     loop_delay : float
         The loop delay [s] the sets are made for (:meth:`for_delay`).
+    root : ControllerDesign or None
+        The design file's own design this one is a view of (None: this is it).
+    views : dict
+        The root's views for other loop delays, made once (filled by :meth:`for_delay`).
     """
 
     Ts: float
@@ -145,6 +149,8 @@ class ControllerDesign:
     hold_kp: float = math.nan
     hold_after: float = math.nan
     loop_delay: float = 0.0
+    root: ControllerDesign | None = dataclasses.field(default=None, repr=False, compare=False)
+    views: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @property
     def loop_delays(self) -> list[float]:
@@ -154,7 +160,7 @@ class ControllerDesign:
 
     def _root(self) -> ControllerDesign:
         """The file's own design (the paper variant, for its own loop delay) this design comes from."""
-        return _ROOTS.get(id(self.raw), self)
+        return self.root if self.root is not None else self
 
     def for_delay(self, delay: float) -> ControllerDesign:
         """The design for the loop delay ``delay``: its own V, W, Φ, X̄, Ū, Ω and compensated variant.
@@ -182,10 +188,10 @@ class ControllerDesign:
             return compensated(root.for_delay(delay))
         if abs(delay - root.loop_delay) <= DELAY_TOLERANCE:
             return root
-        key = (id(root), round(delay / DELAY_TOLERANCE))
-        cached = _DELAYED.get(key)
-        if cached is not None and cached[0] is root:
-            return cached[1]
+        key = round(delay / DELAY_TOLERANCE)
+        cached = root.views.get(key)
+        if cached is not None:
+            return cached
         for entry in root.raw.get("delay_designs", ()):
             if abs(float(entry["loop_delay"]) - delay) <= DELAY_TOLERANCE:
                 break
@@ -202,9 +208,8 @@ class ControllerDesign:
                    "sets": {**root.raw["sets"], **entry["sets"]}}
         except KeyError as exc:
             raise DesignFileError(f"the design for the loop delay {delay:g} s lacks the key {exc.args[0]!r}") from None
-        view = dataclasses.replace(root, sets=sets, raw=raw, loop_delay=float(entry["loop_delay"]))
-        _ROOTS[id(raw)] = root
-        _DELAYED[key] = (root, view)
+        view = dataclasses.replace(root, sets=sets, raw=raw, loop_delay=float(entry["loop_delay"]), root=root, views={})
+        root.views[key] = view
         return view
 
     @property
@@ -251,7 +256,6 @@ def design_from_dict(data: Mapping[str, Any]) -> ControllerDesign:
                                 loop_delay=float(data["loop_delay"]), **mats)
     except KeyError as exc:
         raise DesignFileError(f"design file lacks the key {exc.args[0]!r}") from None
-    _ROOTS[id(data)] = design  # the root of its views (for_delay, compensated)
     return design
 
 
@@ -261,10 +265,6 @@ def _half_spaces(entry: Mapping[str, Any]) -> HalfSpaces:
     return HalfSpaces(H, np.array(entry["h"], dtype=float))
 
 
-#: Views for a loop delay made by this process: ``(id(root), delay key) -> (root, view)``, and
-#: the root design of each view's ``raw`` (the designs are kept, so their ids are not reused).
-_DELAYED: dict[tuple[int, int], tuple[ControllerDesign, ControllerDesign]] = {}
-_ROOTS: dict[int, ControllerDesign] = {}
 
 #: Compensated views made by this process: ``id(design) -> (design, view)`` (the design is kept,
 #: so its id is not reused).
@@ -309,7 +309,8 @@ def compensated(design: ControllerDesign) -> ControllerDesign:
                                   f"numbers, got {list(bound)}")
     except KeyError as exc:
         raise DesignFileError(f"the design file's 'compensated' entry lacks the key {exc.args[0]!r}") from None
-    view = dataclasses.replace(design, sets=sets, variant=COMPENSATED, disturbance_bound=bound, **mats)
+    view = dataclasses.replace(design, sets=sets, variant=COMPENSATED, disturbance_bound=bound,
+                               root=design.root if design.root is not None else design, views={}, **mats)
     _COMPENSATED[id(design)] = (design, view)
     return view
 
