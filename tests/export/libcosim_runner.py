@@ -15,6 +15,7 @@ stops there and says ``failed_step = n``.
 from __future__ import annotations
 
 import json
+import os
 import sys
 
 from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
@@ -66,4 +67,9 @@ def main(ssp: str, steps: int, out: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1], int(sys.argv[2]), sys.argv[3]))
+    code = main(sys.argv[1], int(sys.argv[2]), sys.argv[3])
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # without the interpreter's teardown, as the application ends (robot_cosim.cli.run_and_exit):
+    # pythonfmu 0.7's teardown can abort on a heap it left inconsistent, after the dump is written
+    os._exit(code)
