@@ -84,8 +84,8 @@ def design_for_run(design: ControllerDesign, names: Any) -> ControllerDesign:
     DesignFileError
         If the design file has no design for the run's loop delay.
     """
-    if isinstance(names, SimulationResult) and sig.LOOP_DELAY in names and len(names):
-        design = design.for_delay(float(names.column(sig.LOOP_DELAY)[-1]))
+    if isinstance(names, SimulationResult):
+        design = design_for_delay_of(design, [names])
     return compensated(design) if sig.is_compensated(names) else design
 
 

@@ -81,9 +81,9 @@ class DelayPrediction:
         KinematicsError, FloatingPointError
             If the prediction leaves the reachable workspace or is not finite.
         """
+        if not self.segments:  # no delay: the estimate itself (the 10 ms Gauss-Seidel path)
+            return tuple(x_hat)
         state = tuple(float(v) for v in x_hat)
-        if not self.segments:
-            return state
         if self._plant is None:
             self._plant = RobotPlant(self.model, state[0], state[1])
         plant = self._plant
