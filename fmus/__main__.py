@@ -1,8 +1,10 @@
 """Command line of the FMU package.
 
-``python -m fmus build [--out DIR] [--force] [--design-config FILE] [NAME ...]`` builds the
-FMUs (all by default) into DIR (default ``build/fmus``), running the offline design first
-when its inputs changed, and skipping every FMU whose inputs have not changed.
+``python -m fmus build [--out DIR] [--kind python|native|all] [--force] [--design-config FILE]
+[NAME ...]`` builds the FMUs (all by default) into DIR (default ``build/fmus``; the native
+ones into DIR/native), running the offline design first when its inputs changed, and
+skipping every FMU whose inputs have not changed. ``--kind all`` (the default) builds both
+kinds; the native build needs a C compiler (``gcc``, or ``$CC``).
 
 ``python -m fmus design [--config FILE] [--out PATH]`` runs the offline design alone, prints
 its summary and writes ``design.json`` (:func:`fmus.builder.design_step.main_design`).
@@ -14,7 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .builder import DEFAULT_BUILD_DIR, FMU_SPECS, build_fmus
+from .builder import DEFAULT_BUILD_DIR, FMU_SPECS, KINDS, build_fmus
 from .runtime.errors import FmusError
 
 
@@ -32,13 +34,16 @@ def main(argv: list[str] | None = None) -> int:
     build.add_argument("names", nargs="*", metavar="NAME",
                        help=f"FMUs to build (default: all of {', '.join(s.model_name for s in FMU_SPECS)})")
     build.add_argument("--out", type=Path, default=DEFAULT_BUILD_DIR, help="build folder (default: %(default)s)")
+    build.add_argument("--kind", choices=KINDS, default="all",
+                       help="pythonfmu FMUs, native (C) FMUs into OUT/native, or both (default: %(default)s)")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
     build.add_argument("--design-config", type=Path, default=None,
                        help="design configuration TOML overlaid on the defaults")
     args = parser.parse_args(argv)
     try:
         print(f"Building FMUs into {args.out}")
-        build_fmus(args.out, args.names or None, force=args.force, design_config=args.design_config)
+        build_fmus(args.out, args.names or None, force=args.force, design_config=args.design_config,
+                   kind=args.kind)
     except FmusError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

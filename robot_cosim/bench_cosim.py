@@ -9,19 +9,23 @@ import numpy as np
 
 
 def time_cosimulations(scenario, variants: list, repeats: int, report: dict,
-                        log: Callable[[str], object], jacobi=None) -> dict:
-    """Whole co-simulations per variant into ``report["cosimulation"]`` (and ``["cosimulation_jacobi"]``).
+                        log: Callable[[str], object], jacobi=None, native=None) -> dict:
+    """Whole co-simulations per variant into ``report["cosimulation"]`` (and the others below).
 
     With ``jacobi`` (the scenario's Jacobi-ready configuration) each variant's Jacobi run is
-    timed beside its Gauss-Seidel one, interleaved, and ``report["jacobi_over_gauss_seidel"]``
-    holds the ratios of their stepping times. Returns the first Gauss-Seidel run of each
-    variant, which also records the blocks' inputs.
+    timed beside its Gauss-Seidel one, interleaved, into ``report["cosimulation_jacobi"]``,
+    and ``report["jacobi_over_gauss_seidel"]`` holds the ratios of their stepping times.
+    With ``native`` (the scenario on the native FMUs) the same into
+    ``report["cosimulation_native"]`` and ``report["pythonfmu_over_native"]``. Returns the
+    first Gauss-Seidel run of each variant, which also records the blocks' inputs.
     """
     from orchestrator.master import CoSimulation, simulate
 
     systems = {"cosimulation": scenario}
     if jacobi is not None:
         systems["cosimulation_jacobi"] = jacobi
+    if native is not None:
+        systems["cosimulation_native"] = native
     recorded, first = {}, {}
     for variant in variants:  # the first load of each variant's FMUs in this process; the blocks' inputs
         t0 = time.perf_counter()
@@ -53,11 +57,16 @@ def time_cosimulations(scenario, variants: list, repeats: int, report: dict,
                 "stepping_s_median": loop, "stepping_real_time_factor": simulated / loop,
                 "step_us_median_of_runs": loop / sc.n_steps * 1e6, "simulated_s": simulated,
                 "first_run_s": first[variant] if key == "cosimulation" else None}
-            log(f"  co-simulation {variant or 'run':<8} {sc.master:<12} {sc.step_size * 1000:g} ms: {wall:6.3f} s "
+            label = f"{sc.master} native" if key == "cosimulation_native" else sc.master
+            log(f"  co-simulation {variant or 'run':<8} {label:<12} {sc.step_size * 1000:g} ms: {wall:6.3f} s "
                 f"wall incl. loading (real-time factor {simulated / wall:5.1f}); stepping {loop:6.3f} s (real-time "
                 f"factor {simulated / loop:5.1f})")
     if jacobi is not None:
         report["jacobi_over_gauss_seidel"] = {
             name: report["cosimulation_jacobi"][name]["stepping_s_median"] / e["stepping_s_median"]
+            for name, e in report["cosimulation"].items()}
+    if native is not None:
+        report["pythonfmu_over_native"] = {
+            name: e["stepping_s_median"] / report["cosimulation_native"][name]["stepping_s_median"]
             for name, e in report["cosimulation"].items()}
     return recorded

@@ -33,9 +33,10 @@ def format_benchmark(report: dict) -> str:
               "| stepping only [s] | real-time factor | µs per step | first run in the process [s] |",
               "|---|---|---|---|---|---|---|---|"]
     ratios = report.get("jacobi_over_gauss_seidel", {})
-    for key in ("cosimulation", "cosimulation_jacobi"):
+    for key in ("cosimulation", "cosimulation_jacobi", "cosimulation_native"):
         for name, e in report.get(key, {}).items():
             master = f"{e.get('master', 'gauss-seidel')}, {e.get('step_size', report['step_size']) * 1000:g} ms"
+            master += ", native FMUs" if key == "cosimulation_native" else ""
             first = f"{e['first_run_s']:.3f}" if e.get("first_run_s") is not None else ""
             lines.append(f"| {name} | {master} | {e['wall_s_median']:.3f} | {e['real_time_factor']:.1f} | "
                          f"{e['stepping_s_median']:.3f} | {e['stepping_real_time_factor']:.1f} | "
@@ -43,6 +44,17 @@ def format_benchmark(report: dict) -> str:
     if ratios:
         lines.append("| stepping time Jacobi / Gauss-Seidel | " + ", ".join(f"{n} {r:.2f}" for n, r in ratios.items())
                      + " | | | | | | |")
+    if report.get("pythonfmu_over_native"):
+        lines.append("| stepping time pythonfmu / native FMUs | "
+                     + ", ".join(f"{n} {r:.2f}" for n, r in report["pythonfmu_over_native"].items()) + " | | | | | | |")
+    native = {name: e for name, e in report["blocks"].items() if "native_fmi" in e}
+    if native:
+        lines += ["", "| block | pythonfmu FMU median / p99 [µs] | native FMU median / p99 [µs] | pythonfmu / native |",
+                  "|---|---|---|---|"]
+        for name, e in native.items():
+            lines.append(f"| {name} | {e['fmi']['median_us']:.1f} / {e['fmi']['p99_us']:.1f} | "
+                         f"{e['native_fmi']['median_us']:.2f} / {e['native_fmi']['p99_us']:.2f} | "
+                         f"{e['pythonfmu_over_native']:.0f} |")
     if "sweep" in report:
         sw = report["sweep"]
         lines += ["", "| sweep | samples | samples' phase [s] | samples/s | command end to end [s] "

@@ -12,7 +12,10 @@ machine it runs on, with medians and 99th percentiles over every step of several
   overhead proper (fmpy's ctypes calls and pythonfmu's C++/Python crossing);
 * the block's model called directly (``RobotPlant.step``, ``TubeMpcController.make_step`` +
   feedback linearisation, ...): the ratio to it adds the slave's own marshalling;
-* the whole co-simulation per controller: wall time and real-time factor;
+* the same FMU step of the block's native (C) FMU where one is built, and the ratio of the
+  pythonfmu FMU's step to it;
+* the whole co-simulation per controller: wall time and real-time factor (beside it, on
+  the native FMUs where they are built);
 * optionally (:func:`robot_cosim.bench_sweep.add_sweep_throughput`) the campaign throughput
   with 1 and 2 workers.
 
@@ -280,26 +283,44 @@ def time_direct(make_block: Callable[[], Callable[[int, np.ndarray], object]], r
     return np.array(times)
 
 
+def fmu_kinds_of(fmu: Path) -> tuple[Path, Path | None]:
+    """The pythonfmu FMU of a block and its native build (``None`` if there is none), from either's path."""
+    fmu = Path(fmu)
+    python = fmu.parent.parent / fmu.name if fmu.parent.name == "native" else fmu
+    native = python.parent / "native" / python.name
+    return python, native if native.is_file() else None
+
+
 def _time_block(comp, kind: str, design: ControllerDesign, result, step: float, repeats: int,
                 resources: Path) -> dict:
-    """One block three ways (through FMI, slave in-process, model in-process), interleaved."""
-    inputs, rows = _inputs_of(result, comp.name, comp.fmu)
+    """One block three or four ways, interleaved.
+
+    Through FMI (the pythonfmu FMU, and the native one where it is built), its slave
+    in-process, its model in-process.
+    """
+    python_fmu, native_fmu = fmu_kinds_of(comp.fmu)
+    inputs, rows = _inputs_of(result, comp.name, python_fmu)
     parameters = dict(comp.parameters)
-    fmi, slave, direct = [], [], []
-    for _ in range(repeats):  # interleaved, so a drift of the machine's speed hits all three
-        fmi.append(time_fmu_steps(comp.fmu, parameters, inputs, rows, step, 1))
-        slave.append(time_slave_steps(comp.fmu, kind, parameters, inputs, rows, step, 1, resources))
+    fmi, native, slave, direct = [], [], [], []
+    for _ in range(repeats):  # interleaved, so a drift of the machine's speed hits all of them
+        fmi.append(time_fmu_steps(python_fmu, parameters, inputs, rows, step, 1))
+        if native_fmu is not None:
+            native.append(time_fmu_steps(native_fmu, parameters, inputs, rows, step, 1))
+        slave.append(time_slave_steps(python_fmu, kind, parameters, inputs, rows, step, 1, resources))
         direct.append(time_direct(functools.partial(_direct_block, kind, design, parameters, step, inputs),
                                   rows, 1))
     entry = {"fmi": _stats(np.concatenate(fmi)), "slave_in_process": _stats(np.concatenate(slave)),
              "in_process": _stats(np.concatenate(direct))}
     entry["fmi_overhead_ratio"] = entry["fmi"]["median_us"] / entry["slave_in_process"]["median_us"]
     entry["fmi_and_slave_ratio"] = entry["fmi"]["median_us"] / entry["in_process"]["median_us"]
+    if native:
+        entry["native_fmi"] = _stats(np.concatenate(native))
+        entry["pythonfmu_over_native"] = entry["fmi"]["median_us"] / entry["native_fmi"]["median_us"]
     return entry
 
 
 def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats: int = 3,
-                  log: Callable[[str], object] = print, jacobi=None) -> dict:
+                  log: Callable[[str], object] = print, jacobi=None, native=None) -> dict:
     """Measure every block and every variant of ``scenario``.
 
     Parameters
@@ -316,12 +337,16 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
         Receives one progress line per measurement.
     jacobi : Scenario, optional
         The scenario's Jacobi-ready configuration, co-simulated beside it.
+    native : Scenario, optional
+        The scenario on the native FMUs, co-simulated beside it.
 
     Returns
     -------
     dict
         The report (``machine``, ``blocks``, ``cosimulation``, ``cosimulation_jacobi``,
-        ``jacobi_over_gauss_seidel``, ``rmpct_loop``, ``machine_probe_ms``).
+        ``jacobi_over_gauss_seidel``, ``cosimulation_native``, ``pythonfmu_over_native``,
+        ``rmpct_loop``, ``machine_probe_ms``). A block with a native build has its native
+        FMU's step (``native_fmi``) and the ratio ``pythonfmu_over_native``.
     """
     resources = Path(design_path).parent
     report = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
@@ -331,7 +356,7 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
               "machine_probe_ms": {"start": machine_probe_ms()}}
     log(f"  machine probe (fixed pure-Python loop): {report['machine_probe_ms']['start']:.1f} ms")
     variants = scenario.variants or [None]
-    recorded = time_cosimulations(scenario, variants, repeats, report, log, jacobi)
+    recorded = time_cosimulations(scenario, variants, repeats, report, log, jacobi, native)
     for variant in variants:
         sc, result = scenario.with_variant(variant), recorded[variant]
         for comp in sc.components.values():
@@ -344,7 +369,9 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
             log(f"  {key:<14} through FMI {entry['fmi']['median_us']:6.1f} µs median, "
                 f"{entry['fmi']['p99_us']:6.1f} µs p99 | slave in-process {entry['slave_in_process']['median_us']:6.1f}"
                 f" µs (ratio {entry['fmi_overhead_ratio']:.2f}) | model in-process "
-                f"{entry['in_process']['median_us']:6.1f} µs (ratio {entry['fmi_and_slave_ratio']:.2f})")
+                f"{entry['in_process']['median_us']:6.1f} µs (ratio {entry['fmi_and_slave_ratio']:.2f})"
+                + (f" | native through FMI {entry['native_fmi']['median_us']:5.2f} µs (pythonfmu / native "
+                   f"{entry['pythonfmu_over_native']:.0f})" if "native_fmi" in entry else ""))
     loop = [name for name in ("Reference", "TcpEstimator", "RmpcT", "Plant5R") if name in report["blocks"]]
     if len(loop) == 4:
         sums = {kind: sum(report["blocks"][n][kind]["median_us"] for n in loop)

@@ -29,7 +29,7 @@ from orchestrator.errors import OrchestratorError
 
 from . import commands
 from .errors import RobotCosimError
-from .system import DEFAULT_FMU_DIR
+from .system import DEFAULT_FMU_DIR, FMU_KINDS
 
 DEFAULT_OUT = "results"
 DEFAULT_EXPORT_DIR = os.path.join("build", "ssp")
@@ -48,6 +48,9 @@ def _common(parser: argparse.ArgumentParser, *, controller: bool = True, build: 
                         help="folder of the FMUs, built there if missing or stale (default: %(default)s)")
     if build:
         parser.add_argument("--no-build", action="store_true", help="use the FMUs in --fmu-dir as they are")
+    parser.add_argument("--fmu-kind", choices=FMU_KINDS, default="python",
+                        help="pythonfmu FMUs, or native (C) FMUs for the blocks that have one and pythonfmu for "
+                             "the others (default: %(default)s; README, 'Native FMUs')")
     parser.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time [s]")
 
 
@@ -62,7 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", "-o", default=DEFAULT_OUT, help="results folder (default: %(default)s)")
     run.add_argument("--ssp", metavar="FILE", default=None,
                      help="run the system of an SSP archive instead of a TOML scenario "
-                          "(FMUs from the archive; --fmu-dir and --no-build do not apply)")
+                          "(FMUs from the archive; --fmu-dir, --fmu-kind and --no-build do not apply)")
     run.add_argument("--master", choices=("gauss-seidel", "jacobi"), default=None,
                      help="override the master algorithm of the scenario or SSP (jacobi on a scenario at the "
                           "sample period: the Jacobi-ready 1 ms configuration)")

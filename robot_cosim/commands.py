@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from fmus.builder import BuildError, native_dir
 from fmus.runtime.control.design_data import load_design
 from orchestrator.files import staged_output
 from orchestrator.master import simulate
@@ -42,7 +43,7 @@ Log = Callable[[str], Any]
 
 def _system(args: argparse.Namespace, log: Log | None, **overrides: Any) -> RobotSystem:
     return prepare_robot_system(args.scenario, args.fmu_dir, controller=args.controller, no_build=args.no_build,
-                                stop_time=args.stop_time, log=log, **overrides)
+                                stop_time=args.stop_time, log=log, fmu_kind=args.fmu_kind, **overrides)
 
 
 def command_run(args: argparse.Namespace, log: Log = print) -> int:
@@ -67,7 +68,8 @@ def command_run(args: argparse.Namespace, log: Log = print) -> int:
             folder.mkdir()
             write_csv(result, folder / "signals.csv")
             settings = run_settings(scenario.with_variant(variant), wall,
-                                    scenario=display_path(system.scenario_path), fmu_dir=display_path(system.fmu_dir))
+                                    scenario=display_path(system.scenario_path), fmu_dir=display_path(system.fmu_dir),
+                                    fmu_kind=args.fmu_kind)
             summaries[label] = summarise_run(result, system.design, controller=label, settings=settings)
             write_summary_json(summaries[label], folder / "summary.json")
         shutil.copy2(system.design_path, stage / "design.json")
@@ -148,8 +150,9 @@ def command_export(args: argparse.Namespace, log: Log = print) -> int:
     scenario_path = Path(args.scenario) if args.scenario else default_scenario()
     fmu_dir = Path(args.fmu_dir)
     if not args.no_build:
-        build_step(fmu_dir, log)
-    configurations = [(suffix, read_scenario(scenario_path, fmu_dir, args.stop_time, master), text)
+        build_step(fmu_dir, log, args.fmu_kind)
+    configurations = [(suffix, read_scenario(scenario_path, fmu_dir, args.stop_time, master,
+                                             log if suffix == EXPORTED_MASTERS[0][0] else None, args.fmu_kind), text)
                       for suffix, master, text in EXPORTED_MASTERS]
     design = load_design(fmu_dir / "design.json") if (fmu_dir / "design.json").is_file() else None
     variants = select_variants(configurations[0][1], args.controller)
@@ -194,15 +197,24 @@ def command_bench(args: argparse.Namespace, log: Log = print) -> int:
         raise CommandError(f"--sweep-samples must be 0 (skip) or more, got {args.sweep_samples}")
     if args.sweep_pairs < 1:
         raise CommandError(f"--sweep-pairs must be at least 1, got {args.sweep_pairs}")
+    if not args.no_build and args.fmu_kind == "python":  # the native FMUs, timed beside the pythonfmu ones
+        try:
+            build_step(Path(args.fmu_dir), None, "native")
+        except BuildError as exc:
+            log(f"Native FMUs left out of the benchmark: {exc}")
     system = prepare_robot_system(args.scenario, args.fmu_dir, controller=None, no_build=args.no_build,
-                                  stop_time=args.stop_time, log=None)
+                                  stop_time=args.stop_time, log=None, fmu_kind=args.fmu_kind)
     scenario = system.scenario
     log(f"Benchmark of {scenario.label} ({scenario.n_steps} steps per run, {args.repeats} passes):")
     jacobi = None
     if scenario.master != "jacobi":  # the Jacobi-ready configuration beside it
-        jacobi = read_scenario(system.scenario_path, system.fmu_dir, args.stop_time, "jacobi")
+        jacobi = read_scenario(system.scenario_path, system.fmu_dir, args.stop_time, "jacobi",
+                               fmu_kind=args.fmu_kind)
+    native = None
+    if args.fmu_kind == "python" and native_dir(system.fmu_dir).is_dir():  # the native FMUs beside them
+        native = read_scenario(system.scenario_path, system.fmu_dir, args.stop_time, fmu_kind="native")
     report = run_benchmark(scenario, system.design, system.design_path, repeats=args.repeats, log=log,
-                           jacobi=jacobi)
+                           jacobi=jacobi, native=native)
     if args.sweep_samples > 0:
         add_sweep_throughput(report, scenario.path, system.fmu_dir, samples=args.sweep_samples,
                              pairs=args.sweep_pairs, log=log)
@@ -339,7 +351,7 @@ def command_tune_ctc(args: argparse.Namespace, log: Log = print) -> int:
     from .ctc_tuning import DEFAULT_OMEGAS, format_tuning, tune_ctc
 
     system = prepare_robot_system(args.scenario, args.fmu_dir, controller=None, no_build=args.no_build,
-                                  stop_time=args.stop_time, log=None)
+                                  stop_time=args.stop_time, log=None, fmu_kind=args.fmu_kind)
     results = tune_ctc(system.scenario, system.design, omegas=args.omega or DEFAULT_OMEGAS, log=log)
     log(format_tuning(results))
     for variant, (best, _) in results.items():

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from analysis.guarantees import design_for_run
-from fmus.builder import DEFAULT_BUILD_DIR, build_fmus
+from fmus.builder import DEFAULT_BUILD_DIR, build_fmus, native_dir
 from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, load_design
 from orchestrator.scenario import Scenario, model_description, scenario_from_dict
 
@@ -25,6 +25,9 @@ from .loop_timing import configure_loop, loop_delay_of
 from .preflight import check_reference
 
 DEFAULT_FMU_DIR = DEFAULT_BUILD_DIR
+#: The kinds of FMU a command can run: the pythonfmu FMUs, or the native (C) ones where a
+#: block has one (the pythonfmu FMU for the others).
+FMU_KINDS = ("python", "native")
 SCENARIO_DIR = Path(str(resources.files(__package__) / "scenarios"))
 
 
@@ -48,7 +51,8 @@ def display_path(path: Path) -> str:
 
 
 def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
-                  master: str | None = None, log: Callable[[str], Any] | None = None) -> Scenario:
+                  master: str | None = None, log: Callable[[str], Any] | None = None,
+                  fmu_kind: str = "python") -> Scenario:
     """Load the scenario at ``path`` with its FMUs resolved against ``fmu_dir``.
 
     Parameters
@@ -64,7 +68,12 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
         the master (:func:`robot_cosim.loop_timing.configure_loop`: under Jacobi the
         Jacobi-ready step and delays).
     log : callable, optional
-        Told when the communication step is changed for the master.
+        Told when the communication step is changed for the master, and which FMUs are
+        native.
+    fmu_kind : str
+        ``"python"`` (the FMUs named by the scenario) or ``"native"``: every FMU named by
+        a bare file name that has a native build in ``fmu_dir/native`` is taken from there
+        (:func:`use_native_fmus`).
 
     Returns
     -------
@@ -73,8 +82,11 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
     Raises
     ------
     CommandError
-        If the file is missing, a folder or not TOML (a ``ScenarioError`` if it is invalid).
+        If the file is missing, a folder or not TOML, or the kind is unknown (a
+        ``ScenarioError`` if the scenario is invalid).
     """
+    if fmu_kind not in FMU_KINDS:
+        raise CommandError(f"unknown FMU kind {fmu_kind!r}; use one of {', '.join(FMU_KINDS)}")
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
@@ -90,10 +102,51 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
             simulation["stop_time"] = stop_time
         if master is not None:
             simulation["master"] = master
+        if fmu_kind == "native":
+            native, python = use_native_fmus(data, Path(simulation["fmu_dir"]))
+            if log is not None:
+                log(f"native FMUs: {', '.join(native) or 'none'}"
+                    + (f"; pythonfmu (no native build): {', '.join(python)}" if python else ""))
         period = _sample_period(fmu_dir)
         if period is not None:
             configure_loop(data, fmu_dir, path.parent, period, log, force=master is not None)
     return scenario_from_dict(data, base_dir=path.parent, path=path)
+
+
+def use_native_fmus(data: dict[str, Any], fmu_dir: Path) -> tuple[list[str], list[str]]:
+    """Point the components of a scenario's data (and its variants) at the native FMUs.
+
+    A component's ``fmu`` that is a bare file name (``"Plant5R.fmu"``) with a native build
+    in ``fmu_dir/native`` (:func:`fmus.builder.native_dir`) becomes ``"native/Plant5R.fmu"``;
+    the others are left as they are.
+
+    Parameters
+    ----------
+    data : dict
+        The scenario's TOML data, changed in place.
+    fmu_dir : Path
+        The build folder the FMU names resolve against.
+
+    Returns
+    -------
+    (list of str, list of str)
+        The FMU names now native, and those left pythonfmu, sorted.
+    """
+    folder = native_dir(fmu_dir)
+    tables = [data.get("components")]
+    tables += [v.get("components") for v in (data.get("variants") or {}).values() if isinstance(v, dict)]
+    native, python = set(), set()
+    for components in tables:
+        for component in (components or {}).values():
+            name = component.get("fmu") if isinstance(component, dict) else None
+            if not isinstance(name, str) or Path(name).name != name:
+                continue
+            if (folder / name).is_file():
+                component["fmu"] = f"{folder.name}/{name}"
+                native.add(Path(name).stem)
+            else:
+                python.add(Path(name).stem)
+    return sorted(native), sorted(python)
 
 
 def _sample_period(fmu_dir: Path) -> float | None:
@@ -169,11 +222,15 @@ def design_for_scenario(scenario: Scenario, design: ControllerDesign) -> Control
     return design_for_run(design.for_delay(loop_delay_of(scenario)), outputs)
 
 
-def build_step(fmu_dir: Path, log: Callable[[str], Any] | None) -> None:
-    """Build the FMUs and the design into ``fmu_dir`` when stale (progress lines to ``log``, if given)."""
+def build_step(fmu_dir: Path, log: Callable[[str], Any] | None, fmu_kind: str = "python") -> None:
+    """Build the FMUs and the design into ``fmu_dir`` when stale (progress lines to ``log``, if given).
+
+    ``fmu_kind="native"`` builds both kinds: the blocks without a C implementation run as
+    pythonfmu FMUs.
+    """
     if log is not None:
         log(f"FMUs in {fmu_dir}:")
-    build_fmus(fmu_dir, log=log or (lambda line: None))
+    build_fmus(fmu_dir, log=log or (lambda line: None), kind="all" if fmu_kind == "native" else "python")
 
 
 @dataclass(frozen=True)
@@ -208,7 +265,7 @@ class RobotSystem:
 
 def prepare_robot_system(scenario: str | None, fmu_dir: str | Path, *, controller: str | None = "all",
                          no_build: bool = False, stop_time: float | None = None, master: str | None = None,
-                         log: Callable[[str], Any] | None = print) -> RobotSystem:
+                         log: Callable[[str], Any] | None = print, fmu_kind: str = "python") -> RobotSystem:
     """Build (unless ``no_build``), read the scenario, select the variants, load and check the design.
 
     Parameters
@@ -225,6 +282,8 @@ def prepare_robot_system(scenario: str | None, fmu_dir: str | Path, *, controlle
         Overrides of the scenario's settings.
     log : callable, optional
         Receives the build's progress lines (``None``: quiet).
+    fmu_kind : str
+        ``"python"`` or ``"native"`` (see :func:`read_scenario`).
 
     Returns
     -------
@@ -237,9 +296,9 @@ def prepare_robot_system(scenario: str | None, fmu_dir: str | Path, *, controlle
     """
     fmu_dir = Path(fmu_dir)
     if not no_build:
-        build_step(fmu_dir, log)
+        build_step(fmu_dir, log, fmu_kind)
     scenario_path = Path(scenario) if scenario else default_scenario()
-    sc = read_scenario(scenario_path, fmu_dir, stop_time, master, log)
+    sc = read_scenario(scenario_path, fmu_dir, stop_time, master, log, fmu_kind)
     variants = select_variants(sc, controller)
     design = load_design(fmu_dir / "design.json")
     for variant in variants:

@@ -44,6 +44,17 @@ def project_fmus(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+@pytest.fixture(params=["python", "native"])
+def fmus_of_each_kind(request, project_fmus: Path) -> Path:
+    """The folder of the pythonfmu FMUs, then that of the native ones: a test of a block runs on both.
+
+    Only for blocks with a native build (``fmus.builder.native_fmu.NATIVE_MODELS``).
+    """
+    from fmus.builder import native_dir
+
+    return project_fmus if request.param == "python" else native_dir(project_fmus)
+
+
 @contextlib.contextmanager
 def fmu_instance(fmu_dir: Path, model: str, tmp_path: Path, parameters: dict | None = None,
                  initialise: bool = True, name: str | None = None):

@@ -12,7 +12,8 @@ Every import statement of every module is read (lazy imports inside functions in
 - ``robot_cosim`` is on top and may import everything.
 
 No module outside tests/ is over 600 lines, and one over 400 says why in its docstring
-(a sentence with "400 lines").
+(a sentence with "400 lines"); the same for the C sources of the native FMUs, in their
+opening comment. Those include no Python header: a native FMU needs no interpreter.
 """
 
 from __future__ import annotations
@@ -108,4 +109,16 @@ def test_no_module_over_600_lines_and_over_400_only_with_a_reason(package):
         doc = ast.get_docstring(ast.parse(path.read_text())) or ""
         if lines > 600 or (lines > 400 and "400 lines" not in doc):
             problems.append(f"{path.relative_to(ROOT)}: {lines} lines")
+    assert not problems, problems
+
+
+def test_native_sources_are_short_with_a_reason_and_need_no_python():
+    problems = []
+    for path in sorted((ROOT / "fmus" / "native").glob("*.[ch]")):
+        text = path.read_text()
+        lines, opening = text.count("\n"), text.partition("*/")[0]
+        if lines > 600 or (lines > 400 and "400 lines" not in " ".join(opening.replace("*", " ").split())):
+            problems.append(f"{path.relative_to(ROOT)}: {lines} lines")
+        if "Python.h" in text or "Py_" in text:
+            problems.append(f"{path.relative_to(ROOT)}: uses Python's C API")
     assert not problems, problems

@@ -36,6 +36,18 @@ def test_bench_reports_every_block_run_and_sweep(project_fmus, tmp_path):
         fmi = entry["fmi"]["median_us"]
         assert math.isclose(entry["fmi_overhead_ratio"], fmi / entry["slave_in_process"]["median_us"])
         assert math.isclose(entry["fmi_and_slave_ratio"], entry["fmi"]["median_us"] / entry["in_process"]["median_us"])
+    native = {name for name, entry in report["blocks"].items() if "native_fmi" in entry}
+    assert native == {"Plant5R", "Reference", "TcpEstimator"}  # the blocks with a native build, beside their pythonfmu
+    for name in native:
+        entry = report["blocks"][name]
+        assert entry["native_fmi"]["samples"] == 20 and _positive(entry["native_fmi"]["median_us"])
+        ratio = entry["fmi"]["median_us"] / entry["native_fmi"]["median_us"]
+        assert math.isclose(entry["pythonfmu_over_native"], ratio)
+    assert set(report["cosimulation_native"]) == set(report["cosimulation"])
+    for name, ratio in report["pythonfmu_over_native"].items():
+        native_run = report["cosimulation_native"][name]
+        assert math.isclose(ratio, report["cosimulation"][name]["stepping_s_median"] / native_run["stepping_s_median"])
+    assert "| stepping time pythonfmu / native FMUs |" in proc.stdout and "| native FMU median" in proc.stdout
     loop = report["rmpct_loop"]
     assert loop["blocks"] == ["Reference", "TcpEstimator", "RmpcT", "Plant5R"]
     assert math.isclose(loop["fmi_median_sum_us"], sum(report["blocks"][n]["fmi"]["median_us"] for n in loop["blocks"]))

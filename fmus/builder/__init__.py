@@ -3,7 +3,11 @@
 - :mod:`.specs`: which FMUs there are (:data:`FMU_SPECS`) and where their code lives;
 - :mod:`.pythonfmu_fmu`: one pythonfmu FMU, staged under module names of its own;
 - :mod:`.model_description`: a complete modelDescription.xml written from the slave;
+- :mod:`.native_fmu`: one native FMU, compiled from the C sources of ``fmus/native/``;
 - :mod:`.design_step`: ``design.json`` as a build step.
+
+The pythonfmu FMUs go into the build folder, the native ones into its ``native/`` folder
+(:func:`native_dir`), under the same file names.
 
 :func:`build_fmus` is what ``python -m fmus build`` and the application call.
 """
@@ -17,18 +21,28 @@ from .design_step import ensure_design
 from .pythonfmu_fmu import build_in_subprocess, is_up_to_date
 from .specs import FMU_SPECS, RUNTIME_DIR, SLAVES_DIR, BuildError, FmuSpec, spec_by_name
 
-__all__ = ["DEFAULT_BUILD_DIR", "FMU_SPECS", "RUNTIME_DIR", "SLAVES_DIR", "BuildError", "FmuSpec",
-           "build_fmus", "ensure_design", "spec_by_name"]
+__all__ = ["DEFAULT_BUILD_DIR", "FMU_SPECS", "KINDS", "RUNTIME_DIR", "SLAVES_DIR", "BuildError", "FmuSpec",
+           "build_fmus", "ensure_design", "native_dir", "spec_by_name"]
 
 DEFAULT_BUILD_DIR = Path("build") / "fmus"
+#: The kinds of FMU: ``python`` (pythonfmu), ``native`` (C), ``all`` (both).
+KINDS = ("python", "native", "all")
+
+
+def native_dir(out_dir: Path) -> Path:
+    """The folder of the native FMUs of the build folder ``out_dir``."""
+    return Path(out_dir) / "native"
 
 
 def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None, force: bool = False,
-               design_config: Path | None = None, log: Callable[[str], object] = print) -> list[Path]:
-    """Build the FMUs ``names`` (default: all) into ``out_dir``, skipping up-to-date ones.
+               design_config: Path | None = None, log: Callable[[str], object] = print,
+               kind: str = "python") -> list[Path]:
+    """Build the FMUs ``names`` (default: all) of ``kind`` into ``out_dir``, skipping up-to-date ones.
 
     The controller FMUs embed ``out_dir/design.json``, which :func:`ensure_design` first
-    (re)computes when the design code or configuration changed.
+    (re)computes when the design code or configuration changed. Native FMUs are built for
+    the blocks that have a C implementation (:data:`~.native_fmu.NATIVE_MODELS`); the
+    others are named in the log as pythonfmu only.
 
     Parameters
     ----------
@@ -42,6 +56,8 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
         A design configuration overlaid on the defaults.
     log : callable
         Receives one progress line per FMU.
+    kind : str
+        One of :data:`KINDS`.
 
     Returns
     -------
@@ -51,8 +67,13 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
     Raises
     ------
     BuildError
-        If a name is unknown, the design fails or an FMU cannot be built.
+        If a name or the kind is unknown, the design fails, an FMU cannot be built or a
+        native build has no C compiler.
     """
+    from .native_fmu import NATIVE_MODELS, build_native, compiler, native_is_up_to_date
+
+    if kind not in KINDS:
+        raise BuildError(f"unknown FMU kind {kind!r}; known: {', '.join(KINDS)}")
     out_dir = Path(out_dir)
     try:
         specs = [spec_by_name(n) for n in names] if names else list(FMU_SPECS)
@@ -61,14 +82,29 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
     design_file = None
     if any(spec.needs_design for spec in specs):
         design_file = ensure_design(out_dir, design_config, force=force, log=log)
+    if kind != "python":
+        compiler()  # one line naming what is missing, before anything is built
     paths = []
     for spec in specs:
         resources = (Path(design_file).resolve(),) if spec.needs_design else ()
-        target = out_dir / f"{spec.model_name}.fmu"
-        if not force and is_up_to_date(spec, out_dir, resources):
-            log(f"  {spec.model_name:<13} up to date   {target}")
-        else:
-            build_in_subprocess(spec, out_dir, resources)
-            log(f"  {spec.model_name:<13} built        {target}")
-        paths.append(target)
+        if kind in ("python", "all"):
+            target = out_dir / f"{spec.model_name}.fmu"
+            if not force and is_up_to_date(spec, out_dir, resources):
+                log(f"  {spec.model_name:<13} up to date   {target}")
+            else:
+                build_in_subprocess(spec, out_dir, resources)
+                log(f"  {spec.model_name:<13} built        {target}")
+            paths.append(target)
+        if kind in ("native", "all"):
+            folder = native_dir(out_dir)
+            target = folder / f"{spec.model_name}.fmu"
+            if spec.model_name not in NATIVE_MODELS:
+                log(f"  {spec.model_name:<13} native       not implemented in C yet (pythonfmu only)")
+            elif not force and native_is_up_to_date(spec, folder, resources):
+                log(f"  {spec.model_name:<13} up to date   {target}")
+                paths.append(target)
+            else:
+                build_native(spec, folder, resources)
+                log(f"  {spec.model_name:<13} built        {target}")
+                paths.append(target)
     return paths

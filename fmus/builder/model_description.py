@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from xml.dom.minidom import parseString
 from xml.etree.ElementTree import Element, SubElement, tostring
 
@@ -37,6 +38,28 @@ UNIT_EXPONENTS: dict[str, dict[str, int]] = {
 DEFAULT_STEP_SIZE = 0.01
 
 
+@dataclass(frozen=True)
+class NativeInterface:
+    """What a native (C) FMU's description adds to the slave's interface.
+
+    Attributes
+    ----------
+    model_exchange_states : tuple of (str, str, str)
+        Per continuous state (Model Exchange offered when not empty): the state variable's
+        name, the name of its derivative's variable (a local appended after the slave's
+        variables, with the next value references) and the derivative's unit.
+    state_dependencies : mapping of str to tuple of str
+        Per output and derivative: the continuous states and inputs it depends on (Model
+        Exchange semantics; for Co-Simulation only the inputs listed matter).
+    source_files : tuple of str
+        The C files under ``sources/`` that make the FMU (``SourceFiles`` of both interfaces).
+    """
+
+    model_exchange_states: tuple[tuple[str, str, str], ...] = ()
+    state_dependencies: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    source_files: tuple[str, ...] = ()
+
+
 def _format_start(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -50,7 +73,7 @@ def _format_start(value) -> str:
 
 def model_description_xml(slave, guid: str, generation_tool: str,
                           capabilities: Mapping[str, bool] | None = None,
-                          step_size: float = DEFAULT_STEP_SIZE) -> bytes:
+                          step_size: float = DEFAULT_STEP_SIZE, native: NativeInterface | None = None) -> bytes:
     """Return the modelDescription.xml of ``slave`` (an instantiated :class:`SlaveBase`).
 
     Parameters
@@ -66,6 +89,9 @@ def model_description_xml(slave, guid: str, generation_tool: str,
         Extra CoSimulation capability flags (e.g. ``canGetAndSetFMUstate``).
     step_size : float
         DefaultExperiment step size [s].
+    native : NativeInterface, optional
+        For a native FMU: no execution tool, the C sources, and Model Exchange where the
+        model has continuous states (the same variables, their derivatives appended).
 
     Raises
     ------
@@ -94,7 +120,15 @@ def model_description_xml(slave, guid: str, generation_tool: str,
     }
     for key, value in (capabilities or {}).items():
         flags[key] = "true" if value else "false"
-    SubElement(root, "CoSimulation", flags)
+    if native is not None:
+        flags["needsExecutionTool"] = "false"
+    if native is not None and native.model_exchange_states:
+        me_flags = {k: v for k, v in flags.items() if k in (
+            "modelIdentifier", "needsExecutionTool", "canBeInstantiatedOnlyOncePerProcess",
+            "canNotUseMemoryManagementFunctions", "canGetAndSetFMUstate", "canSerializeFMUstate")}
+        me_flags["completedIntegratorStepNotNeeded"] = "true"
+        _source_files(SubElement(root, "ModelExchange", me_flags), native)
+    _source_files(SubElement(root, "CoSimulation", flags), native)
 
     variables = list(slave.vars.values())
     used_units = []
@@ -118,6 +152,7 @@ def model_description_xml(slave, guid: str, generation_tool: str,
 
     model_variables = SubElement(root, "ModelVariables")
     outputs = []
+    index_of = {var.name: index for index, var in enumerate(variables, start=1)}
     for index, var in enumerate(variables, start=1):
         if var.value_reference != index - 1:
             raise ValueError(f"{var.name}: value reference {var.value_reference} is not its index")
@@ -145,17 +180,51 @@ def model_description_xml(slave, guid: str, generation_tool: str,
             type_attrs["start"] = _format_start(value)
         sv = SubElement(model_variables, "ScalarVariable", attrs)
         SubElement(sv, type_name, type_attrs)
+    derivatives = []
+    for state, name, unit in (native.model_exchange_states if native else ()):
+        if unit not in UNIT_EXPONENTS:
+            raise ValueError(f"{slave.modelName}.{name}: unit {unit!r} is not defined")
+        if unit not in used_units:
+            used_units.append(unit)
+            SubElement(SubElement(units, "Unit", {"name": unit}), "BaseUnit",
+                       {k: str(v) for k, v in UNIT_EXPONENTS[unit].items()})
+        index = len(variables) + len(derivatives) + 1
+        sv = SubElement(model_variables, "ScalarVariable", {
+            "name": name, "valueReference": str(index - 1), "description": f"time derivative of {state} "
+            "(Model Exchange; not computed in Co-Simulation)", "causality": "local", "variability": "continuous",
+            "initial": "calculated"})
+        SubElement(sv, "Real", {"unit": unit, "derivative": str(index_of[state])})
+        index_of[name] = index
+        derivatives.append(index)
 
     structure = SubElement(root, "ModelStructure")
-    if outputs:
-        index_of = {var.name: index for index, var in enumerate(variables, start=1)}
-        dependencies = slave.output_dependencies()
-        out = SubElement(structure, "Outputs")
-        for index in outputs:
-            inputs = dependencies[variables[index - 1].name]
-            SubElement(out, "Unknown", {"index": str(index),
-                                        "dependencies": " ".join(str(index_of[n]) for n in inputs)})
+    if outputs or derivatives:
+        own = slave.output_dependencies()
+        by_state = native.state_dependencies if native and native.model_exchange_states else {}
+
+        def unknowns(parent, indices):
+            for index in indices:
+                name = variables[index - 1].name if index <= len(variables) else _name_at(index_of, index)
+                needs = by_state.get(name, own.get(name, ()))
+                SubElement(parent, "Unknown", {"index": str(index),
+                                               "dependencies": " ".join(str(index_of[n]) for n in needs)})
+        if outputs:
+            unknowns(SubElement(structure, "Outputs"), outputs)
+        if derivatives:
+            unknowns(SubElement(structure, "Derivatives"), derivatives)
         init = SubElement(structure, "InitialUnknowns")
-        for index in outputs:
+        for index in outputs + derivatives:
             SubElement(init, "Unknown", {"index": str(index)})
     return parseString(tostring(root, "UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
+
+
+def _name_at(index_of: Mapping[str, int], index: int) -> str:
+    return next(name for name, i in index_of.items() if i == index)
+
+
+def _source_files(interface: Element, native: NativeInterface | None) -> None:
+    """The ``SourceFiles`` of a native FMU's interface element."""
+    if native is not None and native.source_files:
+        files = SubElement(interface, "SourceFiles")
+        for name in native.source_files:
+            SubElement(files, "File", {"name": name})

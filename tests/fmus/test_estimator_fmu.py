@@ -2,7 +2,8 @@
 
 The states here are random poses, not a motion, so the plausibility monitor (which checks
 each reading against the rates of a motion) is off (``monitor = 0``): these tests are of the
-kinematic map; tests/fmus/test_monitor.py tests the monitor.
+kinematic map; tests/fmus/test_monitor.py tests the monitor. Every test runs on both kinds of
+the FMU (pythonfmu and native).
 """
 
 import math
@@ -35,16 +36,16 @@ def sweep(inst, rng, n=400, speed=3.0):
     return np.array(errors)
 
 
-def test_real_geometry_reproduces_the_true_tcp(project_fmus, tmp_path):
+def test_real_geometry_reproduces_the_true_tcp(fmus_of_each_kind, tmp_path):
     real_geometry = {n: getattr(REAL, n) for n in GEOMETRY_NAMES}
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {**real_geometry, **STATIC}) as est:
+    with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path, {**real_geometry, **STATIC}) as est:
         errors = sweep(est, np.random.default_rng(0))
     assert np.max(np.abs(errors[:, :2])) < 1e-12
     assert np.max(np.abs(errors[:, 2:])) < 1e-11
 
 
-def test_identified_geometry_error_is_bounded(project_fmus, tmp_path):
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, STATIC) as est:
+def test_identified_geometry_error_is_bounded(fmus_of_each_kind, tmp_path):
+    with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path, STATIC) as est:
         errors = sweep(est, np.random.default_rng(1))
     bound = np.max(np.abs(errors), axis=0)
     print("estimation error bound over the workspace, |v| <= 3 m/s:", bound)
@@ -53,10 +54,10 @@ def test_identified_geometry_error_is_bounded(project_fmus, tmp_path):
     assert bound[2] < 0.06 and bound[3] < 0.12, bound
 
 
-def test_encoder_quantisation_rounds_the_angles(project_fmus, tmp_path):
+def test_encoder_quantisation_rounds_the_angles(fmus_of_each_kind, tmp_path):
     counts = 4096
     real_geometry = {n: getattr(REAL, n) for n in GEOMETRY_NAMES}
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path,
+    with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path,
                       {**real_geometry, **STATIC, "counts_per_revolution": counts}) as est:
         errors = sweep(est, np.random.default_rng(2), n=200)
     # half a count of 2 pi / 4096 on each joint moves the TCP by about |J^-1| * 7.7e-4 rad
@@ -64,8 +65,8 @@ def test_encoder_quantisation_rounds_the_angles(project_fmus, tmp_path):
     assert 1e-5 < position.max() < 2e-3 and position.mean() > 1e-5, position.max()
 
 
-def test_nan_joint_measurement_is_refused_without_the_monitor(project_fmus, tmp_path):
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, STATIC) as est:
+def test_nan_joint_measurement_is_refused_without_the_monitor(fmus_of_each_kind, tmp_path):
+    with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path, STATIC) as est:
         est.set_real(INPUTS, [math.nan, 1.0, 0.0, 0.0])
         with pytest.raises(FMUError, match="not finite"):
             est.do_step(0.0, 0.01)

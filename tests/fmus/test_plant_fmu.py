@@ -1,4 +1,7 @@
-"""Plant5R through the FMI interface: accuracy, energy balance, rest, and bad input."""
+"""Plant5R through the FMI interface: accuracy, energy balance, rest, and bad input.
+
+Every test runs on both kinds of the FMU: the pythonfmu one and the native (C) one.
+"""
 
 import math
 
@@ -46,8 +49,8 @@ def reference_solution(steps, x0=0.05, y0=0.95, torque=torque_profile):
     return np.array(out)
 
 
-def test_plant_matches_solve_ivp_over_1_5_s(project_fmus, tmp_path):
-    with fmu_instance(project_fmus, "Plant5R", tmp_path, {"x0": 0.05, "y0": 0.95}) as plant:
+def test_plant_matches_solve_ivp_over_1_5_s(fmus_of_each_kind, tmp_path):
+    with fmu_instance(fmus_of_each_kind, "Plant5R", tmp_path, {"x0": 0.05, "y0": 0.95}) as plant:
         rows, _ = run_plant(plant, 150)
     ref = reference_solution(150)
     err = np.max(np.hypot(rows[:, 4] - ref[:, 0], rows[:, 5] - ref[:, 1]))
@@ -55,8 +58,8 @@ def test_plant_matches_solve_ivp_over_1_5_s(project_fmus, tmp_path):
     assert err < 1e-6, f"position error against solve_ivp {err:.3g} m"
 
 
-def test_work_of_held_torques_equals_kinetic_energy_change(project_fmus, tmp_path):
-    with fmu_instance(project_fmus, "Plant5R", tmp_path, {"x0": 0.05, "y0": 0.95}) as plant:
+def test_work_of_held_torques_equals_kinetic_energy_change(fmus_of_each_kind, tmp_path):
+    with fmu_instance(fmus_of_each_kind, "Plant5R", tmp_path, {"x0": 0.05, "y0": 0.95}) as plant:
         rows, taus = run_plant(plant, 150)
     # a torque held over a step does work tau . (q(t+h) - q(t)) exactly
     work = float(np.sum(taus * np.diff(rows[:, 0:2], axis=0)))
@@ -66,21 +69,21 @@ def test_work_of_held_torques_equals_kinetic_energy_change(project_fmus, tmp_pat
     assert abs(work - energy) <= 1e-6 * abs(work), (work, energy)
 
 
-def test_zero_torque_from_rest_stays_at_rest(project_fmus, tmp_path):
-    with fmu_instance(project_fmus, "Plant5R", tmp_path, {"x0": -0.1, "y0": 1.05}) as plant:
+def test_zero_torque_from_rest_stays_at_rest(fmus_of_each_kind, tmp_path):
+    with fmu_instance(fmus_of_each_kind, "Plant5R", tmp_path, {"x0": -0.1, "y0": 1.05}) as plant:
         rows, _ = run_plant(plant, 150, torque=lambda t: (0.0, 0.0))
     assert np.all(rows[:, 4:6] == [-0.1, 1.05]) and np.all(rows[:, [2, 3, 6, 7]] == 0.0)
 
 
-def test_outputs_match_kinematics_at_initialisation(project_fmus, tmp_path):
-    with fmu_instance(project_fmus, "Plant5R", tmp_path, {"x0": 0.2, "y0": 0.8}) as plant:
+def test_outputs_match_kinematics_at_initialisation(fmus_of_each_kind, tmp_path):
+    with fmu_instance(fmus_of_each_kind, "Plant5R", tmp_path, {"x0": 0.2, "y0": 0.8}) as plant:
         q1, q2, *_ = plant.get_real(OUTPUTS)
     assert np.allclose((q1, q2), inverse_kinematics(REAL, 0.2, 0.8), atol=1e-15)
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf")])
-def test_non_finite_torque_is_an_fmi_error_and_outputs_stay_finite(project_fmus, tmp_path, bad):
-    with fmu_instance(project_fmus, "Plant5R", tmp_path) as plant:
+def test_non_finite_torque_is_an_fmi_error_and_outputs_stay_finite(fmus_of_each_kind, tmp_path, bad):
+    with fmu_instance(fmus_of_each_kind, "Plant5R", tmp_path) as plant:
         plant.set_real(["tau1", "tau2"], [1.0, 0.0])
         plant.do_step(0.0, TS)
         plant.set_real(["tau1", "tau2"], [bad, 0.0])
@@ -95,9 +98,9 @@ def test_non_finite_torque_is_an_fmi_error_and_outputs_stay_finite(project_fmus,
 
 @pytest.mark.parametrize("x0, y0, words", [(0.0, 2.0, "out of reach"), (0.0, 0.0, "singularity"),
                                            (0.0, 1.41421356, "singularity")])
-def test_bad_initial_position_fails_initialisation_naming_it(project_fmus, tmp_path, x0, y0, words):
+def test_bad_initial_position_fails_initialisation_naming_it(fmus_of_each_kind, tmp_path, x0, y0, words):
     with pytest.raises(FMUError) as info:
-        with fmu_instance(project_fmus, "Plant5R", tmp_path, {"x0": x0, "y0": y0}):
+        with fmu_instance(fmus_of_each_kind, "Plant5R", tmp_path, {"x0": x0, "y0": y0}):
             pass
     message = str(info.value)
     assert words in message and f"{y0:g}" in message, message

@@ -32,8 +32,8 @@ def joints_at(t: float) -> list[float]:
     return [*q, *joint_rates(REAL, x, y, vx, vy, *q)]
 
 
-def test_the_estimator_computes_on_its_sample_instants_and_holds_in_between(project_fmus, tmp_path):
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path) as est:
+def test_the_estimator_computes_on_its_sample_instants_and_holds_in_between(fmus_of_each_kind, tmp_path):
+    with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path) as est:
         changed = []
         previous = est.get_real(ESTIMATE)
         for k in range(35):
@@ -47,8 +47,8 @@ def test_the_estimator_computes_on_its_sample_instants_and_holds_in_between(proj
         assert est.get_integer(["fault_code"]) == [0]  # 10 ms between readings, as the monitor expects
 
 
-def test_a_step_that_passes_a_sample_instant_is_refused_naming_it(project_fmus, tmp_path):
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path) as est:
+def test_a_step_that_passes_a_sample_instant_is_refused_naming_it(fmus_of_each_kind, tmp_path):
+    with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path) as est:
         est.set_real(JOINTS, joints_at(0.0))
         est.do_step(0.0, 0.004)
         est.do_step(0.004, 0.004)  # ends on 0.008: no instant inside

@@ -49,16 +49,16 @@ def _estimates(inst, steps=8):
     return np.array(out)
 
 
-def test_fault_injection_is_off_by_default_and_acts_through_fmi(project_fmus, tmp_path):
+def test_fault_injection_is_off_by_default_and_acts_through_fmi(fmus_of_each_kind, tmp_path):
     raw = {"monitor": 0}  # the injection itself, not what the monitor makes of it
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, raw, name="healthy") as est:
+    with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path, raw, name="healthy") as est:
         healthy = _estimates(est)
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {**raw, "fault_stuck_after": 0.03},
+    with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path, {**raw, "fault_stuck_after": 0.03},
                       name="stuck") as est:
         stuck = _estimates(est)
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {**raw, "fault_drop_every": 3}, name="drop") as est:
+    with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path, {**raw, "fault_drop_every": 3}, name="drop") as est:
         dropped = _estimates(est)
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {**raw, "fault_jump_at": 0.03, "fault_joint": 2,
+    with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path, {**raw, "fault_jump_at": 0.03, "fault_joint": 2,
                                                                "fault_jump_size": 0.01}, name="jump") as est:
         jumped = _estimates(est)
     assert np.all(np.diff(healthy[:, 0]) > 0.004)  # x̂ follows the TCP
@@ -74,17 +74,17 @@ def test_fault_injection_is_off_by_default_and_acts_through_fmi(project_fmus, tm
     ("fault_stuck_after", -0.5), ("fault_jump_at", -2.0), ("fault_noise_after", float("inf")),
     ("fault_drop_every", 1), ("fault_drop_every", -1), ("fault_joint", 3), ("fault_joint", 0),
     ("fault_noise_std", 0.0), ("fault_jump_size", 0.0), ("monitor_jerk_bound", -1.0), ("monitor", 2)])
-def test_estimator_rejects_bad_fault_parameters(project_fmus, tmp_path, parameter, value):
+def test_estimator_rejects_bad_fault_parameters(fmus_of_each_kind, tmp_path, parameter, value):
     from orchestrator.fmu import FMUError
 
     with pytest.raises(FMUError, match=parameter):
-        with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {parameter: value}):
+        with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path, {parameter: value}):
             pass
 
 
 @pytest.mark.parametrize("counts", [0, 2 ** 16])
-def test_a_non_finite_reading_is_a_reported_fault_not_an_fmi_error(project_fmus, tmp_path, counts):
-    with fmu_instance(project_fmus, "TcpEstimator", tmp_path, {"counts_per_revolution": counts}) as est:
+def test_a_non_finite_reading_is_a_reported_fault_not_an_fmi_error(fmus_of_each_kind, tmp_path, counts):
+    with fmu_instance(fmus_of_each_kind, "TcpEstimator", tmp_path, {"counts_per_revolution": counts}) as est:
         for k in range(3):
             est.set_real(INPUTS, _measurements(k))
             est.do_step(0.01 * k, 0.01)

@@ -1,0 +1,271 @@
+"""One native FMU: C sources of ``fmus/native/`` compiled into a self-contained FMI 2.0 FMU.
+
+A native FMU needs no Python in the importing process: the shared FMI glue
+(``fmi2_glue.c``), the block's model file and the robot model (``robot5r.c``) compiled
+with the host's C compiler into ``binaries/<platform>/<Model>.so``. Its interface is the
+pythonfmu slave's, read from an instance of the slave class: :func:`variables_source`
+writes the value references, kinds, causalities and start values into ``variables.h`` /
+``variables.c``, and the model description comes from the same writer
+(:func:`~.model_description.model_description_xml`) with the native additions (no
+execution tool, ``SourceFiles``, Model Exchange for the plant). ``sources/`` in the FMU holds
+everything needed to compile it elsewhere (the FMI 2.0 headers come from fmpy's copy).
+
+The build is skipped when a stamp records the same hash of all inputs (the C sources, the
+slave's interface code, the compiler command and its version); the GUID derives from it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import os
+import platform
+import re
+import shutil
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .model_description import NativeInterface, model_description_xml
+from .pythonfmu_fmu import PROJECT_VERSION, hash_files, python_files
+from .specs import BUILDER_DIR, RUNTIME_DIR, BuildError, FmuSpec
+
+#: The C sources of every native FMU.
+NATIVE_DIR = Path(__file__).resolve().parents[1] / "native"
+#: Compiled into every native FMU besides its model file.
+COMMON_SOURCES = ("fmi2_glue.c", "robot5r.c")
+COMMON_HEADERS = ("model.h", "robot5r.h")
+FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+#: Warnings are errors; no floating-point contraction, so the C rounds as the Python does.
+CFLAGS = ("-std=c11", "-D_POSIX_C_SOURCE=200809L", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",
+          "-ffp-contract=off", "-Wall", "-Wextra", "-Werror")
+
+
+@dataclass(frozen=True)
+class NativeModel:
+    """How a block is built natively.
+
+    Attributes
+    ----------
+    source : str
+        The model file in :data:`NATIVE_DIR`.
+    parts : tuple of str
+        Further C files of the block in :data:`NATIVE_DIR`, each with its header of the same
+        name (the estimator's monitor and fault injection).
+    interface : NativeInterface
+        Model Exchange states and dependencies (none: Co-Simulation only).
+    """
+
+    source: str
+    interface: NativeInterface = field(default_factory=NativeInterface)
+    parts: tuple[str, ...] = ()
+
+
+_PLANT_STATES = ("x", "y", "vx", "vy")
+#: The blocks that have a native implementation, by model name.
+NATIVE_MODELS: dict[str, NativeModel] = {
+    "Plant5R": NativeModel("plant5r.c", NativeInterface(
+        model_exchange_states=(("x", "der(x)", "m/s"), ("y", "der(y)", "m/s"),
+                               ("vx", "der(vx)", "m/s2"), ("vy", "der(vy)", "m/s2")),
+        state_dependencies={
+            "x": ("x",), "y": ("y",), "vx": ("vx",), "vy": ("vy",), "q1": ("x", "y"), "q2": ("x", "y"),
+            "dq1": _PLANT_STATES, "dq2": _PLANT_STATES, "der(x)": ("vx",), "der(y)": ("vy",),
+            "der(vx)": (*_PLANT_STATES, "tau1", "tau2"), "der(vy)": (*_PLANT_STATES, "tau1", "tau2")})),
+    "Reference": NativeModel("reference.c"),
+    "TcpEstimator": NativeModel("tcp_estimator.c", parts=("monitor.c", "sensor_faults.c")),
+}
+
+
+def platform_folder() -> str:
+    """The FMI 2.0 binaries folder of this machine (``linux64``, ``darwin64``, ``win64``)."""
+    system = {"Linux": "linux", "Darwin": "darwin", "Windows": "win"}.get(platform.system(), platform.system().lower())
+    return f"{system}{64 if platform.architecture()[0] == '64bit' else 32}"
+
+
+def compiler() -> str:
+    """The C compiler (``$CC``, default ``gcc``) as a path.
+
+    Raises
+    ------
+    BuildError
+        In one line, if there is none: what is missing and what to do.
+    """
+    name = os.environ.get("CC", "gcc")
+    path = shutil.which(name)
+    if path is None:
+        raise BuildError(f"native FMUs need a C compiler: no '{name}' on PATH (install gcc, or set CC to one; "
+                         f"'python -m fmus build --kind python' builds the pythonfmu FMUs alone)")
+    return path
+
+
+def fmi_headers_dir() -> Path:
+    """The FMI 2.0 headers (fmpy ships the standard's copies)."""
+    import fmpy
+
+    folder = Path(fmpy.__file__).parent / "c-code"
+    if not all((folder / h).is_file() for h in FMI_HEADERS):
+        raise BuildError(f"the FMI 2.0 headers are missing from fmpy's {folder}; reinstall fmpy")
+    return folder
+
+
+def compiler_version(cc: str) -> str:
+    """The compiler's first ``--version`` line (part of the build hash)."""
+    proc = subprocess.run([cc, "--version"], capture_output=True, text=True)
+    return (proc.stdout.splitlines() or [cc])[0]
+
+
+def slave_instance(spec: FmuSpec, resources_dir: Path):
+    """An instance of ``spec``'s pythonfmu slave class: the interface the native FMU has too."""
+    module = importlib.import_module(f"fmus.runtime.slaves.{Path(spec.script).stem}")
+    return getattr(module, spec.model_name)(instance_name="modelDescription", resources=str(resources_dir))
+
+
+def _c_name(name: str) -> str:
+    return re.sub(r"\W", "_", name.replace("(", "_").replace(")", ""))
+
+
+def variables_source(slave, guid: str, native: NativeInterface) -> tuple[str, str]:
+    """``variables.h`` and ``variables.c`` of a native FMU from its slave's variables.
+
+    Returns
+    -------
+    (str, str)
+        The header (model name, GUID, count, one ``VR_<name>`` per variable, the Model
+        Exchange state count) and the tables (kind, causality, name and start per value
+        reference; derivatives appended after the slave's variables).
+    """
+    from pythonfmu import Fmi2Causality, Integer, Real
+
+    rows = []
+    for var in slave.vars.values():
+        if isinstance(var, Real):
+            kind, start = "r", slave.get_real([var.value_reference])[0]
+        elif isinstance(var, Integer):
+            kind, start = "i", float(slave.get_integer([var.value_reference])[0])
+        else:
+            raise BuildError(f"{slave.modelName}.{var.name}: only Real and Integer variables are native")
+        causality = {Fmi2Causality.parameter: "p", Fmi2Causality.input: "i",
+                     Fmi2Causality.output: "o"}.get(var.causality, "l")
+        rows.append((var.name, kind, causality, float(start)))
+    rows += [(name, "r", "l", 0.0) for _, name, _ in native.model_exchange_states]
+    header = [f"/* Generated by the rmpct-5r builder from the {slave.modelName} slave's interface: do not edit. */",
+              "#ifndef VARIABLES_H", "#define VARIABLES_H", "",
+              f'#define MODEL_NAME "{slave.modelName}"', f'#define INSTANTIATION_TOKEN "{guid}"',
+              f"#define N_VARIABLES {len(rows)}", f"#define MODEL_EXCHANGE_STATES {len(native.model_exchange_states)}",
+              ""]
+    header += [f"#define VR_{_c_name(name)} {vr}" for vr, (name, *_) in enumerate(rows)]
+    header += ["", "extern const char VARIABLE_KIND[N_VARIABLES + 1];       /* 'r' Real, 'i' Integer */",
+               "extern const char VARIABLE_CAUSALITY[N_VARIABLES + 1];  /* 'p' parameter, 'i' input, 'o' output, "
+               "'l' local */",
+               "extern const char *const VARIABLE_NAMES[N_VARIABLES];",
+               "extern const double VARIABLE_START[N_VARIABLES];", "", "#endif", ""]
+    body = [f"/* Generated by the rmpct-5r builder from the {slave.modelName} slave's interface: do not edit. */",
+            '#include "variables.h"', "",
+            f'const char VARIABLE_KIND[N_VARIABLES + 1] = "{"".join(r[1] for r in rows)}";',
+            f'const char VARIABLE_CAUSALITY[N_VARIABLES + 1] = "{"".join(r[2] for r in rows)}";',
+            "const char *const VARIABLE_NAMES[N_VARIABLES] = {",
+            *(f'    "{name}",' for name, *_ in rows), "};",
+            "const double VARIABLE_START[N_VARIABLES] = {",
+            *(f"    {start!r}," for *_, start in rows), "};", ""]
+    return "\n".join(header), "\n".join(body)
+
+
+def native_inputs_hash(spec: FmuSpec, cc: str, resources: tuple[Path, ...] = ()) -> str:
+    """SHA-256 over everything that goes into ``spec``'s native FMU."""
+    digest = hashlib.sha256()
+    digest.update(f"{spec}|native|{PROJECT_VERSION}|{' '.join(CFLAGS)}|{compiler_version(cc)}".encode())
+    hash_files(digest, sorted(NATIVE_DIR.glob("*.[ch]")), NATIVE_DIR.parent)
+    hash_files(digest, list(python_files(RUNTIME_DIR)) + list(python_files(BUILDER_DIR)), RUNTIME_DIR.parent)
+    for res in resources:
+        digest.update(res.name.encode())
+        digest.update(Path(res).read_bytes())
+    return digest.hexdigest()
+
+
+def native_stamp(out_dir: Path, spec: FmuSpec) -> Path:
+    """Where the build stamp of ``spec``'s native FMU is kept in ``out_dir``."""
+    return Path(out_dir) / ".stamps" / f"{spec.model_name}.native.sha256"
+
+
+def native_is_up_to_date(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) -> bool:
+    """Whether ``spec``'s native FMU in ``out_dir`` was built from the current inputs."""
+    fmu, stamp = Path(out_dir) / f"{spec.model_name}.fmu", native_stamp(out_dir, spec)
+    return (fmu.exists() and stamp.exists()
+            and stamp.read_text().strip() == native_inputs_hash(spec, compiler(), resources))
+
+
+def build_native(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) -> Path:
+    """Compile ``spec``'s native FMU into ``out_dir/<Model>.fmu`` (atomically).
+
+    Parameters
+    ----------
+    spec : FmuSpec
+        A block with an entry in :data:`NATIVE_MODELS`.
+    out_dir : Path
+        The native build folder (created if missing).
+    resources : tuple of Path
+        Files embedded in the FMU's ``resources/`` folder.
+
+    Returns
+    -------
+    Path
+        The FMU file.
+
+    Raises
+    ------
+    BuildError
+        No native implementation, no compiler, or the compiler's error (its first line).
+    """
+    model = NATIVE_MODELS.get(spec.model_name)
+    if model is None:
+        raise BuildError(f"{spec.model_name} has no native implementation")
+    cc = compiler()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    digest = native_inputs_hash(spec, cc, resources)
+    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rmpct-5r:native:{spec.model_name}:{digest}")) + "}"
+    sources = (*COMMON_SOURCES, *model.parts, model.source, "variables.c")
+    headers = (*COMMON_HEADERS, *(Path(part).with_suffix(".h").name for part in model.parts))
+    interface = NativeInterface(model.interface.model_exchange_states, model.interface.state_dependencies,
+                                sources)
+    with tempfile.TemporaryDirectory(prefix=f"native_{spec.model_name}_") as tmp:
+        tmp = Path(tmp)
+        src = tmp / "sources"
+        src.mkdir()
+        for name in (*sources[:-1], *headers):
+            shutil.copy2(NATIVE_DIR / name, src / name)
+        for name in FMI_HEADERS:
+            shutil.copy2(fmi_headers_dir() / name, src / name)
+        for res in resources:
+            shutil.copy2(res, tmp / Path(res).name)
+        slave = slave_instance(spec, tmp)
+        header, table = variables_source(slave, guid, interface)
+        (src / "variables.h").write_text(header)
+        (src / "variables.c").write_text(table)
+        xml = model_description_xml(slave, guid, f"rmpct-5r {PROJECT_VERSION} (native C)",
+                                    capabilities=dict(spec.capabilities), native=interface)
+        binary = tmp / f"{spec.model_name}.so"
+        proc = subprocess.run([cc, *CFLAGS, "-I", str(src), "-o", str(binary), *(str(src / s) for s in sources),
+                               "-lm"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            first = next((line for line in proc.stderr.splitlines() if "error" in line), proc.stderr.strip())
+            raise BuildError(f"compiling the native {spec.model_name} failed: {first}")
+        final = tmp / "final.fmu"
+        with zipfile.ZipFile(final, "w", zipfile.ZIP_DEFLATED) as fmu:
+            fmu.writestr("modelDescription.xml", xml)
+            fmu.write(binary, f"binaries/{platform_folder()}/{spec.model_name}.so")
+            for f in sorted(src.iterdir()):
+                fmu.write(f, f"sources/{f.name}")
+            for res in resources:
+                fmu.write(tmp / Path(res).name, f"resources/{Path(res).name}")
+        target = out_dir / f"{spec.model_name}.fmu"
+        moving = out_dir / f".{spec.model_name}.fmu.tmp"
+        shutil.move(str(final), str(moving))
+        os.replace(moving, target)
+    stamp = native_stamp(out_dir, spec)
+    stamp.parent.mkdir(exist_ok=True)
+    stamp.write_text(digest + "\n")
+    return target

@@ -1,0 +1,138 @@
+/* A minimal FMI 2.0 Co-Simulation host with no Python: the way a C tool loads a native FMU.
+ *
+ *   fmi2_host BINARY GUID RESOURCE_URI STEP_SIZE [--real VR=V]... [--integer VR=V]...
+ *             [--inputs VR,VR,... | --steps N] --outputs VR,VR,...
+ *
+ * Loads BINARY with dlopen, instantiates it, sets the parameters, initialises, then reads one
+ * line of input values per step from stdin (as many as --inputs names; "nan" and "inf" are
+ * read as such) until it ends, or steps N times if the FMU takes no inputs, sets them, steps
+ * by STEP_SIZE and prints the outputs (%.17g) after initialisation and after every step. The FMU's log messages go to stderr. Exit status: 0
+ * after the last input line; 2 if a call returned a status other than fmi2OK (the message
+ * names the call, the step and the status); 3 if a Python interpreter is in the process
+ * (the native FMUs must not need one); 1 for a usage or loading error.
+ */
+#define _GNU_SOURCE  /* RTLD_DEFAULT */
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#define MAX_REFS 64
+
+static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status, fmi2String category,
+                   fmi2String message, ...)
+{
+    (void)env;
+    fprintf(stderr, "[%s] %s (status %d): ", category, instance, (int)status);
+    va_list args;
+    va_start(args, message);
+    vfprintf(stderr, message, args);
+    va_end(args);
+    fputc('\n', stderr);
+}
+
+static size_t parse_refs(const char *text, fmi2ValueReference refs[MAX_REFS])
+{
+    size_t n = 0;
+    char *copy = strdup(text), *save = NULL;
+    for (char *tok = strtok_r(copy, ",", &save); tok && n < MAX_REFS; tok = strtok_r(NULL, ",", &save))
+        refs[n++] = (fmi2ValueReference)strtoul(tok, NULL, 10);
+    free(copy);
+    return n;
+}
+
+#define LOAD(name)                                                                          \
+    fmi2##name##TYPE *name = (fmi2##name##TYPE *)dlsym(library, "fmi2" #name);              \
+    if (!name) {                                                                            \
+        fprintf(stderr, "fmi2_host: %s exports no fmi2" #name "\n", argv[1]);               \
+        return 1;                                                                           \
+    }
+
+#define CHECK(call, what)                                                                   \
+    do {                                                                                    \
+        fmi2Status status_ = (call);                                                        \
+        if (status_ != fmi2OK) {                                                            \
+            fprintf(stderr, "fmi2_host: %s returned status %d at step %ld\n", what,       \
+                    (int)status_, step);                                            \
+            FreeInstance(c);                                                                \
+            return 2;                                                                       \
+        }                                                                                   \
+    } while (0)
+
+int main(int argc, char **argv)
+{
+    if (argc < 5) {
+        fprintf(stderr, "usage: fmi2_host BINARY GUID RESOURCE_URI STEP_SIZE [options] --outputs VR,...\n");
+        return 1;
+    }
+    void *library = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    if (!library) {
+        fprintf(stderr, "fmi2_host: cannot load %s: %s\n", argv[1], dlerror());
+        return 1;
+    }
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") || dlsym(library, "Py_IsInitialized")) {
+        fprintf(stderr, "fmi2_host: a Python interpreter is in the process\n");
+        return 3;
+    }
+    LOAD(Instantiate) LOAD(FreeInstance) LOAD(SetupExperiment) LOAD(EnterInitializationMode)
+    LOAD(ExitInitializationMode) LOAD(SetReal) LOAD(SetInteger) LOAD(GetReal) LOAD(DoStep) LOAD(Terminate)
+
+    double h = strtod(argv[4], NULL);
+    fmi2ValueReference inputs[MAX_REFS], outputs[MAX_REFS];
+    size_t n_inputs = 0, n_outputs = 0;
+    long step = -1, steps = 0;
+    fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+    fmi2Component c = Instantiate("host", fmi2CoSimulation, argv[2], argv[3], &callbacks, fmi2False, fmi2False);
+    if (!c) {
+        fprintf(stderr, "fmi2_host: fmi2Instantiate failed\n");
+        return 1;
+    }
+    CHECK(SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment");
+    for (int a = 5; a + 1 < argc; a += 2) {
+        if (!strcmp(argv[a], "--inputs")) {
+            n_inputs = parse_refs(argv[a + 1], inputs);
+        } else if (!strcmp(argv[a], "--outputs")) {
+            n_outputs = parse_refs(argv[a + 1], outputs);
+        } else if (!strcmp(argv[a], "--steps")) {
+            steps = strtol(argv[a + 1], NULL, 10);
+        } else {
+            fmi2ValueReference vr = (fmi2ValueReference)strtoul(argv[a + 1], NULL, 10);
+            const char *value = strchr(argv[a + 1], '=');
+            if (!value) {
+                fprintf(stderr, "fmi2_host: %s %s: expected VR=VALUE\n", argv[a], argv[a + 1]);
+                FreeInstance(c);
+                return 1;
+            }
+            if (!strcmp(argv[a], "--integer")) {
+                fmi2Integer v = (fmi2Integer)strtol(value + 1, NULL, 10);
+                CHECK(SetInteger(c, &vr, 1, &v), "fmi2SetInteger");
+            } else {
+                fmi2Real v = strtod(value + 1, NULL);
+                CHECK(SetReal(c, &vr, 1, &v), "fmi2SetReal");
+            }
+        }
+    }
+    CHECK(EnterInitializationMode(c), "fmi2EnterInitializationMode");
+    CHECK(ExitInitializationMode(c), "fmi2ExitInitializationMode");
+    fmi2Real values[MAX_REFS];
+    for (step = 0;; step++) {
+        CHECK(GetReal(c, outputs, n_outputs, values), "fmi2GetReal");
+        for (size_t k = 0; k < n_outputs; k++) printf(k ? " %.17g" : "%.17g", values[k]);
+        putchar('\n');
+        if (n_inputs == 0) {
+            if (step >= steps) break;
+        } else {
+            size_t got = 0;
+            while (got < n_inputs && scanf("%lf", &values[got]) == 1) got++;
+            if (got < n_inputs) break;
+            CHECK(SetReal(c, inputs, n_inputs, values), "fmi2SetReal");
+        }
+        CHECK(DoStep(c, (double)step * h, h, fmi2True), "fmi2DoStep");
+    }
+    Terminate(c);
+    FreeInstance(c);
+    return 0;
+}

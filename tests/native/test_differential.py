@@ -1,0 +1,200 @@
+"""Native vs pythonfmu FMUs, step by step through FMI, on inputs recorded from a closed loop.
+
+Both kinds of a block are instantiated with the same parameters and fed the same inputs at
+every communication point of the paper's 6 s RMPC-T run (the torques the controller sent
+the plant); every output is compared after every step. The Python slaves are the
+reference the C implementation is held to.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orchestrator.fmu import FMUError
+from orchestrator.scenario import model_description
+from robot_cosim.system import default_scenario, read_scenario
+from tests.conftest import fmu_instance
+
+TS = 0.01
+
+
+def outputs_of(fmu) -> list[str]:
+    """The output names of ``fmu``: its Real ones, then its Integer ones (the order of :func:`replay`)."""
+    outputs = [v for v in model_description(fmu).modelVariables if v.causality == "output"]
+    return [v.name for v in outputs if v.type == "Real"] + [v.name for v in outputs if v.type == "Integer"]
+
+
+def replay(fmu_dir, model, tmp_path, parameters, inputs: dict[str, np.ndarray], name: str,
+           step: float = TS) -> np.ndarray:
+    """Outputs after initialisation and after every step of ``inputs`` (a column per input).
+
+    Real and Integer outputs, in declaration order (:func:`outputs_of`). A step that fails
+    ends the replay: the last row holds the outputs after it and a last column, the failed
+    step's index (-1 if none).
+    """
+    md = model_description(fmu_dir / f"{model}.fmu")
+    reals = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    integers = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Integer"]
+    steps = len(next(iter(inputs.values()))) if inputs else 600
+    failed = -1
+    with fmu_instance(fmu_dir, model, tmp_path, parameters, name=name) as inst:
+        def outputs():
+            return inst.get_real(reals) + [float(v) for v in (inst.get_integer(integers) if integers else [])]
+        rows = [outputs()]
+        for k in range(steps):
+            if inputs:
+                inst.set_real(list(inputs), [float(column[k]) for column in inputs.values()])
+            try:
+                inst.do_step(k * step, step)
+            except FMUError:
+                failed = k
+                rows.append(outputs())
+                break
+            rows.append(outputs())
+    return np.column_stack([np.array(rows), np.full(len(rows), float(failed))])
+
+
+def paper_parameters(fmu_dir, component):
+    return dict(read_scenario(default_scenario(), fmu_dir).components[component].parameters)
+
+
+def test_plant_agrees_to_1e_12_over_the_paper_run(project_fmus, native_fmus, closed_loop, tmp_path):
+    torques = {"tau1": closed_loop.column("controller.tau1"), "tau2": closed_loop.column("controller.tau2")}
+    assert len(torques["tau1"]) >= 600 and np.ptp(torques["tau1"]) > 1.0, "the recorded torques barely move"
+    parameters = paper_parameters(project_fmus, "plant")
+    python = replay(project_fmus, "Plant5R", tmp_path, parameters, torques, "python")
+    native = replay(native_fmus, "Plant5R", tmp_path, parameters, torques, "native")
+    scale = np.max(np.abs(python), axis=0)  # per output: relative to its range over the run
+    error = np.max(np.abs(native - python), axis=0) / scale
+    assert np.ptp(python[:, outputs_of(project_fmus / "Plant5R.fmu").index("x")]) > 0.4
+    assert np.all(error <= 1e-12), dict(zip(outputs_of(project_fmus / "Plant5R.fmu"), error))
+
+
+@pytest.mark.parametrize("substeps", [1, 4])
+def test_plant_substeps_agree(project_fmus, native_fmus, closed_loop, tmp_path, substeps):
+    torques = {"tau1": closed_loop.column("controller.tau1")[:200], "tau2": closed_loop.column("controller.tau2")[:200]}
+    parameters = {**paper_parameters(project_fmus, "plant"), "substeps": substeps}
+    python = replay(project_fmus, "Plant5R", tmp_path, parameters, torques, f"python{substeps}")
+    native = replay(native_fmus, "Plant5R", tmp_path, parameters, torques, f"native{substeps}")
+    assert np.max(np.abs(native - python) / np.max(np.abs(python), axis=0)) <= 1e-12
+
+
+@pytest.mark.parametrize("lead", [0.0, 0.002, 0.013])
+def test_reference_is_exact(project_fmus, native_fmus, tmp_path, lead):
+    parameters = {**paper_parameters(project_fmus, "reference"), "preview_lead": lead}
+    python = replay(project_fmus, "Reference", tmp_path, parameters, {}, f"python{lead}")
+    native = replay(native_fmus, "Reference", tmp_path, parameters, {}, f"native{lead}")
+    assert np.ptp(python[:, 0]) > 0.4
+    np.testing.assert_array_equal(native, python)
+
+
+def test_reference_without_ramp_and_other_figure_is_exact(project_fmus, native_fmus, tmp_path):
+    parameters = {"amplitude_x": 0.1, "amplitude_y": 0.05, "frequency_x": 0.5, "frequency_y": 3.0,
+                  "phase_x": 0.3, "phase_y": -1.0, "ramp_time": 0.0, "preview_step": 0.002}
+    python = replay(project_fmus, "Reference", tmp_path, parameters, {}, "python")
+    native = replay(native_fmus, "Reference", tmp_path, parameters, {}, "native")
+    np.testing.assert_array_equal(native, python)
+
+
+JOINTS = ("q1", "q2", "dq1", "dq2")
+
+
+def joint_inputs(run, rows: slice = slice(None)) -> dict[str, np.ndarray]:
+    """The estimator's inputs as the plant sent them in ``run``."""
+    return {name: run.column(f"plant.{name}")[rows] for name in JOINTS}
+
+
+def assert_estimators_agree(python: np.ndarray, native: np.ndarray, names: list[str]) -> None:
+    """Every output within 1e-14 of its largest magnitude over the run (the fault status exactly)."""
+    assert python.shape == native.shape, (python.shape, native.shape)
+    scale = np.maximum(np.max(np.abs(python), axis=0), 1e-300)
+    error = np.max(np.abs(native - python), axis=0) / scale
+    assert np.all(error <= 1e-14), {n: e for n, e in zip(names + ["failed step"], error) if e > 1e-14}
+    exact = [i for i, n in enumerate(names) if n.startswith("fault_")] + [len(names)]
+    np.testing.assert_array_equal(native[:, exact], python[:, exact])
+
+
+ESTIMATOR_CASES = {
+    "paper": {},
+    "encoder 2^14": {"counts_per_revolution": 16384},
+    "stuck joint 2": {"counts_per_revolution": 65536, "fault_joint": 2, "fault_stuck_after": 2.37},
+    "jump": {"fault_jump_at": 1.5, "fault_jump_size": 0.004},
+    "noise": {"counts_per_revolution": 16384, "fault_noise_after": 3.0, "fault_noise_std": 0.002,
+              "fault_noise_seed": 11},
+    "lost every 7th": {"fault_drop_every": 7},
+    "monitor off, lost": {"monitor": 0, "fault_drop_every": 5, "counts_per_revolution": 4096},
+    "monitor off, stuck": {"monitor": 0, "fault_stuck_after": 1.0},
+}
+
+
+@pytest.mark.parametrize("case", list(ESTIMATOR_CASES))
+def test_estimator_agrees_to_1e_14_over_the_paper_run(project_fmus, native_fmus, closed_loop, tmp_path, case):
+    parameters = {**paper_parameters(project_fmus, "estimator"), **ESTIMATOR_CASES[case]}
+    inputs = joint_inputs(closed_loop)
+    python = replay(project_fmus, "TcpEstimator", tmp_path, parameters, inputs, "python")
+    native = replay(native_fmus, "TcpEstimator", tmp_path, parameters, inputs, "native")
+    names = outputs_of(project_fmus / "TcpEstimator.fmu")
+    assert python[-1, -1] == -1 and len(python) == 601  # the whole run
+    assert_estimators_agree(python, native, names)
+    code = python[:, names.index("fault_code")]
+    if case.startswith(("stuck", "jump", "noise", "lost")):
+        assert code[-1] > 0, "the fault was never detected: nothing of the monitor is compared"
+    elif case in ("paper", "encoder 2^14"):
+        assert np.all(code == 0)
+
+
+def non_finite(inputs: dict[str, np.ndarray], name: str, rows: list[int], value: float) -> dict[str, np.ndarray]:
+    changed = {n: column.copy() for n, column in inputs.items()}
+    changed[name][rows] = value
+    return changed
+
+
+@pytest.mark.parametrize("case", ["nan rate", "inf reading", "both of a joint", "rate after reading"])
+def test_estimator_with_non_finite_measurements_agrees(project_fmus, native_fmus, closed_loop, tmp_path, case):
+    inputs = joint_inputs(closed_loop, slice(0, 300))
+    inputs = {"nan rate": lambda: non_finite(inputs, "dq1", [100, 101, 150], np.nan),
+              "inf reading": lambda: non_finite(inputs, "q2", [120], np.inf),
+              "both of a joint": lambda: non_finite(non_finite(inputs, "q1", [90], np.nan), "dq1", [90], np.nan),
+              "rate after reading": lambda: non_finite(non_finite(inputs, "q1", [80], np.nan), "dq1", [95], np.nan),
+              }[case]()
+    parameters = paper_parameters(project_fmus, "estimator")
+    python = replay(project_fmus, "TcpEstimator", tmp_path, parameters, inputs, "python")
+    native = replay(native_fmus, "TcpEstimator", tmp_path, parameters, inputs, "native")
+    names = outputs_of(project_fmus / "TcpEstimator.fmu")
+    assert_estimators_agree(python, native, names)
+    failed = {"both of a joint": 90, "rate after reading": 95}.get(case, -1)  # nothing left to carry it on with
+    assert python[-1, -1] == failed
+    if failed < 0:
+        assert python[-1, names.index("fault_code")] == 2  # non-finite, detected and carried on
+
+
+@pytest.fixture(scope="module")
+def jacobi_loop(project_fmus):
+    """The first second of the Jacobi-ready RMPC-T run: 1 ms steps, the estimator sampling every 10 ms."""
+    from orchestrator.master import simulate
+
+    scenario = read_scenario(default_scenario(), project_fmus, stop_time=1.0, master="jacobi")
+    assert scenario.step_size == 0.001
+    return simulate(scenario, variant="rmpct")
+
+
+@pytest.mark.parametrize("faults", [{}, {"fault_stuck_after": 0.437, "fault_joint": 1}])
+def test_estimator_between_its_samples_agrees(project_fmus, native_fmus, jacobi_loop, tmp_path, faults):
+    """The rates of the communication points between two readings (the monitor's composite trapezoid)."""
+    parameters = {**paper_parameters(project_fmus, "estimator"), **faults}
+    inputs = joint_inputs(jacobi_loop)
+    python = replay(project_fmus, "TcpEstimator", tmp_path, parameters, inputs, "python", step=0.001)
+    native = replay(native_fmus, "TcpEstimator", tmp_path, parameters, inputs, "native", step=0.001)
+    names = outputs_of(project_fmus / "TcpEstimator.fmu")
+    assert len(python) == 1001 and python[-1, -1] == -1
+    assert_estimators_agree(python, native, names)
+    assert python[-1, names.index("fault_code")] == (1 if faults else 0)
+
+
+def test_estimator_refuses_a_step_across_its_sample_instant_like_the_python_one(project_fmus, native_fmus,
+                                                                                closed_loop, tmp_path):
+    inputs = joint_inputs(closed_loop, slice(0, 5))
+    python = replay(project_fmus, "TcpEstimator", tmp_path, {}, inputs, "python", step=0.015)
+    native = replay(native_fmus, "TcpEstimator", tmp_path, {}, inputs, "native", step=0.015)
+    assert python[-1, -1] == native[-1, -1] == 0  # the first step, 15 ms from 0, passes the instant at 10 ms

@@ -1,0 +1,177 @@
+"""The native FMUs through the FMI interface, as another tool uses them.
+
+fmpy's validation finds no problem; the plant's Model Exchange interface, integrated by
+fmpy's CVode, agrees with its Co-Simulation RK4; the FMU state round trips bit for bit
+(and carries the failure flag); bad parameters fail initialisation naming them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+
+from fmus.builder.native_fmu import NATIVE_MODELS
+from orchestrator.fmu import FMUError
+from tests.conftest import fmu_instance
+from tests.export.test_fmu_state import AFTER, CASES, START, slave, stepper
+
+TS = 0.01
+STATE_MAGIC = b"rmpct-5r.native-fmu-state/1"
+
+
+@pytest.mark.parametrize("model", list(NATIVE_MODELS))
+def test_fmpy_validation_finds_no_problem(native_fmus, model):
+    assert validate_fmu(str(native_fmus / f"{model}.fmu")) == []
+
+
+@pytest.mark.parametrize("model", list(NATIVE_MODELS))
+def test_same_interface_as_the_pythonfmu_fmu(project_fmus, native_fmus, model):
+    def interface(fmu):
+        md = read_model_description(str(fmu))
+        return [(v.name, v.valueReference, v.type, v.causality, v.variability, v.start, v.unit, v.description)
+                for v in md.modelVariables if not v.name.startswith("der(")]
+    assert interface(native_fmus / f"{model}.fmu") == interface(project_fmus / f"{model}.fmu")
+    md = read_model_description(str(native_fmus / f"{model}.fmu"))
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    assert (md.modelExchange is not None) == (model == "Plant5R")
+
+
+def test_the_fmu_carries_its_sources(native_fmus):
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    with zipfile.ZipFile(native_fmus / "Plant5R.fmu") as fmu:
+        names = set(fmu.namelist())
+        root = ET.fromstring(fmu.read("modelDescription.xml"))
+    assert {"sources/fmi2_glue.c", "sources/plant5r.c", "sources/robot5r.c", "sources/variables.c",
+            "sources/variables.h", "sources/fmi2Functions.h"} <= names
+    for interface in ("CoSimulation", "ModelExchange"):  # every compiled file is listed, and is there
+        listed = {f"sources/{f.get('name')}" for f in root.findall(f"{interface}/SourceFiles/File")}
+        assert listed == {n for n in names if n.startswith("sources/") and n.endswith(".c")}, interface
+
+
+def held_torque_input(torques: np.ndarray) -> np.ndarray:
+    """fmpy input table holding torque k over [k Ts, (k+1) Ts): each change is a duplicated time row."""
+    rows = []
+    for k, (tau1, tau2) in enumerate(torques):
+        rows += [(k * TS, tau1, tau2), ((k + 1) * TS, tau1, tau2)]
+    return np.array(rows, dtype=[("time", float), ("tau1", float), ("tau2", float)])
+
+
+def co_simulation_positions(native_fmus, tmp_path, start: dict, torques: np.ndarray, substeps: int) -> np.ndarray:
+    with fmu_instance(native_fmus, "Plant5R", tmp_path, {**start, "substeps": substeps}, name=f"cs{substeps}") as plant:
+        rows = [plant.get_real(["x", "y"])]
+        for k, tau in enumerate(torques):
+            plant.set_real(["tau1", "tau2"], list(tau))
+            plant.do_step(k * TS, TS)
+            rows.append(plant.get_real(["x", "y"]))
+    return np.array(rows)
+
+
+def model_exchange_error(native_fmus, start: dict, torques: np.ndarray, cs: np.ndarray, rtol: float) -> float:
+    """Largest TCP distance [m] between fmpy's CVode run of the ME plant and ``cs`` at the communication points."""
+    me = simulate_fmu(str(native_fmus / "Plant5R.fmu"), fmi_type="ModelExchange", solver="CVode",
+                      relative_tolerance=rtol, start_values=start, stop_time=len(torques) * TS, output_interval=TS,
+                      input=held_torque_input(torques), output=["x", "y"])
+    grid = np.round(me["time"] / TS).astype(int)
+    at_points = np.isclose(me["time"], grid * TS, atol=1e-9, rtol=0.0)
+    assert grid[at_points].max() == len(torques)
+    return float(np.max(np.hypot(me["x"][at_points] - cs[grid[at_points], 0],
+                                 me["y"][at_points] - cs[grid[at_points], 1])))
+
+
+def test_model_exchange_under_cvode_agrees_with_co_simulation(native_fmus, closed_loop, tmp_path):
+    """The paper run's torques replayed open loop for 6 s: both interfaces integrate one model.
+
+    The reference is the CS plant with 16 RK4 sub-steps (within about 2e-11 m of its limit:
+    4 sub-steps are 5e-9 m from it). The open-loop replay amplifies integration errors: the
+    CS plant's default single RK4 step per 10 ms is 1.3e-6 m from it at 6 s, and CVode at
+    rtol 1e-10 (absolute tolerance 1e-10 on states of nominal 1) about 2e-7 m.
+    """
+    torques = np.column_stack([closed_loop.column("controller.tau1"), closed_loop.column("controller.tau2")])[:600]
+    start = {"x0": closed_loop.column("plant.x")[0], "y0": closed_loop.column("plant.y")[0]}
+    cs = co_simulation_positions(native_fmus, tmp_path, start, torques, substeps=16)
+    assert len(torques) == 600 and np.ptp(cs[:, 0]) > 0.4
+    assert model_exchange_error(native_fmus, start, torques, cs, rtol=1e-12) <= 1e-8
+    assert model_exchange_error(native_fmus, start, torques, cs, rtol=1e-10) <= 5e-7
+
+
+NATIVE_CASES = [case for case in CASES if case.partition(":")[0] in NATIVE_MODELS]
+
+
+@pytest.mark.parametrize("case", NATIVE_CASES)
+def test_fmu_state_restores_and_deserialises_bit_for_bit(native_fmus, case):
+    inputs, parameters, other_parameters = CASES[case]
+    fmu = native_fmus / f"{case.partition(':')[0]}.fmu"
+    with slave(fmu, "a", parameters) as (s, md, variables):
+        step, _ = stepper(s, variables, inputs)
+        for k in range(START):
+            step(k)
+        state = s.getFMUstate()
+        first = [step(k) for k in range(START, START + AFTER)]
+        s.setFMUstate(state)
+        again = [step(k) for k in range(START, START + AFTER)]
+        blob = bytes(s.serializeFMUstate(state))
+        s.freeFMUstate(state)
+    assert again == first and len(set(first)) > 1
+    assert blob.startswith(STATE_MAGIC) and md.guid.encode() in blob
+    with slave(fmu, "b", other_parameters) as (s, _, variables):
+        restored = s.deSerializeFMUstate(blob)
+        s.setFMUstate(restored)
+        s.freeFMUstate(restored)
+        step, _ = stepper(s, variables, inputs)
+        assert [step(k) for k in range(START, START + AFTER)] == first
+        with pytest.raises(FMICallException):  # a state of another FMU is refused
+            s.deSerializeFMUstate(b"x" * len(blob))
+
+
+def test_plant_state_carries_the_failure_flag(native_fmus):
+    with slave(native_fmus / "Plant5R.fmu", "plant_fail") as (s, _, variables):
+        tau = [variables["tau1"].valueReference, variables["tau2"].valueReference]
+        s.setReal(tau, [1.0, 0.0])
+        s.doStep(0.0, TS)
+        healthy = s.getFMUstate()
+        s.setReal(tau, [math.nan, 0.0])
+        with pytest.raises(FMICallException):
+            s.doStep(TS, TS)
+        failed = s.getFMUstate()
+        s.setFMUstate(healthy)
+        s.setReal(tau, [1.0, 0.0])
+        s.doStep(TS, TS)
+        s.setFMUstate(failed)
+        with pytest.raises(FMICallException):
+            s.doStep(TS, TS)
+        s.freeFMUstate(healthy)
+        s.freeFMUstate(failed)
+
+
+@pytest.mark.parametrize("model, parameters, words", [
+    ("Plant5R", {"L1": -1.0}, "L1 must be positive"),
+    ("Plant5R", {"m_c": -0.5}, "m_c must be non-negative"),
+    ("Plant5R", {"substeps": 0}, "substeps must be at least 1"),
+    ("Plant5R", {"x0": math.nan}, "x0 = nan is not finite"),
+    ("Reference", {"preview_step": 0.0}, "preview_step"),
+    ("Reference", {"ramp_time": -1.0}, "ramp_time"),
+    ("Reference", {"amplitude_x": math.inf}, "amplitude_x"),
+    ("TcpEstimator", {"l2": 0.0}, "robot parameter l2 must be positive"),
+    ("TcpEstimator", {"a1x": math.nan}, "parameter a1x = nan is not finite"),
+    ("TcpEstimator", {"counts_per_revolution": -4}, "counts_per_revolution must be >= 0"),
+    ("TcpEstimator", {"sample_period": 0.0}, "sample_period = 0 must be a positive time"),
+])
+def test_bad_parameters_fail_initialisation_naming_them(native_fmus, tmp_path, model, parameters, words):
+    with pytest.raises(FMUError) as info:
+        with fmu_instance(native_fmus, model, tmp_path, parameters):
+            pass
+    assert info.value.status >= 3 and words in str(info.value), str(info.value)
+
+
+def test_a_fixed_parameter_cannot_be_set_after_initialisation(native_fmus, tmp_path):
+    with fmu_instance(native_fmus, "Plant5R", tmp_path) as plant:
+        with pytest.raises(FMUError) as info:
+            plant.set_parameters({"L1": 0.5})
+    assert "L1 cannot be set after initialisation" in str(info.value)
