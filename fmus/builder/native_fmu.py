@@ -26,6 +26,7 @@ import subprocess
 import tempfile
 import uuid
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,8 +37,8 @@ from .specs import BUILDER_DIR, RUNTIME_DIR, BuildError, FmuSpec
 #: The C sources of every native FMU.
 NATIVE_DIR = Path(__file__).resolve().parents[1] / "native"
 #: Compiled into every native FMU besides its model file.
-COMMON_SOURCES = ("fmi2_glue.c", "robot5r.c")
-COMMON_HEADERS = ("model.h", "robot5r.h")
+COMMON_SOURCES = ("fmi2_glue.c", "robot5r.c", "robot_plant.c")
+COMMON_HEADERS = ("model.h", "robot5r.h", "robot_plant.h")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 #: Warnings are errors; no floating-point contraction, so the C rounds as the Python does.
 CFLAGS = ("-std=c11", "-D_POSIX_C_SOURCE=200809L", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",
@@ -55,6 +56,9 @@ class NativeModel:
     parts : tuple of str
         Further C files of the block in :data:`NATIVE_DIR`, each with its header of the same
         name (the estimator's monitor and fault injection).
+    constants : callable, optional
+        ``constants(slave)``: more ``#define`` lines for ``variables.h``, from the slave
+        instance (what the block's C takes from ``design.json`` at build time).
     interface : NativeInterface
         Model Exchange states and dependencies (none: Co-Simulation only).
     """
@@ -62,6 +66,17 @@ class NativeModel:
     source: str
     interface: NativeInterface = field(default_factory=NativeInterface)
     parts: tuple[str, ...] = ()
+    constants: Callable[[object], list[str]] | None = None
+
+
+def controller_constants(slave) -> list[str]:
+    """What a native controller takes from ``design.json``: its Ts and the loop delays it has designs for."""
+    from fmus.runtime.control.design_data import DELAY_TOLERANCE
+
+    design, delays = slave.design, slave.design.loop_delays
+    return [f"#define DESIGN_TS {design.Ts!r}", f"#define DESIGN_DELAY_TOLERANCE {DELAY_TOLERANCE!r}",
+            f"#define DESIGNED_LOOP_DELAY_COUNT {len(delays)}",
+            "#define DESIGNED_LOOP_DELAYS {" + ", ".join(repr(float(d)) for d in delays) + "}"]
 
 
 _PLANT_STATES = ("x", "y", "vx", "vy")
@@ -75,7 +90,8 @@ NATIVE_MODELS: dict[str, NativeModel] = {
             "dq1": _PLANT_STATES, "dq2": _PLANT_STATES, "der(x)": ("vx",), "der(y)": ("vy",),
             "der(vx)": (*_PLANT_STATES, "tau1", "tau2"), "der(vy)": (*_PLANT_STATES, "tau1", "tau2")})),
     "Reference": NativeModel("reference.c"),
-    "TcpEstimator": NativeModel("tcp_estimator.c", parts=("monitor.c", "sensor_faults.c")),
+    "TcpEstimator": NativeModel("tcp_estimator.c", parts=("monitor.c", "sensor_faults.c", "sampling.c")),
+    "Ctc": NativeModel("ctc.c", parts=("controller.c", "sampling.c"), constants=controller_constants),
 }
 
 
@@ -127,14 +143,14 @@ def _c_name(name: str) -> str:
     return re.sub(r"\W", "_", name.replace("(", "_").replace(")", ""))
 
 
-def variables_source(slave, guid: str, native: NativeInterface) -> tuple[str, str]:
+def variables_source(slave, guid: str, native: NativeInterface, constants: list[str] = ()) -> tuple[str, str]:
     """``variables.h`` and ``variables.c`` of a native FMU from its slave's variables.
 
     Returns
     -------
     (str, str)
         The header (model name, GUID, count, one ``VR_<name>`` per variable, the Model
-        Exchange state count) and the tables (kind, causality, name and start per value
+        Exchange state count, ``constants``) and the tables (kind, causality, name and start per value
         reference; derivatives appended after the slave's variables).
     """
     from pythonfmu import Fmi2Causality, Integer, Real
@@ -157,6 +173,7 @@ def variables_source(slave, guid: str, native: NativeInterface) -> tuple[str, st
               f"#define N_VARIABLES {len(rows)}", f"#define MODEL_EXCHANGE_STATES {len(native.model_exchange_states)}",
               ""]
     header += [f"#define VR_{_c_name(name)} {vr}" for vr, (name, *_) in enumerate(rows)]
+    header += ["", *constants] if constants else []
     header += ["", "extern const char VARIABLE_KIND[N_VARIABLES + 1];       /* 'r' Real, 'i' Integer */",
                "extern const char VARIABLE_CAUSALITY[N_VARIABLES + 1];  /* 'p' parameter, 'i' input, 'o' output, "
                "'l' local */",
@@ -242,7 +259,7 @@ def build_native(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ())
         for res in resources:
             shutil.copy2(res, tmp / Path(res).name)
         slave = slave_instance(spec, tmp)
-        header, table = variables_source(slave, guid, interface)
+        header, table = variables_source(slave, guid, interface, model.constants(slave) if model.constants else ())
         (src / "variables.h").write_text(header)
         (src / "variables.c").write_text(table)
         xml = model_description_xml(slave, guid, f"rmpct-5r {PROJECT_VERSION} (native C)",

@@ -145,8 +145,7 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])
 {
-    (void)nCategories;
-    (void)categories;
+    (void)nCategories, (void)categories;
     if (!c) return fmi2Error;
     ((ModelInstance *)c)->logging_on = loggingOn;
     return fmi2OK;
@@ -155,10 +154,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
-    (void)toleranceDefined;
-    (void)tolerance;
-    (void)stopTimeDefined;
-    (void)stopTime;
+    (void)toleranceDefined, (void)tolerance, (void)stopTimeDefined, (void)stopTime;
     ModelInstance *m = c;
     if (!m) return fmi2Error;
     if (m->status->phase != PHASE_INSTANTIATED)
@@ -496,7 +492,10 @@ static fmi2Status check_model_exchange(ModelInstance *m, const char *function)
 }
 
 fmi2Status fmi2EnterEventMode(fmi2Component c) { return check_model_exchange(c, "fmi2EnterEventMode"); }
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { return check_model_exchange(c, "fmi2EnterContinuousTimeMode"); }
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
+{
+    return check_model_exchange(c, "fmi2EnterContinuousTimeMode");
+}
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
 {

@@ -1,8 +1,8 @@
 /* Native Plant5R: the real 5R robot, a mirror of fmus/runtime/plant.py and its slave.
  *
  * Co-Simulation: the TCP state (x, y, vx, vy) integrated over each communication step by the
- * classical RK4 on `substeps` sub-intervals with the torques held, written operation for
- * operation as RobotPlant.step. Model Exchange: the same state as continuous states, the
+ * classical RK4 on `substeps` sub-intervals with the torques held (robot_plant.c, a mirror
+ * of RobotPlant.step). Model Exchange: the same state as continuous states, the
  * derivatives (vx, vy, ax, ay) for the importing tool's integrator.
  */
 #include <math.h>
@@ -10,9 +10,7 @@
 
 #include "model.h"
 #include "robot5r.h"
-
-/* Smallest |sin| singularity margin accepted for an initial pose (plant.py). */
-#define MIN_SINGULARITY_MARGIN 1e-3
+#include "robot_plant.h"
 
 typedef struct {
     RobotParameters params;
@@ -66,16 +64,13 @@ static fmi2Status build(ModelInstance *m)
                           values[bad]);
     if (m->i[VR_substeps] < 1)
         return model_fail(m, fmi2Error, "substeps must be at least 1, got %d", m->i[VR_substeps]);
-    double x0 = m->r[VR_x0], y0 = m->r[VR_y0], q1, q2, serial, parallel;
-    int rc = robot_inverse_kinematics(&p->params, x0, y0, ROBOT_ELBOWS_OUT, &q1, &q2);
+    double x0 = m->r[VR_x0], y0 = m->r[VR_y0], serial, parallel;
+    int rc = robot_check_pose(&p->params, x0, y0, &serial, &parallel);
+    if (rc == ROBOT_NEAR_SERIAL_SINGULARITY || rc == ROBOT_NEAR_PARALLEL_SINGULARITY)
+        return model_fail(m, fmi2Error, "TCP (%.6g, %.6g) m is at a %s singularity (margin %.3g < %g)", x0, y0,
+                          rc == ROBOT_NEAR_SERIAL_SINGULARITY ? "serial" : "parallel",
+                          rc == ROBOT_NEAR_SERIAL_SINGULARITY ? serial : parallel, ROBOT_MIN_SINGULARITY_MARGIN);
     if (rc) return model_fail(m, fmi2Error, "TCP (%.6g, %.6g) m: %s", x0, y0, robot_error_text(rc));
-    robot_singularity_margins(&p->params, x0, y0, q1, q2, &serial, &parallel);
-    if (serial < MIN_SINGULARITY_MARGIN)
-        return model_fail(m, fmi2Error, "TCP (%.6g, %.6g) m is at a serial singularity (margin %.3g < %g)", x0, y0,
-                          serial, MIN_SINGULARITY_MARGIN);
-    if (parallel < MIN_SINGULARITY_MARGIN)
-        return model_fail(m, fmi2Error, "TCP (%.6g, %.6g) m is at a parallel singularity (margin %.3g < %g)", x0,
-                          y0, parallel, MIN_SINGULARITY_MARGIN);
     p->substeps = m->i[VR_substeps];
     p->x = x0;
     p->y = y0;
@@ -88,47 +83,19 @@ static fmi2Status build(ModelInstance *m)
 fmi2Status model_enter_initialization(ModelInstance *m) { return build(m); }
 fmi2Status model_exit_initialization(ModelInstance *m) { return build(m); }
 
-/* The TCP acceleration at (x, y, vx, vy) under the held torques (RobotPlant.derivative). */
-static int acceleration(const Plant *p, double x, double y, double vx, double vy, double tau1, double tau2,
-                        double *ax, double *ay)
-{
-    double q1, q2;
-    int rc = robot_inverse_kinematics(&p->params, x, y, ROBOT_ELBOWS_OUT, &q1, &q2);
-    if (rc) return rc;
-    return robot_forward_dynamics(&p->params, x, y, vx, vy, tau1, tau2, q1, q2, ax, ay);
-}
-
 fmi2Status model_do_step(ModelInstance *m, double t, double dt)
 {
     static const fmi2ValueReference torques[2] = {VR_tau1, VR_tau2};
     Plant *p = plant_of(m);
     if (model_require_finite(m, torques, 2, "input", fmi2Discard)) return fmi2Discard;
-    double tau1 = m->r[VR_tau1], tau2 = m->r[VR_tau2];
-    double h = dt / (double)p->substeps;
-    double x = p->x, y = p->y, vx = p->vx, vy = p->vy;
-    double ax1, ay1, ax2, ay2, ax3, ay3, ax4, ay4;
-    for (int k = 0; k < p->substeps; k++) {   /* classical RK4, as RobotPlant.step */
-        int rc = acceleration(p, x, y, vx, vy, tau1, tau2, &ax1, &ay1);
-        double vx2 = vx + 0.5 * h * ax1, vy2 = vy + 0.5 * h * ay1;
-        if (!rc) rc = acceleration(p, x + 0.5 * h * vx, y + 0.5 * h * vy, vx2, vy2, tau1, tau2, &ax2, &ay2);
-        double vx3 = vx + 0.5 * h * ax2, vy3 = vy + 0.5 * h * ay2;
-        if (!rc) rc = acceleration(p, x + 0.5 * h * vx2, y + 0.5 * h * vy2, vx3, vy3, tau1, tau2, &ax3, &ay3);
-        double vx4 = vx + h * ax3, vy4 = vy + h * ay3;
-        if (!rc) rc = acceleration(p, x + h * vx3, y + h * vy3, vx4, vy4, tau1, tau2, &ax4, &ay4);
-        if (rc)
-            return model_fail(m, fmi2Discard, "t = %.6g s: an intermediate state is out of reach (%s)", t,
-                              robot_error_text(rc));
-        x += h / 6.0 * (vx + 2.0 * vx2 + 2.0 * vx3 + vx4);
-        y += h / 6.0 * (vy + 2.0 * vy2 + 2.0 * vy3 + vy4);
-        vx += h / 6.0 * (ax1 + 2.0 * ax2 + 2.0 * ax3 + ax4);
-        vy += h / 6.0 * (ay1 + 2.0 * ay2 + 2.0 * ay3 + ay4);
-    }
-    if (!(isfinite(x) && isfinite(y) && isfinite(vx) && isfinite(vy)))
+    double state[4] = {p->x, p->y, p->vx, p->vy};
+    int rc = robot_plant_step(&p->params, state, m->r[VR_tau1], m->r[VR_tau2], dt, p->substeps);
+    if (rc == ROBOT_STATE_NOT_FINITE)
         return model_fail(m, fmi2Discard, "t = %.6g s: the plant state became non-finite", t);
-    p->x = x;
-    p->y = y;
-    p->vx = vx;
-    p->vy = vy;
+    if (rc)
+        return model_fail(m, fmi2Discard, "t = %.6g s: an intermediate state is out of reach (%s)", t,
+                          robot_error_text(rc));
+    p->x = state[0], p->y = state[1], p->vx = state[2], p->vy = state[3];
     return publish(m);
 }
 
@@ -159,7 +126,8 @@ fmi2Status model_get_derivatives(ModelInstance *m, double *dx)
     if (!(isfinite(m->r[VR_tau1]) && isfinite(m->r[VR_tau2])))
         return model_fail(m, fmi2Error, "t = %.6g s: input torques (%g, %g) N.m are not finite", m->status->time,
                           m->r[VR_tau1], m->r[VR_tau2]);
-    int rc = acceleration(p, p->x, p->y, p->vx, p->vy, m->r[VR_tau1], m->r[VR_tau2], &ax, &ay);
+    int rc = robot_plant_acceleration(&p->params, p->x, p->y, p->vx, p->vy, m->r[VR_tau1], m->r[VR_tau2], &ax,
+                                      &ay);
     if (rc)
         return model_fail(m, fmi2Error, "t = %.6g s: TCP (%.6g, %.6g) m: %s", m->status->time, p->x, p->y,
                           robot_error_text(rc));

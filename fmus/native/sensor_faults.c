@@ -83,7 +83,8 @@ int faults_measure(MeasurementFaults *f, double t, double q[2])
     int j = f->joint - 1, acted = 0;
     double reading = q[j];
     if (fault_on(f->jump_at, t)) reading = reading + f->jump_size, acted = 1;
-    if (fault_on(f->noise_after, t)) reading = reading + f->noise_std * faults_standard_normal(f->noise_seed, k), acted = 1;
+    if (fault_on(f->noise_after, t))
+        reading = reading + f->noise_std * faults_standard_normal(f->noise_seed, k), acted = 1;
     if (fault_on(f->stuck_after, t)) {
         if (!f->has_stuck) f->has_stuck = 1, f->stuck_value = reading;
         reading = f->stuck_value, acted = 1;

@@ -7,22 +7,22 @@
  * them, the monitor checks each joint's reading against its rate (a set-membership
  * observer) and carries a faulty joint on by its rate, and the identified geometry's forward
  * kinematics gives (x, y, vx, vy). Between instants the monitor takes the rates. The
- * monitor is monitor.c, the fault injection sensor_faults.c; this file is the estimator, its
- * sample clock and the FMU.
+ * monitor is monitor.c, the fault injection sensor_faults.c, the sample clock sampling.c;
+ * this file is the estimator and the FMU.
  */
 #include <math.h>
 
 #include "model.h"
 #include "monitor.h"
 #include "robot5r.h"
+#include "sampling.h"
 #include "sensor_faults.h"
 
-#define SAMPLE_TOLERANCE 1e-7   /* sampling.py RELATIVE_TOLERANCE */
 #define PI 3.141592653589793
 
 typedef struct {
     RobotParameters geometry;   /* the identified geometry the estimate believes in */
-    double period, tolerance;   /* the sample clock */
+    SampleClock clock;
     PlausibilityMonitor monitor;
     MeasurementFaults faults;
 } Estimator;
@@ -58,28 +58,6 @@ static int state_from_joints(const Estimator *e, const double joints[4], double 
 
 /* ---- the slave (fmu_tcp_estimator.py) --------------------------------------------------- */
 
-/* SampleClock.is_instant (offset 0): whether the step [t, t + step] starts on a sample
- * instant; -1 after model_fail if it would pass one strictly inside it. */
-static int sample_instant(ModelInstance *m, double t, double step, int *on_instant)
-{
-    const Estimator *e = estimator_of(m);
-    long long k_next = 0;
-    *on_instant = 0;
-    if (!(t < -e->tolerance)) {
-        double k = nearbyint(t / e->period);
-        *on_instant = fabs(t - (0.0 + k * e->period)) <= e->tolerance;
-        k_next = *on_instant ? (long long)k + 1 : (long long)floor(t / e->period) + 1;
-    }
-    double instant = 0.0 + (double)k_next * e->period;
-    if (instant < t + step - e->tolerance) {
-        model_fail(m, fmi2Discard, "t = %.6g s: the communication step %.9g s from t = %.9g s passes the sample "
-                   "instant %.9g s: use a step that divides sample_period = %.9g s (and the offset 0 s)", t, step, t,
-                   instant, e->period);
-        return -1;
-    }
-    return 0;
-}
-
 /* _build: the estimator, the fault injection and the monitor from the parameters. */
 static fmi2Status build(ModelInstance *m)
 {
@@ -102,8 +80,7 @@ static fmi2Status build(ModelInstance *m)
     if (i[VR_counts_per_revolution] < 0)
         return model_fail(m, fmi2Error, "counts_per_revolution must be >= 0, got %d", i[VR_counts_per_revolution]);
     char error[FAULTS_ERROR_SIZE > MONITOR_ERROR_SIZE ? FAULTS_ERROR_SIZE : MONITOR_ERROR_SIZE];
-    Estimator fresh = {.geometry = geometry, .period = r[VR_sample_period],
-                       .tolerance = SAMPLE_TOLERANCE * r[VR_sample_period]};
+    Estimator fresh = {.geometry = geometry, .clock = sample_clock(r[VR_sample_period], 0.0)};
     if (faults_init(&fresh.faults, r[VR_fault_stuck_after], i[VR_fault_drop_every], i[VR_fault_joint],
                     r[VR_fault_jump_at], r[VR_fault_jump_size], r[VR_fault_noise_after], r[VR_fault_noise_std],
                     i[VR_fault_noise_seed], error))
@@ -141,8 +118,12 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h)
     PlausibilityMonitor *mon = &e->monitor;
     double *r = m->r;
     const double rates[2] = {r[VR_dq1], r[VR_dq2]};
-    int on_instant;
-    if (sample_instant(m, t, h, &on_instant)) return fmi2Discard;
+    double next;
+    int on_instant = sample_clock_is_instant(&e->clock, t, h, &next);
+    if (on_instant < 0)
+        return model_fail(m, fmi2Discard, "t = %.6g s: the communication step %.9g s from t = %.9g s passes the "
+                          "sample instant %.9g s: use a step that divides sample_period = %.9g s (and the offset "
+                          "0 s)", t, h, t, next, e->clock.period);
     if (!on_instant) {
         monitor_rate_sample(mon, t, rates);   /* the rates between readings */
         return fmi2OK;

@@ -1,7 +1,8 @@
 """Closed loops with the native FMUs (``fmu_kind="native"``), the others pythonfmu.
 
 The paper's table does not move: the native plant, reference and estimator reproduce the
-pythonfmu run's figures to every printed digit. A stuck encoder is still detected by the
+pythonfmu run's figures to every printed digit, with RMPC-T (its controller pythonfmu) and
+with CTC (every block native). A stuck encoder is still detected by the
 native estimator's monitor and ends in a controlled stop inside X, with an MPC and with CTC.
 """
 
@@ -23,23 +24,27 @@ def native_scenario(project_fmus, log=None):
 def test_native_components_are_named_in_the_log(project_fmus):
     lines = []
     scenario = native_scenario(project_fmus, lines.append)
-    assert "native FMUs: Plant5R, Reference, TcpEstimator; pythonfmu (no native build): " in lines[0], lines
+    assert lines[0] == ("native FMUs: Ctc, Plant5R, Reference, TcpEstimator; "
+                        "pythonfmu (no native build): Rmpc, RmpcT, RmpcTDC"), lines
     paths = {name: str(c.fmu) for name, c in scenario.components.items()}
     assert paths["plant"].endswith("native/Plant5R.fmu") and paths["reference"].endswith("native/Reference.fmu")
     assert paths["estimator"].endswith("native/TcpEstimator.fmu")
     assert not paths["controller"].endswith("native/RmpcT.fmu")
 
 
-def test_paper_figures_with_native_fmus_equal_the_pythonfmu_ones(project_fmus, closed_loop):
+@pytest.mark.parametrize("variant", ["rmpct", "ctc"])
+def test_paper_figures_with_native_fmus_equal_the_pythonfmu_ones(project_fmus, closed_loop, variant):
+    """RMPC-T with its controller pythonfmu and the other blocks native; CTC all native."""
     from fmus.runtime.control.design_data import load_design
 
     design = load_design(project_fmus / "design.json")
-    native = simulate(native_scenario(project_fmus), variant="rmpct")
-    figures = [summarise_run(run, design, controller="rmpct", settings={}) for run in (closed_loop, native)]
+    python = closed_loop if variant == "rmpct" else simulate(paper_scenario(project_fmus), variant=variant)
+    native = simulate(native_scenario(project_fmus), variant=variant)
+    figures = [summarise_run(run, design, controller=variant, settings={}) for run in (python, native)]
     for key in ("mse", "mse_estimated", "max_error"):
         assert f"{figures[0][key]:.3e}" == f"{figures[1][key]:.3e}", key
     assert figures[1]["violations"] == figures[0]["violations"]
-    drift = np.max(np.abs(native.column("plant.x") - closed_loop.column("plant.x")))
+    drift = np.max(np.abs(native.column("plant.x") - python.column("plant.x")))
     assert 0.0 <= drift <= 1e-10, f"the native loop drifts {drift:.3g} m from the pythonfmu loop"
 
 

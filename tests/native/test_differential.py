@@ -1,9 +1,11 @@
 """Native vs pythonfmu FMUs, step by step through FMI, on inputs recorded from a closed loop.
 
 Both kinds of a block are instantiated with the same parameters and fed the same inputs at
-every communication point of the paper's 6 s RMPC-T run (the torques the controller sent
-the plant); every output is compared after every step. The Python slaves are the
-reference the C implementation is held to.
+every communication point of a closed-loop run (the paper's 6 s RMPC-T run for the plant,
+the reference and the estimator; the CTC runs for Ctc, under Gauss-Seidel at 10 ms and in
+the Jacobi-ready configuration at 1 ms with its 2 ms loop delay), faults injected on top;
+every output is compared after every step, and a failed step must fail at the same step.
+The Python slaves are the reference the C implementation is held to.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fmus.runtime.reference import preview_names
 from orchestrator.fmu import FMUError
 from orchestrator.scenario import model_description
 from robot_cosim.system import default_scenario, read_scenario
@@ -198,3 +201,88 @@ def test_estimator_refuses_a_step_across_its_sample_instant_like_the_python_one(
     python = replay(project_fmus, "TcpEstimator", tmp_path, {}, inputs, "python", step=0.015)
     native = replay(native_fmus, "TcpEstimator", tmp_path, {}, inputs, "native", step=0.015)
     assert python[-1, -1] == native[-1, -1] == 0  # the first step, 15 ms from 0, passes the instant at 10 ms
+
+
+# ---- Ctc: the controllers' shared part (sampling, delay prediction, stop, linearisation) and the law
+
+CONTROLLER_INPUTS = ("x_hat", "y_hat", "vx_hat", "vy_hat", *preview_names(), "fault_time")
+
+
+@pytest.fixture(scope="module")
+def ctc_loops(project_fmus):
+    """The paper's CTC run (10 ms, Gauss-Seidel) and the first 2 s of its Jacobi-ready run (1 ms, 2 ms delay)."""
+    from orchestrator.master import simulate
+
+    paper = read_scenario(default_scenario(), project_fmus)
+    jacobi = read_scenario(default_scenario(), project_fmus, stop_time=2.0, master="jacobi")
+    return {"paper": (paper, simulate(paper, variant="ctc", record_inputs=True)),
+            "jacobi": (jacobi, simulate(jacobi, variant="ctc", record_inputs=True))}
+
+
+def controller_inputs_of(run) -> dict[str, np.ndarray]:
+    return {name: run.column(f"controller.{name}").copy() for name in CONTROLLER_INPUTS}
+
+
+def assert_controllers_agree(python: np.ndarray, native: np.ndarray, names: list[str]) -> None:
+    """Every output but the wall time within 1e-12 of its largest magnitude; the counts exactly."""
+    assert python.shape == native.shape, (python.shape, native.shape)
+    keep = [i for i, n in enumerate(names) if n not in ("compute_time", "solve_time")] + [len(names)]
+    scale = np.maximum(np.max(np.abs(python[:, keep]), axis=0), 1e-300)
+    error = np.max(np.abs(native[:, keep] - python[:, keep]), axis=0) / scale
+    labels = [(names + ["failed step"])[i] for i in keep]
+    assert np.all(error <= 1e-12), {n: e for n, e in zip(labels, error) if e > 1e-12}
+    exact = [i for i, n in enumerate(names) if n in ("saturation_count", "stopping", "sample_count")] + [len(names)]
+    np.testing.assert_array_equal(native[:, exact], python[:, exact])
+
+
+CTC_CASES = {
+    "paper": ("paper", "ctc", {}, None),
+    "no feedforward": ("paper", "ctc-nff", {}, None),
+    "saturated": ("paper", "ctc", {"tau_max": 0.6}, None),
+    "stop and hold": ("paper", "ctc", {}, (2.37, 2.36)),
+    "broken fault signal": ("paper", "ctc", {"hold_after": 0.05}, (4.2, np.nan)),
+    "jacobi-ready": ("jacobi", "ctc", {}, None),
+    "jacobi-ready stop": ("jacobi", "ctc", {}, (1.303, 1.3)),
+}
+
+
+@pytest.mark.parametrize("case", list(CTC_CASES))
+def test_ctc_agrees_to_1e_12_on_a_closed_loop_s_inputs(project_fmus, native_fmus, ctc_loops, tmp_path, case):
+    which, variant, overrides, fault = CTC_CASES[case]
+    scenario, run = ctc_loops[which]
+    parameters = {**scenario.with_variant(variant).components["controller"].parameters, **overrides}
+    inputs = controller_inputs_of(run)
+    if fault is not None:  # the estimator reports a fault from then on
+        since, value = fault
+        inputs["fault_time"][run.time >= since - 1e-9] = value
+    step = scenario.step_size
+    python = replay(project_fmus, "Ctc", tmp_path, parameters, inputs, "python", step=step)
+    native = replay(native_fmus, "Ctc", tmp_path, parameters, inputs, "native", step=step)
+    names = outputs_of(project_fmus / "Ctc.fmu")
+    assert python[-1, -1] == -1 and len(python) == len(run.time) + 1, "the replay did not run to the end"
+    assert_controllers_agree(python, native, names)
+    column = {n: python[:, i] for i, n in enumerate(names)}
+    if fault is not None:
+        assert set(column["stopping"]) == {0, 1, 2}, "the stop did not reach the hold: not all of it is compared"
+    if case == "saturated":
+        assert column["saturation_count"][-1] > 10
+    if which == "jacobi":
+        assert column["loop_delay"][-1] == pytest.approx(0.002)
+        assert np.any(column["x_pred"][1:] != inputs["x_hat"]), "no prediction over the delay"
+
+
+@pytest.mark.parametrize("parameters, words", [
+    ({"actuation_delay": 0.005}, ["the loop delay 5 ms (measurement_delay + actuation_delay) has no design"]),
+    ({"sample_period": 0.02}, ["sample_period = 0.02 s differs from the design's Ts = 0.01 s"]),
+    ({"model_l1": -0.1}, ["robot parameter l1 must be positive"]),
+    ({"stop_kd": 0.0}, ["stop_kd = 0", "must be > 0 (the stop's gains)"]),
+    ({"kp": -1.0}, ["CTC gains must be positive"]),
+    ({"hold_kp": -1.0}, ["hold_kp = -1", "must be a finite value >= 0"]),
+    ({"tau_max": 0.0}, ["tau_max must be positive"]),
+])
+def test_ctc_refuses_bad_parameters_like_the_python_one(project_fmus, native_fmus, tmp_path, parameters, words):
+    for folder in (project_fmus, native_fmus):
+        with pytest.raises(FMUError) as info:
+            with fmu_instance(folder, "Ctc", tmp_path, parameters, name=folder.name):
+                pass
+        assert info.value.status >= 3 and all(w in str(info.value) for w in words), str(info.value)

@@ -12,7 +12,6 @@ import zipfile
 import numpy as np
 from fmpy import read_model_description
 
-from fmus.builder.native_fmu import NATIVE_MODELS
 from fmus.runtime.control.design_data import load_design
 from orchestrator.master import simulate
 from orchestrator.ssp import read_ssp
@@ -25,11 +24,12 @@ def test_native_export_runs_its_whole_stop_time_in_libcosim(project_fmus, tmp_pa
     proc = run_cli("export", "--fmu-dir", str(project_fmus), "--no-build", "--fmu-kind", "native", "-c", "rmpct",
                    "--out", str(out))
     assert proc.returncode == 0, proc.stderr
-    assert "native FMUs: Plant5R, Reference, TcpEstimator;" in proc.stdout
+    assert "native FMUs: Ctc, Plant5R, Reference, TcpEstimator;" in proc.stdout
+    blocks = ("Plant5R", "Reference", "TcpEstimator")
     with zipfile.ZipFile(out / "rmpct.ssp") as ssp:
-        for name in NATIVE_MODELS:
+        for name in blocks:
             ssp.extract(f"resources/{name}.fmu", tmp_path / "inside")
-    for name in NATIVE_MODELS:
+    for name in blocks:
         for fmu in (out / f"{name}.fmu", tmp_path / "inside" / "resources" / f"{name}.fmu"):
             assert "native C" in read_model_description(str(fmu)).generationTool, fmu
     assert "native C" not in read_model_description(str(out / "RmpcT.fmu")).generationTool

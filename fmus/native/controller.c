@@ -1,0 +1,261 @@
+/* What every native controller shares (controller.h); a mirror of
+ * fmus/runtime/controller_slave.py, control/delay.py, control/stop.py and
+ * control/linearisation.py, operation for operation. */
+#include "controller.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <time.h>
+
+#include "robot_plant.h"
+
+#define PREVIEW_POINTS 4
+
+_Static_assert(VR_ay_ref_3 == VR_x_ref_0 + 6 * PREVIEW_POINTS - 1,
+               "the preview inputs are consecutive, quantity by quantity");
+
+static double monotonic_seconds(void)
+{
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    return (double)now.tv_sec + 1e-9 * (double)now.tv_nsec;
+}
+
+/* ---- build ----------------------------------------------------------------------------- */
+
+/* identified_model: the model_* parameters (finite, lengths positive, inertias non-negative). */
+static fmi2Status identified_model(ModelInstance *m, RobotParameters *model)
+{
+    static const fmi2ValueReference vrs[ROBOT_PARAMETER_COUNT] = {
+        VR_model_a1x, VR_model_a1y, VR_model_a2x, VR_model_a2y, VR_model_L1, VR_model_L2, VR_model_l1,
+        VR_model_l2, VR_model_m_c, VR_model_m_L1, VR_model_m_L2, VR_model_m_l1, VR_model_m_l2, VR_model_I_L1,
+        VR_model_I_L2, VR_model_I_l1, VR_model_I_l2, VR_model_I_c, VR_model_g,
+    };
+    double values[ROBOT_PARAMETER_COUNT];
+    if (model_require_finite(m, vrs, ROBOT_PARAMETER_COUNT, "parameter", fmi2Error)) return fmi2Error;
+    for (int k = 0; k < ROBOT_PARAMETER_COUNT; k++) values[k] = m->r[vrs[k]];
+    robot_parameters_from_array(model, values);
+    int bad = robot_check_parameters(model);
+    if (bad >= 0)
+        return model_fail(m, fmi2Error, "robot parameter %s must be %s, got %g", ROBOT_PARAMETER_NAMES[bad],
+                          bad < 8 ? "positive" : "non-negative", values[bad]);
+    return fmi2OK;
+}
+
+/* delay_samples: how many past torques act within the delay. */
+static int delay_samples(double delay, double period)
+{
+    if (delay <= 0.0) return 0;
+    double n = ceil(delay / period - 1e-9);
+    return n > 1.0 ? (int)n : 1;
+}
+
+static fmi2Status build_timing(ModelInstance *m, Controller *c)
+{
+    static const fmi2ValueReference timing[] = {VR_sample_period, VR_measurement_delay, VR_actuation_delay};
+    const double *r = m->r;
+    if (model_require_finite(m, timing, 3, "parameter", fmi2Error)) return fmi2Error;
+    double period = r[VR_sample_period], d_m = r[VR_measurement_delay], d_a = r[VR_actuation_delay];
+    if (fabs(period - DESIGN_TS) > 1e-9 * DESIGN_TS)
+        return model_fail(m, fmi2Error, "sample_period = %.9g s differs from the design's Ts = %.9g s (the MPC's "
+                          "model and sets are made for Ts)", period, DESIGN_TS);
+    if (identified_model(m, &c->model) != fmi2OK) return fmi2Error;
+    if (!(d_m >= 0.0))
+        return model_fail(m, fmi2Error, "measurement_delay = %g must be a non-negative time [s]", d_m);
+    if (!(d_a >= 0.0)) return model_fail(m, fmi2Error, "actuation_delay = %g must be a non-negative time [s]", d_a);
+    double delay = d_m + d_a;
+    int n = delay_samples(delay, period);
+    if (n > MAX_DELAY_SAMPLES)
+        return model_fail(m, fmi2Error, "a loop delay of %g s spans %d samples; at most %d are provided", delay, n,
+                          MAX_DELAY_SAMPLES);
+    c->delay = delay, c->segments = n, c->pose_checked = 0;
+    for (int i = n, s = 0; i > 0; i--, s++) {   /* oldest torque first */
+        double rest = delay - (double)i * period;
+        c->segment_duration[s] = delay - (double)(i - 1) * period - (rest > 0.0 ? rest : 0.0);
+        c->segment_index[s] = n - i;
+        c->history[s][0] = c->history[s][1] = 0.0;
+    }
+    c->clock = sample_clock(period, d_m);
+    static const double designed[DESIGNED_LOOP_DELAY_COUNT] = DESIGNED_LOOP_DELAYS;
+    int found = 0;
+    for (int k = 0; k < DESIGNED_LOOP_DELAY_COUNT; k++) found |= fabs(delay - designed[k]) <= DESIGN_DELAY_TOLERANCE;
+    if (!found) {
+        char made[256] = "";
+        for (int k = 0, used = 0; k < DESIGNED_LOOP_DELAY_COUNT && used < (int)sizeof made; k++)
+            used += snprintf(made + used, sizeof made - (size_t)used, "%s%g ms", k ? ", " : "", designed[k] * 1000.0);
+        return model_fail(m, fmi2Error, "the loop delay %.6g ms (measurement_delay + actuation_delay) has no "
+                          "design: design.json is made for %s; add %.9g to [delay] loop_delays of a design "
+                          "configuration (delays up to Ts) and rebuild (python -m fmus build --design-config FILE)",
+                          delay * 1000.0, made, delay);
+    }
+    m->r[VR_loop_delay] = delay;
+    return fmi2OK;
+}
+
+static fmi2Status build_stop(ModelInstance *m, Controller *c)
+{
+    static const fmi2ValueReference vrs[] = {VR_stop_deceleration, VR_hold_kp, VR_hold_kd, VR_hold_after};
+    static const int open_below[] = {1, 0, 1, 0};   /* > 0, or >= 0 */
+    for (int k = 0; k < 4; k++) {
+        double value = m->r[vrs[k]];
+        if (!(isfinite(value) && (open_below[k] ? value > 0.0 : value >= 0.0)))
+            return model_fail(m, fmi2Error, "%s = %g must be a finite value %s 0", VARIABLE_NAMES[vrs[k]], value,
+                              open_below[k] ? ">" : ">=");
+    }
+    c->deceleration = m->r[VR_stop_deceleration], c->hold_kp = m->r[VR_hold_kp];
+    c->hold_kd = m->r[VR_hold_kd], c->hold_after = m->r[VR_hold_after];
+    c->stop_active = c->has_hold_point = 0;
+    return fmi2OK;
+}
+
+fmi2Status controller_build(ModelInstance *m, Controller *c)
+{
+    static const fmi2ValueReference tau_max[] = {VR_tau_max};
+    if (build_timing(m, c) != fmi2OK) return fmi2Error;
+    if (model_require_finite(m, tau_max, 1, "parameter", fmi2Error)) return fmi2Error;
+    if (!(m->r[VR_tau_max] > 0.0))
+        return model_fail(m, fmi2Error, "tau_max must be positive, got %g", m->r[VR_tau_max]);
+    c->tau_max = m->r[VR_tau_max];
+    return build_stop(m, c);
+}
+
+/* ---- the controlled stop (ControlledStop) ----------------------------------------------- */
+
+static double braking_time(const Controller *c)
+{
+    return hypot(c->stop_start_state[2], c->stop_start_state[3]) / c->deceleration;
+}
+
+static void stop_point(const Controller *c, double *px, double *py)
+{
+    double t_b = braking_time(c);
+    *px = c->stop_start_state[0] + 0.5 * c->stop_start_state[2] * t_b;
+    *py = c->stop_start_state[1] + 0.5 * c->stop_start_state[3] * t_b;
+}
+
+/* ControlledStop.sample: the braking reference (x, y, vx, vy, ax, ay) at t. */
+static void stop_sample(const Controller *c, double t, double ref[6])
+{
+    const double *s = c->stop_start_state;
+    double x = s[0], y = s[1], vx = s[2], vy = s[3];
+    double speed = hypot(vx, vy), since = t - c->stop_start_time;
+    double tau = since > 0.0 ? since : 0.0, t_b = speed / c->deceleration;
+    if (tau >= t_b || speed == 0.0) {
+        stop_point(c, &ref[0], &ref[1]);
+        ref[2] = ref[3] = ref[4] = ref[5] = 0.0;
+        return;
+    }
+    double ax = -c->deceleration * vx / speed, ay = -c->deceleration * vy / speed;
+    ref[0] = x + vx * tau + 0.5 * ax * tau * tau, ref[1] = y + vy * tau + 0.5 * ay * tau * tau;
+    ref[2] = vx + ax * tau, ref[3] = vy + ay * tau, ref[4] = ax, ref[5] = ay;
+}
+
+fmi2Status controller_reference(ModelInstance *m, Controller *c, double t, const double x[4], double ref[6])
+{
+    if (!c->stop_active) {
+        if (m->r[VR_fault_time] < 0.0) {   /* a NaN fault time (a broken fault signal) stops the robot too */
+            fmi2ValueReference preview[6 * PREVIEW_POINTS];
+            for (int k = 0; k < 6 * PREVIEW_POINTS; k++) preview[k] = (fmi2ValueReference)(VR_x_ref_0 + k);
+            if (model_require_finite(m, preview, 6 * PREVIEW_POINTS, "input", fmi2Discard)) return fmi2Discard;
+            for (int q = 0; q < 6; q++) ref[q] = m->r[VR_x_ref_0 + q * PREVIEW_POINTS];
+            return fmi2OK;
+        }
+        c->stop_active = 1, c->stop_start_time = t;
+        for (int k = 0; k < 4; k++) c->stop_start_state[k] = x[k];
+        m->i[VR_stopping] = STOP_BRAKING, m->r[VR_stop_time] = t;
+        double px, py;
+        stop_point(c, &px, &py);
+        model_log(m, fmi2OK, "t = %.6g s: sensor fault (detected at t = %.6g s); controlled stop at (%.4f, %.4f) m "
+                  "in %.3f s", t, m->r[VR_fault_time], px, py, braking_time(c));
+    }
+    stop_sample(c, t, ref);
+    return fmi2OK;
+}
+
+/* ---- the step (ControllerSlave.step) ---------------------------------------------------- */
+
+fmi2Status controller_apply_torque(ModelInstance *m, Controller *c, const double x[4], double ux, double uy)
+{
+    double tau1, tau2;
+    int rc = robot_inverse_dynamics(&c->model, x[0], x[1], x[2], x[3], ux, uy, ROBOT_ELBOWS_OUT, &tau1, &tau2);
+    if (rc)
+        return model_fail(m, fmi2Discard, "t = %.6g s: TCP (%.6g, %.6g) m: %s", m->status->time, x[0], x[1],
+                          robot_error_text(rc));
+    double limit = c->tau_max;
+    int clipped = fabs(tau1) > limit || fabs(tau2) > limit;
+    if (clipped) {
+        tau1 = tau1 < limit ? tau1 : limit, tau1 = tau1 > -limit ? tau1 : -limit;
+        tau2 = tau2 < limit ? tau2 : limit, tau2 = tau2 > -limit ? tau2 : -limit;
+    }
+    if (!(isfinite(tau1) && isfinite(tau2)))
+        return model_fail(m, fmi2Discard, "t = %.6g s: torque command (%g, %g) is not finite", m->status->time, tau1,
+                          tau2);
+    m->r[VR_tau1] = tau1, m->r[VR_tau2] = tau2, m->r[VR_u_x] = ux, m->r[VR_u_y] = uy;
+    m->i[VR_saturation_count] += clipped;
+    m->r[VR_compute_time] = monotonic_seconds() - c->started;
+    return fmi2OK;
+}
+
+/* DelayPrediction.predict: the estimate carried over the loop delay (itself without delay). */
+static fmi2Status predict(ModelInstance *m, Controller *c, double x[4])
+{
+    if (c->segments == 0) return fmi2OK;
+    if (!c->pose_checked) {   /* RobotPlant's constructor */
+        double serial, parallel;
+        int rc = robot_check_pose(&c->model, x[0], x[1], &serial, &parallel);
+        if (rc)
+            return model_fail(m, fmi2Discard, "t = %.6g s: the prediction's start (%.6g, %.6g) m: %s",
+                              m->status->time, x[0], x[1], rc >= ROBOT_NEAR_SERIAL_SINGULARITY ?
+                              "at a singularity" : robot_error_text(rc));
+        c->pose_checked = 1;
+    }
+    for (int s = 0; s < c->segments; s++) {
+        const double *tau = c->history[c->segment_index[s]];
+        int rc = robot_plant_step(&c->model, x, tau[0], tau[1], c->segment_duration[s], 1);
+        if (rc)
+            return model_fail(m, fmi2Discard, "t = %.6g s: the prediction over the loop delay: %s", m->status->time,
+                              rc == ROBOT_STATE_NOT_FINITE ? "the state became non-finite" : robot_error_text(rc));
+    }
+    return fmi2OK;
+}
+
+static void record(Controller *c, double tau1, double tau2)
+{
+    if (c->segments == 0) return;
+    for (int s = 0; s + 1 < c->segments; s++) c->history[s][0] = c->history[s + 1][0], c->history[s][1] =
+        c->history[s + 1][1];
+    c->history[c->segments - 1][0] = tau1, c->history[c->segments - 1][1] = tau2;
+}
+
+fmi2Status controller_step(ModelInstance *m, Controller *c, double t, double h, ControlStep law)
+{
+    static const fmi2ValueReference state[4] = {VR_x_hat, VR_y_hat, VR_vx_hat, VR_vy_hat};
+    double next;
+    int on_instant = sample_clock_is_instant(&c->clock, t, h, &next);
+    if (on_instant < 0)
+        return model_fail(m, fmi2Discard, "t = %.6g s: the communication step %.9g s from t = %.9g s passes the "
+                          "sample instant %.9g s: use a step that divides sample_period = %.9g s (and the offset "
+                          "%.9g s)", t, h, t, next, c->clock.period, c->clock.offset);
+    if (!on_instant) return fmi2OK;
+    c->started = monotonic_seconds();
+    if (model_require_finite(m, state, 4, "input", fmi2Discard)) return fmi2Discard;
+    double x[4] = {m->r[VR_x_hat], m->r[VR_y_hat], m->r[VR_vx_hat], m->r[VR_vy_hat]};
+    if (predict(m, c, x) != fmi2OK) return fmi2Discard;
+    m->r[VR_x_pred] = x[0], m->r[VR_y_pred] = x[1], m->r[VR_vx_pred] = x[2], m->r[VR_vy_pred] = x[3];
+    m->i[VR_sample_count] += 1;
+    double apply_time = m->r[VR_application_time] = t + m->r[VR_actuation_delay];
+    fmi2Status status;
+    /* hold_still: the standstill hold once the stop has reached it */
+    if (c->stop_active && apply_time - c->stop_start_time >= braking_time(c) + c->hold_after - 1e-9) {
+        if (!c->has_hold_point) c->has_hold_point = 1, c->hold_point[0] = x[0], c->hold_point[1] = x[1];
+        double ux = c->hold_kp * (c->hold_point[0] - x[0]) - c->hold_kd * x[2];
+        double uy = c->hold_kp * (c->hold_point[1] - x[1]) - c->hold_kd * x[3];
+        m->i[VR_stopping] = STOP_HOLDING;
+        status = controller_apply_torque(m, c, x, ux, uy);
+    } else {
+        status = law(m, c, apply_time, x);
+    }
+    if (status != fmi2OK) return status;
+    record(c, m->r[VR_tau1], m->r[VR_tau2]);
+    return fmi2OK;
+}

@@ -1,0 +1,70 @@
+/* Native Ctc: computed torque control, a mirror of fmus/runtime/control/ctc.py and its slave
+ * (fmus/runtime/slaves/fmu_ctc.py), over the controllers' shared part (controller.c).
+ *
+ * u = a_ff + Kd (v_r - v) + Kp (r - p) per axis on the state predicted at the application
+ * instant and the first point of the reference (the braking reference after a sensor fault,
+ * then with the stop's gains and the feedforward on), feedback-linearised into torques.
+ */
+#include <math.h>
+
+#include "controller.h"
+
+typedef struct {
+    Controller controller;
+    double kp, kd, stop_kp, stop_kd;
+    int feedforward;
+} Ctc;
+
+const size_t MODEL_STATE_SIZE = sizeof(Ctc);
+
+static Ctc *ctc_of(ModelInstance *m) { return (Ctc *)m->state; }
+
+/* ComputedTorqueController.virtual_input. */
+static void virtual_input(double kp, double kd, int feedforward, const double x[4], const double ref[6], double *ux,
+                          double *uy)
+{
+    double ff = feedforward ? 1.0 : 0.0;
+    *ux = ff * ref[4] + kd * (ref[2] - x[2]) + kp * (ref[0] - x[0]);
+    *uy = ff * ref[5] + kd * (ref[3] - x[3]) + kp * (ref[1] - x[1]);
+}
+
+static fmi2Status control_step(ModelInstance *m, Controller *c, double apply_time, const double x[4])
+{
+    const Ctc *ctc = ctc_of(m);
+    double ref[6], ux, uy;
+    fmi2Status status = controller_reference(m, c, apply_time, x, ref);
+    if (status != fmi2OK) return status;
+    if (c->stop_active) virtual_input(ctc->stop_kp, ctc->stop_kd, 1, x, ref, &ux, &uy);
+    else virtual_input(ctc->kp, ctc->kd, ctc->feedforward, x, ref, &ux, &uy);
+    return controller_apply_torque(m, c, x, ux, uy);
+}
+
+fmi2Status model_enter_initialization(ModelInstance *m)
+{
+    (void)m;
+    return fmi2OK;
+}
+
+/* ControllerSlave.exit_initialization_mode and Ctc.build_controller. */
+fmi2Status model_exit_initialization(ModelInstance *m)
+{
+    static const fmi2ValueReference gains[] = {VR_kp, VR_kd, VR_stop_kp, VR_stop_kd};
+    Ctc *ctc = ctc_of(m);
+    const double *r = m->r;
+    if (controller_build(m, &ctc->controller) != fmi2OK) return fmi2Error;
+    if (model_require_finite(m, gains, 4, "parameter", fmi2Error)) return fmi2Error;
+    if (!(r[VR_stop_kp] > 0.0))
+        return model_fail(m, fmi2Error, "stop_kp = %g must be > 0 (the stop's gains)", r[VR_stop_kp]);
+    if (!(r[VR_stop_kd] > 0.0))
+        return model_fail(m, fmi2Error, "stop_kd = %g must be > 0 (the stop's gains)", r[VR_stop_kd]);
+    if (!(r[VR_kp] > 0.0 && r[VR_kd] > 0.0))
+        return model_fail(m, fmi2Error, "CTC gains must be positive, got kp = %g, kd = %g", r[VR_kp], r[VR_kd]);
+    ctc->kp = r[VR_kp], ctc->kd = r[VR_kd], ctc->stop_kp = r[VR_stop_kp], ctc->stop_kd = r[VR_stop_kd];
+    ctc->feedforward = m->i[VR_feedforward] != 0;
+    return fmi2OK;
+}
+
+fmi2Status model_do_step(ModelInstance *m, double t, double h)
+{
+    return controller_step(m, &ctc_of(m)->controller, t, h, control_step);
+}

@@ -1,0 +1,25 @@
+/* Sample instants of a sampled-data block (sampling.h); a mirror of fmus/runtime/sampling.py. */
+#include "sampling.h"
+
+#include <math.h>
+
+SampleClock sample_clock(double period, double offset)
+{
+    const SampleClock clock = {period, offset, SAMPLE_RELATIVE_TOLERANCE * period};
+    return clock;
+}
+
+int sample_clock_is_instant(const SampleClock *clock, double t, double step, double *next)
+{
+    int on_instant = 0;
+    long long k_next = 0;
+    if (!(t < clock->offset - clock->tolerance)) {
+        double k = nearbyint((t - clock->offset) / clock->period);   /* round half to even, as Python's round */
+        on_instant = fabs(t - (clock->offset + k * clock->period)) <= clock->tolerance;
+        k_next = on_instant ? (long long)k + 1 : (long long)floor((t - clock->offset) / clock->period) + 1;
+    }
+    double instant = clock->offset + (double)k_next * clock->period;
+    *next = instant;
+    if (instant < t + step - clock->tolerance) return -1;
+    return on_instant;
+}

@@ -1,0 +1,22 @@
+/* Sample instants of a sampled-data block: a mirror of fmus/runtime/sampling.py.
+ *
+ * The block computes at t = offset + k period and holds its outputs in between; a step
+ * that would pass an instant without stopping on it is refused.
+ */
+#ifndef SAMPLING_H
+#define SAMPLING_H
+
+/* Times closer than this fraction of the period to an instant are on it. */
+#define SAMPLE_RELATIVE_TOLERANCE 1e-7
+
+typedef struct {
+    double period, offset, tolerance;
+} SampleClock;
+
+/* SampleClock(period, offset) (both checked by the caller: period > 0, offset >= 0). */
+SampleClock sample_clock(double period, double offset);
+/* SampleClock.is_instant: 1 if the step [t, t + step] starts on an instant, 0 between two,
+ * -1 if it would pass the instant `*next` strictly inside it. */
+int sample_clock_is_instant(const SampleClock *clock, double t, double step, double *next);
+
+#endif
