@@ -38,8 +38,9 @@ SCENARIO_HELP = "scenario TOML (default: the paper's scenario)"
 REPORTED_ERRORS = (RobotCosimError, FmusError, OrchestratorError, AnalysisError)
 
 
-def _common(parser: argparse.ArgumentParser, *, controller: bool = True, build: bool = True) -> None:
-    """The arguments most commands share: scenario, variants, FMU folder, stop time."""
+def _common(parser: argparse.ArgumentParser, *, controller: bool = True, build: bool = True,
+            fmu_kind: str = "python") -> None:
+    """The arguments most commands share: scenario, variants, FMU folder and kind, stop time."""
     parser.add_argument("scenario", nargs="?", help=SCENARIO_HELP)
     if controller:
         parser.add_argument("--controller", "-c", default="all",
@@ -48,7 +49,7 @@ def _common(parser: argparse.ArgumentParser, *, controller: bool = True, build: 
                         help="folder of the FMUs, built there if missing or stale (default: %(default)s)")
     if build:
         parser.add_argument("--no-build", action="store_true", help="use the FMUs in --fmu-dir as they are")
-    parser.add_argument("--fmu-kind", choices=FMU_KINDS, default="python",
+    parser.add_argument("--fmu-kind", choices=FMU_KINDS, default=fmu_kind,
                         help="pythonfmu FMUs, or native (C) FMUs for the blocks that have one and pythonfmu for "
                              "the others (default: %(default)s; README, 'Native FMUs')")
     parser.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time [s]")
@@ -74,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     export = sub.add_parser("export", help="write the FMUs and two SSP 1.0 archives per variant (Jacobi-ready, "
                                            "and Gauss-Seidel for our master), "
                                            "for other co-simulation tools")
-    _common(export)
+    _common(export, fmu_kind="native")  # the native FMUs are the portable ones
     export.add_argument("--out", "-o", default=DEFAULT_EXPORT_DIR, help="output folder (default: %(default)s)")
     export.set_defaults(handler=commands.command_export)
 

@@ -143,7 +143,9 @@ def command_export(args: argparse.Namespace, log: Log = print) -> int:
     1 ms steps, the blocks configured for the loop delay a master that exchanges after every
     FMU stepped puts on every connection): it runs in libcosim or any such master as it is.
     ``<variant>-gauss-seidel.ssp`` is the system at the sample period for our Gauss-Seidel
-    master (its order in the orchestrator annotation).
+    master (its order in the orchestrator annotation). By default (``--fmu-kind native``) each
+    block with a native build is written as its native FMU, which needs no Python in the
+    importing process; the others as their pythonfmu FMU.
     """
     from orchestrator.ssp import write_ssp
 

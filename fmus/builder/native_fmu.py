@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .model_description import NativeInterface, model_description_xml
-from .pythonfmu_fmu import PROJECT_VERSION, hash_files, python_files
+from .pythonfmu_fmu import PROJECT_VERSION, hash_files, hash_resources, python_files, stamp_matches
 from .specs import BUILDER_DIR, RUNTIME_DIR, BuildError, FmuSpec
 
 #: The C sources of every native FMU.
@@ -196,9 +196,7 @@ def native_inputs_hash(spec: FmuSpec, cc: str, resources: tuple[Path, ...] = ())
     digest.update(f"{spec}|native|{PROJECT_VERSION}|{' '.join(CFLAGS)}|{compiler_version(cc)}".encode())
     hash_files(digest, sorted(NATIVE_DIR.glob("*.[ch]")), NATIVE_DIR.parent)
     hash_files(digest, list(python_files(RUNTIME_DIR)) + list(python_files(BUILDER_DIR)), RUNTIME_DIR.parent)
-    for res in resources:
-        digest.update(res.name.encode())
-        digest.update(Path(res).read_bytes())
+    hash_resources(digest, resources)
     return digest.hexdigest()
 
 
@@ -209,9 +207,8 @@ def native_stamp(out_dir: Path, spec: FmuSpec) -> Path:
 
 def native_is_up_to_date(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) -> bool:
     """Whether ``spec``'s native FMU in ``out_dir`` was built from the current inputs."""
-    fmu, stamp = Path(out_dir) / f"{spec.model_name}.fmu", native_stamp(out_dir, spec)
-    return (fmu.exists() and stamp.exists()
-            and stamp.read_text().strip() == native_inputs_hash(spec, compiler(), resources))
+    return stamp_matches(Path(out_dir) / f"{spec.model_name}.fmu", native_stamp(out_dir, spec),
+                         lambda: native_inputs_hash(spec, compiler(), resources))
 
 
 def build_native(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) -> Path:

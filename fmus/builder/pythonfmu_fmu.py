@@ -24,7 +24,7 @@ import sys
 import tempfile
 import uuid
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from .specs import BUILDER_DIR, RUNTIME_DIR, SLAVES_DIR, BuildError, FmuSpec, spec_by_name
@@ -61,10 +61,20 @@ def build_inputs_hash(spec: FmuSpec, resources: tuple[Path, ...] = ()) -> str:
     digest.update(f"{spec}|{pythonfmu.__version__}|{PROJECT_VERSION}".encode())
     runtime = [f for f in python_files(RUNTIME_DIR) if f.parent != SLAVES_DIR or f == spec.script_path]
     hash_files(digest, runtime + list(python_files(BUILDER_DIR)), RUNTIME_DIR.parent)
+    hash_resources(digest, resources)
+    return digest.hexdigest()
+
+
+def hash_resources(digest, resources: tuple[Path, ...]) -> None:
+    """Feed each embedded resource's name and content into ``digest``."""
     for res in resources:
         digest.update(res.name.encode())
         digest.update(Path(res).read_bytes())
-    return digest.hexdigest()
+
+
+def stamp_matches(fmu: Path, stamp: Path, digest: Callable[[], str]) -> bool:
+    """Whether ``fmu`` exists and ``stamp`` records ``digest()``, the hash of its current inputs."""
+    return fmu.exists() and stamp.exists() and stamp.read_text().strip() == digest()
 
 
 def stamp_path(out_dir: Path, spec: FmuSpec) -> Path:
@@ -74,9 +84,8 @@ def stamp_path(out_dir: Path, spec: FmuSpec) -> Path:
 
 def is_up_to_date(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) -> bool:
     """Whether ``spec``'s FMU in ``out_dir`` was built from the current inputs."""
-    fmu = Path(out_dir) / f"{spec.model_name}.fmu"
-    stamp = stamp_path(out_dir, spec)
-    return fmu.exists() and stamp.exists() and stamp.read_text().strip() == build_inputs_hash(spec, resources)
+    return stamp_matches(Path(out_dir) / f"{spec.model_name}.fmu", stamp_path(out_dir, spec),
+                         lambda: build_inputs_hash(spec, resources))
 
 
 def _stage(spec: FmuSpec, stage: Path, resources: tuple[Path, ...]) -> tuple[Path, Path]:

@@ -132,11 +132,19 @@ def stepper(s, variables, inputs):
     return step, [v.name for v in outputs if v.type == "Real"] + [v.name for v in outputs if v.type == "Integer"]
 
 
-@pytest.mark.parametrize("case", list(CASES))
-def test_restore_and_deserialise_continue_bit_for_bit(project_fmus, case):
+def round_trip(fmu: Path, case: str) -> dict:
+    """One FMU state round trip of ``case`` (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``first`` (the outputs of the steps after the snapshot), ``again`` (the same steps
+        after restoring it), ``fresh`` (after deserialising it into a second instance with
+        other parameters), ``blob`` (the serialised state), ``names`` (the output names)
+        and ``md`` (the model description).
+    """
     inputs, parameters, other_parameters = CASES[case]
-    model, _, kind = case.partition(":")
-    fmu = project_fmus / f"{model}.fmu"
+    model = case.partition(":")[0]
     with slave(fmu, f"{model}_a", parameters) as (s, md, variables):
         assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
         step, names = stepper(s, variables, inputs)
@@ -146,8 +154,23 @@ def test_restore_and_deserialise_continue_bit_for_bit(project_fmus, case):
         first = [step(k) for k in range(START, START + AFTER)]
         s.setFMUstate(state)
         again = [step(k) for k in range(START, START + AFTER)]
-        blob = s.serializeFMUstate(state)
+        blob = bytes(s.serializeFMUstate(state))
         s.freeFMUstate(state)
+    with slave(fmu, f"{model}_b", other_parameters) as (s, _, variables):
+        restored = s.deSerializeFMUstate(blob)
+        s.setFMUstate(restored)
+        s.freeFMUstate(restored)
+        step, _ = stepper(s, variables, inputs)
+        fresh = [step(k) for k in range(START, START + AFTER)]
+    return {"first": first, "again": again, "fresh": fresh, "blob": blob, "names": names, "md": md}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_restore_and_deserialise_continue_bit_for_bit(project_fmus, case):
+    model, _, kind = case.partition(":")
+    trip = round_trip(project_fmus / f"{model}.fmu", case)
+    first, again, blob, names = trip["first"], trip["again"], trip["blob"], trip["names"]
+    inputs = CASES[case][0]
     assert again == first  # tuples of floats: bit for bit
     assert len(set(first)) > 1, "the outputs do not change: nothing is tested"
     saved = json.loads(blob)
@@ -172,13 +195,7 @@ def test_restore_and_deserialise_continue_bit_for_bit(project_fmus, case):
         iterations = [row[names.index("qp_iterations")] for row in first]
         assert max(iterations) > 0, "the warm start was never exercised"
         assert {row[names.index("qp_status")] for row in first} == {1}
-    with slave(fmu, f"{model}_b", other_parameters) as (s, _, variables):
-        restored = s.deSerializeFMUstate(blob)
-        s.setFMUstate(restored)
-        s.freeFMUstate(restored)
-        step, _ = stepper(s, variables, inputs)
-        fresh = [step(k) for k in range(START, START + AFTER)]
-    assert fresh == first
+    assert trip["fresh"] == first
 
 
 def test_plant_state_includes_the_failure_flag(project_fmus):

@@ -18,6 +18,7 @@ from fmpy.validation import validate_fmu
 from analysis.metrics import summarise_run
 from fmus.builder import FMU_SPECS
 from fmus.builder.model_description import UNIT_EXPONENTS
+from fmus.builder.native_fmu import NATIVE_MODELS
 from fmus.runtime.control.design_data import load_design
 from orchestrator.master import simulate
 from orchestrator.results import read_csv
@@ -43,8 +44,8 @@ def q(prefix: str, tag: str) -> str:
 
 @pytest.fixture(scope="module")
 def toml_scenarios(project_fmus):
-    """The paper scenario as ``export`` configures it, by master."""
-    return {master: read_scenario(default_scenario(), project_fmus, STOP_TIME, master)
+    """The paper scenario as ``export`` configures it (its native FMUs by default), by master."""
+    return {master: read_scenario(default_scenario(), project_fmus, STOP_TIME, master, fmu_kind="native")
             for _, master in CONFIGURATIONS}
 
 
@@ -162,6 +163,8 @@ def test_exported_fmus_validate_and_declare_state_support(exported):
             if var.type == "Real":
                 assert var.unit in units and var.unit in UNIT_EXPONENTS, f"{spec.model_name}.{var.name}"
         assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+        # native by default where a block has a C implementation (the portable FMUs)
+        assert ("native C" in md.generationTool) == (spec.model_name in NATIVE_MODELS), spec.model_name
     assert (exported / "design.json").is_file()
 
 
@@ -171,8 +174,8 @@ def test_exported_fmus_validate_and_declare_state_support(exported):
 
 @pytest.mark.parametrize("suffix, master", CONFIGURATIONS)
 def test_run_ssp_reproduces_the_toml_run(exported, project_fmus, tmp_path, suffix, master):
-    toml = run_cli("run", "--controller", "rmpct", "--master", master, "--fmu-dir",
-                   str(project_fmus), "--no-build", "--out", str(tmp_path / "toml"))
+    toml = run_cli("run", "--controller", "rmpct", "--master", master, "--fmu-dir", str(project_fmus),
+                   "--no-build", "--fmu-kind", "native", "--out", str(tmp_path / "toml"))
     assert toml.returncode == 0, toml.stderr
     ssp = run_cli("run", "--ssp", str(exported / f"rmpct{suffix}.ssp"), "--out", str(tmp_path / "ssp"))
     assert ssp.returncode == 0, ssp.stderr

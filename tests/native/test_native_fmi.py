@@ -18,7 +18,7 @@ from fmpy.validation import validate_fmu
 from fmus.builder.native_fmu import NATIVE_MODELS
 from orchestrator.fmu import FMUError
 from tests.conftest import fmu_instance
-from tests.export.test_fmu_state import AFTER, CASES, START, slave, stepper
+from tests.export.test_fmu_state import CASES, round_trip, slave
 
 TS = 0.01
 STATE_MAGIC = b"rmpct-5r.native-fmu-state/1"
@@ -106,28 +106,14 @@ NATIVE_CASES = [case for case in CASES if case.partition(":")[0] in NATIVE_MODEL
 
 @pytest.mark.parametrize("case", NATIVE_CASES)
 def test_fmu_state_restores_and_deserialises_bit_for_bit(native_fmus, case):
-    inputs, parameters, other_parameters = CASES[case]
     fmu = native_fmus / f"{case.partition(':')[0]}.fmu"
-    with slave(fmu, "a", parameters) as (s, md, variables):
-        step, _ = stepper(s, variables, inputs)
-        for k in range(START):
-            step(k)
-        state = s.getFMUstate()
-        first = [step(k) for k in range(START, START + AFTER)]
-        s.setFMUstate(state)
-        again = [step(k) for k in range(START, START + AFTER)]
-        blob = bytes(s.serializeFMUstate(state))
-        s.freeFMUstate(state)
-    assert again == first and len(set(first)) > 1
-    assert blob.startswith(STATE_MAGIC) and md.guid.encode() in blob
-    with slave(fmu, "b", other_parameters) as (s, _, variables):
-        restored = s.deSerializeFMUstate(blob)
-        s.setFMUstate(restored)
-        s.freeFMUstate(restored)
-        step, _ = stepper(s, variables, inputs)
-        assert [step(k) for k in range(START, START + AFTER)] == first
-        with pytest.raises(FMICallException):  # a state of another FMU is refused
-            s.deSerializeFMUstate(b"x" * len(blob))
+    trip = round_trip(fmu, case)
+    assert trip["again"] == trip["first"] == trip["fresh"] and len(set(trip["first"])) > 1
+    assert trip["blob"].startswith(STATE_MAGIC) and trip["md"].guid.encode() in trip["blob"]
+    with slave(fmu, "c") as (s, _, _):  # a state of another FMU, or a truncated one, is refused
+        for bad in (b"x" * len(trip["blob"]), trip["blob"][:-1]):
+            with pytest.raises(FMICallException):
+                s.deSerializeFMUstate(bad)
 
 
 def test_plant_state_carries_the_failure_flag(native_fmus):
