@@ -4,7 +4,8 @@
 [NAME ...]`` builds the FMUs (all by default) into DIR (default ``build/fmus``; the native
 ones into DIR/native), running the offline design first when its inputs changed, and
 skipping every FMU whose inputs have not changed. ``--kind all`` (the default) builds both
-kinds; the native build needs a C compiler (``gcc``, or ``$CC``).
+kinds; the native build needs a C compiler (``gcc``, or ``$CC``): without one ``--kind all``
+builds the pythonfmu FMUs and says so in one line, ``--kind native`` fails with that line.
 
 ``python -m fmus design [--config FILE] [--out PATH]`` runs the offline design alone, prints
 its summary and writes ``design.json`` (:func:`fmus.builder.design_step.main_design`).

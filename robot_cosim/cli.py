@@ -51,7 +51,7 @@ def _common(parser: argparse.ArgumentParser, *, controller: bool = True, build: 
         parser.add_argument("--no-build", action="store_true", help="use the FMUs in --fmu-dir as they are")
     parser.add_argument("--fmu-kind", choices=FMU_KINDS, default=fmu_kind,
                         help="pythonfmu FMUs, or native (C) FMUs for the blocks that have one and pythonfmu for "
-                             "the others (default: %(default)s; README, 'Native FMUs')")
+                             "the others (default: %(default)s; README, 'Without Python: the native FMUs')")
     parser.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time [s]")
 
 

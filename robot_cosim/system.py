@@ -103,7 +103,8 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
         if master is not None:
             simulation["master"] = master
         if fmu_kind == "native":
-            native, python = use_native_fmus(data, Path(simulation["fmu_dir"]))
+            base = Path(simulation["fmu_dir"])  # a scenario's own fmu_dir is relative to its file
+            native, python = use_native_fmus(data, base if base.is_absolute() else path.parent / base)
             if log is not None:
                 log(f"native FMUs: {', '.join(native) or 'none'}"
                     + (f"; pythonfmu (no native build): {', '.join(python)}" if python else ""))

@@ -42,7 +42,9 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
     The controller FMUs embed ``out_dir/design.json``, which :func:`ensure_design` first
     (re)computes when the design code or configuration changed. Native FMUs are built for
     the blocks that have a C implementation (:data:`~.native_fmu.NATIVE_MODELS`); the
-    others are named in the log as pythonfmu only.
+    others are named in the log as pythonfmu only. Without a C compiler ``kind="all"``
+    builds the pythonfmu FMUs and says in one log line that the native ones are not built;
+    ``kind="native"`` raises.
 
     Parameters
     ----------
@@ -67,8 +69,8 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
     Raises
     ------
     BuildError
-        If a name or the kind is unknown, the design fails, an FMU cannot be built or a
-        native build has no C compiler.
+        If a name or the kind is unknown, the design fails, an FMU cannot be built, or
+        ``kind="native"`` finds no C compiler.
     """
     from .native_fmu import NATIVE_MODELS, build_native, compiler, native_is_up_to_date
 
@@ -82,8 +84,14 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
     design_file = None
     if any(spec.needs_design for spec in specs):
         design_file = ensure_design(out_dir, design_config, force=force, log=log)
-    if kind != "python":
+    if kind == "native":
         compiler()  # one line naming what is missing, before anything is built
+    elif kind == "all":
+        try:
+            compiler()
+        except BuildError as exc:  # the pythonfmu FMUs all the same, and one line on what is missing
+            log(f"  native FMUs not built: {exc}")
+            kind = "python"
     paths = []
     for spec in specs:
         resources = (Path(design_file).resolve(),) if spec.needs_design else ()

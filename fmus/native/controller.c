@@ -65,16 +65,6 @@ static fmi2Status build_timing(ModelInstance *m, Controller *c)
     if (!(d_a >= 0.0)) return model_fail(m, fmi2Error, "actuation_delay = %g must be a non-negative time [s]", d_a);
     double delay = d_m + d_a;
     int n = delay_samples(delay, period);
-    if (n > MAX_DELAY_SAMPLES)
-        return model_fail(m, fmi2Error, "a loop delay of %g s spans %d samples; at most %d are provided", delay, n,
-                          MAX_DELAY_SAMPLES);
-    c->delay = delay, c->segments = n, c->pose_checked = 0;
-    for (int i = n, s = 0; i > 0; i--, s++) {   /* oldest torque first */
-        double rest = delay - (double)i * period;
-        c->segment_duration[s] = delay - (double)(i - 1) * period - (rest > 0.0 ? rest : 0.0);
-        c->segment_index[s] = n - i;
-        c->history[s][0] = c->history[s][1] = 0.0;
-    }
     c->clock = sample_clock(period, d_m);
     static const double designed[DESIGNED_LOOP_DELAY_COUNT] = DESIGNED_LOOP_DELAYS;
     int found = 0;
@@ -87,6 +77,16 @@ static fmi2Status build_timing(ModelInstance *m, Controller *c)
                           "design: design.json is made for %s; add %.9g to [delay] loop_delays of a design "
                           "configuration (delays up to Ts) and rebuild (python -m fmus build --design-config FILE)",
                           delay * 1000.0, made, delay);
+    }
+    if (n > MAX_DELAY_SAMPLES)   /* a design for it exists, yet it spans more samples than this build provides */
+        return model_fail(m, fmi2Error, "a loop delay of %g s spans %d samples; at most %d are provided", delay, n,
+                          MAX_DELAY_SAMPLES);
+    c->delay = delay, c->segments = n, c->pose_checked = 0;
+    for (int i = n, s = 0; i > 0; i--, s++) {   /* oldest torque first */
+        double rest = delay - (double)i * period;
+        c->segment_duration[s] = delay - (double)(i - 1) * period - (rest > 0.0 ? rest : 0.0);
+        c->segment_index[s] = n - i;
+        c->history[s][0] = c->history[s][1] = 0.0;
     }
     m->r[VR_loop_delay] = delay;
     return fmi2OK;

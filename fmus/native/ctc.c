@@ -68,3 +68,6 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h)
 {
     return controller_step(m, &ctc_of(m)->controller, t, h, control_step);
 }
+
+/* A restored Python controller builds a fresh delay prediction, which checks its first pose again. */
+void model_state_restored(ModelInstance *m) { ctc_of(m)->controller.pose_checked = 0; }

@@ -333,6 +333,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     if (!m) return fmi2Error;
     if (!FMUstate) return model_fail(m, fmi2Error, "fmi2SetFMUstate: no FMU state");
     memcpy(m->block, FMUstate, m->block_size);
+    model_state_restored(m);
     return fmi2OK;
 }
 

@@ -50,6 +50,8 @@ fmi2Status model_enter_initialization(ModelInstance *m);
 fmi2Status model_exit_initialization(ModelInstance *m);
 /* fmi2DoStep from t over h. */
 fmi2Status model_do_step(ModelInstance *m, double t, double h);
+/* After fmi2SetFMUstate: what the Python slave rebuilds on a restore is rebuilt here too. */
+void model_state_restored(ModelInstance *m);
 
 /* Model Exchange (MODEL_EXCHANGE_STATES > 0 in variables.h): the continuous states, their
  * derivatives at the current states, inputs and time, and the outputs of those states. */

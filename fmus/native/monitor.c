@@ -173,7 +173,7 @@ static void predict_lost(PlausibilityMonitor *mon, double h, double out[4])
 {
     for (int i = 0; i < 2; i++) {
         JointTrack *track = &mon->joints[i];
-        double rate = track->has_rate ? track->rate : 0.0;
+        double rate = track->has_rate && track->rate != 0.0 ? track->rate : 0.0;   /* `track.rate or 0.0` */
         if (track->degraded) {
             track->angle += h * rate;
             out[i] = track->angle;

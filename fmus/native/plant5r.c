@@ -145,3 +145,5 @@ fmi2Status model_update_outputs(ModelInstance *m)
     if (status != fmi2OK) return fmi2Error;
     return model_get_derivatives(m, dx);
 }
+
+void model_state_restored(ModelInstance *m) { (void)m; }   /* the state is the whole instance */

@@ -98,3 +98,5 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h)
     publish(m, t);
     return fmi2OK;
 }
+
+void model_state_restored(ModelInstance *m) { (void)m; }   /* the state is the whole instance */

@@ -2,6 +2,8 @@
 #include "robot5r.h"
 
 #include <math.h>
+#include <stddef.h>
+#include <string.h>
 
 const int ROBOT_ELBOWS_OUT[2] = {1, -1};
 
@@ -26,20 +28,39 @@ const char *const ROBOT_PARAMETER_NAMES[ROBOT_PARAMETER_COUNT] = {
     "m_c", "m_L1", "m_L2", "m_l1", "m_l2", "I_L1", "I_L2", "I_l1", "I_l2", "I_c", "g",
 };
 
-void robot_parameters_from_array(RobotParameters *p, const double values[ROBOT_PARAMETER_COUNT])
+/* Where each field is, in field order (the parameters as an array without assuming a layout). */
+static const size_t FIELD_OFFSETS[ROBOT_PARAMETER_COUNT] = {
+    offsetof(RobotParameters, a1x), offsetof(RobotParameters, a1y), offsetof(RobotParameters, a2x),
+    offsetof(RobotParameters, a2y), offsetof(RobotParameters, L1), offsetof(RobotParameters, L2),
+    offsetof(RobotParameters, l1), offsetof(RobotParameters, l2), offsetof(RobotParameters, m_c),
+    offsetof(RobotParameters, m_L1), offsetof(RobotParameters, m_L2), offsetof(RobotParameters, m_l1),
+    offsetof(RobotParameters, m_l2), offsetof(RobotParameters, I_L1), offsetof(RobotParameters, I_L2),
+    offsetof(RobotParameters, I_l1), offsetof(RobotParameters, I_l2), offsetof(RobotParameters, I_c),
+    offsetof(RobotParameters, g),
+};
+
+static double field(const RobotParameters *p, int i)
 {
-    double *fields = &p->a1x;
-    for (int i = 0; i < ROBOT_PARAMETER_COUNT; i++) fields[i] = values[i];
+    double value;
+    memcpy(&value, (const unsigned char *)p + FIELD_OFFSETS[i], sizeof value);
+    return value;
 }
 
+void robot_parameters_from_array(RobotParameters *p, const double values[ROBOT_PARAMETER_COUNT])
+{
+    for (int i = 0; i < ROBOT_PARAMETER_COUNT; i++)
+        memcpy((unsigned char *)p + FIELD_OFFSETS[i], &values[i], sizeof values[i]);
+}
+
+/* RobotParameters.__post_init__'s order: every field finite, then the lengths, then the inertias. */
 int robot_check_parameters(const RobotParameters *p)
 {
-    const double *fields = &p->a1x;
-    for (int i = 0; i < ROBOT_PARAMETER_COUNT; i++) {
-        if (!isfinite(fields[i])) return i;
-        if (i >= 4 && i < 8 && !(fields[i] > 0.0)) return i;    /* link lengths */
-        if (i >= 8 && i < 18 && fields[i] < 0.0) return i;      /* masses and inertias */
-    }
+    for (int i = 0; i < ROBOT_PARAMETER_COUNT; i++)
+        if (!isfinite(field(p, i))) return i;
+    for (int i = 4; i < 8; i++)   /* link lengths */
+        if (field(p, i) <= 0.0) return i;
+    for (int i = 8; i < 18; i++)   /* masses and inertias */
+        if (field(p, i) < 0.0) return i;
     return -1;
 }
 

@@ -1,8 +1,9 @@
 /* The 5R parallel robot's model in C: parameters, kinematics and task-space dynamics.
  *
  * A mirror of fmus/runtime/robot/ (kinematics.py, dynamics.py, parameters.py), written
- * operation for operation in the same order so the native FMUs agree with the Python ones
- * to the last bits; the differential tests (tests/native/) hold them equal. Conventions:
+ * operation for operation in the same order, so the native FMUs agree with the Python ones
+ * to within the last bits of the C library's functions (hypot rounds differently from
+ * Python's); the differential tests (tests/native/) hold them to 1e-14. Conventions:
  * docs/architecture.md, 'Conventions'. Every function returns 0 on success and a non-zero
  * code (ROBOT_*) on a pose the mechanism cannot take; robot_error_text() names it.
  */

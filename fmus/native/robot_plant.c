@@ -34,13 +34,13 @@ int robot_plant_step(const RobotParameters *p, double state[4], double tau1, dou
         robot_plant_acceleration;
     for (int k = 0; k < substeps; k++) {   /* classical RK4, written out as RobotPlant.step */
         int rc = f(p, x, y, vx, vy, tau1, tau2, &ax1, &ay1);
-        double vx2 = vx + 0.5 * h * ax1, vy2 = vy + 0.5 * h * ay1;
-        if (!rc) rc = f(p, x + 0.5 * h * vx, y + 0.5 * h * vy, vx2, vy2, tau1, tau2, &ax2, &ay2);
-        double vx3 = vx + 0.5 * h * ax2, vy3 = vy + 0.5 * h * ay2;
-        if (!rc) rc = f(p, x + 0.5 * h * vx2, y + 0.5 * h * vy2, vx3, vy3, tau1, tau2, &ax3, &ay3);
-        double vx4 = vx + h * ax3, vy4 = vy + h * ay3;
-        if (!rc) rc = f(p, x + h * vx3, y + h * vy3, vx4, vy4, tau1, tau2, &ax4, &ay4);
         if (rc) return rc;
+        double vx2 = vx + 0.5 * h * ax1, vy2 = vy + 0.5 * h * ay1;
+        if ((rc = f(p, x + 0.5 * h * vx, y + 0.5 * h * vy, vx2, vy2, tau1, tau2, &ax2, &ay2))) return rc;
+        double vx3 = vx + 0.5 * h * ax2, vy3 = vy + 0.5 * h * ay2;
+        if ((rc = f(p, x + 0.5 * h * vx2, y + 0.5 * h * vy2, vx3, vy3, tau1, tau2, &ax3, &ay3))) return rc;
+        double vx4 = vx + h * ax3, vy4 = vy + h * ay3;
+        if ((rc = f(p, x + h * vx3, y + h * vy3, vx4, vy4, tau1, tau2, &ax4, &ay4))) return rc;
         x += h / 6.0 * (vx + 2.0 * vx2 + 2.0 * vx3 + vx4);
         y += h / 6.0 * (vy + 2.0 * vy2 + 2.0 * vy3 + vy4);
         vx += h / 6.0 * (ax1 + 2.0 * ax2 + 2.0 * ax3 + ax4);

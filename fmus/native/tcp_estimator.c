@@ -1,7 +1,7 @@
 /* Native TcpEstimator: the TCP state from the encoders, with the plausibility monitor and the
  * fault injection; a mirror of fmus/runtime/estimator.py, monitor.py, sensor_faults.py,
  * sampling.py and their slave, operation for operation, so that the differential test holds
- * both kinds equal (the reasoning behind each rule is in those modules' docstrings).
+ * both kinds within 1e-14 (the reasoning behind each rule is in those modules' docstrings).
  *
  * At each sample instant: the injected faults act on the readings, the encoder quantises
  * them, the monitor checks each joint's reading against its rate (a set-membership
@@ -148,3 +148,5 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h)
     r[VR_fault_injected_time] = e->faults.has_first ? e->faults.first_fault_time : -1.0;
     return fmi2OK;
 }
+
+void model_state_restored(ModelInstance *m) { (void)m; }   /* the state is the whole instance */

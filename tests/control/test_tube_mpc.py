@@ -68,7 +68,9 @@ def test_runtime_qp_equals_cvxpy_statement(design, name, preview, compensated_va
         if step.status != STATUS_OPTIMAL:
             assert expected["status"] not in (cp.OPTIMAL,), "DAQP failed on a problem cvxpy solved"
             continue
-        assert expected["status"] == cp.OPTIMAL
+        # Clarabel at these tolerances may call a solution "inaccurate" (seen with clarabel 0.11):
+        # it is compared all the same, to the same 1e-6
+        assert expected["status"] in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE), expected["status"]
         compared += 1
         for key, ours, theirs in (("u", step.u_bar0, expected["u_bar0"]), ("x", step.x_bar0, expected["x_bar0"]),
                                   ("theta", step.theta0, expected["theta0"])):

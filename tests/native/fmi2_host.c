@@ -34,12 +34,22 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
     fputc('\n', stderr);
 }
 
+/* The value references of a comma-separated list; exits if there are more than MAX_REFS. */
 static size_t parse_refs(const char *text, fmi2ValueReference refs[MAX_REFS])
 {
     size_t n = 0;
     char *copy = strdup(text), *save = NULL;
-    for (char *tok = strtok_r(copy, ",", &save); tok && n < MAX_REFS; tok = strtok_r(NULL, ",", &save))
+    if (!copy) {
+        fprintf(stderr, "fmi2_host: out of memory\n");
+        exit(1);
+    }
+    for (char *tok = strtok_r(copy, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+        if (n == MAX_REFS) {
+            fprintf(stderr, "fmi2_host: more than %d value references in %s\n", MAX_REFS, text);
+            exit(1);
+        }
         refs[n++] = (fmi2ValueReference)strtoul(tok, NULL, 10);
+    }
     free(copy);
     return n;
 }

@@ -85,11 +85,18 @@ int main(int argc, char **argv)
     }
     cosim_slave_info *infos = calloc((size_t)count, sizeof *infos);
     Observed *slaves = calloc((size_t)count, sizeof *slaves);
-    cosim_execution_get_slave_infos(execution, infos, (size_t)count);
+    if (!infos || !slaves || cosim_execution_get_slave_infos(execution, infos, (size_t)count) < 0) {
+        fprintf(stderr, "ssp_host: cannot list the slaves: %s\n", cosim_last_error_message());
+        return 1;
+    }
     for (int s = 0; s < count; s++) {
         int n = cosim_slave_get_num_variables(execution, infos[s].index);
-        cosim_variable_description *vars = calloc((size_t)n, sizeof *vars);
-        cosim_slave_get_variables(execution, infos[s].index, vars, (size_t)n);
+        cosim_variable_description *vars = n > 0 ? calloc((size_t)n, sizeof *vars) : NULL;
+        if (!vars || cosim_slave_get_variables(execution, infos[s].index, vars, (size_t)n) < 0) {
+            fprintf(stderr, "ssp_host: cannot list the variables of %s: %s\n", infos[s].name,
+                    cosim_last_error_message());
+            return 1;
+        }
         slaves[s].index = infos[s].index;
         for (int v = 0; v < n && slaves[s].n < MAX_OUTPUTS; v++) {
             if (vars[v].causality != CAUSALITY_OUTPUT || vars[v].type != TYPE_REAL) continue;

@@ -3,9 +3,10 @@
 ``fmi2_host.c`` (beside this file) is compiled with the machine's C compiler; it loads an
 FMU's binary with dlopen, refuses to run if a Python interpreter is in its process, and
 steps the FMU on inputs read from stdin. Its outputs equal those of the pythonfmu FMU on
-the same inputs. The FMU's own ``sources/`` compile elsewhere too: built from them under
-AddressSanitizer and UndefinedBehaviorSanitizer, the FMU runs the paper's torques, a NaN
-input and bad parameters without a report.
+the same inputs. The FMUs' own ``sources/`` compile elsewhere too: built from them under
+AddressSanitizer and UndefinedBehaviorSanitizer, the plant, the estimator and Ctc run the
+paper run's inputs (a stuck encoder, a stop), NaN and infinite inputs and bad parameters
+without a report. Without a C compiler the build says so in one line.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import pytest
 from fmpy import read_model_description
 
 from fmus.builder.native_fmu import CFLAGS, compiler, fmi_headers_dir, platform_folder
+from fmus.runtime.reference import preview_names
 from tests.native.test_differential import outputs_of, paper_parameters, replay
 
 HOST_SOURCE = Path(__file__).with_name("fmi2_host.c")
@@ -57,6 +59,7 @@ class Unpacked:
         self.resources = (folder / "resources").as_uri()
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.types = {v.name: v.type for v in md.modelVariables}
+        self.causality = {v.name: v.causality for v in md.modelVariables}
 
     def rebuild_from_sources(self, flags: tuple[str, ...]) -> None:
         """Compile ``sources/`` into the binary again, with ``flags`` added."""
@@ -103,7 +106,7 @@ def test_plant_in_a_host_without_python_equals_the_pythonfmu_plant(project_fmus,
                     {"tau1": torques[:, 0], "tau2": torques[:, 1]}, "python")[:, :-1]  # no failed step
     assert native.shape == python.shape == (len(torques) + 1, len(names))
     error = np.max(np.abs(native - python), axis=0) / np.max(np.abs(python), axis=0)
-    assert np.all(error <= 1e-12), dict(zip(names, error))
+    assert np.all(error <= 1e-13), dict(zip(names, error))
 
 
 def test_reference_in_a_host_without_python_equals_the_pythonfmu_reference(project_fmus, native_fmus, host,
@@ -133,46 +136,96 @@ def test_estimator_in_a_host_without_python_equals_the_pythonfmu_estimator(proje
     assert np.all(error <= 1e-14), dict(zip(names, error))
 
 
-def test_the_host_refuses_a_pythonfmu_fmu(project_fmus, host, tmp_path):
-    """The check that makes the tests above mean something: a pythonfmu FMU needs Python."""
+def test_a_pythonfmu_fmu_does_not_load_without_python(project_fmus, host, tmp_path):
+    """What the runs above stand against: a pythonfmu FMU needs the interpreter's symbols."""
     reference = Unpacked(project_fmus / "Reference.fmu", tmp_path / "python_reference")
     proc = run_host(reference.command(host, {}, [], ["x_ref_0"], steps=1), None)
-    assert proc.returncode in (1, 3), proc.stderr
-    assert "Python" in proc.stderr or "libpython" in proc.stderr or "_Py" in proc.stderr, proc.stderr
+    assert proc.returncode == 1 and "undefined symbol: _Py" in proc.stderr, proc.stderr
+
+
+def test_the_host_sees_an_interpreter_when_one_is_loaded(native_fmus, host, tmp_path):
+    """The host's check is real: with libpython preloaded it refuses to run (exit 3)."""
+    import sysconfig
+
+    libpython = Path(sysconfig.get_config_var("LIBDIR") or "") / (sysconfig.get_config_var("LDLIBRARY") or "")
+    if not (sysconfig.get_config_var("Py_ENABLE_SHARED") and libpython.is_file()):
+        pytest.skip("this Python has no shared libpython to preload")
+    reference = Unpacked(native_fmus / "Reference.fmu", tmp_path / "reference")
+    proc = run_host(reference.command(host, {}, [], ["x_ref_0"], steps=1), None, {"LD_PRELOAD": str(libpython)})
+    assert proc.returncode == 3 and "a Python interpreter is in the process" in proc.stderr, proc.stderr
 
 
 @pytest.fixture(scope="module")
-def sanitized_plant(native_fmus, tmp_path_factory) -> Unpacked:
-    plant = Unpacked(native_fmus / "Plant5R.fmu", tmp_path_factory.mktemp("asan_plant"))
-    plant.rebuild_from_sources(SANITIZERS)
-    return plant
+def sanitized(native_fmus, tmp_path_factory):
+    """``sanitized(model)``: the native FMU rebuilt from its own ``sources/`` under the sanitizers."""
+    built = {}
+
+    def build(model: str) -> Unpacked:
+        if model not in built:
+            built[model] = Unpacked(native_fmus / f"{model}.fmu", tmp_path_factory.mktemp(f"asan_{model}"))
+            built[model].rebuild_from_sources(SANITIZERS)
+        return built[model]
+    return build
 
 
-def test_sources_build_under_sanitizers_and_run_the_paper_torques_cleanly(sanitized_plant, sanitized_host,
-                                                                          closed_loop):
-    proc = run_host(sanitized_plant.command(sanitized_host, {}, ["tau1", "tau2"], ["x", "y"]),
-                    paper_torques(closed_loop), SANITIZER_ENV)
-    assert proc.returncode == 0 and "runtime error" not in proc.stderr, proc.stderr
-    assert len(parse(proc.stdout)) == len(paper_torques(closed_loop)) + 1
+def assert_clean(proc: subprocess.CompletedProcess, status: int = 0) -> None:
+    assert proc.returncode == status, proc.stderr[-3000:]
+    assert "Sanitizer" not in proc.stderr and "runtime error" not in proc.stderr, proc.stderr[-3000:]
+
+
+def controller_rows(closed_loop, fault_from: float) -> tuple[list[str], np.ndarray]:
+    """The controller's inputs of the paper run (from the estimator's and the reference's outputs), a fault reported
+    from ``fault_from`` on."""
+    names = ["x_hat", "y_hat", "vx_hat", "vy_hat", *preview_names(), "fault_time"]
+    columns = [closed_loop.column(f"estimator.{n}" if n.endswith("_hat") or n == "fault_time" else f"reference.{n}")
+               for n in names]
+    rows = np.column_stack(columns)
+    rows[closed_loop.time >= fault_from, -1] = fault_from
+    return names, rows
+
+
+def test_sources_build_under_sanitizers_and_run_the_paper_run_cleanly(sanitized, sanitized_host, closed_loop):
+    plant, estimator, ctc = sanitized("Plant5R"), sanitized("TcpEstimator"), sanitized("Ctc")
+    torques = paper_torques(closed_loop)
+    proc = run_host(plant.command(sanitized_host, {}, ["tau1", "tau2"], ["x", "y"]), torques, SANITIZER_ENV)
+    assert_clean(proc)
+    assert len(parse(proc.stdout)) == len(torques) + 1
+    joints = np.column_stack([closed_loop.column(f"plant.{n}") for n in ("q1", "q2", "dq1", "dq2")])
+    stuck = {"fault_stuck_after": 2.37, "fault_joint": 2, "counts_per_revolution": 16384}
+    proc = run_host(estimator.command(sanitized_host, stuck, ["q1", "q2", "dq1", "dq2"], ["x_hat", "fault_time"]),
+                    joints, SANITIZER_ENV)
+    assert_clean(proc)
+    assert parse(proc.stdout)[-1, 1] > 2.37  # the monitor caught the stuck encoder
+    names, rows = controller_rows(closed_loop, fault_from=3.0)
+    proc = run_host(ctc.command(sanitized_host, {"actuation_delay": 0.002}, names, ["tau1", "tau2", "stop_time"]),
+                    rows, SANITIZER_ENV)
+    assert_clean(proc)
+    assert parse(proc.stdout)[-1, 2] == pytest.approx(3.002)  # braking from the fault on, with the 2 ms delay
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
-def test_a_non_finite_input_is_discarded_with_a_log_line_under_sanitizers(sanitized_plant, sanitized_host, bad):
+def test_a_non_finite_input_is_discarded_with_a_log_line_under_sanitizers(sanitized, sanitized_host, bad):
     rows = np.array([[1.0, 0.0], [1.0, 0.0], [0.5, bad], [1.0, 0.0]])
-    proc = run_host(sanitized_plant.command(sanitized_host, {}, ["tau1", "tau2"], ["x", "y"]), rows, SANITIZER_ENV)
-    assert proc.returncode == 2, proc.stderr
+    proc = run_host(sanitized("Plant5R").command(sanitized_host, {}, ["tau1", "tau2"], ["x", "y"]), rows,
+                    SANITIZER_ENV)
+    assert_clean(proc, status=2)
     assert "fmi2DoStep returned status 2 at step 2" in proc.stderr  # fmi2Discard, the host went on living
     assert f"input tau2 = {bad:g} is not finite" in proc.stderr
-    assert "Sanitizer" not in proc.stderr and "runtime error" not in proc.stderr, proc.stderr
     assert np.all(np.isfinite(parse(proc.stdout)))
 
 
-def test_bad_parameters_fail_initialisation_under_sanitizers(sanitized_plant, sanitized_host):
-    proc = run_host(sanitized_plant.command(sanitized_host, {"L2": -0.2, "substeps": 2}, ["tau1", "tau2"], ["x"]),
-                    np.zeros((2, 2)), SANITIZER_ENV)
-    assert proc.returncode == 2 and "fmi2EnterInitializationMode returned status 3" in proc.stderr, proc.stderr
-    assert "robot parameter L2 must be positive, got -0.2" in proc.stderr
-    assert "Sanitizer" not in proc.stderr, proc.stderr
+@pytest.mark.parametrize("model, parameters, words", [
+    ("Plant5R", {"L2": -0.2, "substeps": 2}, "robot parameter L2 must be positive, got -0.2"),
+    ("TcpEstimator", {"fault_joint": 3}, "fault_joint = 3 is not a joint of the 5R robot"),
+    ("Ctc", {"actuation_delay": 0.004}, "the loop delay 4 ms (measurement_delay + actuation_delay) has no design"),
+])
+def test_bad_parameters_fail_initialisation_under_sanitizers(sanitized, sanitized_host, model, parameters, words):
+    fmu = sanitized(model)
+    first_input = next(n for n, v in fmu.vr.items() if fmu.causality[n] == "input")
+    proc = run_host(fmu.command(sanitized_host, parameters, [first_input], [first_input]), np.zeros((2, 1)),
+                    SANITIZER_ENV)
+    assert_clean(proc, status=2)
+    assert "InitializationMode returned status 3" in proc.stderr and words in proc.stderr, proc.stderr
 
 
 def test_without_a_compiler_the_native_build_says_so_in_one_line(tmp_path):
@@ -185,3 +238,15 @@ def test_without_a_compiler_the_native_build_says_so_in_one_line(tmp_path):
     (line,) = proc.stderr.strip().splitlines()
     assert "no 'no-such-cc' on PATH" in line and "--kind python" in line, line
     assert not (tmp_path / "b" / "native" / "Reference.fmu").exists()
+
+
+def test_without_a_compiler_the_default_build_makes_the_pythonfmu_fmus_and_says_so(tmp_path):
+    import sys
+
+    env = {**os.environ, "CC": "no-such-cc"}
+    proc = subprocess.run([sys.executable, "-m", "fmus", "build", "--out", str(tmp_path / "b"), "Reference"],
+                          capture_output=True, text=True, env=env, cwd=Path(__file__).parents[2])
+    assert proc.returncode == 0, proc.stderr
+    (line,) = [n for n in proc.stdout.splitlines() if "native FMUs not built" in n]
+    assert "no 'no-such-cc' on PATH" in line
+    assert (tmp_path / "b" / "Reference.fmu").is_file() and not (tmp_path / "b" / "native").exists()

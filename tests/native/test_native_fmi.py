@@ -36,6 +36,17 @@ def test_same_interface_as_the_pythonfmu_fmu(project_fmus, native_fmus, model):
         return [(v.name, v.valueReference, v.type, v.causality, v.variability, v.start, v.unit, v.description)
                 for v in md.modelVariables if not v.name.startswith("der(")]
     assert interface(native_fmus / f"{model}.fmu") == interface(project_fmus / f"{model}.fmu")
+
+    def structure(fmu):
+        md = read_model_description(str(fmu))
+        return {u.variable.name: sorted(d.name for d in (u.dependencies or [])) for u in md.outputs}
+    python, native = structure(project_fmus / f"{model}.fmu"), structure(native_fmus / f"{model}.fmu")
+    assert list(python) == list(native)
+    if model == "Plant5R":  # Model Exchange: the outputs are computed from the continuous states
+        assert all(deps == [] for deps in python.values())
+        assert all(set(deps) <= {"x", "y", "vx", "vy"} and deps for deps in native.values())
+    else:
+        assert native == python
     md = read_model_description(str(native_fmus / f"{model}.fmu"))
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
     assert (md.modelExchange is not None) == (model == "Plant5R")
@@ -110,8 +121,10 @@ def test_fmu_state_restores_and_deserialises_bit_for_bit(native_fmus, case):
     trip = round_trip(fmu, case)
     assert trip["again"] == trip["first"] == trip["fresh"] and len(set(trip["first"])) > 1
     assert trip["blob"].startswith(STATE_MAGIC) and trip["md"].guid.encode() in trip["blob"]
-    with slave(fmu, "c") as (s, _, _):  # a state of another FMU, or a truncated one, is refused
-        for bad in (b"x" * len(trip["blob"]), trip["blob"][:-1]):
+    guid = trip["md"].guid.encode()
+    other_build = trip["blob"].replace(guid, guid[:-2] + (b"0}" if guid[-2:] != b"0}" else b"1}"))
+    with slave(fmu, "c") as (s, _, _):  # a state of another build or FMU, or a truncated one, is refused
+        for bad in (other_build, b"x" * len(trip["blob"]), trip["blob"][:-1]):
             with pytest.raises(FMICallException):
                 s.deSerializeFMUstate(bad)
 
