@@ -197,12 +197,28 @@ def test_workers_that_cannot_see_the_fmus_give_the_rows_of_a_local_cluster(clust
     assert _leftover_variables(client) == []
 
 
+def test_native_fmus_reach_the_workers_by_content_too(cluster, project_fmus, tmp_path):
+    """``--fmu-kind native``: the CTC system, every block native, gives the rows of a local cluster."""
+    native = ("--fmu-kind", "native", "--controller", "ctc")
+    local = _sweep(project_fmus, tmp_path / "local", "--workers", "2", *native)
+    remote = _sweep(project_fmus, tmp_path / "remote", "--scheduler", cluster.address, *native)
+    assert local.returncode == 0 and remote.returncode == 0, (local.stderr[-2000:], remote.stderr[-2000:])
+    rows = _rows(tmp_path / "remote")
+    assert len(rows) == 4 and all(r["status"] == "ok" for r in rows), [r["error"] for r in rows]
+    assert _by_sample(rows) == _by_sample(_rows(tmp_path / "local"))
+    shipped = {file_sha256(project_fmus / "native" / f"{name}.fmu") for name in ("Plant5R", "Ctc")}
+    assert shipped.isdisjoint({file_sha256(project_fmus / f"{name}.fmu") for name in ("Plant5R", "Ctc")})
+    for address, listing in cluster.client.run(cache_listing).items():
+        held = {sha for sha, _, good in listing["files"] if good}
+        assert shipped <= held, address  # the native builds, by their own content
+
+
 def test_a_corrupted_fmu_in_a_worker_cache_is_one_line_and_fetched_again(cluster, project_fmus, local_rows,
                                                                         tmp_path):
     cache = cluster.base / "cache-wA"
-    if not list(cache.glob("*/Plant5R.fmu")):  # the module's first test fills it; run alone, fill it here
+    entry = cache / file_sha256(project_fmus / "Plant5R.fmu") / "Plant5R.fmu"  # the pythonfmu plant's entry
+    if not entry.is_file():  # the module's first test fills it; run alone, fill it here
         assert _sweep(project_fmus, tmp_path / "fill", "--scheduler", cluster.address).returncode == 0
-    (entry,) = cache.glob("*/Plant5R.fmu")
     data = bytearray(entry.read_bytes())
     data[len(data) // 2] ^= 0xFF  # one flipped byte, same size
     entry.write_bytes(bytes(data))
