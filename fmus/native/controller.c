@@ -123,7 +123,7 @@ fmi2Status controller_build(ModelInstance *m, Controller *c)
 
 static double braking_time(const Controller *c)
 {
-    return hypot(c->stop_start_state[2], c->stop_start_state[3]) / c->deceleration;
+    return robot_hypot(c->stop_start_state[2], c->stop_start_state[3]) / c->deceleration;
 }
 
 static void stop_point(const Controller *c, double *px, double *py)
@@ -138,7 +138,7 @@ static void stop_sample(const Controller *c, double t, double ref[6])
 {
     const double *s = c->stop_start_state;
     double x = s[0], y = s[1], vx = s[2], vy = s[3];
-    double speed = hypot(vx, vy), since = t - c->stop_start_time;
+    double speed = robot_hypot(vx, vy), since = t - c->stop_start_time;
     double tau = since > 0.0 ? since : 0.0, t_b = speed / c->deceleration;
     if (tau >= t_b || speed == 0.0) {
         stop_point(c, &ref[0], &ref[1]);

@@ -1,6 +1,7 @@
 /* The 5R parallel robot's model in C (see robot5r.h): a mirror of fmus/runtime/robot/. */
 #include "robot5r.h"
 
+#include <float.h>
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
@@ -64,6 +65,51 @@ int robot_check_parameters(const RobotParameters *p)
     return -1;
 }
 
+/* An exact product x y = hi + lo (the error of the rounded product, by a fused multiply-add). */
+static void exact_product(double x, double y, double *hi, double *lo)
+{
+    *hi = x * y;
+    *lo = fma(x, y, -*hi);
+}
+
+/* An exact sum a + b = hi + lo for |a| >= |b| (Dekker's fast two-sum). */
+static void exact_sum(double a, double b, double *hi, double *lo)
+{
+    double s = a + b, z = s - a;
+    *hi = s;
+    *lo = (a - (s - z)) + (b - z);
+}
+
+double robot_hypot(double a, double b)
+{
+    double v[2] = {fabs(a), fabs(b)};
+    double largest = v[0] > v[1] ? v[0] : v[1];
+    if (isinf(v[0]) || isinf(v[1])) return INFINITY;
+    if (isnan(v[0]) || isnan(v[1])) return NAN;
+    if (largest == 0.0) return largest;
+    int exponent;
+    frexp(largest, &exponent);
+    if (exponent < -1023) return DBL_MIN * robot_hypot(v[0] / DBL_MIN, v[1] / DBL_MIN);   /* subnormals */
+    /* scale into [0.5, 1), sum the exact squares onto 1.0 keeping every lost bit apart, take the
+     * square root and correct it by one Newton step on the same doubled-precision sum */
+    double scale = ldexp(1.0, -exponent), sum = 1.0, lost_products = 0.0, lost_sums = 0.0, hi, lo;
+    for (int i = 0; i < 2; i++) {
+        double x = v[i] * scale, square;
+        exact_product(x, x, &square, &lo);
+        exact_sum(sum, square, &sum, &hi);
+        lost_products += lo;
+        lost_sums += hi;
+    }
+    double h = sqrt(sum - 1.0 + (lost_products + lost_sums)), minus_square;
+    exact_product(-h, h, &minus_square, &lo);
+    exact_sum(sum, minus_square, &sum, &hi);
+    lost_products += lo;
+    lost_sums += hi;
+    double residual = sum - 1.0 + (lost_products + lost_sums);
+    h += residual / (2.0 * h);
+    return h / scale;
+}
+
 const char *robot_error_text(int code)
 {
     switch (code) {
@@ -85,7 +131,7 @@ int robot_inverse_kinematics(const RobotParameters *p, double x, double y, const
     for (int i = 0; i < 2; i++) {
         double ax = chains[i][0], ay = chains[i][1], L = chains[i][2], l = chains[i][3];
         double dx = x - ax, dy = y - ay;
-        double d = hypot(dx, dy);
+        double d = robot_hypot(dx, dy);
         if (d == 0.0) return ROBOT_AT_BASE_JOINT;
         double cos_beta = (d * d + L * L - l * l) / (2.0 * L * d);
         if (!(-1.0 <= cos_beta && cos_beta <= 1.0)) return ROBOT_OUT_OF_REACH;
@@ -102,7 +148,7 @@ int robot_forward_kinematics(const RobotParameters *p, double q1, double q2, int
     double b1x = p->a1x + p->L1 * cos(q1), b1y = p->a1y + p->L1 * sin(q1);
     double b2x = p->a2x + p->L2 * cos(q2), b2y = p->a2y + p->L2 * sin(q2);
     double vx = b2x - b1x, vy = b2y - b1y;
-    double d = hypot(vx, vy);
+    double d = robot_hypot(vx, vy);
     if (d == 0.0 || d > p->l1 + p->l2 || d < fabs(p->l1 - p->l2)) return ROBOT_LOOP_NOT_CLOSED;
     double a = (p->l1 * p->l1 - p->l2 * p->l2 + d * d) / (2.0 * d);
     double h2 = p->l1 * p->l1 - a * a;

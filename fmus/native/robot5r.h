@@ -2,8 +2,9 @@
  *
  * A mirror of fmus/runtime/robot/ (kinematics.py, dynamics.py, parameters.py), written
  * operation for operation in the same order, so the native FMUs agree with the Python ones
- * to within the last bits of the C library's functions (hypot rounds differently from
- * Python's); the differential tests (tests/native/) hold them to 1e-14. Conventions:
+ * bit for bit: the elementary functions are the C library's in both, and robot_hypot is
+ * Python's math.hypot (the C library's hypot rounds differently in about 1 case in 400).
+ * The differential tests (tests/native/) hold them equal. Conventions:
  * docs/architecture.md, 'Conventions'. Every function returns 0 on success and a non-zero
  * code (ROBOT_*) on a pose the mechanism cannot take; robot_error_text() names it.
  */
@@ -47,6 +48,10 @@ void robot_parameters_from_array(RobotParameters *p, const double values[ROBOT_P
 int robot_check_parameters(const RobotParameters *p);
 
 const char *robot_error_text(int code);
+
+/* sqrt(a^2 + b^2) as Python's math.hypot computes it (scaled, exact squares summed in doubled
+ * precision, the square root corrected once): the same double for the same arguments. */
+double robot_hypot(double a, double b);
 
 int robot_inverse_kinematics(const RobotParameters *p, double x, double y, const int working_mode[2],
                              double *q1, double *q2);

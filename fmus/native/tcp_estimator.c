@@ -1,7 +1,7 @@
 /* Native TcpEstimator: the TCP state from the encoders, with the plausibility monitor and the
  * fault injection; a mirror of fmus/runtime/estimator.py, monitor.py, sensor_faults.py,
  * sampling.py and their slave, operation for operation, so that the differential test holds
- * both kinds within 1e-14 (the reasoning behind each rule is in those modules' docstrings).
+ * both kinds equal bit for bit (the reasoning behind each rule is in those modules' docstrings).
  *
  * At each sample instant: the injected faults act on the readings, the encoder quantises
  * them, the monitor checks each joint's reading against its rate (a set-membership

@@ -3,13 +3,14 @@
  *   fmi2_host BINARY GUID RESOURCE_URI STEP_SIZE [--real VR=V]... [--integer VR=V]...
  *             [--inputs VR,VR,... | --steps N] --outputs VR,VR,...
  *
- * Loads BINARY with dlopen, instantiates it, sets the parameters, initialises, then reads one
- * line of input values per step from stdin (as many as --inputs names; "nan" and "inf" are
- * read as such) until it ends, or steps N times if the FMU takes no inputs, sets them, steps
- * by STEP_SIZE and prints the outputs (%.17g) after initialisation and after every step. The FMU's log messages go to stderr. Exit status: 0
- * after the last input line; 2 if a call returned a status other than fmi2OK (the message
- * names the call, the step and the status); 3 if a Python interpreter is in the process
- * (the native FMUs must not need one); 1 for a usage or loading error.
+ * Loads BINARY with dlopen, instantiates it, sets the parameters and initialises. Then, per
+ * step, it reads one line of input values from stdin (as many as --inputs names; "nan" and
+ * "inf" are read as such) until stdin ends, or it steps N times if the FMU takes no inputs;
+ * it sets them, steps by STEP_SIZE and prints the outputs (%.17g), also after initialisation.
+ * The FMU's log messages go to stderr. Exit status: 0 after the last step; 2 if a call
+ * returned a status other than fmi2OK (the message names the call, the step and the status);
+ * 3 if a Python interpreter is in the process (the native FMUs must not need one); 1 for a
+ * usage or loading error.
  */
 #define _GNU_SOURCE  /* RTLD_DEFAULT */
 #include <dlfcn.h>

@@ -3,7 +3,7 @@
 ``fmi2_host.c`` (beside this file) is compiled with the machine's C compiler; it loads an
 FMU's binary with dlopen, refuses to run if a Python interpreter is in its process, and
 steps the FMU on inputs read from stdin. Its outputs equal those of the pythonfmu FMU on
-the same inputs. The FMUs' own ``sources/`` compile elsewhere too: built from them under
+the same inputs, bit for bit. The FMUs' own ``sources/`` compile elsewhere too: built from them under
 AddressSanitizer and UndefinedBehaviorSanitizer, the plant, the estimator and Ctc run the
 paper run's inputs (a stuck encoder, a stop), NaN and infinite inputs and bad parameters
 without a report. Without a C compiler the build says so in one line.
@@ -105,8 +105,7 @@ def test_plant_in_a_host_without_python_equals_the_pythonfmu_plant(project_fmus,
     python = replay(project_fmus, "Plant5R", tmp_path, parameters,
                     {"tau1": torques[:, 0], "tau2": torques[:, 1]}, "python")[:, :-1]  # no failed step
     assert native.shape == python.shape == (len(torques) + 1, len(names))
-    error = np.max(np.abs(native - python), axis=0) / np.max(np.abs(python), axis=0)
-    assert np.all(error <= 1e-13), dict(zip(names, error))
+    np.testing.assert_array_equal(native, python)  # %.17g round-trips a double exactly
 
 
 def test_reference_in_a_host_without_python_equals_the_pythonfmu_reference(project_fmus, native_fmus, host,
@@ -130,10 +129,8 @@ def test_estimator_in_a_host_without_python_equals_the_pythonfmu_estimator(proje
     assert proc.returncode == 0, proc.stderr
     python = replay(project_fmus, "TcpEstimator", tmp_path, parameters,
                     dict(zip(("q1", "q2", "dq1", "dq2"), joints.T)), "python")[:, :len(names)]
-    native = parse(proc.stdout)
     assert python[-1, names.index("fault_time")] > 2.37  # the stuck encoder was detected
-    error = np.max(np.abs(native - python), axis=0) / np.maximum(np.max(np.abs(python), axis=0), 1e-300)
-    assert np.all(error <= 1e-14), dict(zip(names, error))
+    np.testing.assert_array_equal(parse(proc.stdout), python)
 
 
 def test_a_pythonfmu_fmu_does_not_load_without_python(project_fmus, host, tmp_path):

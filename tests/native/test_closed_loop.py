@@ -1,7 +1,7 @@
 """Closed loops with the native FMUs (``fmu_kind="native"``), the others pythonfmu.
 
-The paper's table does not move: the native plant, reference and estimator reproduce the
-pythonfmu run's figures to every printed digit, with RMPC-T (its controller pythonfmu) and
+The paper's runs do not move: with the native plant, reference and estimator every signal
+of the pythonfmu run is reproduced bit for bit, with RMPC-T (its controller pythonfmu) and
 with CTC (every block native). A stuck encoder is still detected by the
 native estimator's monitor and ends in a controlled stop inside X, with an MPC and with CTC.
 """
@@ -41,11 +41,12 @@ def test_paper_figures_with_native_fmus_equal_the_pythonfmu_ones(project_fmus, c
     python = closed_loop if variant == "rmpct" else simulate(paper_scenario(project_fmus), variant=variant)
     native = simulate(native_scenario(project_fmus), variant=variant)
     figures = [summarise_run(run, design, controller=variant, settings={}) for run in (python, native)]
-    for key in ("mse", "mse_estimated", "max_error"):
-        assert f"{figures[0][key]:.3e}" == f"{figures[1][key]:.3e}", key
-    assert figures[1]["violations"] == figures[0]["violations"]
-    drift = np.max(np.abs(native.column("plant.x") - python.column("plant.x")))
-    assert 0.0 <= drift <= 1e-10, f"the native loop drifts {drift:.3g} m from the pythonfmu loop"
+    for key in ("mse", "mse_estimated", "max_error", "violations"):
+        assert figures[1][key] == figures[0][key], key
+    wall = ("compute_time", "solve_time")
+    differ = [n for n in python.names if n.rsplit(".", 1)[1] not in wall
+              and not np.array_equal(native.column(n), python.column(n))]
+    assert not differ, f"the native loop differs from the pythonfmu loop in {differ}"
 
 
 @pytest.mark.parametrize("variant", ["rmpct", "ctc"])

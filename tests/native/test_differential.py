@@ -4,8 +4,9 @@ Both kinds of a block are instantiated with the same parameters and fed the same
 every communication point of a closed-loop run (the paper's 6 s RMPC-T run for the plant,
 the reference and the estimator; the CTC runs for Ctc, under Gauss-Seidel at 10 ms and in
 the Jacobi-ready configuration at 1 ms with its 2 ms loop delay), faults injected on top;
-every output is compared after every step, and a failed step must fail at the same step.
-The Python slaves are the reference the C implementation is held to.
+every output is compared after every step, and must be equal bit for bit (but the wall-time
+diagnostic), and a failed step must fail at the same step. The Python slaves are the
+reference the C implementation is held to.
 """
 
 from __future__ import annotations
@@ -62,16 +63,14 @@ def paper_parameters(fmu_dir, component):
     return dict(read_scenario(default_scenario(), fmu_dir).components[component].parameters)
 
 
-def test_plant_agrees_to_1e_12_over_the_paper_run(project_fmus, native_fmus, closed_loop, tmp_path):
+def test_plant_is_bit_for_bit_over_the_paper_run(project_fmus, native_fmus, closed_loop, tmp_path):
     torques = {"tau1": closed_loop.column("controller.tau1"), "tau2": closed_loop.column("controller.tau2")}
     assert len(torques["tau1"]) >= 600 and np.ptp(torques["tau1"]) > 1.0, "the recorded torques barely move"
     parameters = paper_parameters(project_fmus, "plant")
     python = replay(project_fmus, "Plant5R", tmp_path, parameters, torques, "python")
     native = replay(native_fmus, "Plant5R", tmp_path, parameters, torques, "native")
-    scale = np.max(np.abs(python), axis=0)  # per output: relative to its range over the run
-    error = np.max(np.abs(native - python), axis=0) / scale
     assert np.ptp(python[:, outputs_of(project_fmus / "Plant5R.fmu").index("x")]) > 0.4
-    assert np.all(error <= 1e-12), dict(zip(outputs_of(project_fmus / "Plant5R.fmu"), error))
+    np.testing.assert_array_equal(native, python)
 
 
 @pytest.mark.parametrize("substeps", [1, 4])
@@ -80,7 +79,7 @@ def test_plant_substeps_agree(project_fmus, native_fmus, closed_loop, tmp_path, 
     parameters = {**paper_parameters(project_fmus, "plant"), "substeps": substeps}
     python = replay(project_fmus, "Plant5R", tmp_path, parameters, torques, f"python{substeps}")
     native = replay(native_fmus, "Plant5R", tmp_path, parameters, torques, f"native{substeps}")
-    assert np.max(np.abs(native - python) / np.max(np.abs(python), axis=0)) <= 1e-12
+    np.testing.assert_array_equal(native, python)
 
 
 @pytest.mark.parametrize("lead", [0.0, 0.002, 0.013])
@@ -109,13 +108,10 @@ def joint_inputs(run, rows: slice = slice(None)) -> dict[str, np.ndarray]:
 
 
 def assert_estimators_agree(python: np.ndarray, native: np.ndarray, names: list[str]) -> None:
-    """Every output within 1e-14 of its largest magnitude over the run (the fault status exactly)."""
+    """Every output equal bit for bit after every step, and the failed step the same."""
     assert python.shape == native.shape, (python.shape, native.shape)
-    scale = np.maximum(np.max(np.abs(python), axis=0), 1e-300)
-    error = np.max(np.abs(native - python), axis=0) / scale
-    assert np.all(error <= 1e-14), {n: e for n, e in zip(names + ["failed step"], error) if e > 1e-14}
-    exact = [i for i, n in enumerate(names) if n.startswith("fault_")] + [len(names)]
-    np.testing.assert_array_equal(native[:, exact], python[:, exact])
+    differ = [n for i, n in enumerate(names + ["failed step"]) if not np.array_equal(native[:, i], python[:, i])]
+    assert not differ, differ
 
 
 ESTIMATOR_CASES = {
@@ -132,7 +128,7 @@ ESTIMATOR_CASES = {
 
 
 @pytest.mark.parametrize("case", list(ESTIMATOR_CASES))
-def test_estimator_agrees_to_1e_14_over_the_paper_run(project_fmus, native_fmus, closed_loop, tmp_path, case):
+def test_estimator_is_bit_for_bit_over_the_paper_run(project_fmus, native_fmus, closed_loop, tmp_path, case):
     parameters = {**paper_parameters(project_fmus, "estimator"), **ESTIMATOR_CASES[case]}
     inputs = joint_inputs(closed_loop)
     python = replay(project_fmus, "TcpEstimator", tmp_path, parameters, inputs, "python")
@@ -224,15 +220,11 @@ def controller_inputs_of(run) -> dict[str, np.ndarray]:
 
 
 def assert_controllers_agree(python: np.ndarray, native: np.ndarray, names: list[str]) -> None:
-    """Every output but the wall time within 1e-12 of its largest magnitude; the counts exactly."""
+    """Every output but the wall time equal bit for bit after every step, and the failed step the same."""
     assert python.shape == native.shape, (python.shape, native.shape)
-    keep = [i for i, n in enumerate(names) if n not in ("compute_time", "solve_time")] + [len(names)]
-    scale = np.maximum(np.max(np.abs(python[:, keep]), axis=0), 1e-300)
-    error = np.max(np.abs(native[:, keep] - python[:, keep]), axis=0) / scale
-    labels = [(names + ["failed step"])[i] for i in keep]
-    assert np.all(error <= 1e-12), {n: e for n, e in zip(labels, error) if e > 1e-12}
-    exact = [i for i, n in enumerate(names) if n in ("saturation_count", "stopping", "sample_count")] + [len(names)]
-    np.testing.assert_array_equal(native[:, exact], python[:, exact])
+    differ = [n for i, n in enumerate(names + ["failed step"])
+              if n not in ("compute_time", "solve_time") and not np.array_equal(native[:, i], python[:, i])]
+    assert not differ, differ
 
 
 CTC_CASES = {
@@ -247,7 +239,7 @@ CTC_CASES = {
 
 
 @pytest.mark.parametrize("case", list(CTC_CASES))
-def test_ctc_agrees_to_1e_12_on_a_closed_loop_s_inputs(project_fmus, native_fmus, ctc_loops, tmp_path, case):
+def test_ctc_is_bit_for_bit_on_a_closed_loop_s_inputs(project_fmus, native_fmus, ctc_loops, tmp_path, case):
     which, variant, overrides, fault = CTC_CASES[case]
     scenario, run = ctc_loops[which]
     parameters = {**scenario.with_variant(variant).components["controller"].parameters, **overrides}
