@@ -242,6 +242,32 @@ def test_dropped_jumping_and_noisy_encoders_end_in_a_controlled_stop(project_fmu
           f"{1e3 * f['time_to_rest_s']:.0f} ms, stopping distance {1e3 * f['stopping_distance_m']:.0f} mm")
 
 
+#: Every fault case above on the paper scenario: stuck encoders of both joints at the spread times,
+#: a lost measurement, a jump and noise.
+_FAULT_CASES = ([{"fault_stuck_after": t, "fault_joint": j} for j in (1, 2) for t in _STUCK["paper"]]
+                + [{"fault_drop_every": 123}, {"fault_jump_at": 2.0, "fault_jump_size": -0.03, "fault_joint": 2},
+                   {"fault_noise_after": 3.0, "fault_noise_std": 0.01, "fault_joint": 1}])
+
+
+@pytest.mark.parametrize("variant", ["ctc", "ctc-nff", "rmpct"])
+def test_with_the_native_fmus_every_fault_run_is_the_same(project_fmus, design, variant):
+    """The fault runs with ``fmu_kind="native"`` (every block native for the CTCs; for RMPC-T all but
+    the controller): every signal but the wall time equals the pythonfmu run's, bit for bit, so the
+    detections, stops and limits asserted above hold for the native FMUs as they are."""
+    native = read_scenario(SCENARIO_DIR / "paper.toml", project_fmus, fmu_kind="native")
+    assert str(native.components["plant"].fmu).endswith("native/Plant5R.fmu")
+    for fault in _FAULT_CASES:
+        python_run, python_summary, python_error = _run(project_fmus, design, variant, {"estimator": fault})
+        native_run, native_summary, native_error = _run(project_fmus, design, variant, {"estimator": fault},
+                                                        scenario=native)
+        assert python_error is None and native_error is None, fault
+        assert native_summary["fault"]["detected"] and native_summary["fault"] == python_summary["fault"], fault
+        assert native_summary["violations"] == python_summary["violations"], fault
+        differ = [n for n in python_run.names if not n.endswith(("compute_time", "solve_time"))
+                  and not np.array_equal(native_run.column(n), python_run.column(n))]
+        assert not differ, (fault, differ)
+
+
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_no_false_alarm_on_the_shipped_scenarios(project_fmus, design, variant):
     for sc in (paper_scenario(project_fmus), _transient(project_fmus)):
