@@ -174,3 +174,59 @@ def test_a_fixed_parameter_cannot_be_set_after_initialisation(native_fmus, tmp_p
         with pytest.raises(FMUError) as info:
             plant.set_parameters({"L1": 0.5})
     assert "L1 cannot be set after initialisation" in str(info.value)
+
+
+def raw_slave(native_fmus, tmp_path, model: str = "Plant5R", guid: str | None = None, name: str = "raw"):
+    """A not yet instantiated ``FMU2Slave`` of a native FMU and its model description.
+
+    fmpy's ``freeInstance`` also unloads the library: one slave object per instance.
+    """
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    fmu = native_fmus / f"{model}.fmu"
+    md = read_model_description(str(fmu))
+    s = FMU2Slave(guid=guid or md.guid, unzipDirectory=extract(str(fmu), str(tmp_path / f"{name}_{model}")),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    return s, md
+
+
+def test_calls_out_of_the_life_cycle_are_errors(native_fmus, tmp_path):
+    s, md = raw_slave(native_fmus, tmp_path, name="early")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    s.instantiate(loggingOn=False)
+    try:
+        with pytest.raises(FMICallException):  # no step before initialisation
+            s.doStep(0.0, TS)
+    finally:
+        s.freeInstance()
+    s, _ = raw_slave(native_fmus, tmp_path, name="running")
+    s.instantiate(loggingOn=False)
+    try:
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        with pytest.raises(FMICallException):  # an output is not settable
+            s.setReal([vr["x"]], [1.0])
+        with pytest.raises(FMICallException):  # no variable has this value reference
+            s.getReal([10_000])
+        with pytest.raises(FMICallException):  # a Real is not an Integer
+            s.getInteger([vr["x"]])
+        with pytest.raises(FMICallException):  # a step must be positive
+            s.doStep(0.0, 0.0)
+    finally:
+        s.freeInstance()
+
+
+def test_a_wrong_guid_or_an_unsupported_interface_is_refused_at_instantiation(native_fmus, tmp_path):
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Model
+
+    s, _ = raw_slave(native_fmus, tmp_path, guid="{00000000-0000-0000-0000-000000000000}")
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        s.instantiate()
+    md = read_model_description(str(native_fmus / "Reference.fmu"))  # Co-Simulation only
+    model = FMU2Model(guid=md.guid, unzipDirectory=extract(str(native_fmus / "Reference.fmu"), str(tmp_path / "me")),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="me")
+    with pytest.raises(Exception, match="Failed to instantiate"):
+        model.instantiate()
