@@ -198,8 +198,8 @@ def test_restore_and_deserialise_continue_bit_for_bit(project_fmus, case):
     assert trip["fresh"] == first
 
 
-def test_plant_state_includes_the_failure_flag(project_fmus):
-    with slave(project_fmus / "Plant5R.fmu", "plant_fail") as (s, _, variables):
+def test_plant_state_includes_the_failure_flag(fmus_of_each_kind):
+    with slave(fmus_of_each_kind / "Plant5R.fmu", "plant_fail") as (s, _, variables):
         tau = [variables["tau1"].valueReference, variables["tau2"].valueReference]
         s.setReal(tau, [1.0, 0.0])
         s.doStep(0.0, TS)

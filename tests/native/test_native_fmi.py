@@ -2,7 +2,8 @@
 
 fmpy's validation finds no problem; the plant's Model Exchange interface, integrated by
 fmpy's CVode, agrees with its Co-Simulation RK4; the FMU state round trips bit for bit
-(and carries the failure flag); bad parameters fail initialisation naming them.
+(the failure flag in it: tests/export/test_fmu_state.py); bad parameters fail
+initialisation naming them; calls out of the life cycle are refused.
 """
 
 from __future__ import annotations
@@ -127,26 +128,6 @@ def test_fmu_state_restores_and_deserialises_bit_for_bit(native_fmus, case):
         for bad in (other_build, b"x" * len(trip["blob"]), trip["blob"][:-1]):
             with pytest.raises(FMICallException):
                 s.deSerializeFMUstate(bad)
-
-
-def test_plant_state_carries_the_failure_flag(native_fmus):
-    with slave(native_fmus / "Plant5R.fmu", "plant_fail") as (s, _, variables):
-        tau = [variables["tau1"].valueReference, variables["tau2"].valueReference]
-        s.setReal(tau, [1.0, 0.0])
-        s.doStep(0.0, TS)
-        healthy = s.getFMUstate()
-        s.setReal(tau, [math.nan, 0.0])
-        with pytest.raises(FMICallException):
-            s.doStep(TS, TS)
-        failed = s.getFMUstate()
-        s.setFMUstate(healthy)
-        s.setReal(tau, [1.0, 0.0])
-        s.doStep(TS, TS)
-        s.setFMUstate(failed)
-        with pytest.raises(FMICallException):
-            s.doStep(TS, TS)
-        s.freeFMUstate(healthy)
-        s.freeFMUstate(failed)
 
 
 @pytest.mark.parametrize("model, parameters, words", [
