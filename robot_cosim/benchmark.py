@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fmus.builder import native_dir
 from fmus.runtime.control.ctc import ComputedTorqueController
 from fmus.runtime.control.design_data import ControllerDesign, compensated
 from fmus.runtime.control.linearisation import FeedbackLinearisation
@@ -286,8 +287,8 @@ def time_direct(make_block: Callable[[], Callable[[int, np.ndarray], object]], r
 def fmu_kinds_of(fmu: Path) -> tuple[Path, Path | None]:
     """The pythonfmu FMU of a block and its native build (``None`` if there is none), from either's path."""
     fmu = Path(fmu)
-    python = fmu.parent.parent / fmu.name if fmu.parent.name == "native" else fmu
-    native = python.parent / "native" / python.name
+    python = fmu.parent.parent / fmu.name if native_dir(fmu.parent.parent) == fmu.parent else fmu
+    native = native_dir(python.parent) / python.name
     return python, native if native.is_file() else None
 
 

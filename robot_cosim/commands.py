@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from fmus.builder import BuildError, native_dir
+from fmus.builder.native_fmu import compiler
 from fmus.runtime.control.design_data import load_design
 from orchestrator.files import staged_output
 from orchestrator.master import simulate
@@ -199,12 +200,15 @@ def command_bench(args: argparse.Namespace, log: Log = print) -> int:
         raise CommandError(f"--sweep-samples must be 0 (skip) or more, got {args.sweep_samples}")
     if args.sweep_pairs < 1:
         raise CommandError(f"--sweep-pairs must be at least 1, got {args.sweep_pairs}")
-    if not args.no_build and args.fmu_kind == "python":  # the native FMUs, timed beside the pythonfmu ones
+    built = args.no_build
+    if not built and args.fmu_kind == "python":  # both kinds: the native FMUs are timed beside the pythonfmu ones
         try:
+            compiler()
             build_step(Path(args.fmu_dir), None, "native")
+            built = True
         except BuildError as exc:
             log(f"Native FMUs left out of the benchmark: {exc}")
-    system = prepare_robot_system(args.scenario, args.fmu_dir, controller=None, no_build=args.no_build,
+    system = prepare_robot_system(args.scenario, args.fmu_dir, controller=None, no_build=built,
                                   stop_time=args.stop_time, log=None, fmu_kind=args.fmu_kind)
     scenario = system.scenario
     log(f"Benchmark of {scenario.label} ({scenario.n_steps} steps per run, {args.repeats} passes):")

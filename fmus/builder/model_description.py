@@ -202,9 +202,11 @@ def model_description_xml(slave, guid: str, generation_tool: str,
         own = slave.output_dependencies()
         by_state = native.state_dependencies if native and native.model_exchange_states else {}
 
+        name_at = {index: name for name, index in index_of.items()}
+
         def unknowns(parent, indices):
             for index in indices:
-                name = variables[index - 1].name if index <= len(variables) else _name_at(index_of, index)
+                name = name_at[index]
                 needs = by_state.get(name, own.get(name, ()))
                 SubElement(parent, "Unknown", {"index": str(index),
                                                "dependencies": " ".join(str(index_of[n]) for n in needs)})
@@ -216,10 +218,6 @@ def model_description_xml(slave, guid: str, generation_tool: str,
         for index in outputs + derivatives:
             SubElement(init, "Unknown", {"index": str(index)})
     return parseString(tostring(root, "UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
-
-
-def _name_at(index_of: Mapping[str, int], index: int) -> str:
-    return next(name for name, i in index_of.items() if i == index)
 
 
 def _source_files(interface: Element, native: NativeInterface | None) -> None:

@@ -35,10 +35,8 @@ static fmi2Status identified_model(ModelInstance *m, RobotParameters *model)
     if (model_require_finite(m, vrs, ROBOT_PARAMETER_COUNT, "parameter", fmi2Error)) return fmi2Error;
     for (int k = 0; k < ROBOT_PARAMETER_COUNT; k++) values[k] = m->r[vrs[k]];
     robot_parameters_from_array(model, values);
-    int bad = robot_check_parameters(model);
-    if (bad >= 0)
-        return model_fail(m, fmi2Error, "robot parameter %s must be %s, got %g", ROBOT_PARAMETER_NAMES[bad],
-                          bad < 8 ? "positive" : "non-negative", values[bad]);
+    char problem[256];
+    if (robot_parameters_problem(model, problem, sizeof problem)) return model_fail(m, fmi2Error, "%s", problem);
     return fmi2OK;
 }
 
@@ -81,7 +79,7 @@ static fmi2Status build_timing(ModelInstance *m, Controller *c)
     if (n > MAX_DELAY_SAMPLES)   /* a design for it exists, yet it spans more samples than this build provides */
         return model_fail(m, fmi2Error, "a loop delay of %g s spans %d samples; at most %d are provided", delay, n,
                           MAX_DELAY_SAMPLES);
-    c->delay = delay, c->segments = n, c->pose_checked = 0;
+    c->segments = n, c->pose_checked = 0;
     for (int i = n, s = 0; i > 0; i--, s++) {   /* oldest torque first */
         double rest = delay - (double)i * period;
         c->segment_duration[s] = delay - (double)(i - 1) * period - (rest > 0.0 ? rest : 0.0);
@@ -230,12 +228,9 @@ static void record(Controller *c, double tau1, double tau2)
 fmi2Status controller_step(ModelInstance *m, Controller *c, double t, double h, ControlStep law)
 {
     static const fmi2ValueReference state[4] = {VR_x_hat, VR_y_hat, VR_vx_hat, VR_vy_hat};
-    double next;
-    int on_instant = sample_clock_is_instant(&c->clock, t, h, &next);
-    if (on_instant < 0)
-        return model_fail(m, fmi2Discard, "t = %.6g s: the communication step %.9g s from t = %.9g s passes the "
-                          "sample instant %.9g s: use a step that divides sample_period = %.9g s (and the offset "
-                          "%.9g s)", t, h, t, next, c->clock.period, c->clock.offset);
+    char error[SAMPLE_ERROR_SIZE];
+    int on_instant = sample_clock_is_instant(&c->clock, t, h, error);
+    if (on_instant < 0) return model_fail(m, fmi2Discard, "t = %.6g s: %s", t, error);
     if (!on_instant) return fmi2OK;
     c->started = monotonic_seconds();
     if (model_require_finite(m, state, 4, "input", fmi2Discard)) return fmi2Discard;

@@ -26,7 +26,6 @@ typedef struct {
     SampleClock clock;
     double tau_max;
     /* DelayPrediction: the segments of the delay, oldest torque first, and the torques sent */
-    double delay;
     int segments, pose_checked;
     double segment_duration[MAX_DELAY_SAMPLES], history[MAX_DELAY_SAMPLES][2];
     int segment_index[MAX_DELAY_SAMPLES];

@@ -139,7 +139,7 @@ static int check_joint(PlausibilityMonitor *mon, JointTrack *track, int joint, d
     double half = mon->half_resolution + tol;
     if (!track->has_interval || !track->has_rate) {
         track->has_interval = 1, track->lo = reading - half, track->hi = reading + half;
-        track->has_held = 1, track->held = reading, track->held_steps = 0;
+        track->held = reading, track->held_steps = 0;
     } else {
         double step = trapezoid(track, h, rate, prior);
         double lo = track->lo + step - eps - tol, hi = track->hi + step + eps + tol;

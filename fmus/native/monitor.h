@@ -14,7 +14,7 @@ enum { FAULT_NONE, FAULT_INCONSISTENT, FAULT_NON_FINITE, FAULT_LOST };
 #define MONITOR_ERROR_SIZE 256
 
 typedef struct {   /* _JointTrack; has_*: the Python value is not None */
-    int has_interval, has_rate, has_reading, has_held, degraded;
+    int has_interval, has_rate, has_reading, degraded;
     double lo, hi, rate, reading, angle, bound, held;
     long long held_steps;
 } JointTrack;

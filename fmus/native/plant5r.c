@@ -57,11 +57,8 @@ static fmi2Status build(ModelInstance *m)
     if (model_require_finite(m, start, 2, "parameter", fmi2Error)) return fmi2Error;
     for (int k = 0; k < ROBOT_PARAMETER_COUNT; k++) values[k] = m->r[PARAMETER_VRS[k]];
     robot_parameters_from_array(&p->params, values);
-    int bad = robot_check_parameters(&p->params);
-    if (bad >= 0)
-        return model_fail(m, fmi2Error, "robot parameter %s must be %s, got %g", ROBOT_PARAMETER_NAMES[bad],
-                          !isfinite(values[bad]) ? "a finite number" : bad < 8 ? "positive" : "non-negative",
-                          values[bad]);
+    char problem[256];
+    if (robot_parameters_problem(&p->params, problem, sizeof problem)) return model_fail(m, fmi2Error, "%s", problem);
     if (m->i[VR_substeps] < 1)
         return model_fail(m, fmi2Error, "substeps must be at least 1, got %d", m->i[VR_substeps]);
     double x0 = m->r[VR_x0], y0 = m->r[VR_y0], serial, parallel;

@@ -4,6 +4,7 @@
 #include <float.h>
 #include <math.h>
 #include <stddef.h>
+#include <stdio.h>
 #include <string.h>
 
 const int ROBOT_ELBOWS_OUT[2] = {1, -1};
@@ -54,15 +55,19 @@ void robot_parameters_from_array(RobotParameters *p, const double values[ROBOT_P
 }
 
 /* RobotParameters.__post_init__'s order: every field finite, then the lengths, then the inertias. */
-int robot_check_parameters(const RobotParameters *p)
+int robot_parameters_problem(const RobotParameters *p, char *text, size_t size)
 {
-    for (int i = 0; i < ROBOT_PARAMETER_COUNT; i++)
-        if (!isfinite(field(p, i))) return i;
-    for (int i = 4; i < 8; i++)   /* link lengths */
-        if (field(p, i) <= 0.0) return i;
-    for (int i = 8; i < 18; i++)   /* masses and inertias */
-        if (field(p, i) < 0.0) return i;
-    return -1;
+    const char *rule = NULL;
+    int bad = -1;
+    for (int i = 0; i < ROBOT_PARAMETER_COUNT && bad < 0; i++)
+        if (!isfinite(field(p, i))) bad = i, rule = "a finite number";
+    for (int i = 4; i < 8 && bad < 0; i++)   /* link lengths */
+        if (field(p, i) <= 0.0) bad = i, rule = "positive";
+    for (int i = 8; i < 18 && bad < 0; i++)   /* masses and inertias */
+        if (field(p, i) < 0.0) bad = i, rule = "non-negative";
+    if (bad < 0) return 0;
+    snprintf(text, size, "robot parameter %s must be %s, got %g", ROBOT_PARAMETER_NAMES[bad], rule, field(p, bad));
+    return 1;
 }
 
 /* An exact product x y = hi + lo (the error of the rounded product, by a fused multiply-add). */

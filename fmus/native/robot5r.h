@@ -11,6 +11,8 @@
 #ifndef ROBOT5R_H
 #define ROBOT5R_H
 
+#include <stddef.h>
+
 /* Geometry and inertia, in the order of RobotParameters' fields. */
 typedef struct {
     double a1x, a1y, a2x, a2y;
@@ -42,10 +44,11 @@ extern const RobotParameters ROBOT_IDENTIFIED;
 /* Names of the parameters, in field order (the FMU parameter names). */
 extern const char *const ROBOT_PARAMETER_NAMES[ROBOT_PARAMETER_COUNT];
 
-/* The parameters as an array in field order, and back; robot_check_parameters() returns
- * the index of the first invalid value (not finite, a length <= 0, an inertia < 0) or -1. */
+/* The parameters from an array in field order. */
 void robot_parameters_from_array(RobotParameters *p, const double values[ROBOT_PARAMETER_COUNT]);
-int robot_check_parameters(const RobotParameters *p);
+/* RobotParameters' validation: 0 if every value is valid, else 1 and, in `text`, the first
+ * invalid one as Python names it ("robot parameter L1 must be positive, got -1"). */
+int robot_parameters_problem(const RobotParameters *p, char *text, size_t size);
 
 const char *robot_error_text(int code);
 

@@ -2,6 +2,7 @@
 #include "sampling.h"
 
 #include <math.h>
+#include <stdio.h>
 
 SampleClock sample_clock(double period, double offset)
 {
@@ -9,7 +10,7 @@ SampleClock sample_clock(double period, double offset)
     return clock;
 }
 
-int sample_clock_is_instant(const SampleClock *clock, double t, double step, double *next)
+int sample_clock_is_instant(const SampleClock *clock, double t, double step, char error[SAMPLE_ERROR_SIZE])
 {
     int on_instant = 0;
     long long k_next = 0;
@@ -19,7 +20,11 @@ int sample_clock_is_instant(const SampleClock *clock, double t, double step, dou
         k_next = on_instant ? (long long)k + 1 : (long long)floor((t - clock->offset) / clock->period) + 1;
     }
     double instant = clock->offset + (double)k_next * clock->period;
-    *next = instant;
-    if (instant < t + step - clock->tolerance) return -1;
+    if (instant < t + step - clock->tolerance) {
+        snprintf(error, SAMPLE_ERROR_SIZE, "the communication step %.9g s from t = %.9g s passes the sample instant "
+                 "%.9g s: use a step that divides sample_period = %.9g s (and the offset %.9g s)", step, t, instant,
+                 clock->period, clock->offset);
+        return -1;
+    }
     return on_instant;
 }

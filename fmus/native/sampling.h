@@ -15,8 +15,10 @@ typedef struct {
 
 /* SampleClock(period, offset) (both checked by the caller: period > 0, offset >= 0). */
 SampleClock sample_clock(double period, double offset);
+#define SAMPLE_ERROR_SIZE 256
+
 /* SampleClock.is_instant: 1 if the step [t, t + step] starts on an instant, 0 between two,
- * -1 if it would pass the instant `*next` strictly inside it. */
-int sample_clock_is_instant(const SampleClock *clock, double t, double step, double *next);
+ * -1 if it would pass an instant strictly inside it (the step and the instant named in `error`). */
+int sample_clock_is_instant(const SampleClock *clock, double t, double step, char error[SAMPLE_ERROR_SIZE]);
 
 #endif

@@ -72,14 +72,10 @@ static fmi2Status build(ModelInstance *m)
     RobotParameters geometry = ROBOT_IDENTIFIED;   /* its geometry replaced by the parameters */
     geometry.a1x = r[VR_a1x], geometry.a1y = r[VR_a1y], geometry.a2x = r[VR_a2x], geometry.a2y = r[VR_a2y];
     geometry.L1 = r[VR_L1], geometry.L2 = r[VR_L2], geometry.l1 = r[VR_l1], geometry.l2 = r[VR_l2];
-    static const fmi2ValueReference lengths[] = {VR_L1, VR_L2, VR_l1, VR_l2};
-    for (size_t k = 0; k < sizeof lengths / sizeof lengths[0]; k++)
-        if (!(r[lengths[k]] > 0.0))
-            return model_fail(m, fmi2Error, "robot parameter %s must be positive, got %g", VARIABLE_NAMES[lengths[k]],
-                              r[lengths[k]]);
+    char error[FAULTS_ERROR_SIZE > MONITOR_ERROR_SIZE ? FAULTS_ERROR_SIZE : MONITOR_ERROR_SIZE];
+    if (robot_parameters_problem(&geometry, error, sizeof error)) return model_fail(m, fmi2Error, "%s", error);
     if (i[VR_counts_per_revolution] < 0)
         return model_fail(m, fmi2Error, "counts_per_revolution must be >= 0, got %d", i[VR_counts_per_revolution]);
-    char error[FAULTS_ERROR_SIZE > MONITOR_ERROR_SIZE ? FAULTS_ERROR_SIZE : MONITOR_ERROR_SIZE];
     Estimator fresh = {.geometry = geometry, .clock = sample_clock(r[VR_sample_period], 0.0)};
     if (faults_init(&fresh.faults, r[VR_fault_stuck_after], i[VR_fault_drop_every], i[VR_fault_joint],
                     r[VR_fault_jump_at], r[VR_fault_jump_size], r[VR_fault_noise_after], r[VR_fault_noise_std],
@@ -118,18 +114,14 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h)
     PlausibilityMonitor *mon = &e->monitor;
     double *r = m->r;
     const double rates[2] = {r[VR_dq1], r[VR_dq2]};
-    double next;
-    int on_instant = sample_clock_is_instant(&e->clock, t, h, &next);
-    if (on_instant < 0)
-        return model_fail(m, fmi2Discard, "t = %.6g s: the communication step %.9g s from t = %.9g s passes the "
-                          "sample instant %.9g s: use a step that divides sample_period = %.9g s (and the offset "
-                          "0 s)", t, h, t, next, e->clock.period);
+    char error[SAMPLE_ERROR_SIZE > MONITOR_ERROR_SIZE ? SAMPLE_ERROR_SIZE : MONITOR_ERROR_SIZE];
+    int on_instant = sample_clock_is_instant(&e->clock, t, h, error);
+    if (on_instant < 0) return model_fail(m, fmi2Discard, "t = %.6g s: %s", t, error);
     if (!on_instant) {
         monitor_rate_sample(mon, t, rates);   /* the rates between readings */
         return fmi2OK;
     }
     double readings[2] = {r[VR_q1], r[VR_q2]}, joints[4], estimate[4];
-    char error[MONITOR_ERROR_SIZE];
     int measured = faults_measure(&e->faults, t, readings);
     if (measured) readings[0] = quantise(m, readings[0]), readings[1] = quantise(m, readings[1]);
     int got = monitor_update(mon, t, measured ? readings : NULL, rates, joints, error);
