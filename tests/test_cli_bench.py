@@ -37,8 +37,8 @@ def test_bench_reports_every_block_run_and_sweep(project_fmus, tmp_path):
         assert math.isclose(entry["fmi_overhead_ratio"], fmi / entry["slave_in_process"]["median_us"])
         assert math.isclose(entry["fmi_and_slave_ratio"], entry["fmi"]["median_us"] / entry["in_process"]["median_us"])
     native = {name for name, entry in report["blocks"].items() if "native_fmi" in entry}
-    # the blocks with a native build, timed beside their pythonfmu FMU
-    assert native == {"Plant5R", "Reference", "TcpEstimator", "Ctc[ctc]", "Ctc[ctc-nff]"}
+    # every block has a native build, timed beside its pythonfmu FMU
+    assert native == expected
     for name in native:
         entry = report["blocks"][name]
         assert entry["native_fmi"]["samples"] == 20 and _positive(entry["native_fmi"]["median_us"])

@@ -34,6 +34,26 @@ def native_dir(out_dir: Path) -> Path:
     return Path(out_dir) / "native"
 
 
+def daqp_problem(kind: str, log: Callable[[str], object]) -> str:
+    """``""`` if DAQP's sources can be had; else, for ``kind="all"``, the reason, logged in one line.
+
+    Raises
+    ------
+    BuildError
+        For ``kind="native"``: the native MPCs cannot be built without them.
+    """
+    from .daqp_source import daqp_sdist
+
+    try:
+        daqp_sdist()
+    except BuildError as exc:
+        if kind == "native":
+            raise
+        log(f"  native MPC FMUs not built: {exc}")
+        return str(exc)
+    return ""
+
+
 def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None, force: bool = False,
                design_config: Path | None = None, log: Callable[[str], object] = print,
                kind: str = "python") -> list[Path]:
@@ -41,10 +61,10 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
 
     The controller FMUs embed ``out_dir/design.json``, which :func:`ensure_design` first
     (re)computes when the design code or configuration changed. Native FMUs are built for
-    the blocks that have a C implementation (:data:`~.native_fmu.NATIVE_MODELS`); the
-    others are named in the log as pythonfmu only. Without a C compiler ``kind="all"``
-    builds the pythonfmu FMUs and says in one log line that the native ones are not built;
-    ``kind="native"`` raises.
+    every block (:data:`~.native_fmu.NATIVE_MODELS`), the MPCs with DAQP's C sources
+    (:mod:`.daqp_source`). Without a C compiler ``kind="all"`` builds the pythonfmu FMUs and
+    says in one log line that the native ones are not built, and without DAQP's sources (no
+    network, no ``RMPCT_DAQP_SDIST``) the same of the native MPCs; ``kind="native"`` raises.
 
     Parameters
     ----------
@@ -70,7 +90,7 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
     ------
     BuildError
         If a name or the kind is unknown, the design fails, an FMU cannot be built, or
-        ``kind="native"`` finds no C compiler.
+        ``kind="native"`` finds no C compiler or no DAQP sources.
     """
     from .native_fmu import NATIVE_MODELS, build_native, compiler, native_is_up_to_date
 
@@ -92,6 +112,7 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
         except BuildError as exc:  # the pythonfmu FMUs all the same, and one line on what is missing
             log(f"  native FMUs not built: {exc}")
             kind = "python"
+    daqp_missing = None  # DAQP's sources are checked when the first native MPC is to be built
     paths = []
     for spec in specs:
         resources = (Path(design_file).resolve(),) if spec.needs_design else ()
@@ -106,11 +127,14 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
         if kind in ("native", "all"):
             folder = native_dir(out_dir)
             target = folder / f"{spec.model_name}.fmu"
-            if spec.model_name not in NATIVE_MODELS:
-                log(f"  {spec.model_name:<13} native       not implemented in C yet (pythonfmu only)")
-            elif not force and native_is_up_to_date(spec, folder, resources):
+            if not force and native_is_up_to_date(spec, folder, resources):
                 log(f"  {spec.model_name:<13} up to date   {target}")
                 paths.append(target)
+                continue
+            if NATIVE_MODELS[spec.model_name].daqp and daqp_missing is None:
+                daqp_missing = daqp_problem(kind, log)
+            if NATIVE_MODELS[spec.model_name].daqp and daqp_missing:
+                log(f"  {spec.model_name:<13} native       not built (pythonfmu only)")
             else:
                 build_native(spec, folder, resources)
                 log(f"  {spec.model_name:<13} built        {target}")

@@ -2,13 +2,16 @@
 
 A native FMU needs no Python in the importing process: the shared FMI glue
 (``fmi2_glue.c``), the block's model file and the robot model (``robot5r.c``) compiled
-with the host's C compiler into ``binaries/<platform>/<Model>.so``. Its interface is the
+with the host's C compiler into ``binaries/<platform>/<Model>.so``; the MPCs also DAQP's C
+library (:mod:`.daqp_source`) and, as the resource ``tube_mpc_qp.bin``, their condensed QP
+(:mod:`.native_mpc_data`). Its interface is the
 pythonfmu slave's, read from an instance of the slave class: :func:`variables_source`
 writes the value references, kinds, causalities and start values into ``variables.h`` /
 ``variables.c``, and the model description comes from the same writer
 (:func:`~.model_description.model_description_xml`) with the native additions (no
 execution tool, ``SourceFiles``, Model Exchange for the plant). ``sources/`` in the FMU holds
-everything needed to compile it elsewhere (the FMI 2.0 headers come from fmpy's copy).
+everything needed to compile it elsewhere (the FMI 2.0 headers come from fmpy's copy,
+DAQP's files are in ``sources/daqp``).
 
 The build is skipped when a stamp records the same hash of all inputs (the C sources, the
 slave's interface code, the compiler command and its version); the GUID derives from it.
@@ -30,6 +33,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .daqp_source import DAQP_CFLAGS, DAQP_SOURCES, extract_daqp
 from .model_description import NativeInterface, model_description_xml
 from .pythonfmu_fmu import PROJECT_VERSION, hash_files, hash_resources, python_files, stamp_matches
 from .specs import BUILDER_DIR, RUNTIME_DIR, BuildError, FmuSpec
@@ -61,12 +65,19 @@ class NativeModel:
         instance (what the block's C takes from ``design.json`` at build time).
     interface : NativeInterface
         Model Exchange states and dependencies (none: Co-Simulation only).
+    data : callable, optional
+        ``data(slave)``: resource files the builder writes for the block, ``{name: bytes}``
+        (the MPCs' condensed QP).
+    daqp : bool
+        Whether DAQP's C library is compiled in (:mod:`.daqp_source`).
     """
 
     source: str
     interface: NativeInterface = field(default_factory=NativeInterface)
     parts: tuple[str, ...] = ()
     constants: Callable[[object], list[str]] | None = None
+    data: Callable[[object], dict[str, bytes]] | None = None
+    daqp: bool = False
 
 
 def controller_constants(slave) -> list[str]:
@@ -79,6 +90,23 @@ def controller_constants(slave) -> list[str]:
             "#define DESIGNED_LOOP_DELAYS {" + ", ".join(repr(float(d)) for d in delays) + "}"]
 
 
+def tube_mpc_constants(slave) -> list[str]:
+    """A native MPC's constants: the controller's, and which of the three variants it is."""
+    return [*controller_constants(slave), f"#define USES_PREVIEW {int(slave.uses_preview)}",
+            f"#define COMPENSATED {int(slave.compensated)}"]
+
+
+def tube_mpc_data(slave) -> dict[str, bytes]:
+    """A native MPC's resource: its condensed QP for every designed loop delay (:mod:`.native_mpc_data`)."""
+    from .native_mpc_data import RESOURCE_NAME, tube_mpc_qp_data
+
+    return {RESOURCE_NAME: tube_mpc_qp_data(slave.design, slave.uses_preview, slave.compensated)}
+
+
+#: RmpcT, Rmpc and RmpcTDC: one model file, as the three Python slaves share one class.
+_TUBE_MPC = NativeModel("tube_mpc_slave.c", parts=("controller.c", "sampling.c", "resource_path.c", "tube_mpc.c",
+                                                   "tube_mpc_data.c"),
+                        constants=tube_mpc_constants, data=tube_mpc_data, daqp=True)
 _PLANT_STATES = ("x", "y", "vx", "vy")
 #: The blocks that have a native implementation, by model name.
 NATIVE_MODELS: dict[str, NativeModel] = {
@@ -92,6 +120,9 @@ NATIVE_MODELS: dict[str, NativeModel] = {
     "Reference": NativeModel("reference.c"),
     "TcpEstimator": NativeModel("tcp_estimator.c", parts=("monitor.c", "sensor_faults.c", "sampling.c")),
     "Ctc": NativeModel("ctc.c", parts=("controller.c", "sampling.c"), constants=controller_constants),
+    "RmpcT": _TUBE_MPC,
+    "RmpcTDC": _TUBE_MPC,
+    "Rmpc": _TUBE_MPC,
 }
 
 
@@ -190,10 +221,49 @@ def variables_source(slave, guid: str, native: NativeInterface, constants: list[
     return "\n".join(header), "\n".join(body)
 
 
+def compile_or_fail(model_name: str, command: list[str]) -> None:
+    """Run a compiler command; its first error line as a :class:`BuildError` if it fails."""
+    proc = subprocess.run(command, capture_output=True, text=True)
+    if proc.returncode != 0:
+        first = next((line for line in proc.stderr.splitlines() if "error" in line), proc.stderr.strip())
+        raise BuildError(f"compiling the native {model_name} failed: {first}")
+
+
+def compile_daqp(cc: str, folder: Path, objects: Path) -> list[Path]:
+    """DAQP's C library into object files, with DAQP's own flags (:mod:`.daqp_source`).
+
+    Parameters
+    ----------
+    cc : str
+        The C compiler.
+    folder : Path
+        Where its sources are unpacked (the FMU's ``sources/daqp``).
+    objects : Path
+        Where the object files go (created).
+
+    Returns
+    -------
+    list of Path
+        The object files.
+    """
+    objects.mkdir()
+    out = []
+    for source in extract_daqp(folder):
+        target = objects / f"daqp_{source.stem}.o"
+        compile_or_fail("DAQP", [cc, "-c", "-fPIC", "-fvisibility=hidden", *DAQP_CFLAGS, "-I", str(folder),
+                                 "-o", str(target), str(source)])
+        out.append(target)
+    return out
+
+
 def native_inputs_hash(spec: FmuSpec, cc: str, resources: tuple[Path, ...] = ()) -> str:
     """SHA-256 over everything that goes into ``spec``'s native FMU."""
     digest = hashlib.sha256()
-    digest.update(f"{spec}|native|{PROJECT_VERSION}|{' '.join(CFLAGS)}|{compiler_version(cc)}".encode())
+    import numpy
+
+    # numpy too: the MPCs' QP resource is computed with it at build time
+    digest.update(f"{spec}|native|{PROJECT_VERSION}|{' '.join(CFLAGS)}|{compiler_version(cc)}|"
+                  f"numpy {numpy.__version__}".encode())
     hash_files(digest, sorted(NATIVE_DIR.glob("*.[ch]")), NATIVE_DIR.parent)
     hash_files(digest, list(python_files(RUNTIME_DIR)) + list(python_files(BUILDER_DIR)), RUNTIME_DIR.parent)
     hash_resources(digest, resources)
@@ -241,40 +311,46 @@ def build_native(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ())
     out_dir.mkdir(parents=True, exist_ok=True)
     digest = native_inputs_hash(spec, cc, resources)
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rmpct-5r:native:{spec.model_name}:{digest}")) + "}"
-    sources = (*COMMON_SOURCES, *model.parts, model.source, "variables.c")
+    own = (*COMMON_SOURCES, *model.parts, model.source)
     headers = (*COMMON_HEADERS, *(Path(part).with_suffix(".h").name for part in model.parts))
-    interface = NativeInterface(model.interface.model_exchange_states, model.interface.state_dependencies,
-                                sources)
     with tempfile.TemporaryDirectory(prefix=f"native_{spec.model_name}_") as tmp:
         tmp = Path(tmp)
-        src = tmp / "sources"
+        src, res_dir = tmp / "sources", tmp / "resources"
         src.mkdir()
-        for name in (*sources[:-1], *headers):
+        res_dir.mkdir()
+        for name in (*own, *headers):
             shutil.copy2(NATIVE_DIR / name, src / name)
         for name in FMI_HEADERS:
             shutil.copy2(fmi_headers_dir() / name, src / name)
+        library = []
+        if model.daqp:
+            (src / "daqp").mkdir()
+            library = compile_daqp(cc, src / "daqp", tmp / "objects")
         for res in resources:
-            shutil.copy2(res, tmp / Path(res).name)
-        slave = slave_instance(spec, tmp)
+            shutil.copy2(res, res_dir / Path(res).name)
+        slave = slave_instance(spec, res_dir)
+        for name, data in (model.data(slave) if model.data else {}).items():
+            (res_dir / name).write_bytes(data)
+        sources = (*own, "variables.c", *(f"daqp/{name}" for name in DAQP_SOURCES if model.daqp))
+        interface = NativeInterface(model.interface.model_exchange_states, model.interface.state_dependencies,
+                                    sources)
         header, table = variables_source(slave, guid, interface, model.constants(slave) if model.constants else ())
         (src / "variables.h").write_text(header)
         (src / "variables.c").write_text(table)
         xml = model_description_xml(slave, guid, f"rmpct-5r {PROJECT_VERSION} (native C)",
                                     capabilities=dict(spec.capabilities), native=interface)
         binary = tmp / f"{spec.model_name}.so"
-        proc = subprocess.run([cc, *CFLAGS, "-I", str(src), "-o", str(binary), *(str(src / s) for s in sources),
-                               "-lm"], capture_output=True, text=True)
-        if proc.returncode != 0:
-            first = next((line for line in proc.stderr.splitlines() if "error" in line), proc.stderr.strip())
-            raise BuildError(f"compiling the native {spec.model_name} failed: {first}")
+        compile_or_fail(spec.model_name, [cc, *CFLAGS, "-I", str(src), "-o", str(binary),
+                                          *(str(src / s) for s in (*own, "variables.c")), *map(str, library), "-lm"])
         final = tmp / "final.fmu"
         with zipfile.ZipFile(final, "w", zipfile.ZIP_DEFLATED) as fmu:
             fmu.writestr("modelDescription.xml", xml)
             fmu.write(binary, f"binaries/{platform_folder()}/{spec.model_name}.so")
-            for f in sorted(src.iterdir()):
-                fmu.write(f, f"sources/{f.name}")
-            for res in resources:
-                fmu.write(tmp / Path(res).name, f"resources/{Path(res).name}")
+            for f in sorted(src.rglob("*")):
+                if f.is_file():
+                    fmu.write(f, f"sources/{f.relative_to(src).as_posix()}")
+            for f in sorted(res_dir.iterdir()):
+                fmu.write(f, f"resources/{f.name}")
         target = out_dir / f"{spec.model_name}.fmu"
         moving = out_dir / f".{spec.model_name}.fmu.tmp"
         shutil.move(str(final), str(moving))

@@ -9,8 +9,6 @@
 
 #include "robot_plant.h"
 
-#define PREVIEW_POINTS 4
-
 _Static_assert(VR_ay_ref_3 == VR_x_ref_0 + 6 * PREVIEW_POINTS - 1,
                "the preview inputs are consecutive, quantity by quantity");
 
@@ -148,14 +146,16 @@ static void stop_sample(const Controller *c, double t, double ref[6])
     ref[2] = vx + ax * tau, ref[3] = vy + ay * tau, ref[4] = ax, ref[5] = ay;
 }
 
-fmi2Status controller_reference(ModelInstance *m, Controller *c, double t, const double x[4], double ref[6])
+fmi2Status controller_preview(ModelInstance *m, Controller *c, double t, const double x[4],
+                              double preview[6][PREVIEW_POINTS])
 {
     if (!c->stop_active) {
         if (m->r[VR_fault_time] < 0.0) {   /* a NaN fault time (a broken fault signal) stops the robot too */
-            fmi2ValueReference preview[6 * PREVIEW_POINTS];
-            for (int k = 0; k < 6 * PREVIEW_POINTS; k++) preview[k] = (fmi2ValueReference)(VR_x_ref_0 + k);
-            if (model_require_finite(m, preview, 6 * PREVIEW_POINTS, "input", fmi2Discard)) return fmi2Discard;
-            for (int q = 0; q < 6; q++) ref[q] = m->r[VR_x_ref_0 + q * PREVIEW_POINTS];
+            fmi2ValueReference vrs[6 * PREVIEW_POINTS];
+            for (int k = 0; k < 6 * PREVIEW_POINTS; k++) vrs[k] = (fmi2ValueReference)(VR_x_ref_0 + k);
+            if (model_require_finite(m, vrs, 6 * PREVIEW_POINTS, "input", fmi2Discard)) return fmi2Discard;
+            for (int q = 0; q < 6; q++)
+                for (int j = 0; j < PREVIEW_POINTS; j++) preview[q][j] = m->r[VR_x_ref_0 + q * PREVIEW_POINTS + j];
             return fmi2OK;
         }
         c->stop_active = 1, c->stop_start_time = t;
@@ -166,7 +166,11 @@ fmi2Status controller_reference(ModelInstance *m, Controller *c, double t, const
         model_log(m, fmi2OK, "t = %.6g s: sensor fault (detected at t = %.6g s); controlled stop at (%.4f, %.4f) m "
                   "in %.3f s", t, m->r[VR_fault_time], px, py, braking_time(c));
     }
-    stop_sample(c, t, ref);
+    for (int j = 0; j < PREVIEW_POINTS; j++) {   /* ControlledStop.preview(t, Ts, PREVIEW_STEPS) */
+        double sample[6];
+        stop_sample(c, t + (double)j * DESIGN_TS, sample);
+        for (int q = 0; q < 6; q++) preview[q][j] = sample[q];
+    }
     return fmi2OK;
 }
 

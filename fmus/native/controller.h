@@ -16,6 +16,8 @@
 #include "robot5r.h"
 #include "sampling.h"
 
+/* The reference preview's points: now and PREVIEW_STEPS = 3 steps of Ts ahead. */
+#define PREVIEW_POINTS 4
 /* Torques a loop delay may span (delays up to the sample period are designed). */
 #define MAX_DELAY_SAMPLES 4
 
@@ -44,9 +46,10 @@ typedef fmi2Status (*ControlStep)(ModelInstance *m, Controller *c, double apply_
 fmi2Status controller_build(ModelInstance *m, Controller *c);
 /* ControllerSlave.step: on a sample instant predict, hold still or call `law`, record the torque. */
 fmi2Status controller_step(ModelInstance *m, Controller *c, double t, double h, ControlStep law);
-/* reference_preview's first point (x, y, vx, vy, ax, ay): the preview input's, or the braking
- * reference once a sensor fault is reported (which starts the stop). */
-fmi2Status controller_reference(ModelInstance *m, Controller *c, double t, const double x[4], double ref[6]);
+/* reference_preview: rows x, y, vx, vy, ax, ay at t, t + Ts, .. (the preview input's, or the
+ * braking reference once a sensor fault is reported, which starts the stop). */
+fmi2Status controller_preview(ModelInstance *m, Controller *c, double t, const double x[4],
+                              double preview[6][PREVIEW_POINTS]);
 /* apply_torque: (ux, uy) feedback-linearised at x, clipped, published with the diagnostics. */
 fmi2Status controller_apply_torque(ModelInstance *m, Controller *c, const double x[4], double ux, double uy);
 

@@ -31,9 +31,10 @@ static void virtual_input(double kp, double kd, int feedforward, const double x[
 static fmi2Status control_step(ModelInstance *m, Controller *c, double apply_time, const double x[4])
 {
     const Ctc *ctc = ctc_of(m);
-    double ref[6], ux, uy;
-    fmi2Status status = controller_reference(m, c, apply_time, x, ref);
+    double preview[6][PREVIEW_POINTS], ref[6], ux, uy;
+    fmi2Status status = controller_preview(m, c, apply_time, x, preview);
     if (status != fmi2OK) return status;
+    for (int q = 0; q < 6; q++) ref[q] = preview[q][0];   /* the CTC tracks the preview's first point */
     if (c->stop_active) virtual_input(ctc->stop_kp, ctc->stop_kd, 1, x, ref, &ux, &uy);
     else virtual_input(ctc->kp, ctc->kd, ctc->feedforward, x, ref, &ux, &uy);
     return controller_apply_torque(m, c, x, ux, uy);
@@ -70,4 +71,8 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h)
 }
 
 /* A restored Python controller builds a fresh delay prediction, which checks its first pose again. */
-void model_state_restored(ModelInstance *m) { ctc_of(m)->controller.pose_checked = 0; }
+fmi2Status model_state_restored(ModelInstance *m)
+{
+    ctc_of(m)->controller.pose_checked = 0;
+    return fmi2OK;
+}

@@ -91,7 +91,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    (void)fmuResourceLocation;
     (void)visible;
     ModelInstance probe = {0};
     probe.instance_name = (char *)(instanceName ? instanceName : "");
@@ -114,10 +113,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     m->callbacks = probe.callbacks;
     m->logging_on = loggingOn;
     m->instance_name = strdup(probe.instance_name);
+    m->resource_location = fmuResourceLocation ? strdup(fmuResourceLocation) : NULL;
     m->block_size = head + tail + MODEL_STATE_SIZE;
     m->block = calloc(1, m->block_size);
-    if (!m->instance_name || !m->block) {
+    if (!m->instance_name || !m->block || (fmuResourceLocation && !m->resource_location)) {
         free(m->instance_name);
+        free(m->resource_location);
         free(m->block);
         free(m);
         return NULL;
@@ -134,8 +135,10 @@ void fmi2FreeInstance(fmi2Component c)
 {
     ModelInstance *m = c;
     if (!m) return;
+    if (m->runtime && m->free_runtime) m->free_runtime(m->runtime);
     free(m->block);
     free(m->instance_name);
+    free(m->resource_location);
     free(m);
 }
 
@@ -333,8 +336,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     if (!m) return fmi2Error;
     if (!FMUstate) return model_fail(m, fmi2Error, "fmi2SetFMUstate: no FMU state");
     memcpy(m->block, FMUstate, m->block_size);
-    model_state_restored(m);
-    return fmi2OK;
+    return model_state_restored(m);
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)

@@ -36,6 +36,11 @@ typedef struct ModelInstance {
     double *r;
     int *i;
     void *state;
+    char *resource_location;  /* fmuResourceLocation as the host gave it (NULL if none) */
+    /* What a model keeps outside the snapshot block (read-only data, a solver's workspace):
+     * set by the model file, released with free_runtime at fmi2FreeInstance. */
+    void *runtime;
+    void (*free_runtime)(void *runtime);
 } ModelInstance;
 
 enum { PHASE_INSTANTIATED, PHASE_INITIALIZATION, PHASE_RUNNING, PHASE_TERMINATED };
@@ -50,8 +55,9 @@ fmi2Status model_enter_initialization(ModelInstance *m);
 fmi2Status model_exit_initialization(ModelInstance *m);
 /* fmi2DoStep from t over h. */
 fmi2Status model_do_step(ModelInstance *m, double t, double h);
-/* After fmi2SetFMUstate: what the Python slave rebuilds on a restore is rebuilt here too. */
-void model_state_restored(ModelInstance *m);
+/* After fmi2SetFMUstate: what the Python slave rebuilds on a restore is rebuilt here too
+ * (an error is reported through model_fail()). */
+fmi2Status model_state_restored(ModelInstance *m);
 
 /* Model Exchange (MODEL_EXCHANGE_STATES > 0 in variables.h): the continuous states, their
  * derivatives at the current states, inputs and time, and the outputs of those states. */

@@ -143,4 +143,8 @@ fmi2Status model_update_outputs(ModelInstance *m)
     return model_get_derivatives(m, dx);
 }
 
-void model_state_restored(ModelInstance *m) { (void)m; }   /* the state is the whole instance */
+fmi2Status model_state_restored(ModelInstance *m)   /* the state is the whole instance */
+{
+    (void)m;
+    return fmi2OK;
+}

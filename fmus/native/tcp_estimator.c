@@ -141,4 +141,8 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h)
     return fmi2OK;
 }
 
-void model_state_restored(ModelInstance *m) { (void)m; }   /* the state is the whole instance */
+fmi2Status model_state_restored(ModelInstance *m)   /* the state is the whole instance */
+{
+    (void)m;
+    return fmi2OK;
+}

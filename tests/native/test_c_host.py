@@ -4,9 +4,9 @@
 FMU's binary with dlopen, refuses to run if a Python interpreter is in its process, and
 steps the FMU on inputs read from stdin. Its outputs equal those of the pythonfmu FMU on
 the same inputs, bit for bit. The FMUs' own ``sources/`` compile elsewhere too: built from them under
-AddressSanitizer and UndefinedBehaviorSanitizer, the plant, the estimator and Ctc run the
-paper run's inputs (a stuck encoder, a stop), NaN and infinite inputs and bad parameters
-without a report. Without a C compiler the build says so in one line.
+AddressSanitizer and UndefinedBehaviorSanitizer, the plant, the estimator, Ctc and the three
+MPCs (DAQP's C library included) run the paper run's inputs (a stuck encoder, a stop, failed
+QPs), NaN and infinite inputs and bad parameters without a report. Without a C compiler the build says so in one line.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ class Unpacked:
 
     def rebuild_from_sources(self, flags: tuple[str, ...]) -> None:
         """Compile ``sources/`` into the binary again, with ``flags`` added."""
-        sources = sorted(str(p) for p in (self.folder / "sources").glob("*.c"))
+        sources = sorted(str(p) for p in (self.folder / "sources").rglob("*.c"))  # with DAQP's in sources/daqp
         subprocess.run([compiler(), *CFLAGS, *flags, "-I", str(self.folder / "sources"), "-o", str(self.binary),
                         *sources, "-lm"], check=True)
 
@@ -200,6 +200,22 @@ def test_sources_build_under_sanitizers_and_run_the_paper_run_cleanly(sanitized,
     assert parse(proc.stdout)[-1, 2] == pytest.approx(3.002)  # braking from the fault on, with the 2 ms delay
 
 
+@pytest.mark.parametrize("model", ["RmpcT", "Rmpc", "RmpcTDC"])
+def test_the_mpcs_built_from_their_sources_run_cleanly_under_sanitizers(sanitized, sanitized_host, closed_loop,
+                                                                         model):
+    """DAQP's C library from sources/daqp too: the paper run's inputs with both fallbacks, a stop and its hold."""
+    mpc = sanitized(model)
+    names, rows = controller_rows(closed_loop, fault_from=3.0)
+    rows[[0, 150, 151], names.index("vx_hat")] += 20.0  # no plan yet (LQR), then the shifted plan twice
+    outputs = ["tau1", "tau2", "qp_cost", "stop_time"]
+    proc = run_host(mpc.command(sanitized_host, {"actuation_delay": 0.002}, names, outputs), rows, SANITIZER_ENV)
+    assert_clean(proc)
+    out = parse(proc.stdout)
+    assert len(out) == len(rows) + 1 and np.all(np.isfinite(out))
+    assert np.all(out[[1, 151, 152], 2] == 0.0) and out[2, 2] != 0.0  # qp_cost is 0 on a fallback step
+    assert out[-1, 3] == pytest.approx(3.002)
+
+
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
 def test_a_non_finite_input_is_discarded_with_a_log_line_under_sanitizers(sanitized, sanitized_host, bad):
     rows = np.array([[1.0, 0.0], [1.0, 0.0], [0.5, bad], [1.0, 0.0]])
@@ -215,6 +231,7 @@ def test_a_non_finite_input_is_discarded_with_a_log_line_under_sanitizers(saniti
     ("Plant5R", {"L2": -0.2, "substeps": 2}, "robot parameter L2 must be positive, got -0.2"),
     ("TcpEstimator", {"fault_joint": 3}, "fault_joint = 3 is not a joint of the 5R robot"),
     ("Ctc", {"actuation_delay": 0.004}, "the loop delay 4 ms (measurement_delay + actuation_delay) has no design"),
+    ("RmpcT", {"sample_period": 0.02}, "sample_period = 0.02 s differs from the design's Ts = 0.01 s"),
 ])
 def test_bad_parameters_fail_initialisation_under_sanitizers(sanitized, sanitized_host, model, parameters, words):
     fmu = sanitized(model)

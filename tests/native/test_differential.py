@@ -278,3 +278,105 @@ def test_ctc_refuses_bad_parameters_like_the_python_one(project_fmus, native_fmu
             with fmu_instance(folder, "Ctc", tmp_path, parameters, name=folder.name):
                 pass
         assert info.value.status >= 3 and all(w in str(info.value) for w in words), str(info.value)
+
+
+# ---- RmpcT, Rmpc, RmpcTDC: the condensed QP over DAQP's C library
+
+MPC_MODELS = {"rmpct": "RmpcT", "rmpct-nff": "RmpcT", "rmpc": "Rmpc", "rmpct-dc": "RmpcTDC"}
+MPC_COUNTS = ("qp_status", "qp_iterations", "infeasible_steps", "sample_count", "stopping", "saturation_count")
+#: Per step, native against pythonfmu, relative to the output's largest magnitude over the run.
+MPC_TOLERANCE = 1e-9
+
+
+@pytest.fixture(scope="module")
+def mpc_loops(project_fmus):
+    """The paper's runs of the three MPCs (10 ms, Gauss-Seidel) and 2 s of the Jacobi-ready RMPC-T+DC (1 ms)."""
+    from orchestrator.master import simulate
+
+    paper = read_scenario(default_scenario(), project_fmus)
+    jacobi = read_scenario(default_scenario(), project_fmus, stop_time=2.0, master="jacobi")
+    loops = {variant: (paper, simulate(paper, variant=variant, record_inputs=True))
+             for variant in ("rmpct", "rmpc", "rmpct-dc")}
+    loops["jacobi"] = (jacobi, simulate(jacobi, variant="rmpct-dc", record_inputs=True))
+    return loops
+
+
+def cost_scale(project_fmus, model: str, parameters: dict, inputs: dict[str, np.ndarray]) -> float:
+    """The largest constant term p'Cp of the QP cost over the inputs' previews.
+
+    ``qp_cost = z'Hz/2 + f'z + p'Cp`` is the small difference of terms of up to 1e9 (the
+    weights are 1e6 and more), so it is compared to the size of those terms.
+    """
+    from fmus.runtime.control.condensed_qp import CondensedTubeMpc
+    from fmus.runtime.control.design_data import compensated, load_design
+
+    design = load_design(project_fmus / "design.json").for_delay(
+        parameters.get("measurement_delay", 0.0) + parameters.get("actuation_delay", 0.0))
+    design = compensated(design) if model == "RmpcTDC" else design
+    qp = CondensedTubeMpc(design, model != "Rmpc", bool(parameters.get("feedforward", 1)))
+    previews = np.column_stack([inputs[name] for name in preview_names()]).reshape(-1, 6, qp.horizon + 1)
+    return max(float(qp.preview_vector(p) @ qp.C @ qp.preview_vector(p)) for p in previews)
+
+
+def assert_mpcs_agree(python: np.ndarray, native: np.ndarray, names: list[str], scale: float) -> None:
+    """Counts, QP statuses, iterations and the failed step equal; every Real output within
+    :data:`MPC_TOLERANCE` of its largest magnitude (the cost: also 1e-15 of ``scale``)."""
+    assert python.shape == native.shape, (python.shape, native.shape)
+    column = dict(zip(names + ["failed step"], zip(python.T, native.T)))
+    differ = [n for n in (*MPC_COUNTS, "failed step") if not np.array_equal(*column[n])]
+    assert not differ, differ
+    off = {}
+    for name, (a, b) in column.items():
+        if name in (*MPC_COUNTS, "failed step", "compute_time", "solve_time", "feedforward"):
+            continue
+        bound = MPC_TOLERANCE * np.max(np.abs(a)) + (1e-15 * scale if name == "qp_cost" else 0.0)
+        if np.max(np.abs(b - a)) > bound:
+            off[name] = float(np.max(np.abs(b - a)))
+    assert not off, off
+
+
+MPC_CASES = {
+    "rmpct": ("rmpct", "rmpct", {}, None, None),
+    "rmpct without feedforward": ("rmpct", "rmpct-nff", {"feedforward": 0}, None, None),
+    "rmpc": ("rmpc", "rmpc", {}, None, None),
+    "rmpct-dc": ("rmpct-dc", "rmpct-dc", {}, None, None),
+    "rmpct stop and hold": ("rmpct", "rmpct", {}, (2.37, 2.36), None),
+    "rmpct-dc stop and hold": ("rmpct-dc", "rmpct-dc", {}, (3.1, 3.09), None),
+    "rmpct-dc infeasible": ("rmpct-dc", "rmpct-dc", {}, None, [0, 150, 151, 152, 400]),
+    "rmpc infeasible": ("rmpc", "rmpc", {}, None, [0, 1, 220, 221]),
+    "rmpct-dc jacobi-ready": ("jacobi", "rmpct-dc", {}, None, None),
+}
+
+
+@pytest.mark.parametrize("case", list(MPC_CASES))
+def test_mpcs_agree_on_a_closed_loop_s_inputs(project_fmus, native_fmus, mpc_loops, tmp_path, case):
+    which, variant, overrides, fault, displaced = MPC_CASES[case]
+    scenario, run = mpc_loops[which]
+    model = MPC_MODELS[variant]
+    parameters = {**scenario.with_variant(which if which != "jacobi" else variant).components["controller"].parameters,
+                  **overrides}
+    inputs = controller_inputs_of(run)
+    if fault is not None:
+        since, value = fault
+        inputs["fault_time"][run.time >= since - 1e-9] = value
+    if displaced is not None:  # a speed estimate far outside X: no x(0) with x_hat - x(0) in Phi, the QP fails
+        inputs["vx_hat"][displaced] += 20.0
+    step = scenario.step_size
+    python = replay(project_fmus, model, tmp_path, parameters, inputs, "python", step=step)
+    native = replay(native_fmus, model, tmp_path, parameters, inputs, "native", step=step)
+    names = outputs_of(project_fmus / f"{model}.fmu")
+    assert python[-1, -1] == -1 and len(python) == len(run.time) + 1, "the replay did not run to the end"
+    assert_mpcs_agree(python, native, names, cost_scale(project_fmus, model, parameters, inputs))
+    column = {n: python[:, i] for i, n in enumerate(names)}
+    assert np.sum(column["qp_iterations"] > 1) >= 3, "the working set never changed: little of DAQP is compared"
+    if displaced is not None:
+        statuses = set(column["qp_status"])
+        assert {-2, -1} <= statuses and column["infeasible_steps"][-1] == len(displaced), statuses
+    else:
+        assert column["infeasible_steps"][-1] == 0
+    if fault is not None:
+        assert set(column["stopping"]) == {0, 1, 2}, "the stop did not reach the hold: not all of it is compared"
+    if which == "jacobi":
+        assert column["loop_delay"][-1] == pytest.approx(0.002)
+    if model == "RmpcTDC":
+        assert np.max(np.abs(column["dhat_x"])) > 0.01, "no disturbance estimate to compare"

@@ -1,8 +1,7 @@
-"""``export --fmu-kind native``: the SSPs carry the native FMUs where they are built, and hold.
+"""``export --fmu-kind native``: the SSPs carry the native FMUs, and hold.
 
-The exported Jacobi-ready RMPC-T system runs its whole 6 s in libcosim with the native
-plant, reference and estimator (the controller pythonfmu) and matches our Jacobi master's run of the
-same archive; the loop holds.
+The exported Jacobi-ready RMPC-T system, every block native, runs its whole 6 s in
+libcosim and matches our Jacobi master's run of the same archive; the loop holds.
 """
 
 from __future__ import annotations
@@ -24,15 +23,14 @@ def test_native_export_runs_its_whole_stop_time_in_libcosim(project_fmus, tmp_pa
     proc = run_cli("export", "--fmu-dir", str(project_fmus), "--no-build", "--fmu-kind", "native", "-c", "rmpct",
                    "--out", str(out))
     assert proc.returncode == 0, proc.stderr
-    assert "native FMUs: Ctc, Plant5R, Reference, TcpEstimator;" in proc.stdout
-    blocks = ("Plant5R", "Reference", "TcpEstimator")
+    assert "native FMUs: Ctc, Plant5R, Reference, Rmpc, RmpcT, RmpcTDC, TcpEstimator\n" in proc.stdout
+    blocks = ("Plant5R", "Reference", "TcpEstimator", "RmpcT")
     with zipfile.ZipFile(out / "rmpct.ssp") as ssp:
         for name in blocks:
             ssp.extract(f"resources/{name}.fmu", tmp_path / "inside")
     for name in blocks:
         for fmu in (out / f"{name}.fmu", tmp_path / "inside" / "resources" / f"{name}.fmu"):
             assert "native C" in read_model_description(str(fmu)).generationTool, fmu
-    assert "native C" not in read_model_description(str(out / "RmpcT.fmu")).generationTool
     scenario = read_ssp(out / "rmpct.ssp", tmp_path / "unpacked", master="jacobi")
     ours = simulate(scenario)
     theirs = _libcosim(out / "rmpct.ssp", scenario.n_steps, tmp_path / "libcosim.json")

@@ -9,6 +9,9 @@ initialisation naming them; calls out of the life cycle are refused.
 from __future__ import annotations
 
 import math
+import struct
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -211,3 +214,54 @@ def test_a_wrong_guid_or_an_unsupported_interface_is_refused_at_instantiation(na
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="me")
     with pytest.raises(Exception, match="Failed to instantiate"):
         model.instantiate()
+
+
+def with_qp_data(native_fmus: Path, folder: Path, model: str, data: bytes | None) -> Path:
+    """A copy of ``model``'s native FMU in ``folder`` with its QP data replaced (``None``: removed)."""
+    folder.mkdir()
+    with zipfile.ZipFile(native_fmus / f"{model}.fmu") as source, \
+            zipfile.ZipFile(folder / f"{model}.fmu", "w") as target:
+        for item in source.infolist():
+            if item.filename != "resources/tube_mpc_qp.bin":
+                target.writestr(item, source.read(item))
+            elif data is not None:
+                target.writestr(item, data)
+    return folder
+
+
+def qp_data_of(native_fmus: Path, model: str) -> bytes:
+    with zipfile.ZipFile(native_fmus / f"{model}.fmu") as archive:
+        return archive.read("resources/tube_mpc_qp.bin")
+
+
+@pytest.mark.parametrize("model", ["RmpcT", "Rmpc", "RmpcTDC"])
+def test_the_mpcs_embed_the_qp_the_python_code_builds_from_their_design(native_fmus, model):
+    from fmus.builder.native_mpc_data import tube_mpc_qp_data
+    from fmus.runtime.control.design_data import load_design
+
+    with zipfile.ZipFile(native_fmus / f"{model}.fmu") as archive:
+        embedded = archive.read("resources/design.json")
+    assert embedded == (native_fmus.parent / "design.json").read_bytes()
+    design = load_design(native_fmus.parent / "design.json")
+    assert qp_data_of(native_fmus, model) == tube_mpc_qp_data(design, model != "Rmpc", model == "RmpcTDC")
+
+
+@pytest.mark.parametrize("change, words", [
+    ("missing", "cannot open"),
+    ("truncated", "its size does not match its counts"),
+    ("rows overstated", "its size does not match its counts"),
+    ("not ours", "is not a QP data file of this build"),
+    ("other variant", "the QP data are another controller's (a horizon of 3 steps, 2 feedforward variants, "
+                      "compensated 1; this FMU's: 3, 2, 0)"),
+])
+def test_unusable_qp_data_fail_initialisation_naming_them(native_fmus, tmp_path, change, words):
+    real = qp_data_of(native_fmus, "RmpcT")
+    # the first design's row count (after the 32-byte magic, the 7 header values and its loop delay)
+    overstated = real[:96] + struct.pack("<d", 4096.0) + real[104:]
+    data = {"missing": None, "truncated": real[:-8], "rows overstated": overstated,
+            "not ours": b"\0" * 4096, "other variant": qp_data_of(native_fmus, "RmpcTDC")}[change]
+    folder = with_qp_data(native_fmus, tmp_path / "fmus", "RmpcT", data)
+    with pytest.raises(FMUError) as info:
+        with fmu_instance(folder, "RmpcT", tmp_path):
+            pass
+    assert info.value.status >= 3 and words in str(info.value), str(info.value)

@@ -1,7 +1,8 @@
 """Exported systems whose every FMU is native, run by libcosim's C API in a process with no Python.
 
-``export --fmu-kind native`` writes the CTC systems (``ctc.ssp``, ``ctc-nff.ssp``: reference,
-estimator, controller and plant all native). ``ssp_host.c`` (beside this file), compiled
+``export --fmu-kind native`` writes every system of the paper scenario (RMPC-T, RMPC, CTC,
+CTC without feedforward, RMPC-T+DC) with reference, estimator, controller and plant all
+native; the MPCs solve their QP with DAQP's C library. ``ssp_host.c`` (beside this file), compiled
 against the libcosimc that ships in the libcosimpy wheel, runs each for its whole stop time
 in a cleared environment: every step succeeds, the loop holds (no row outside X, no torque
 over tau_max), and every output equals, bit for bit, libcosimpy's run of the same archive
@@ -25,7 +26,7 @@ from tests.export.conftest import STOP_TIME, WALL_TIME, run_cli
 from tests.export.test_ssp import _libcosim
 
 HOST_SOURCE = Path(__file__).with_name("ssp_host.c")
-NATIVE_SYSTEMS = ("ctc", "ctc-nff")
+NATIVE_SYSTEMS = ("rmpct", "rmpc", "ctc", "ctc-nff", "rmpct-dc")
 
 
 @pytest.fixture(scope="module")

@@ -249,23 +249,43 @@ _FAULT_CASES = ([{"fault_stuck_after": t, "fault_joint": j} for j in (1, 2) for 
                    {"fault_noise_after": 3.0, "fault_noise_std": 0.01, "fault_joint": 1}])
 
 
-@pytest.mark.parametrize("variant", ["ctc", "ctc-nff", "rmpct"])
+#: Signals of the MPC loops compared exactly with the native FMUs: the counts and events.
+_EXACT_SIGNALS = ("stopping", "qp_status", "qp_iterations", "infeasible_steps", "fault_code", "fault_joint_detected",
+                  "fault_time", "stop_time", "sample_count", "saturation_count")
+
+
+@pytest.mark.parametrize("variant", ["ctc", "ctc-nff", "rmpct", "rmpct-dc"])
 def test_with_the_native_fmus_every_fault_run_is_the_same(project_fmus, design, variant):
-    """The fault runs with ``fmu_kind="native"`` (every block native for the CTCs; for RMPC-T all but
-    the controller): every signal but the wall time equals the pythonfmu run's, bit for bit, so the
-    detections, stops and limits asserted above hold for the native FMUs as they are."""
+    """The fault runs with ``fmu_kind="native"`` (every block native) give the pythonfmu runs' detections, stops
+    and limits: for the CTCs every signal but the wall time bit for bit; for the MPCs (whose QP data products
+    round otherwise, README 'Without Python') the same events, counts and QP statuses at every step, the other
+    signals and figures within 1e-9 of their magnitude."""
     native = read_scenario(SCENARIO_DIR / "paper.toml", project_fmus, fmu_kind="native")
-    assert str(native.components["plant"].fmu).endswith("native/Plant5R.fmu")
+    assert str(native.components["controller"].fmu).endswith("native/RmpcT.fmu")
     for fault in _FAULT_CASES:
         python_run, python_summary, python_error = _run(project_fmus, design, variant, {"estimator": fault})
         native_run, native_summary, native_error = _run(project_fmus, design, variant, {"estimator": fault},
                                                         scenario=native)
         assert python_error is None and native_error is None, fault
-        assert native_summary["fault"]["detected"] and native_summary["fault"] == python_summary["fault"], fault
-        assert native_summary["violations"] == python_summary["violations"], fault
-        differ = [n for n in python_run.names if not n.endswith(("compute_time", "solve_time"))
-                  and not np.array_equal(native_run.column(n), python_run.column(n))]
-        assert not differ, (fault, differ)
+        assert native_summary["fault"]["detected"] and native_summary["violations"] == python_summary["violations"]
+        signals = [n for n in python_run.names if not n.endswith(("compute_time", "solve_time"))]
+        if variant.startswith("ctc"):
+            assert native_summary["fault"] == python_summary["fault"], fault
+            differ = [n for n in signals if not np.array_equal(native_run.column(n), python_run.column(n))]
+            assert not differ, (fault, differ)
+            continue
+        for key, value in python_summary["fault"].items():
+            other = native_summary["fault"][key]
+            if isinstance(value, float) and isinstance(other, float):
+                assert other == pytest.approx(value, rel=1e-9, abs=1e-12), (fault, key)
+            else:
+                assert other == value, (fault, key)
+        for name in signals:
+            ours, theirs = native_run.column(name), python_run.column(name)
+            if name.endswith(_EXACT_SIGNALS):
+                assert np.array_equal(ours, theirs), (fault, name)
+            else:
+                assert np.max(np.abs(ours - theirs)) <= 1e-9 * max(np.max(np.abs(theirs)), 1e-3), (fault, name)
 
 
 @pytest.mark.parametrize("variant", VARIANTS)

@@ -100,8 +100,9 @@ class CondensedTubeMpc:
         rhs.append(sets["Omega"].h)
         self.A_c = np.vstack(rows)
         self.b_c = np.concatenate(rhs)
-        self._E_x_hat = np.zeros((self.A_c.shape[0], NX))  # b(x_hat) = b_c - E x_hat: the tube rows
-        self._E_x_hat[:H_phi.shape[0]] = H_phi
+        #: b(x_hat) = b_c - E_x_hat x_hat: only the tube rows (the first, Phi's) depend on x_hat
+        self.E_x_hat = np.zeros((self.A_c.shape[0], NX))
+        self.E_x_hat[:H_phi.shape[0]] = H_phi
         self._half_H = 0.5 * self.H
 
     def preview_vector(self, preview: np.ndarray) -> np.ndarray:
@@ -147,7 +148,7 @@ class CondensedTubeMpc:
         np.ndarray
             ``b``, one entry per row of ``A_c``.
         """
-        return self.b_c - self._E_x_hat.dot(x_hat)
+        return self.b_c - self.E_x_hat.dot(x_hat)
 
     def cost(self, z: np.ndarray, p: np.ndarray, f: np.ndarray | None = None) -> float:
         """Value of the MPC cost (paper eq. 3) at decision ``z``.

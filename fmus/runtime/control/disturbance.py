@@ -30,7 +30,8 @@ class DisturbanceEstimate:
         B_pinv = np.linalg.pinv(B)
         # d = B+ (x_hat - A x_prev - B u_prev) = B+ x_hat - B+ A x_prev - u_prev (B+ B = I): one
         # product of [B+, -B+ A, -I] with the stacked (x_hat, x_prev, u_prev)
-        self._map = np.hstack([B_pinv, -B_pinv @ A, -B_pinv @ B])
+        #: That matrix (2 x 10): d = map (x_hat, x_prev, u_prev) before the clipping.
+        self.map = np.hstack([B_pinv, -B_pinv @ A, -B_pinv @ B])
         self.bound = tuple(float(b) for b in bound)
         if len(self.bound) != B.shape[1] or not all(math.isfinite(b) and b > 0.0 for b in self.bound):
             raise ValueError(f"the disturbance bound must be {B.shape[1]} positive numbers, got {bound}")
@@ -40,7 +41,7 @@ class DisturbanceEstimate:
         """d̂ for the estimated state ``x_hat`` (4,) of this step; zeros without a last step."""
         if self._last is None:
             return (0.0,) * len(self.bound)
-        d = self._map.dot(np.concatenate((x_hat, self._last)))
+        d = self.map.dot(np.concatenate((x_hat, self._last)))
         return tuple(min(b, max(-b, v)) for v, b in zip(d.tolist(), self.bound))
 
     def record(self, x_hat: np.ndarray, u: Sequence[float]) -> None:
@@ -55,7 +56,7 @@ class DisturbanceEstimate:
         """The last step ``[x_hat, u]`` as lists, or ``None``."""
         if self._last is None:
             return None
-        n = (self._map.shape[1] - len(self.bound)) // 2  # the state's size: the map is n + n + m wide
+        n = (self.map.shape[1] - len(self.bound)) // 2  # the state's size: the map is n + n + m wide
         return [self._last[:n].tolist(), self._last[n:].tolist()]
 
     def set_state(self, state: list | None) -> None:
