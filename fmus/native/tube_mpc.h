@@ -7,7 +7,9 @@
  * solve applies the shifted previous plan, or u = K (x_hat - [r(0); 0]) before any plan, and
  * is counted. The dynamic state (TubeMpcState) lives in the FMU's snapshot block; DAQP's
  * workspace (TubeMpcSolver) outside it, set up afresh from the stored working set after a
- * restore, as the Python controller does.
+ * restore, as the Python controller does. `daqp/` is not in this folder: the builder unpacks
+ * DAQP's C sources there from the pinned source distribution (fmus/builder/daqp_source.py),
+ * beside these files in the FMU's sources/.
  */
 #ifndef TUBE_MPC_H
 #define TUBE_MPC_H
