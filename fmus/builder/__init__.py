@@ -131,9 +131,10 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
                 log(f"  {spec.model_name:<13} up to date   {target}")
                 paths.append(target)
                 continue
-            if NATIVE_MODELS[spec.model_name].daqp and daqp_missing is None:
+            needs_daqp = NATIVE_MODELS[spec.model_name].daqp
+            if needs_daqp and daqp_missing is None:
                 daqp_missing = daqp_problem(kind, log)
-            if NATIVE_MODELS[spec.model_name].daqp and daqp_missing:
+            if needs_daqp and daqp_missing:
                 log(f"  {spec.model_name:<13} native       not built (pythonfmu only)")
             else:
                 build_native(spec, folder, resources)

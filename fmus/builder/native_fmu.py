@@ -42,7 +42,7 @@ from .specs import BUILDER_DIR, RUNTIME_DIR, BuildError, FmuSpec
 NATIVE_DIR = Path(__file__).resolve().parents[1] / "native"
 #: Compiled into every native FMU besides its model file.
 COMMON_SOURCES = ("fmi2_glue.c", "robot5r.c", "robot_plant.c")
-COMMON_HEADERS = ("model.h", "robot5r.h", "robot_plant.h")
+COMMON_HEADERS = ("model.h", "robot5r.h", "robot_plant.h", "wall_clock.h")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 #: Warnings are errors; no floating-point contraction, so the C rounds as the Python does.
 CFLAGS = ("-std=c11", "-D_POSIX_C_SOURCE=200809L", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",

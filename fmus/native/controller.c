@@ -5,19 +5,12 @@
 
 #include <math.h>
 #include <stdio.h>
-#include <time.h>
 
 #include "robot_plant.h"
+#include "wall_clock.h"
 
 _Static_assert(VR_ay_ref_3 == VR_x_ref_0 + 6 * PREVIEW_POINTS - 1,
                "the preview inputs are consecutive, quantity by quantity");
-
-static double monotonic_seconds(void)
-{
-    struct timespec now;
-    clock_gettime(CLOCK_MONOTONIC, &now);
-    return (double)now.tv_sec + 1e-9 * (double)now.tv_nsec;
-}
 
 /* ---- build ----------------------------------------------------------------------------- */
 
@@ -194,7 +187,7 @@ fmi2Status controller_apply_torque(ModelInstance *m, Controller *c, const double
                           tau2);
     m->r[VR_tau1] = tau1, m->r[VR_tau2] = tau2, m->r[VR_u_x] = ux, m->r[VR_u_y] = uy;
     m->i[VR_saturation_count] += clipped;
-    m->r[VR_compute_time] = monotonic_seconds() - c->started;
+    m->r[VR_compute_time] = wall_clock_seconds() - c->started;
     return fmi2OK;
 }
 
@@ -236,7 +229,7 @@ fmi2Status controller_step(ModelInstance *m, Controller *c, double t, double h, 
     int on_instant = sample_clock_is_instant(&c->clock, t, h, error);
     if (on_instant < 0) return model_fail(m, fmi2Discard, "t = %.6g s: %s", t, error);
     if (!on_instant) return fmi2OK;
-    c->started = monotonic_seconds();
+    c->started = wall_clock_seconds();
     if (model_require_finite(m, state, 4, "input", fmi2Discard)) return fmi2Discard;
     double x[4] = {m->r[VR_x_hat], m->r[VR_y_hat], m->r[VR_vx_hat], m->r[VR_vy_hat]};
     if (predict(m, c, x) != fmi2OK) return fmi2Discard;

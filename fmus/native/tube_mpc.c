@@ -6,21 +6,14 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "daqp/utils.h"
+#include "wall_clock.h"
 
 #define PRIMAL_TOL 1e-12
 #define ITER_LIMIT 2000
 #define DAQP_OPTIMAL 1
 #define BLOWER (-1e30)
-
-static double monotonic_seconds(void)
-{
-    struct timespec now;
-    clock_gettime(CLOCK_MONOTONIC, &now);
-    return (double)now.tv_sec + 1e-9 * (double)now.tv_nsec;
-}
 
 /* ---- the DAQP model (daqp.Model of the Python binding) ------------------------------------ */
 
@@ -96,7 +89,6 @@ int tube_mpc_load(TubeMpcSolver *s, const char *path, char *error, size_t size)
                  QP_MAX_HORIZON);
         return -1;
     }
-    s->loaded = 1;
     return 0;
 }
 
@@ -107,6 +99,8 @@ const QpDesign *tube_mpc_design_for(const TubeMpcSolver *s, double loop_delay, d
     return NULL;
 }
 
+int tube_mpc_variant(const TubeMpcSolver *s, int feedforward) { return feedforward || s->data.variants == 1 ? 0 : 1; }
+
 int tube_mpc_select(TubeMpcSolver *s, const QpDesign *design, int feedforward, char *error, size_t size)
 {
     if (s->has_model || s->work.settings) model_release(s);   /* a new daqp.Model */
@@ -114,7 +108,7 @@ int tube_mpc_select(TubeMpcSolver *s, const QpDesign *design, int feedforward, c
     memset(&s->work, 0, sizeof s->work);
     allocate_daqp_settings(&s->work);
     s->design = design;
-    s->variant = feedforward || s->data.variants == 1 ? 0 : 1;
+    s->variant = tube_mpc_variant(s, feedforward);
     size_t nz = (size_t)s->data.nz, m = (size_t)design->rows;
     s->f = malloc(nz * sizeof *s->f), s->b = malloc(m * sizeof *s->b), s->blower = malloc(m * sizeof *s->blower);
     s->x = calloc(nz, sizeof *s->x), s->lam = calloc(m, sizeof *s->lam), s->half_H = malloc(nz * nz * sizeof(double));
@@ -125,6 +119,9 @@ int tube_mpc_select(TubeMpcSolver *s, const QpDesign *design, int feedforward, c
         return -1;
     }
     for (size_t r = 0; r < m; r++) s->blower[r] = BLOWER;
+    /* b(x_hat) = b_c - E x_hat: the rows after the tube's do not depend on x_hat and are set once
+     * (DAQP reads bupper; it writes it only in its mixed-integer presolve, unused here) */
+    memcpy(s->b, design->b_c, m * sizeof *s->b);
     for (size_t k = 0; k < nz * nz; k++) s->half_H[k] = 0.5 * design->H[k];
     return 0;
 }
@@ -206,11 +203,8 @@ static void fallback(TubeMpcSolver *s, TubeMpcState *st, const double x_hat[QP_N
         out->status = MPC_FALLBACK_SHIFTED;
         return;
     }
-    double x_s[QP_NX] = {reference[0], reference[1], 0.0, 0.0}, zero[QP_NU] = {0.0, 0.0}, kx[QP_NU];
-    double dx[QP_NX];
-    for (int k = 0; k < QP_NX; k++) dx[k] = x_hat[k] - x_s[k];
-    mat_vec(q->K, QP_NU, QP_NX, dx, kx);
-    memcpy(out->u, kx, sizeof out->u);
+    double x_s[QP_NX] = {reference[0], reference[1], 0.0, 0.0}, zero[QP_NU] = {0.0, 0.0};
+    feedback(q->K, zero, x_hat, x_s, out->u);   /* u = K (x_hat - x_s) */
     memcpy(out->x_bar0, x_s, sizeof out->x_bar0);
     memcpy(out->u_bar0, zero, sizeof out->u_bar0);
     out->status = MPC_FALLBACK_LQR;
@@ -221,13 +215,12 @@ int tube_mpc_step(TubeMpcSolver *s, TubeMpcState *st, const double x_hat[QP_NX],
 {
     const QpDesign *q = s->design;
     int nz = s->data.nz, np = s->data.n_preview, N = s->data.horizon;
-    double p[6 * (QP_MAX_HORIZON + 1)];
+    double p[QP_MAX_PREVIEW];
     for (int j = 0; j < preview_points; j++)
         for (int k = 0; k < 6; k++) p[6 * j + k] = preview[k * preview_points + j];   /* preview.T.reshape(-1) */
     mat_vec(q->G[s->variant], nz, np, p, s->f);
-    for (int r = 0; r < q->rows; r++) s->b[r] = r < q->phi_rows ? q->b_c[r] - dot(q->E + r * QP_NX, x_hat, QP_NX)
-                                                                : q->b_c[r];
-    double start = monotonic_seconds();
+    for (int r = 0; r < q->phi_rows; r++) s->b[r] = q->b_c[r] - dot(q->E + r * QP_NX, x_hat, QP_NX);   /* the tube rows */
+    double start = wall_clock_seconds();
     if (!st->ready) {
         if (model_setup(s, st->active)) return -1;
         st->ready = 1;
@@ -236,13 +229,13 @@ int tube_mpc_step(TubeMpcSolver *s, TubeMpcState *st, const double x_hat[QP_NX],
     }
     DAQPResult result = {.x = s->x, .lam = s->lam};
     daqp_solve(&result, &s->work);
-    out->solve_time = monotonic_seconds() - start;
+    out->solve_time = wall_clock_seconds() - start;
     out->solver_exitflag = result.exitflag;
     out->iterations = result.iter;
     double cost = NAN;
     const double *z = s->x;
     if (result.exitflag == DAQP_OPTIMAL) {   /* z'Hz/2 + f'z + p'C p, not finite if z is not */
-        double hz[6 * (QP_MAX_HORIZON + 1) + 2 * QP_MAX_HORIZON + QP_NX], cp[6 * (QP_MAX_HORIZON + 1)];
+        double hz[QP_MAX_NZ], cp[QP_MAX_PREVIEW];
         mat_vec(s->half_H, nz, nz, z, hz);
         for (int k = 0; k < nz; k++) hz[k] += s->f[k];
         mat_vec(q->C[s->variant], np, np, p, cp);

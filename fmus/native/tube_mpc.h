@@ -18,6 +18,9 @@
 #include "tube_mpc_data.h"
 
 #define QP_MAX_HORIZON 16
+/* Decision variables and preview values at that horizon (RMPC-T: a theta per preview point). */
+#define QP_MAX_NZ (QP_NX + QP_NU * QP_MAX_HORIZON + QP_NTHETA * (QP_MAX_HORIZON + 1))
+#define QP_MAX_PREVIEW (6 * (QP_MAX_HORIZON + 1))
 
 /* MpcStep.status: the QP solved; the shifted previous plan; the LQR law (no plan yet). */
 enum { MPC_OPTIMAL = 1, MPC_FALLBACK_SHIFTED = -1, MPC_FALLBACK_LQR = -2 };
@@ -34,7 +37,6 @@ typedef struct {
 
 typedef struct {
     QpData data;
-    int loaded;
     const QpDesign *design;   /* the design for the loop delay */
     int variant;              /* 0 with the feedforward, 1 without */
     /* daqp.Model */
@@ -56,6 +58,8 @@ int tube_mpc_load(TubeMpcSolver *s, const char *path, char *error, size_t size);
 /* The design for `loop_delay` (within `tolerance`; the first, as ControllerDesign.for_delay)
  * or NULL. */
 const QpDesign *tube_mpc_design_for(const TubeMpcSolver *s, double loop_delay, double tolerance);
+/* The feedforward variant's index into QpDesign.G and .C: 0 with it (or RMPC's only one), 1 without. */
+int tube_mpc_variant(const TubeMpcSolver *s, int feedforward);
 /* Run `design` in the variant with a new DAQP model (a new TubeMpcController); 0 or -1. */
 int tube_mpc_select(TubeMpcSolver *s, const QpDesign *design, int feedforward, char *error, size_t size);
 void tube_mpc_free(void *solver);

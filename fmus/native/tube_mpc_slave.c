@@ -58,8 +58,7 @@ static fmi2Status prepare_solver(ModelInstance *m, int fresh)
 #else
     int feedforward = 0;
 #endif
-    int variant = feedforward || s->data.variants == 1 ? 0 : 1;
-    if (fresh || s->design != design || s->variant != variant)
+    if (fresh || s->design != design || s->variant != tube_mpc_variant(s, feedforward))
         if (tube_mpc_select(s, design, feedforward, error, sizeof error)) return model_fail(m, fmi2Error, "%s", error);
     return fmi2OK;
 }

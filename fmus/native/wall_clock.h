@@ -1,0 +1,16 @@
+/* The wall clock of the controllers' diagnostics (compute_time, solve_time): a monotonic
+ * clock in seconds, as Python's time.perf_counter. Header-only: shared by controller.c and
+ * tube_mpc.c. */
+#ifndef WALL_CLOCK_H
+#define WALL_CLOCK_H
+
+#include <time.h>
+
+static inline double wall_clock_seconds(void)
+{
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    return (double)now.tv_sec + 1e-9 * (double)now.tv_nsec;
+}
+
+#endif
