@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from fmus.design.polytope import Polytope
-from fmus.runtime.control.design_data import ControllerDesign, HalfSpaces, compensated
+from fmus.runtime.control.design_data import COMPENSATED, ControllerDesign, HalfSpaces, compensated
 from fmus.runtime.control.stop import STOP_HOLDING
 from fmus.runtime.control.tube_mpc import STATUS_FALLBACK_LQR
 from orchestrator.results import SimulationResult
@@ -32,7 +32,7 @@ from orchestrator.results import SimulationResult
 from . import signals as sig
 from .samples import application_rows, controlled_state, sample_rows, stack_columns
 
-__all__ = ["design_for_delay_of", "design_for_run", "gauge", "guarantee_checks",
+__all__ = ["DESIGN_SIZES", "design_for_delay_of", "design_for_run", "design_sizes", "gauge", "guarantee_checks",
            "phi_plus_v", "shift_step_gauges", "true_tube_violations"]
 
 
@@ -249,3 +249,34 @@ def guarantee_checks(result: SimulationResult, design: ControllerDesign) -> dict
         "within_design": bool(w_max <= 1.0 + 1e-9 and v_max <= 1.0 + 1e-9),
         "true_tube_violations": true_tube_violations(result, design),
     }
+
+
+#: The sizes :func:`design_sizes` reports: key in the design's ``info``, what it is, its unit.
+DESIGN_SIZES = (
+    ("U_inner_box", "U inner box |u|", "m/s²"),
+    ("Ubar_inner_box", "Ū inner box |u|", "m/s²"),
+    ("Xbar_speed_bounds", "X̄ speed bounds |vx|, |vy|", "m/s"),
+    ("Phi_half_widths", "Φ half-widths x, y, vx, vy", "m, m/s"),
+    ("W_half_widths", "W half-widths x, y, vx, vy", "m, m/s"),
+    ("V_half_widths", "V half-widths x, y, vx, vy", "m, m/s"),
+)
+
+
+def design_sizes(design: ControllerDesign) -> dict[str, list[float]]:
+    """The sizes of a design's sets a reader compares designs by (:data:`DESIGN_SIZES`).
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        A design or one of its views (a loop delay's, the compensated RMPC-T's: its own Φ,
+        X̄ and Ū; U, W and V are the design's).
+
+    Returns
+    -------
+    dict of str to list of float
+        By the keys of :data:`DESIGN_SIZES` the design file has.
+    """
+    info = dict(design.raw.get("info") or {})
+    if design.variant == COMPENSATED:
+        info.update((design.raw.get("compensated") or {}).get("info") or {})
+    return {key: [float(v) for v in info[key]] for key, _, _ in DESIGN_SIZES if isinstance(info.get(key), list)}

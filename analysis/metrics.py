@@ -45,6 +45,10 @@ key                        meaning
                            the hypothesis recursive feasibility rests on (MPC only;
                            steps without a plan are not counted)
 ``shift_step_gauge_max``   the largest of those gauges (≤ 1: inside) (MPC only)
+``hypotheses``             the other hypotheses of the guarantees along the run
+                           (:func:`analysis.guarantees.guarantee_checks`): ``w_outside_W``,
+                           ``w_gauge_max``, ``v_outside_V``, ``v_gauge_max``,
+                           ``control_samples``, ``within_design`` (MPC only, else null)
 ``design_variant``         ``paper`` or ``compensated``: whose Φ, X̄, Ū, Ω were used
 ``solve_time_median_s``    median of ``controller.solve_time`` (MPC) or
                            ``controller.compute_time`` (otherwise), over the samples [s]
@@ -83,7 +87,7 @@ from orchestrator.results import SimulationResult
 from . import signals as sig
 from .errors import AnalysisError
 from .faults import fault_summary
-from .guarantees import design_for_run, planned_rows, shift_step_gauges
+from .guarantees import design_for_run, guarantee_checks, planned_rows, shift_step_gauges
 from .samples import controlled_state, reference_at, sample_rows, stack_columns
 
 __all__ = ["SCHEMA", "SETTLE_TIME", "SummaryError", "compare", "read_summary_json", "summarise_run",
@@ -274,6 +278,7 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         "tube_violations": tube_violations,
         "shift_step_failures": shift_failures,
         "shift_step_gauge_max": shift_gauge_max,
+        "hypotheses": _hypotheses(result, design) if mpc and has_est else None,
         "design_variant": design.variant,
         "solve_time_median_s": _stat(times, "median"),
         "solve_time_p99_s": _stat(times, "p99"),
@@ -286,6 +291,12 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         "fault": fault_summary(result),
         "settings": dict(settings or {}),
     }
+
+
+def _hypotheses(result: SimulationResult, design: ControllerDesign) -> dict[str, Any]:
+    checks = guarantee_checks(result, design)
+    return {k: checks[k] for k in ("w_outside_W", "w_gauge_max", "v_outside_V", "v_gauge_max", "control_samples",
+                                   "within_design")}
 
 
 def _ordered(names: list[str], reference: str) -> list[str]:

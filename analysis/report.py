@@ -31,6 +31,7 @@ from . import guarantees, metrics, plots
 from . import signals as sig
 from .errors import AnalysisError
 from .fault_plots import plot_stops
+from .run_warnings import run_warnings
 
 __all__ = ["ReportError", "FIGURES", "load_run", "write_report", "render_report", "format_comparison_table",
            "markdown_comparison_table"]
@@ -220,6 +221,33 @@ def _design_section(design: ControllerDesign) -> list[str]:
     return lines + [""]
 
 
+def _sizes_section(design: ControllerDesign, results: Mapping[str, SimulationResult]) -> list[str]:
+    """The sizes of the sets each controller's design has, one row per controller."""
+    rows = []
+    for name, result in results.items():
+        sizes = guarantees.design_sizes(guarantees.design_for_run(design, result))
+        if sizes:
+            rows.append((name, sizes))
+    if not rows:
+        return []
+    keys = [(k, text, unit) for k, text, unit in guarantees.DESIGN_SIZES if any(k in sz for _, sz in rows)]
+    lines = ["## Design sizes", "", "The sets of the design each controller works with (its loop delay's; the "
+             "compensated RMPC-T's own Φ, X̄, Ū): a smaller input or speed box leaves a reference less room.", "",
+             "| controller | " + " | ".join(f"{text} [{unit}]" for _, text, unit in keys) + " |",
+             "|:---|" + "---:|" * len(keys)]
+    for name, sizes in rows:
+        lines.append(f"| {sig.label(name)} | " + " | ".join(
+            ", ".join(f"{v:.3g}" for v in sizes[k]) if k in sizes else "–" for k, _, _ in keys) + " |")
+    return lines + [""]
+
+
+def _warnings_section(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    lines = run_warnings(summaries)
+    if not lines:
+        return []
+    return ["## Warnings", ""] + [f"- **warning**: {line}" for line in lines] + [""]
+
+
 def _ms(value: Any) -> str:
     return "–" if value is None else f"{1e3 * float(value):.0f}"
 
@@ -249,12 +277,15 @@ def _fault_section(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
     return lines
 
 
-def _markdown(title: str, design: ControllerDesign, summaries: Mapping[str, Mapping[str, Any]]) -> str:
+def _markdown(title: str, design: ControllerDesign, summaries: Mapping[str, Mapping[str, Any]],
+              results: Mapping[str, SimulationResult] | None = None) -> str:
     lines = [f"# Run report: {title}", "",
              "The controllers on the 5R parallel robot (FMI co-simulation, 10 ms steps). "
              "Regenerated from the files of this folder by `python -m analysis report`.", ""]
+    lines += _warnings_section(summaries)
     lines += _settings_section(summaries)
     lines += _design_section(design)
+    lines += _sizes_section(design, results or {})
     lines += ["## Comparison", "", markdown_comparison_table(summaries), "",
               "- MSE true: mean of |p − r|² with p the TRUE TCP (plant); MSE est.: the same with the "
               "estimate x̂ the controllers see; t≥0.5 s: over the settled part of the run.",
@@ -322,7 +353,7 @@ def render_report(run_dir: str | os.PathLike, design: ControllerDesign,
     """
     run_dir = Path(run_dir)
     design = guarantees.design_for_delay_of(design, results.values())  # the sets the runs' controllers used
-    text = _markdown(title or run_dir.resolve().name, design, summaries)
+    text = _markdown(title or run_dir.resolve().name, design, summaries, results)
     with staged_output(run_dir) as staging:
         plots.plot_paths(results, design, staging / "paths.png")
         plots.plot_sets(design, staging / "sets.png")

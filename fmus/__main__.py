@@ -1,8 +1,9 @@
 """Command line of the FMU package.
 
 ``python -m fmus build [--out DIR] [--kind python|native|all] [--force] [--design-config FILE]
-[NAME ...]`` builds the FMUs (all by default) into DIR (default ``build/fmus``; the native
-ones into DIR/native), running the offline design first when its inputs changed, and
+[NAME ...]`` builds the FMUs (all by default) into DIR (default ``build/fmus``, or
+``build/fmus-<12 hex of the configuration's hash>`` with ``--design-config``: a folder holds
+one design; the native ones into DIR/native), running the offline design first when its inputs changed, and
 skipping every FMU whose inputs have not changed. ``--kind all`` (the default) builds both
 kinds; the native build needs a C compiler (``gcc``, or ``$CC``): without one ``--kind all``
 builds the pythonfmu FMUs and says so in one line, ``--kind native`` fails with that line.
@@ -17,7 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .builder import DEFAULT_BUILD_DIR, FMU_SPECS, KINDS, build_fmus
+from .builder import DEFAULT_BUILD_DIR, FMU_SPECS, KINDS, build_fmus, design_build_dir
 from .runtime.errors import FmusError
 
 
@@ -34,7 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     build = sub.add_parser("build", help="build the FMUs into one folder")
     build.add_argument("names", nargs="*", metavar="NAME",
                        help=f"FMUs to build (default: all of {', '.join(s.model_name for s in FMU_SPECS)})")
-    build.add_argument("--out", type=Path, default=DEFAULT_BUILD_DIR, help="build folder (default: %(default)s)")
+    build.add_argument("--out", type=Path, default=None,
+                       help=f"build folder (default: {DEFAULT_BUILD_DIR}, or {DEFAULT_BUILD_DIR}-<hash> with "
+                            "--design-config)")
     build.add_argument("--kind", choices=KINDS, default="all",
                        help="pythonfmu FMUs, native (C) FMUs into OUT/native, or both (default: %(default)s)")
     build.add_argument("--force", action="store_true", help="rebuild even if up to date")
@@ -42,6 +45,8 @@ def main(argv: list[str] | None = None) -> int:
                        help="design configuration TOML overlaid on the defaults")
     args = parser.parse_args(argv)
     try:
+        if args.out is None:
+            args.out = design_build_dir(args.design_config)
         print(f"Building FMUs into {args.out}")
         build_fmus(args.out, args.names or None, force=args.force, design_config=args.design_config,
                    kind=args.kind)

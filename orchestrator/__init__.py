@@ -17,12 +17,16 @@ The package knows FMI and block diagrams, nothing of the models it runs:
 - :mod:`orchestrator.ssp`: SSP 1.0 export and import; :mod:`orchestrator.sweep`:
   Monte-Carlo campaigns on Dask.
 
-Typical use, with a scenario file of your own (the robot application ships
-``robot_cosim/scenarios/paper.toml``)::
+Typical use, with a scenario file of your own whose FMU paths resolve (relative to the file,
+or to its ``[simulation] fmu_dir``)::
 
     from orchestrator import simulate, write_csv
     result = simulate("my_system.toml", variant="fast")
     write_csv(result, "results/fast.csv")
+
+The robot system's shipped scenarios name their FMUs relative to the build folder, which
+the robot application supplies: run them with ``robot_cosim.run`` (docs/api.md), which
+builds the FMUs, checks the design and the reference, and summarises.
 """
 
 import logging as _logging

@@ -1,4 +1,4 @@
-"""The 5R robot co-simulation application: the command line and the robot-specific tooling.
+"""The 5R robot co-simulation application: the command line, the Python API and the robot-specific tooling.
 
 It sits on top of the project's packages and ties them together:
 
@@ -6,11 +6,28 @@ It sits on top of the project's packages and ties them together:
 - :mod:`orchestrator` (generic) co-simulates the scenarios, exports SSPs, runs campaigns;
 - :mod:`analysis` turns result files into metrics, figures and reports.
 
-Here: :mod:`.cli` (``python -m orchestrator``), :mod:`.system` (the robot system's
-scenarios, build step and design), :mod:`.commands` (run, export, sweep, bench, tune-ctc),
-:mod:`.preflight` (is a reference admissible for the design?), :mod:`.campaign` (the
-robot's perturbations and per-sample metrics), :mod:`.benchmark` (with :mod:`.bench_report`
-and :mod:`.bench_sweep`), :mod:`.ctc_tuning`, :mod:`.progress`, and
+The Python API (:mod:`.api`, docs/api.md) is re-exported here: :func:`run`, :func:`load`,
+:func:`run_system`, :func:`scenario_from_table`, :class:`Study`, :class:`VariantRun`.
+
+Here too: :mod:`.cli` (``python -m orchestrator``), :mod:`.system` (the robot system's
+scenarios, build step and design), :mod:`.designs` (which design a command runs with),
+:mod:`.tables` (a scenario's own trajectory), :mod:`.commands` (run, export, sweep, bench,
+tune-ctc), :mod:`.preflight` (is a reference admissible for the design?), :mod:`.campaign`
+(the robot's perturbations and per-sample metrics), :mod:`.benchmark` (with
+:mod:`.bench_report` and :mod:`.bench_sweep`), :mod:`.ctc_tuning`, :mod:`.progress`, and
 the shipped scenarios in ``scenarios/``. Every error derives from
 :class:`.errors.RobotCosimError`.
 """
+
+from typing import Any
+
+__all__ = ["Study", "VariantRun", "load", "run", "run_system", "scenario_from_table"]
+
+
+def __getattr__(name: str) -> Any:
+    """The API's names, imported on first use (the command line does not pay for them)."""
+    if name in __all__:
+        from . import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

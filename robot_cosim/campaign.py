@@ -63,12 +63,15 @@ from analysis.metrics import summarise_run
 # pythonfmu FMUs were loaded makes the Dask worker process abort at exit (glibc "free():
 # corrupted unsorted chunks"); unpickling the campaign's callables imports this module first.
 from fmus.runtime.control.design_data import ControllerDesign, load_design
+from fmus.runtime.reference import SinusoidalReference
 from fmus.runtime.robot import REAL
 from orchestrator.results import SimulationResult
+from orchestrator.scenario import model_description
 
 from .errors import RobotCosimError
 from .fault_campaign import FaultModel, injected_fault
-from .preflight import InadmissibleReferenceError, check_reference, reference_of
+from .preflight import admissibility_violation
+from .reference_samples import recorded_preview, samples_from_result
 from .system import design_for_scenario
 
 __all__ = ["MODELS", "PerturbationModel", "BoundPerturbation", "SampleMetrics", "perturbation_for",
@@ -234,14 +237,11 @@ def perturbation_for(scenario: Any, model: str | PerturbationModel = "design",
             raise CampaignSetupError(f"unknown perturbation model '{model}' (known: {', '.join(MODELS)})")
         model = MODELS[model]
     plant = component_of(scenario, PLANT_FMU)
-    nominal = {**REAL.as_dict(), **{k: float(v) for k, v in scenario.components[plant].parameters.items()
-                                    if isinstance(v, (int, float))}}
-    try:
-        reference = reference_of(scenario)
-    except InadmissibleReferenceError as exc:
-        raise CampaignSetupError(str(exc)) from None
-    if reference is None:
-        raise CampaignSetupError(f"the scenario has no component running {REFERENCE_FMU}")
+    # the plant the FMU is (its start values: the real robot of the design it was built for), then the scenario's
+    variables = {v.name: v.start for v in model_description(scenario.components[plant].fmu).modelVariables}
+    nominal = {**{n: float(value if variables.get(n) is None else variables[n]) for n, value in REAL.as_dict().items()},
+               **{k: float(v) for k, v in scenario.components[plant].parameters.items() if isinstance(v, (int, float))}}
+    reference = reference_of(scenario)
     x, y = reference.sample(scenario.start_time)[:2]
     return BoundPerturbation(model, plant, component_of(scenario, ESTIMATOR_FMU),
                              component_of(scenario, REFERENCE_FMU), nominal, (float(x), float(y)),
@@ -272,7 +272,7 @@ def _flatten(summary: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 _DESIGNS: dict[str, ControllerDesign] = {}
-_DROPPED_SUMMARY_KEYS = ("schema", "controller", "settings", "solve_time_source")
+_DROPPED_SUMMARY_KEYS = ("schema", "controller", "settings", "solve_time_source", "hypotheses")  # guarantee_checks
 
 
 @dataclass(frozen=True)
@@ -316,19 +316,45 @@ class SampleMetrics:
             values = {**real, **dict(scenario.components[plant].parameters), **dict(parameters.get(plant, {}))}
             row["plant_mass_ratio"] = (sum(float(values[n]) for n in MASS_NAMES)
                                        / sum(float(real[n]) for n in MASS_NAMES))
-            row["reference_admissible"] = _admissible(scenario, parameters, design)
+            row["reference_admissible"] = _admissible(result, scenario, design)
         return row
 
 
-def _admissible(scenario: Any, parameters: Mapping[str, Mapping[str, Any]], design: ControllerDesign) -> bool:
-    components = {name: dataclasses.replace(c, parameters={**c.parameters, **dict(parameters.get(name, {}))})
-                  for name, c in scenario.components.items()}
+def _admissible(result: SimulationResult, scenario: Any, design: ControllerDesign) -> bool | None:
+    """Whether every preview point the sample's reference published is admissible (None: no preview recorded).
+
+    The points are the run's own recorded outputs (:func:`robot_cosim.preflight.samples_from_result`),
+    held to the sets of the variant's design as the preflight holds them.
+    """
+    sources = recorded_preview(result)
+    if sources is None:
+        return None
+    component = next(iter(sources.values()))[0]
+    step = scenario.components[component].parameters.get("preview_step") if component in scenario.components \
+        else None
+    samples = samples_from_result(result, sources, float(step) if step is not None else design.Ts)
+    return admissibility_violation(samples, design_for_scenario(scenario, design)) is None
+
+
+def reference_of(scenario: Any) -> SinusoidalReference:
+    """The sinusoid of the scenario's component running ``Reference.fmu``, which the campaign perturbs.
+
+    Raises
+    ------
+    CampaignSetupError
+        If there is no such component, it runs a table (the campaign perturbs the
+        sinusoid's phase), or its parameters are not a sinusoid's.
+    """
+    name = component_of(scenario, REFERENCE_FMU)
+    component = scenario.components[name]
+    fields = SinusoidalReference.__dataclass_fields__
+    unknown = [k for k in component.parameters if k not in fields and k not in ("preview_step", "preview_lead")]
+    if unknown:
+        raise CampaignSetupError(f"component '{name}': unknown reference parameter(s) {', '.join(unknown)}")
     try:
-        sample = dataclasses.replace(scenario, components=components)
-        check_reference(sample, design_for_scenario(sample, design))
-    except InadmissibleReferenceError:
-        return False
-    return True
+        return SinusoidalReference(**{k: float(v) for k, v in component.parameters.items() if k in fields})
+    except ValueError as exc:
+        raise CampaignSetupError(f"component '{name}': {exc}") from None
 
 
 # --------------------------------------------------------------------------------------

@@ -45,8 +45,14 @@ def _common(parser: argparse.ArgumentParser, *, controller: bool = True, build: 
     if controller:
         parser.add_argument("--controller", "-c", default="all",
                             help="variant(s), comma-separated, or 'all' (default)")
-    parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR),
-                        help="folder of the FMUs, built there if missing or stale (default: %(default)s)")
+    parser.add_argument("--design-config", metavar="FILE", default=None,
+                        help="design configuration TOML (the robot, its limits, the weights; values overlaid on "
+                             "fmus/design/default_design.toml): the design is run and the FMUs built for it "
+                             "(default: the default design)")
+    parser.add_argument("--fmu-dir", default=None,
+                        help=f"folder of the FMUs, built there if missing or stale; it holds one design (default: "
+                             f"{DEFAULT_FMU_DIR}, or {DEFAULT_FMU_DIR}-<12 hex of the configuration's hash> with "
+                             "--design-config)")
     if build:
         parser.add_argument("--no-build", action="store_true", help="use the FMUs in --fmu-dir as they are")
     parser.add_argument("--fmu-kind", choices=FMU_KINDS, default=fmu_kind,

@@ -23,15 +23,21 @@ from orchestrator.files import staged_output
 from orchestrator.master import simulate
 from orchestrator.results import write_csv
 
+from .designs import (
+    check_fmu_designs,
+    design_in_fmus,
+    design_of_folder,
+    fmu_dir_for,
+    identity_of,
+    requested_design,
+)
 from .errors import CommandError
-from .preflight import check_reference
 from .progress import Progress
 from .system import (
     RobotSystem,
     build_step,
+    check_references,
     default_scenario,
-    design_for_scenario,
-    design_in_fmus,
     display_path,
     prepare_robot_system,
     read_scenario,
@@ -44,40 +50,24 @@ Log = Callable[[str], Any]
 
 def _system(args: argparse.Namespace, log: Log | None, **overrides: Any) -> RobotSystem:
     return prepare_robot_system(args.scenario, args.fmu_dir, controller=args.controller, no_build=args.no_build,
-                                stop_time=args.stop_time, log=log, fmu_kind=args.fmu_kind, **overrides)
+                                stop_time=args.stop_time, log=log, fmu_kind=args.fmu_kind,
+                                design_config=args.design_config, **overrides)
 
 
 def command_run(args: argparse.Namespace, log: Log = print) -> int:
-    """``run``: co-simulate every selected variant, summarise, plot, report."""
+    """``run``: co-simulate every selected variant, summarise, plot, report (:mod:`.api`)."""
     if args.ssp:
         return command_run_ssp(args, log)
-    from analysis.metrics import summarise_run, write_summary_json
-    from analysis.report import format_comparison_table, write_report
+    from .api import run_system
 
-    system = _system(args, log, master=args.master)
-    scenario, out = system.scenario, Path(args.out)
-    summaries = {}
-    with staged_output(out) as stage:
-        log(f"Co-simulating {system.scenario_path.name}: {scenario.stop_time - scenario.start_time:g} s at "
-            f"{scenario.step_size * 1000:g} ms steps, {scenario.master}")
-        for variant in system.variants:
-            label = variant or "run"
-            progress = Progress(label)
-            result = simulate(scenario, variant=variant, progress=progress)
-            wall = progress.done(scenario.stop_time - scenario.start_time)
-            folder = stage / label
-            folder.mkdir()
-            write_csv(result, folder / "signals.csv")
-            settings = run_settings(scenario.with_variant(variant), wall,
-                                    scenario=display_path(system.scenario_path), fmu_dir=display_path(system.fmu_dir),
-                                    fmu_kind=args.fmu_kind)
-            summaries[label] = summarise_run(result, system.design, controller=label, settings=settings)
-            write_summary_json(summaries[label], folder / "summary.json")
-        shutil.copy2(system.design_path, stage / "design.json")
-        write_report(stage, title=out.resolve().name)
+    study = run_system(_system(args, log, master=args.master), progress=True, fmu_kind=args.fmu_kind, log=log)
+    out = Path(args.out)
+    report = study.write(out)
     log("")
-    log(format_comparison_table(summaries))
-    log(f"\nResults in {out}/ (report: {out / 'report.md'})")
+    log(study.table())
+    for line in study.warnings():
+        log(f"warning: {line}")
+    log(f"\nResults in {out}/ (report: {report})")
     return 0
 
 
@@ -92,6 +82,7 @@ def command_run_ssp(args: argparse.Namespace, log: Log = print) -> int:
     from analysis import signals as sig
     from analysis.metrics import summarise_run, write_summary_json
     from analysis.report import format_comparison_table, write_report
+    from analysis.run_warnings import run_warnings
     from orchestrator.ssp import open_ssp
 
     if args.scenario:
@@ -107,7 +98,11 @@ def command_run_ssp(args: argparse.Namespace, log: Log = print) -> int:
             staged_output(out) as stage:
         design = design_in_fmus(scenario, stage / "design.json")
         if design is not None:
-            check_reference(scenario, design_for_scenario(scenario, design))
+            check_fmu_designs(scenario, [None], identity_of(design))
+        checks = check_references(scenario, [None], design) if design is not None else {}
+        for check in checks.values():
+            if check.message:
+                log(f"warning: {check.message}")
         log(f"Co-simulating {ssp_path.name}: {scenario.stop_time - scenario.start_time:g} s at "
             f"{scenario.step_size * 1000:g} ms steps, {scenario.master}")
         progress = Progress(label)
@@ -118,6 +113,8 @@ def command_run_ssp(args: argparse.Namespace, log: Log = print) -> int:
         write_csv(result, folder / "signals.csv")
         if design is not None and all(name in result for name in sig.REQUIRED):
             settings = run_settings(scenario, wall, ssp=display_path(ssp_path))
+            if "run" in checks:
+                settings["reference_check"] = checks["run"].to_dict()
             summaries[label] = summarise_run(result, design, controller=label, settings=settings)
             write_summary_json(summaries[label], folder / "summary.json")
             write_report(stage, title=out.resolve().name)
@@ -126,6 +123,8 @@ def command_run_ssp(args: argparse.Namespace, log: Log = print) -> int:
     log("")
     if summaries:
         log(format_comparison_table(summaries))
+        for line in run_warnings(summaries):
+            log(f"warning: {line}")
         log(f"\nResults in {out}/ (report: {out / 'report.md'})")
     else:
         log(f"Signals in {out / label / 'signals.csv'} (not the robot system: no summary or report)")
@@ -151,14 +150,21 @@ def command_export(args: argparse.Namespace, log: Log = print) -> int:
     from orchestrator.ssp import write_ssp
 
     scenario_path = Path(args.scenario) if args.scenario else default_scenario()
-    fmu_dir = Path(args.fmu_dir)
-    if not args.no_build:
-        build_step(fmu_dir, log, args.fmu_kind)
+    requested = requested_design(args.design_config)
+    fmu_dir = fmu_dir_for(args.fmu_dir, requested)
+    if args.no_build:
+        design_of_folder(fmu_dir, requested if args.design_config is not None else None)
+    else:
+        build_step(fmu_dir, log, args.fmu_kind, requested.config)
     configurations = [(suffix, read_scenario(scenario_path, fmu_dir, args.stop_time, master,
                                              log if suffix == EXPORTED_MASTERS[0][0] else None, args.fmu_kind), text)
                       for suffix, master, text in EXPORTED_MASTERS]
     design = load_design(fmu_dir / "design.json") if (fmu_dir / "design.json").is_file() else None
     variants = select_variants(configurations[0][1], args.controller)
+    if design is not None:
+        log(f"design: {design.config_source} ({identity_of(design).short})")
+        for _, scenario, _ in configurations:
+            check_fmu_designs(scenario, variants, identity_of(design))
     out = Path(args.out)
     copied: dict[str, Path] = {}
     with staged_output(out) as stage:
@@ -167,7 +173,9 @@ def command_export(args: argparse.Namespace, log: Log = print) -> int:
             for suffix, scenario, text in configurations:
                 sc = scenario.with_variant(variant)
                 if design is not None:
-                    check_reference(sc, design_for_scenario(sc, design))
+                    for check in check_references(scenario, [variant], design).values():
+                        if check.message and suffix == EXPORTED_MASTERS[0][0]:
+                            log(f"warning: {check.message}")
                 target = stage / f"{label}{suffix}.ssp"
                 write_ssp(sc, target, name=f"{scenario_path.stem}-{label}{suffix}",
                           description=scenario_path.name + (f", variant {variant}" if variant else "")
@@ -201,15 +209,18 @@ def command_bench(args: argparse.Namespace, log: Log = print) -> int:
     if args.sweep_pairs < 1:
         raise CommandError(f"--sweep-pairs must be at least 1, got {args.sweep_pairs}")
     built = args.no_build
+    requested = requested_design(args.design_config)
+    fmu_dir = fmu_dir_for(args.fmu_dir, requested)
     if not built and args.fmu_kind == "python":  # both kinds: the native FMUs are timed beside the pythonfmu ones
         try:
             compiler()
-            build_step(Path(args.fmu_dir), None, "native")
+            build_step(fmu_dir, None, "native", requested.config)
             built = True
         except BuildError as exc:
             log(f"Native FMUs left out of the benchmark: {exc}")
-    system = prepare_robot_system(args.scenario, args.fmu_dir, controller=None, no_build=built,
-                                  stop_time=args.stop_time, log=None, fmu_kind=args.fmu_kind)
+    system = prepare_robot_system(args.scenario, fmu_dir, controller=None, no_build=built,
+                                  stop_time=args.stop_time, log=None, fmu_kind=args.fmu_kind,
+                                  design_config=args.design_config)
     scenario = system.scenario
     log(f"Benchmark of {scenario.label} ({scenario.n_steps} steps per run, {args.repeats} passes):")
     jacobi = None
@@ -357,7 +368,8 @@ def command_tune_ctc(args: argparse.Namespace, log: Log = print) -> int:
     from .ctc_tuning import DEFAULT_OMEGAS, format_tuning, tune_ctc
 
     system = prepare_robot_system(args.scenario, args.fmu_dir, controller=None, no_build=args.no_build,
-                                  stop_time=args.stop_time, log=None, fmu_kind=args.fmu_kind)
+                                  stop_time=args.stop_time, log=None, fmu_kind=args.fmu_kind,
+                                  design_config=args.design_config)
     results = tune_ctc(system.scenario, system.design, omegas=args.omega or DEFAULT_OMEGAS, log=log)
     log(format_tuning(results))
     for variant, (best, _) in results.items():

@@ -8,9 +8,8 @@ design and check every variant's reference against it (:mod:`.preflight`).
 from __future__ import annotations
 
 import tomllib
-import zipfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -20,9 +19,11 @@ from fmus.builder import DEFAULT_BUILD_DIR, build_fmus, native_dir
 from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, load_design
 from orchestrator.scenario import Scenario, model_description, scenario_from_dict
 
+from .designs import check_fmu_designs, design_of_folder, fmu_dir_for, identity_of, requested_design
 from .errors import CommandError
 from .loop_timing import configure_loop, loop_delay_of
-from .preflight import check_reference
+from .preflight import ReferenceCheck, check_reference
+from .tables import attach_reference_tables, table_of
 
 DEFAULT_FMU_DIR = DEFAULT_BUILD_DIR
 #: The kinds of FMU a command can run: the pythonfmu FMUs, or the native (C) ones where a
@@ -108,9 +109,13 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
             if log is not None:
                 log(f"native FMUs: {', '.join(native) or 'none'}"
                     + (f"; pythonfmu (no native build): {', '.join(python)}" if python else ""))
-        period = _sample_period(fmu_dir)
-        if period is not None:
-            configure_loop(data, fmu_dir, path.parent, period, log, force=master is not None)
+        design = _design_in(fmu_dir)
+        tables = attach_reference_tables(data, path.parent, fmu_dir, design)
+        if log is not None:
+            for component, table in tables.items():
+                log(f"reference table of {component}: {table}")
+        if design is not None:
+            configure_loop(data, fmu_dir, path.parent, design.Ts, log, force=master is not None)
     return scenario_from_dict(data, base_dir=path.parent, path=path)
 
 
@@ -150,10 +155,10 @@ def use_native_fmus(data: dict[str, Any], fmu_dir: Path) -> tuple[list[str], lis
     return sorted(native), sorted(python)
 
 
-def _sample_period(fmu_dir: Path) -> float | None:
-    """The blocks' sample period: the design's Ts (``None`` without a readable design file)."""
+def _design_in(fmu_dir: Path) -> ControllerDesign | None:
+    """The design of the build folder (``None`` without a readable design file)."""
     try:
-        return load_design(Path(fmu_dir) / "design.json").Ts
+        return load_design(Path(fmu_dir) / "design.json")
     except DesignFileError:
         return None
 
@@ -213,6 +218,11 @@ def design_for_scenario(scenario: Scenario, design: ControllerDesign) -> Control
     DesignFileError, CommandError
         If the design file has no design for the loop delay, or a delay is negative.
     """
+    return design_for_run(design.for_delay(loop_delay_of(scenario)), _outputs(scenario))
+
+
+def _outputs(scenario: Scenario) -> set[str]:
+    """Every output of the scenario's components, as result columns (``component.output``)."""
     outputs = set()
     for component in scenario.components.values():
         try:
@@ -220,18 +230,57 @@ def design_for_scenario(scenario: Scenario, design: ControllerDesign) -> Control
                         if v.causality == "output"}
         except Exception:  # noqa: BLE001 - a missing or broken FMU is reported where it is loaded
             continue
-    return design_for_run(design.for_delay(loop_delay_of(scenario)), outputs)
+    return outputs
 
 
-def build_step(fmu_dir: Path, log: Callable[[str], Any] | None, fmu_kind: str = "python") -> None:
+def check_references(scenario: Scenario, variants: list[str | None], design: ControllerDesign
+                     ) -> dict[str, ReferenceCheck]:
+    """Check every variant's reference against that variant's design (:func:`.preflight.check_reference`).
+
+    A variant whose controller publishes the MPC diagnostics (:func:`analysis.signals.is_mpc`
+    on its outputs) is refused on a violation; another (a CTC) is warned.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    variants : list of str or None
+        The variants to check.
+    design : ControllerDesign
+        The design file's design.
+
+    Returns
+    -------
+    dict of str to ReferenceCheck
+        By variant label (``"run"`` for a scenario without variants).
+
+    Raises
+    ------
+    InadmissibleReferenceError
+        For the first variant that refuses its reference.
+    """
+    from analysis.signals import is_mpc
+
+    checks = {}
+    for variant in variants:
+        run = scenario.with_variant(variant)
+        checks[variant or "run"] = check_reference(run, design_for_scenario(run, design), mpc=is_mpc(_outputs(run)))
+    return checks
+
+
+def build_step(fmu_dir: Path, log: Callable[[str], Any] | None, fmu_kind: str = "python",
+               design_config: Path | None = None) -> None:
     """Build the FMUs and the design into ``fmu_dir`` when stale (progress lines to ``log``, if given).
 
     ``fmu_kind="native"`` builds both kinds: the blocks without a C implementation run as
-    pythonfmu FMUs.
+    pythonfmu FMUs. ``design_config`` is the design configuration (``None``: the defaults);
+    a folder that holds another design is refused, never rebuilt
+    (:func:`fmus.builder.design_step.check_folder_design`).
     """
     if log is not None:
         log(f"FMUs in {fmu_dir}:")
-    build_fmus(fmu_dir, log=log or (lambda line: None), kind="all" if fmu_kind == "native" else "python")
+    build_fmus(fmu_dir, log=log or (lambda line: None), kind="all" if fmu_kind == "native" else "python",
+               design_config=design_config)
 
 
 @dataclass(frozen=True)
@@ -250,6 +299,8 @@ class RobotSystem:
         The selected variants.
     design : ControllerDesign
         The design the controller FMUs embed.
+    reference_checks : dict of str to ReferenceCheck
+        The preflight's outcome per variant label (admitted, warned or unchecked).
     """
 
     scenario_path: Path
@@ -257,6 +308,7 @@ class RobotSystem:
     scenario: Scenario
     variants: list[str | None]
     design: ControllerDesign
+    reference_checks: dict[str, ReferenceCheck] = field(default_factory=dict)
 
     @property
     def design_path(self) -> Path:
@@ -264,17 +316,23 @@ class RobotSystem:
         return self.fmu_dir / "design.json"
 
 
-def prepare_robot_system(scenario: str | None, fmu_dir: str | Path, *, controller: str | None = "all",
-                         no_build: bool = False, stop_time: float | None = None, master: str | None = None,
-                         log: Callable[[str], Any] | None = print, fmu_kind: str = "python") -> RobotSystem:
+def prepare_robot_system(scenario: str | None, fmu_dir: str | Path | None = None, *,
+                         controller: str | None = "all", no_build: bool = False, stop_time: float | None = None,
+                         master: str | None = None, log: Callable[[str], Any] | None = print,
+                         fmu_kind: str = "python", design_config: str | Path | None = None) -> RobotSystem:
     """Build (unless ``no_build``), read the scenario, select the variants, load and check the design.
+
+    The design is the one ``design_config`` asks for (:mod:`.designs`): built into
+    ``fmu_dir`` (default: that design's own folder), or, with ``no_build``, the folder's own,
+    which must then be the one asked for if ``design_config`` is given. Every FMU of the
+    selected variants must have been built for the run's design (:func:`.designs.check_fmu_designs`).
 
     Parameters
     ----------
     scenario : str, optional
         The scenario file (default: the shipped paper scenario).
-    fmu_dir : str or Path
-        The folder of the FMUs.
+    fmu_dir : str or Path, optional
+        The folder of the FMUs (default: :func:`.designs.fmu_dir_for`).
     controller : str, optional
         The variants to select (see :func:`select_variants`).
     no_build : bool
@@ -285,6 +343,8 @@ def prepare_robot_system(scenario: str | None, fmu_dir: str | Path, *, controlle
         Receives the build's progress lines (``None``: quiet).
     fmu_kind : str
         ``"python"`` or ``"native"`` (see :func:`read_scenario`).
+    design_config : str or Path, optional
+        A design configuration TOML (``--design-config``; ``None``: the default design).
 
     Returns
     -------
@@ -293,19 +353,29 @@ def prepare_robot_system(scenario: str | None, fmu_dir: str | Path, *, controlle
     Raises
     ------
     RobotCosimError, FmusError, OrchestratorError
-        A build, scenario or design problem, or a reference the design does not admit.
+        A build, scenario or design problem (an FMU or folder of another design), or a
+        reference the design does not admit.
     """
-    fmu_dir = Path(fmu_dir)
-    if not no_build:
-        build_step(fmu_dir, log, fmu_kind)
+    requested = requested_design(design_config)
+    fmu_dir = fmu_dir_for(fmu_dir, requested)
+    if no_build:
+        design_of_folder(fmu_dir, requested if design_config is not None else None)
+    else:
+        build_step(fmu_dir, log, fmu_kind, requested.config)
     scenario_path = Path(scenario) if scenario else default_scenario()
     sc = read_scenario(scenario_path, fmu_dir, stop_time, master, log, fmu_kind)
     variants = select_variants(sc, controller)
     design = load_design(fmu_dir / "design.json")
-    for variant in variants:
-        variant_scenario = sc.with_variant(variant)
-        check_reference(variant_scenario, design_for_scenario(variant_scenario, design))
-    return RobotSystem(scenario_path, fmu_dir, sc, variants, design)
+    identity = identity_of(design)
+    if log is not None:
+        log(f"design: {identity.config_source} ({identity.short})")
+    check_fmu_designs(sc, variants, identity)
+    checks = check_references(sc, variants, design)
+    if log is not None:
+        for check in checks.values():
+            if check.message:
+                log(f"warning: {check.message}")
+    return RobotSystem(scenario_path, fmu_dir, sc, variants, design, checks)
 
 
 def run_settings(run: Scenario, wall_time_s: float, **identity: Any) -> dict[str, Any]:
@@ -318,39 +388,6 @@ def run_settings(run: Scenario, wall_time_s: float, **identity: Any) -> dict[str
     return {**identity, "variant": run.variant, "master": run.master,
             "step_size": run.step_size, "stop_time": run.stop_time, "wall_time_s": wall_time_s,
             "parameters": {c.name: dict(c.parameters) for c in components},
-            "fmus": {c.name: c.fmu.name for c in components}}
-
-
-def design_in_fmus(scenario: Scenario, target: Path) -> ControllerDesign | None:
-    """The design embedded in one of the scenario's FMUs, copied to ``target`` and loaded.
-
-    Parameters
-    ----------
-    scenario : Scenario
-        Its components' FMUs are searched for ``resources/design.json``.
-    target : Path
-        Where the design file is copied.
-
-    Returns
-    -------
-    ControllerDesign or None
-        ``None`` when no FMU embeds a design (not the robot system).
-
-    Raises
-    ------
-    CommandError
-        If the embedded design is malformed (naming the component).
-    """
-    for component in scenario.components.values():
-        try:
-            with zipfile.ZipFile(component.fmu) as fmu:
-                if "resources/design.json" not in fmu.namelist():
-                    continue
-                target.write_bytes(fmu.read("resources/design.json"))
-        except (OSError, zipfile.BadZipFile):
-            continue
-        try:
-            return load_design(target)
-        except DesignFileError as exc:
-            raise CommandError(f"component '{component.name}': {exc}") from None
-    return None
+            "fmus": {c.name: c.fmu.name for c in components},
+            **({"tables": tables} if (tables := {c.name: table_of(c.fmu) for c in components
+                                                 if table_of(c.fmu)}) else {})}

@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The design configuration of a 2 kg payload the tests and the examples share.
+PAYLOAD_CONFIG = ROOT / "examples" / "payload.toml"
 
 #: Test modules (paths below tests/) that co-simulate whole runs, start Dask clusters or run
 #: the offline design: they carry the ``slow`` marker, so ``pytest -m "not slow"`` is the
@@ -35,12 +37,34 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(scope="session")
 def project_fmus(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Folder holding every FMU of the project (and the design.json they embed)."""
-    out = tmp_path_factory.mktemp("project_fmus")
+    """Folder holding every FMU of the project (and the design.json they embed).
+
+    A fresh folder per session; with ``RMPCT_TEST_FMU_DIR`` set, that folder instead, brought
+    up to date by the same command (which rebuilds only what changed: a build cache across
+    sessions).
+    """
+    import os
+
+    cache = os.environ.get("RMPCT_TEST_FMU_DIR")
+    out = Path(cache).resolve() if cache else tmp_path_factory.mktemp("project_fmus")
     proc = subprocess.run([sys.executable, "-m", "fmus", "build", "--out", str(out)],
                           cwd=ROOT, capture_output=True, text=True, timeout=600)
     if proc.returncode != 0:
         pytest.fail(f"python -m fmus build failed:\n{proc.stdout}\n{proc.stderr}")
+    return out
+
+
+@pytest.fixture(scope="session")
+def payload_fmus(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A build folder of the payload's design (:data:`PAYLOAD_CONFIG`) with its Plant5R of both kinds.
+
+    The offline design for the payload runs once per session, here; the tests that need more
+    of its FMUs build them into this folder (the design then up to date).
+    """
+    from fmus.builder import build_fmus
+
+    out = tmp_path_factory.mktemp("payload") / "fmus"
+    build_fmus(out, names=["Plant5R"], design_config=PAYLOAD_CONFIG, log=lambda _: None, kind="all")
     return out
 
 

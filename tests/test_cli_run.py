@@ -81,7 +81,7 @@ def _scenario_text(**replacements):
     ("malformed", "not valid TOML"),
     ("unknown-key", "stop_tme"),
     ("missing-fmu", "Nothing.fmu"),
-    ("inadmissible", "leaves the admissible set"),
+    ("inadmissible", "leaves the workspace X by 0.05; it is outside the workspace there: move it inward"),
     ("unknown-controller", "unknown controller"),
     ("step-not-dividing", "the communication step 3 ms does not divide"),
     ("negative-delay", "measurement_delay = -0.001 must be a non-negative time"),

@@ -4,7 +4,9 @@
 - :mod:`.pythonfmu_fmu`: one pythonfmu FMU, staged under module names of its own;
 - :mod:`.model_description`: a complete modelDescription.xml written from the slave;
 - :mod:`.native_fmu`: one native FMU, compiled from the C sources of ``fmus/native/``;
-- :mod:`.design_step`: ``design.json`` as a build step.
+- :mod:`.design_step`: ``design.json`` as a build step;
+- :mod:`.design_identity`: the design an FMU was built for, recorded in its model
+  description (:func:`~.design_identity.fmu_design_identity` reads it back).
 
 The pythonfmu FMUs go into the build folder, the native ones into its ``native/`` folder
 (:func:`native_dir`), under the same file names.
@@ -22,9 +24,27 @@ from .pythonfmu_fmu import build_in_subprocess, is_up_to_date
 from .specs import FMU_SPECS, RUNTIME_DIR, SLAVES_DIR, BuildError, FmuSpec, spec_by_name
 
 __all__ = ["DEFAULT_BUILD_DIR", "FMU_SPECS", "KINDS", "RUNTIME_DIR", "SLAVES_DIR", "BuildError", "FmuSpec",
-           "build_fmus", "ensure_design", "native_dir", "spec_by_name"]
+           "build_fmus", "design_build_dir", "ensure_design", "native_dir", "spec_by_name"]
 
 DEFAULT_BUILD_DIR = Path("build") / "fmus"
+
+
+def design_build_dir(design_config: Path | None) -> Path:
+    """The build folder of a design (a folder holds one design).
+
+    :data:`DEFAULT_BUILD_DIR` for the default design, ``build/fmus-<12 hex of its
+    config_sha256>`` for a design configuration.
+
+    Raises
+    ------
+    BuildError
+        If the configuration does not exist or is invalid.
+    """
+    if design_config is None:
+        return DEFAULT_BUILD_DIR
+    from .design_step import config_identity
+
+    return DEFAULT_BUILD_DIR.with_name(f"{DEFAULT_BUILD_DIR.name}-{config_identity(Path(design_config))[0][:12]}")
 #: The kinds of FMU: ``python`` (pythonfmu), ``native`` (C), ``all`` (both).
 KINDS = ("python", "native", "all")
 
@@ -59,8 +79,10 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
                kind: str = "python") -> list[Path]:
     """Build the FMUs ``names`` (default: all) of ``kind`` into ``out_dir``, skipping up-to-date ones.
 
-    The controller FMUs embed ``out_dir/design.json``, which :func:`ensure_design` first
-    (re)computes when the design code or configuration changed. Native FMUs are built for
+    Every FMU embeds ``out_dir/design.json``, which :func:`ensure_design` first
+    (re)computes when the design code changed (a folder keeps its design: one of another
+    configuration is refused), and records its identity in its model description; a
+    changed ``design.json`` rebuilds every FMU (its content is a build input). Native FMUs are built for
     every block (:data:`~.native_fmu.NATIVE_MODELS`), the MPCs with DAQP's C sources
     (:mod:`.daqp_source`). Without a C compiler ``kind="all"`` builds the pythonfmu FMUs and
     says in one log line that the native ones are not built, and without DAQP's sources (no
@@ -101,17 +123,17 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
         specs = [spec_by_name(n) for n in names] if names else list(FMU_SPECS)
     except ValueError as exc:
         raise BuildError(str(exc)) from None
-    design_file = None
-    if any(spec.needs_design for spec in specs):
-        design_file = ensure_design(out_dir, design_config, force=force, log=log)
     if kind == "native":
-        compiler()  # one line naming what is missing, before anything is built
+        compiler()  # one line naming what is missing, before anything (the design included) is made
     elif kind == "all":
         try:
             compiler()
         except BuildError as exc:  # the pythonfmu FMUs all the same, and one line on what is missing
             log(f"  native FMUs not built: {exc}")
             kind = "python"
+    design_file = None
+    if any(spec.needs_design for spec in specs):
+        design_file = ensure_design(out_dir, design_config, force=force, log=log)
     daqp_missing = None  # DAQP's sources are checked when the first native MPC is to be built
     paths = []
     for spec in specs:

@@ -4,7 +4,9 @@ pythonfmu's own description fails ``fmpy validate`` (Integer variables declared 
 outputs without ``initial`` or InitialUnknowns) and carries no units. This module writes a
 complete FMI 2.0 Co-Simulation description instead: a unit and a description on every
 variable, UnitDefinitions in SI base units, InitialUnknowns, a DefaultExperiment with the
-10 ms step, the generation tool and a GUID that the builder derives from the build inputs.
+10 ms step, the generation tool, a GUID that the builder derives from the build inputs and
+the vendor annotation that records the design the FMU was built for
+(:func:`~.design_identity.vendor_annotations`).
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ from xml.dom.minidom import parseString
 from xml.etree.ElementTree import Element, SubElement, tostring
 
 from pythonfmu import Fmi2Causality, Integer, Real
+
+from .design_identity import DesignIdentity, vendor_annotations
 
 #: SI base-unit exponents of every unit the project uses.
 UNIT_EXPONENTS: dict[str, dict[str, int]] = {
@@ -73,7 +77,8 @@ def _format_start(value) -> str:
 
 def model_description_xml(slave, guid: str, generation_tool: str,
                           capabilities: Mapping[str, bool] | None = None,
-                          step_size: float = DEFAULT_STEP_SIZE, native: NativeInterface | None = None) -> bytes:
+                          step_size: float = DEFAULT_STEP_SIZE, native: NativeInterface | None = None,
+                          design: DesignIdentity | None = None) -> bytes:
     """Return the modelDescription.xml of ``slave`` (an instantiated :class:`SlaveBase`).
 
     Parameters
@@ -92,6 +97,9 @@ def model_description_xml(slave, guid: str, generation_tool: str,
     native : NativeInterface, optional
         For a native FMU: no execution tool, the C sources, and Model Exchange where the
         model has continuous states (the same variables, their derivatives appended).
+    design : DesignIdentity, optional
+        The design the FMU embeds: recorded as ``VendorAnnotations`` (after
+        ``DefaultExperiment``, as FMI 2.0 orders them); none without.
 
     Raises
     ------
@@ -149,6 +157,8 @@ def model_description_xml(slave, guid: str, generation_tool: str,
     for name, text in slave.log_categories.items():
         SubElement(categories, "Category", {"name": name, "description": text})
     SubElement(root, "DefaultExperiment", {"startTime": "0.0", "stepSize": repr(step_size)})
+    if design is not None:
+        root.append(vendor_annotations(design))
 
     model_variables = SubElement(root, "ModelVariables")
     outputs = []

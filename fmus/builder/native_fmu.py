@@ -9,7 +9,8 @@ pythonfmu slave's, read from an instance of the slave class: :func:`variables_so
 writes the value references, kinds, causalities and start values into ``variables.h`` /
 ``variables.c``, and the model description comes from the same writer
 (:func:`~.model_description.model_description_xml`) with the native additions (no
-execution tool, ``SourceFiles``, Model Exchange for the plant). ``sources/`` in the FMU holds
+execution tool, ``SourceFiles``, Model Exchange for the plant) and the same vendor annotation
+naming the embedded design (:mod:`.design_identity`). ``sources/`` in the FMU holds
 everything needed to compile it elsewhere (the FMI 2.0 headers come from fmpy's copy,
 DAQP's files are in ``sources/daqp``).
 
@@ -34,8 +35,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .daqp_source import DAQP_CFLAGS, DAQP_SOURCES, extract_daqp
+from .design_identity import resources_design_identity
 from .model_description import NativeInterface, model_description_xml
-from .pythonfmu_fmu import PROJECT_VERSION, hash_files, hash_resources, python_files, stamp_matches
+from .pythonfmu_fmu import PROJECT_VERSION, check_slave_design, hash_files, hash_resources, python_files, stamp_matches
 from .specs import BUILDER_DIR, RUNTIME_DIR, BuildError, FmuSpec
 
 #: The C sources of every native FMU.
@@ -117,7 +119,7 @@ NATIVE_MODELS: dict[str, NativeModel] = {
             "x": ("x",), "y": ("y",), "vx": ("vx",), "vy": ("vy",), "q1": ("x", "y"), "q2": ("x", "y"),
             "dq1": _PLANT_STATES, "dq2": _PLANT_STATES, "der(x)": ("vx",), "der(y)": ("vy",),
             "der(vx)": (*_PLANT_STATES, "tau1", "tau2"), "der(vy)": (*_PLANT_STATES, "tau1", "tau2")})),
-    "Reference": NativeModel("reference.c"),
+    "Reference": NativeModel("reference.c", parts=("resource_path.c", "reference_table.c")),
     "TcpEstimator": NativeModel("tcp_estimator.c", parts=("monitor.c", "sensor_faults.c", "sampling.c")),
     "Ctc": NativeModel("ctc.c", parts=("controller.c", "sampling.c"), constants=controller_constants),
     "RmpcT": _TUBE_MPC,
@@ -165,9 +167,20 @@ def compiler_version(cc: str) -> str:
 
 
 def slave_instance(spec: FmuSpec, resources_dir: Path):
-    """An instance of ``spec``'s pythonfmu slave class: the interface the native FMU has too."""
+    """An instance of ``spec``'s pythonfmu slave class: the interface the native FMU has too.
+
+    Its start values are the native FMU's (``variables.c``): the plant's real robot and the
+    estimator's identified geometry come from the ``design.json`` in ``resources_dir``.
+
+    Raises
+    ------
+    BuildError
+        If the slave could not read that design (:func:`~.pythonfmu_fmu.check_slave_design`).
+    """
     module = importlib.import_module(f"fmus.runtime.slaves.{Path(spec.script).stem}")
-    return getattr(module, spec.model_name)(instance_name="modelDescription", resources=str(resources_dir))
+    slave = getattr(module, spec.model_name)(instance_name="modelDescription", resources=str(resources_dir))
+    check_slave_design(spec, slave)
+    return slave
 
 
 def _c_name(name: str) -> str:
@@ -310,6 +323,7 @@ def build_native(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ())
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     digest = native_inputs_hash(spec, cc, resources)
+    design = resources_design_identity(resources)
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rmpct-5r:native:{spec.model_name}:{digest}")) + "}"
     own = (*COMMON_SOURCES, *model.parts, model.source)
     headers = (*COMMON_HEADERS, *(Path(part).with_suffix(".h").name for part in model.parts))
@@ -338,7 +352,7 @@ def build_native(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ())
         (src / "variables.h").write_text(header)
         (src / "variables.c").write_text(table)
         xml = model_description_xml(slave, guid, f"rmpct-5r {PROJECT_VERSION} (native C)",
-                                    capabilities=dict(spec.capabilities), native=interface)
+                                    capabilities=dict(spec.capabilities), native=interface, design=design)
         binary = tmp / f"{spec.model_name}.so"
         compile_or_fail(spec.model_name, [cc, *CFLAGS, "-I", str(src), "-o", str(binary),
                                           *(str(src / s) for s in (*own, "variables.c")), *map(str, library), "-lm"])

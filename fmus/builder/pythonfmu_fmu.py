@@ -5,7 +5,8 @@ imported once is silently reused. So each FMU gets its own names: the slave scri
 ``fmu_<name>.py`` is staged with its ``from fmus.runtime.X import Y`` lines rewritten to
 ``from fmu_<name>_lib.X import Y``, and the run-time code (``fmus/runtime/`` without the
 slave scripts; relative imports only) is copied beside it as the package ``fmu_<name>_lib``.
-Resources (the controllers' ``design.json``) are embedded, so an FMU is self-contained.
+Resources (every FMU's ``design.json``) are embedded, so an FMU is self-contained, and the
+model description records the embedded design's identity (:mod:`.design_identity`).
 
 A build is skipped when a stamp file records the same hash of all build inputs; the GUID is
 derived from that hash, so it is stable per build input. :func:`build_in_subprocess` builds
@@ -106,6 +107,22 @@ def _stage(spec: FmuSpec, stage: Path, resources: tuple[Path, ...]) -> tuple[Pat
     return script, lib_dir
 
 
+def check_slave_design(spec: FmuSpec, slave) -> None:
+    """Refuse a slave instance that could not read its embedded design.
+
+    The plant and the estimator do not raise when ``design.json`` is missing or malformed
+    (they fail their initialisation instead, an FMI status); at build time that is an error.
+
+    Raises
+    ------
+    BuildError
+        Naming the model and the problem (the slave's ``design_problem``).
+    """
+    problem = getattr(slave, "design_problem", None)
+    if problem:
+        raise BuildError(f"{spec.model_name}: {problem}")
+
+
 def build_one(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) -> Path:
     """Build ``spec`` into ``out_dir`` in this process (from outside: :func:`build_in_subprocess`).
 
@@ -129,11 +146,13 @@ def build_one(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) ->
     from pythonfmu import __version__ as pythonfmu_version
     from pythonfmu.builder import FmuBuilder
 
+    from .design_identity import resources_design_identity
     from .model_description import model_description_xml
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     digest = build_inputs_hash(spec, resources)
+    design = resources_design_identity(resources)
     with tempfile.TemporaryDirectory(prefix=f"build_{spec.model_name}_") as tmp:
         tmp = Path(tmp)
         stage = tmp / "stage"
@@ -148,10 +167,11 @@ def build_one(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ()) ->
             raise BuildError(f"{spec.script}: class {spec.model_name} must define its own __init__ "
                              f"(pythonfmu 0.7 cannot load it twice in one process otherwise)")
         slave = slave_class(instance_name="modelDescription", resources=str(stage))
+        check_slave_design(spec, slave)
         guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rmpct-5r:{spec.model_name}:{digest}")) + "}"
         xml = model_description_xml(
             slave, guid, f"rmpct-5r {PROJECT_VERSION} (pythonfmu {pythonfmu_version})",
-            capabilities=dict(spec.capabilities))
+            capabilities=dict(spec.capabilities), design=design)
         final = tmp / "final.fmu"
         with zipfile.ZipFile(raw) as src, zipfile.ZipFile(final, "w", zipfile.ZIP_DEFLATED) as dst:
             for item in src.infolist():

@@ -40,7 +40,9 @@ class FmuSpec:
     script : str
         The slave script's file name in :data:`SLAVES_DIR`.
     needs_design : bool
-        Whether the FMU embeds ``design.json`` as a resource.
+        Whether the FMU embeds ``design.json`` as a resource (every FMU of the project does:
+        its model description then records the design it was built for, and the plant takes
+        the real robot's parameters from it).
     capabilities : tuple of (str, bool)
         CoSimulation capability flags written into modelDescription.xml.
     """
@@ -57,9 +59,9 @@ class FmuSpec:
 
 
 FMU_SPECS: tuple[FmuSpec, ...] = (
-    FmuSpec("Plant5R", "fmu_plant5r.py", capabilities=FMU_STATE),
+    FmuSpec("Plant5R", "fmu_plant5r.py", needs_design=True, capabilities=FMU_STATE),
     FmuSpec("TcpEstimator", "fmu_tcp_estimator.py", needs_design=True, capabilities=FMU_STATE),
-    FmuSpec("Reference", "fmu_reference.py", capabilities=FMU_STATE),
+    FmuSpec("Reference", "fmu_reference.py", needs_design=True, capabilities=FMU_STATE),
     FmuSpec("RmpcT", "fmu_rmpct.py", needs_design=True, capabilities=FMU_STATE),
     FmuSpec("RmpcTDC", "fmu_rmpctdc.py", needs_design=True, capabilities=FMU_STATE),
     FmuSpec("Rmpc", "fmu_rmpc.py", needs_design=True, capabilities=FMU_STATE),

@@ -12,6 +12,8 @@ them all; split, the sections would lose the loader that checks their keys toget
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
 import math
 import tomllib
 from collections.abc import Mapping
@@ -205,6 +207,48 @@ class DesignConfig:
             "delay": {"loop_delays": list(self.delay.loop_delays),
                       "previous_input_directions": self.delay.previous_input_directions},
         }
+
+
+def canonical_json(data: Any) -> str:
+    """``data`` as canonical JSON: keys sorted, no whitespace, floats by ``repr``, no NaN.
+
+    Parameters
+    ----------
+    data : JSON-type data
+        Plain nested data (dicts, lists, strings, numbers, booleans, None).
+
+    Returns
+    -------
+    str
+        The same text for equal data, whatever the dicts' order.
+    """
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+
+
+def design_config_sha256(config: DesignConfig) -> str:
+    """The design's identity: SHA-256 of the canonical JSON of the resolved configuration.
+
+    Computed from :meth:`DesignConfig.to_dict` (every value resolved: defaults, the user's
+    file and overrides), so an empty configuration file and none give the same hash, the
+    same values written otherwise (``2`` or ``2.0``, another order, comments) too, and any
+    changed value another. Cheap: the design is not run.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        A loaded configuration (:func:`load_design_config`).
+
+    Returns
+    -------
+    str
+        64 lowercase hex digits; ``design.json`` records it as ``config_sha256``.
+    """
+    return config_dict_sha256(config.to_dict())
+
+
+def config_dict_sha256(data: Mapping[str, Any]) -> str:
+    """:func:`design_config_sha256` of a configuration already as plain data (``to_dict``'s, or its JSON echo)."""
+    return hashlib.sha256(canonical_json(data).encode("ascii")).hexdigest()
 
 
 def _read_toml(path: Path) -> dict[str, Any]:

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..runtime.control.design_data import MATRIX_NAMES, SCHEMA, SET_NAMES
 from .compensated import CompensatedDesign, compensated_document
-from .config import DesignConfig, load_design_config
+from .config import DesignConfig, design_config_sha256, load_design_config
 from .delay_sets import delayed_sets
 from .invariant_sets import (
     RpiResult,
@@ -239,13 +239,16 @@ def run_design(config: DesignConfig | None = None,
                   X_res, V_res, U_res, W_res, rpi, omega, compensated, monitor, info, tuple(delays))
 
 
-def design_document(design: Design) -> dict[str, Any]:
-    """The ``design.json`` content (schema ``rmpct-5r.design/3``) as plain JSON data.
+def design_document(design: Design, source: str = "default") -> dict[str, Any]:
+    """The ``design.json`` content (schema ``rmpct-5r.design/4``) as plain JSON data.
 
     Parameters
     ----------
     design : Design
         The result of :func:`run_design`.
+    source : str
+        Where the configuration came from (``config_source``): the file's name, or
+        ``"default"``.
 
     Returns
     -------
@@ -255,6 +258,8 @@ def design_document(design: Design) -> dict[str, Any]:
     c = design.config
     return _plain({
         "schema": SCHEMA,
+        "config_sha256": design_config_sha256(c),
+        "config_source": source,
         "convention": CONVENTION,
         "Ts": c.Ts,
         "horizon": c.horizon,

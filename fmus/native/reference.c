@@ -1,13 +1,21 @@
-/* Native Reference: the sinusoidal TCP reference with preview, a mirror of
- * fmus/runtime/reference.py and its slave (the same operations in the same order: the
- * differential test requires it to agree exactly).
+/* Native Reference: the TCP reference with preview, a mirror of fmus/runtime/reference.py,
+ * fmus/runtime/reference_table.py and their slave (the same operations in the same order:
+ * the differential test requires it to agree exactly).
  *
  * At the start t of each step it publishes r(t + L + j * preview_step), j = 0..3, per
- * quantity (x, y, vx, vy, ax, ay), and preview_time = t + L (L = preview_lead).
+ * quantity (x, y, vx, vy, ax, ay), and preview_time = t + L (L = preview_lead). r is the
+ * sinusoid of the parameters, or the table of the resource reference_table.csv when the FMU
+ * has one (reference_table.c; read once per instance, at the first initialisation, kept
+ * outside the FMU state); table_rows tells which (0: the sinusoid).
  */
 #include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
 
 #include "model.h"
+#include "reference_table.h"
+#include "resource_path.h"
 
 #define PREVIEW_POINTS 4
 #define QUANTITIES 6
@@ -56,38 +64,100 @@ static void sample(const double *r, double t, double out[QUANTITIES])
     out[5] = s * acy + 2.0 * ds * vy + dds * py;
 }
 
+/* The table (rows 0: none, the sinusoid), once read; NULL before. */
+static const ReferenceTable *table_of(const ModelInstance *m) { return m->runtime; }
+
+static void free_table(void *runtime)
+{
+    reference_table_free(runtime);
+    free(runtime);
+}
+
+/* Like model_fail, but the whole message is logged (a path may not fit the failure's 256 bytes). */
+static fmi2Status fail_with(ModelInstance *m, const char *message)
+{
+    size_t n = strlen(message);
+    if (n >= sizeof m->status->failure) n = sizeof m->status->failure - 1;
+    memcpy(m->status->failure, message, n);
+    m->status->failure[n] = '\0';
+    m->status->failed = 1;
+    model_log(m, fmi2Error, "%s '%s': %s", MODEL_NAME, m->instance_name, message);
+    return fmi2Error;
+}
+
+/* Read the resource reference_table.csv if the FMU has one (once per instance). */
+static fmi2Status load_table(ModelInstance *m)
+{
+    if (m->runtime) return fmi2OK;
+    ReferenceTable *table = calloc(1, sizeof *table);
+    if (!table) return model_fail(m, fmi2Error, "out of memory for the reference table");
+    const char *location = m->resource_location;
+    if (location && strncasecmp(location, "file:", 5) == 0) {  /* no resources (or not local): the sinusoid */
+        char path[4096], error[1024];
+        if (model_resource_path(m, REFERENCE_TABLE_RESOURCE, path, sizeof path)) {
+            free(table);
+            return model_fail(m, fmi2Error, "no path to the resource %s", REFERENCE_TABLE_RESOURCE);
+        }
+        if (reference_table_read(path, table, error, sizeof error) == REFERENCE_TABLE_INVALID) {
+            free(table);
+            return fail_with(m, error);
+        }
+    }
+    m->runtime = table, m->free_runtime = free_table;
+    return fmi2OK;
+}
+
 static void publish(ModelInstance *m, double t)
 {
     double *r = m->r, values[QUANTITIES];
+    const ReferenceTable *table = table_of(m);
     t = r[VR_preview_time] = t + r[VR_preview_lead];
     for (int j = 0; j < PREVIEW_POINTS; j++) {
-        sample(r, t + (double)j * r[VR_preview_step], values);
+        if (table->rows) reference_table_sample(table, t + (double)j * r[VR_preview_step], values);
+        else sample(r, t + (double)j * r[VR_preview_step], values);
         for (int q = 0; q < QUANTITIES; q++) r[VR_x_ref_0 + q * PREVIEW_POINTS + j] = values[q];
     }
 }
 
 fmi2Status model_enter_initialization(ModelInstance *m)
 {
-    (void)m;
+    fmi2Status status = load_table(m);
+    if (status != fmi2OK) return status;
+    m->i[VR_table_rows] = table_of(m)->rows;
     return fmi2OK;
 }
 
-fmi2Status model_exit_initialization(ModelInstance *m)
+/* The slave's _configure: the table's checks, or the sinusoid's, then the preview's. */
+static fmi2Status configure(ModelInstance *m)
 {
+    fmi2Status status = load_table(m);
+    if (status != fmi2OK) return status;
+    int rows = table_of(m)->rows;
+    if (m->i[VR_table_rows] != rows)
+        return model_fail(m, fmi2Error, "table_rows = %d (restored) but this FMU's trajectory has %d table rows: "
+                          "the FMU state is of another Reference", m->i[VR_table_rows], rows);
     static const fmi2ValueReference shape[] = {
         VR_center_x, VR_center_y, VR_amplitude_x, VR_amplitude_y, VR_frequency_x, VR_frequency_y,
         VR_phase_x, VR_phase_y, VR_ramp_time,
     };
     const double *r = m->r;
-    for (size_t k = 0; k < sizeof shape / sizeof shape[0]; k++)
+    for (size_t k = 0; k < sizeof shape / sizeof shape[0] && !rows; k++)
         if (!isfinite(r[shape[k]]))
             return model_fail(m, fmi2Error, "reference parameter %s = %g is not finite", VARIABLE_NAMES[shape[k]],
                               r[shape[k]]);
-    if (r[VR_ramp_time] < 0.0) return model_fail(m, fmi2Error, "ramp_time must be >= 0, got %g", r[VR_ramp_time]);
+    if (!rows && r[VR_ramp_time] < 0.0)
+        return model_fail(m, fmi2Error, "ramp_time must be >= 0, got %g", r[VR_ramp_time]);
     if (!(r[VR_preview_step] > 0.0))
         return model_fail(m, fmi2Error, "preview_step must be positive, got %g", r[VR_preview_step]);
     if (!(isfinite(r[VR_preview_lead]) && r[VR_preview_lead] >= 0.0))
         return model_fail(m, fmi2Error, "preview_lead = %g must be a non-negative time [s]", r[VR_preview_lead]);
+    return fmi2OK;
+}
+
+fmi2Status model_exit_initialization(ModelInstance *m)
+{
+    fmi2Status status = configure(m);
+    if (status != fmi2OK) return status;
     publish(m, 0.0);
     return fmi2OK;
 }
@@ -99,8 +169,10 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h)
     return fmi2OK;
 }
 
-fmi2Status model_state_restored(ModelInstance *m)   /* the state is the whole instance */
+/* The state is the whole instance but the table, which is the FMU's: checked against the
+ * restored table_rows once the instance had been initialised (the slave's set_internal_state). */
+fmi2Status model_state_restored(ModelInstance *m)
 {
-    (void)m;
-    return fmi2OK;
+    if (m->status->phase != PHASE_RUNNING && m->status->phase != PHASE_TERMINATED) return fmi2OK;
+    return configure(m);
 }

@@ -10,6 +10,7 @@ velocity and acceleration are analytic. The preview is ``r(t + j Ts)`` for
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 _TWO_PI = 2.0 * math.pi
@@ -34,6 +35,30 @@ def preview_names(steps: int = PREVIEW_STEPS) -> list[str]:
         ``x_ref_0 .. x_ref_{steps}, y_ref_0, .., ay_ref_{steps}``.
     """
     return [f"{q}_ref_{j}" for q in PREVIEW_QUANTITIES for j in range(steps + 1)]
+
+
+def sample_preview(sample: Callable[[float], tuple[float, ...]], t: float, step: float,
+                   steps: int = PREVIEW_STEPS) -> list[float]:
+    """A preview of any reference: ``sample(t + j*step)``, ``j = 0..steps``, grouped by quantity.
+
+    Parameters
+    ----------
+    sample : callable
+        ``sample(t) -> (x, y, vx, vy, ax, ay)``.
+    t : float
+        Current time [s].
+    step : float
+        Time between preview samples [s].
+    steps : int
+        Preview steps after the current point.
+
+    Returns
+    -------
+    list of float
+        The values in the order of :func:`preview_names`.
+    """
+    samples = [sample(t + j * step) for j in range(steps + 1)]
+    return [value for quantity in zip(*samples) for value in quantity]
 
 
 def _smoothstep(t: float, duration: float) -> tuple[float, float, float]:
@@ -130,5 +155,4 @@ class SinusoidalReference:
         list of float
             The values in the order of :func:`preview_names`.
         """
-        samples = [self.sample(t + j * step) for j in range(steps + 1)]
-        return [value for quantity in zip(*samples) for value in quantity]
+        return sample_preview(self.sample, t, step, steps)

@@ -1,7 +1,7 @@
 """Tests of the analysis package, and the synthetic data they share.
 
 :func:`synthetic_design_dict` is a small design file with box sets (schema
-``rmpct-5r.design/3``); :func:`synthetic_result` a recorded run with every column of
+``rmpct-5r.design/4``); :func:`synthetic_result` a recorded run with every column of
 :mod:`analysis.signals`, tracking a sine with a chosen constant position offset.
 """
 
@@ -46,7 +46,7 @@ def synthetic_design_dict() -> dict:
     om["h"] += [0.05] * 4
     polygon = [[-0.3, 0.7], [0.3, 0.7], [0.3, 1.2], [-0.3, 1.2]]
     return {
-        "schema": "rmpct-5r.design/3", "loop_delay": 0.0,
+        "schema": "rmpct-5r.design/4", "config_sha256": "0" * 64, "config_source": "default", "loop_delay": 0.0,
         "Ts": TS, "horizon": 3, "lambda": 0.99, "tau_max": TAU_MAX,
         "A": A.tolist(), "B": B.tolist(), "K": K.tolist(),
         "Q": np.diag([1e4, 1e4, 1, 1]).tolist(), "R": (1e-2 * np.eye(2)).tolist(),

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from fmus.builder.design_step import main_design, write_design_json
-from fmus.design.config import DesignError, load_design_config
+from fmus.design.config import DesignError, design_config_sha256, load_design_config
 from fmus.design.invariant_sets import is_robust_positively_invariant
 from fmus.design.lp import maximize_linear
 from fmus.design.pipeline import format_summary, run_design
@@ -157,7 +157,11 @@ def test_design_json_round_trip(design, tmp_path):
                 "workspace", "working_mode", "assembly_mode", "convention", "info"):
         assert key in raw, key
     assert raw["schema"] == SCHEMA and sorted(raw["sets"]) == sorted(SET_NAMES)
+    assert raw["config_sha256"] == design_config_sha256(design.config) and raw["config_source"] == "default"
     loaded = load_design(path)
+    assert (loaded.config_sha256, loaded.config_source) == (raw["config_sha256"], "default")
+    assert loaded.robot_parameters("real").as_dict() == design.config.real.as_dict()
+    assert loaded.robot_parameters("identified") == design.config.identified
     for key in MATRIX_NAMES:
         np.testing.assert_array_equal(getattr(loaded, key), getattr(design, key))
     for name, polytope in design.sets.items():

@@ -112,10 +112,10 @@ def test_reference_in_a_host_without_python_equals_the_pythonfmu_reference(proje
                                                                            tmp_path):
     parameters = paper_parameters(project_fmus, "reference")
     reference = Unpacked(native_fmus / "Reference.fmu", tmp_path / "reference")
-    names = outputs_of(native_fmus / "Reference.fmu")
+    names = [n for n in outputs_of(native_fmus / "Reference.fmu") if reference.types[n] == "Real"]
     proc = run_host(reference.command(host, parameters, [], names, steps=600), None)
     assert proc.returncode == 0, proc.stderr
-    python = replay(project_fmus, "Reference", tmp_path, parameters, {}, "python")[:, :-1]
+    python = replay(project_fmus, "Reference", tmp_path, parameters, {}, "python")[:, :len(names)]
     np.testing.assert_array_equal(parse(proc.stdout), python)
 
 
@@ -254,9 +254,14 @@ def test_without_a_compiler_the_native_build_says_so_in_one_line(tmp_path):
     assert not (tmp_path / "b" / "native" / "Reference.fmu").exists()
 
 
-def test_without_a_compiler_the_default_build_makes_the_pythonfmu_fmus_and_says_so(tmp_path):
+def test_without_a_compiler_the_default_build_makes_the_pythonfmu_fmus_and_says_so(project_fmus, tmp_path):
+    import shutil
     import sys
 
+    # the session's design, up to date in the new folder (its stamp too): only the FMU is built
+    (tmp_path / "b" / ".stamps").mkdir(parents=True)
+    shutil.copy2(project_fmus / ".stamps" / "design.sha256", tmp_path / "b" / ".stamps" / "design.sha256")
+    shutil.copy2(project_fmus / "design.json", tmp_path / "b" / "design.json")
     env = {**os.environ, "CC": "no-such-cc"}
     proc = subprocess.run([sys.executable, "-m", "fmus", "build", "--out", str(tmp_path / "b"), "Reference"],
                           capture_output=True, text=True, env=env, cwd=Path(__file__).parents[2])
@@ -264,3 +269,4 @@ def test_without_a_compiler_the_default_build_makes_the_pythonfmu_fmus_and_says_
     (line,) = [n for n in proc.stdout.splitlines() if "native FMUs not built" in n]
     assert "no 'no-such-cc' on PATH" in line
     assert (tmp_path / "b" / "Reference.fmu").is_file() and not (tmp_path / "b" / "native").exists()
+    assert "design        up to date" in proc.stdout

@@ -1,7 +1,9 @@
-"""Fixtures of the system tests: the paper scenario on the session's FMUs, and the design."""
+"""Fixtures of the system tests: the paper scenario on the session's FMUs, the design, a payload's design."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -19,3 +21,27 @@ def paper_scenario(fmu_dir: Path, stop_time: float | None = None, master: str | 
 def design(project_fmus):
     """The design the session's controller FMUs embed."""
     return load_design(project_fmus / "design.json")
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def orchestrator(*args):
+    """``python -m orchestrator ARGS`` in a subprocess from the project's folder."""
+    return subprocess.run([sys.executable, "-m", "orchestrator", *map(str, args)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=900)
+
+
+@pytest.fixture(scope="session")
+def payload_run(payload_fmus):
+    """``run --design-config examples/payload.toml`` into the payload's folder: ``(folder, results, process)``.
+
+    The command builds the payload design's pythonfmu FMUs (its design made by the
+    ``payload_fmus`` fixture); the tests and the payload example reuse the folder.
+    """
+    folder = payload_fmus
+    out = folder.parent / "results"
+    proc = orchestrator("run", "--design-config", ROOT / "examples" / "payload.toml", "--fmu-dir", folder,
+                        "--controller", "rmpct,ctc", "--stop-time", "2", "--out", out)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return folder, out, proc

@@ -177,8 +177,8 @@ def test_workers_that_cannot_see_the_fmus_give_the_rows_of_a_local_cluster(clust
                                                                            tmp_path):
     client = cluster.client
     assert (project_fmus / "RmpcT.fmu").is_file()
-    for folder in (project_fmus, ROOT / "build"):  # really hidden from every worker
-        seen = client.run(os.listdir, str(folder))
+    for folder in (project_fmus, ROOT / "build"):  # really hidden from every worker (empty, or not there)
+        seen = client.run(lambda path: os.listdir(path) if os.path.isdir(path) else [], str(folder))
         assert len(seen) == 2 and all(entries == [] for entries in seen.values()), seen
     assert not any(client.run(os.path.exists, str(project_fmus / "RmpcT.fmu")).values())
 

@@ -1,8 +1,10 @@
 """The controller's view of ``design.json``: matrices and sets as numpy arrays.
 
 ``design.json`` is written by the offline design (:mod:`fmus.design.pipeline`) and embedded
-in every controller FMU; this module is the one reader of it, used by the FMUs, the design
-package and the tests.
+in every FMU; this module is the one reader of it, used by the FMUs, the design package,
+the application and the tests. It is over 400 lines because it is that one reader: the
+sets, the design with its loop-delay and compensated views, and the checks of every key
+read are the file's schema in one place.
 """
 
 from __future__ import annotations
@@ -19,8 +21,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import FmusError
+from ..robot.parameters import RobotParameters
 
-SCHEMA = "rmpct-5r.design/3"
+#: The schema of design.json (4: ``config_sha256`` and ``config_source``, the design's identity).
+SCHEMA = "rmpct-5r.design/4"
 #: :attr:`ControllerDesign.variant` of the paper's controllers and of the compensated RMPC-T.
 PAPER, COMPENSATED = "paper", "compensated"
 #: The sets the compensated variant has of its own (X, V, W, U are shared).
@@ -120,6 +124,11 @@ class ControllerDesign:
         the braking reference's rest.
     loop_delay : float
         The loop delay [s] the sets are made for (:meth:`for_delay`).
+    config_sha256 : str
+        The design's identity: SHA-256 of its resolved configuration
+        (:func:`fmus.design.config.design_config_sha256`); every FMU built for it records it.
+    config_source : str
+        Where the configuration came from: its file's name, or ``"default"``.
     root : ControllerDesign or None
         The design file's own design this one is a view of (None: this is it).
     views : dict
@@ -149,6 +158,8 @@ class ControllerDesign:
     hold_kp: float = math.nan
     hold_after: float = math.nan
     loop_delay: float = 0.0
+    config_sha256: str = ""
+    config_source: str = ""
     root: ControllerDesign | None = dataclasses.field(default=None, repr=False, compare=False)
     views: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
@@ -212,6 +223,39 @@ class ControllerDesign:
         root.views[key] = view
         return view
 
+    def robot_parameters(self, which: str) -> RobotParameters:
+        """A parameter set of the robot the design was made for: ``design.json``'s ``real`` or ``identified``.
+
+        The plant's start values are the ``real`` set, the estimator's geometry the
+        ``identified`` one; with the default design they are exactly
+        :data:`~fmus.runtime.robot.REAL` and :data:`~fmus.runtime.robot.IDENTIFIED`.
+
+        Parameters
+        ----------
+        which : str
+            ``"real"`` or ``"identified"``.
+
+        Returns
+        -------
+        RobotParameters
+            The set (validated: every parameter present, finite and in its range).
+
+        Raises
+        ------
+        DesignFileError
+            If the entry is missing, not a table of numbers, lacks a parameter or holds a
+            value out of range (in one line, naming the entry).
+        """
+        if which not in ("real", "identified"):
+            raise ValueError(f"robot parameter set {which!r}: expected 'real' or 'identified'")
+        entry = self.raw.get(which)
+        if not isinstance(entry, Mapping):
+            raise DesignFileError(f"design file lacks the robot parameter table {which!r}")
+        try:
+            return RobotParameters.from_mapping(entry)
+        except (TypeError, ValueError) as exc:
+            raise DesignFileError(f"design file's {which!r} robot parameters: {exc}") from None
+
     @property
     def axis_gains(self) -> tuple[float, float]:
         """``(kp, kd)`` of the tube gain per axis: u_x = −kp x − kd vx (K is decoupled, the same on both axes)."""
@@ -253,10 +297,19 @@ def design_from_dict(data: Mapping[str, Any]) -> ControllerDesign:
                                 monitor_jerk_bound=float(monitor["joint_jerk_bound"]),
                                 stop_deceleration=float(monitor["stop_deceleration"]),
                                 hold_kp=float(monitor["hold_kp"]), hold_after=float(monitor["hold_after"]),
-                                loop_delay=float(data["loop_delay"]), **mats)
+                                loop_delay=float(data["loop_delay"]),
+                                config_sha256=str(data["config_sha256"]), config_source=str(data["config_source"]),
+                                **mats)
     except KeyError as exc:
         raise DesignFileError(f"design file lacks the key {exc.args[0]!r}") from None
+    if not is_sha256(design.config_sha256):
+        raise DesignFileError(f"design file's config_sha256 {design.config_sha256!r} is not a SHA-256 (64 hex digits)")
     return design
+
+
+def is_sha256(text: Any) -> bool:
+    """Whether ``text`` is a SHA-256 written as 64 lowercase hex digits (a design's ``config_sha256``)."""
+    return isinstance(text, str) and len(text) == 64 and all(c in "0123456789abcdef" for c in text)
 
 
 def _half_spaces(entry: Mapping[str, Any]) -> HalfSpaces:

@@ -1,7 +1,14 @@
-"""FMI slave ``Plant5R``: the real 5R robot (thin wrapper of :mod:`fmus.runtime.plant`)."""
+"""FMI slave ``Plant5R``: the real 5R robot (thin wrapper of :mod:`fmus.runtime.plant`).
 
+The real robot's parameters start at the embedded ``design.json``'s ``real`` set (the robot
+the design was made for: Table 1 by default, ``[robot.real]`` of a design configuration
+otherwise); a scenario may still set each of them.
+"""
+
+import os
 from typing import Any
 
+from fmus.runtime.control.design_data import DesignFileError, load_design
 from fmus.runtime.plant import RobotPlant
 from fmus.runtime.robot import PARAMETER_INFO, REAL, RobotParameters
 from fmus.runtime.slave_base import SlaveBase
@@ -24,24 +31,33 @@ class Plant5R(SlaveBase):
     Parameters
     ----------
     **kwargs
-        pythonfmu's slave arguments.
+        pythonfmu's slave arguments; the real robot's parameters default to the embedded
+        ``design.json``'s ``real`` set. Without a readable ``design.json`` the instance is
+        created with Table 1's values and fails its initialisation with the reason
+        (:attr:`design_problem`, one line logged with status error).
     """
 
-    description = ("5R parallel robot with the real parameters of Table 1; task-space dynamics tau = D(c) c'' "
-                   "+ H(c, c') (c = (x, y), the TCP position) integrated by RK4 with the torque held over each step")
+    description = ("5R parallel robot with the real parameters of its design (default: Table 1); task-space "
+                   "dynamics tau = D(c) c'' + H(c, c') (c = (x, y), the TCP position) integrated by RK4 with the "
+                   "torque held over each step")
 
     #: The outputs are the state at the communication point: no direct feedthrough of the torques.
     independent_outputs = tuple(name for name, _, _ in _OUTPUTS)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
+        try:
+            real = load_design(os.path.join(self.resources or ".", "design.json")).robot_parameters("real")
+            self.design_problem: str | None = None
+        except DesignFileError as exc:  # reported by the initialisation (FMI status error), not raised here
+            real, self.design_problem = REAL, f"the embedded design: {exc}"
         self.add_real("tau1", "input", "N.m", "torque of actuated joint 1")
         self.add_real("tau2", "input", "N.m", "torque of actuated joint 2")
         for name, unit, text in _OUTPUTS:
             self.add_real(name, "output", unit, text)
         self.add_real("x0", "parameter", "m", "initial TCP x position (robot at rest)", 0.0)
         self.add_real("y0", "parameter", "m", "initial TCP y position (robot at rest)", 0.95)
-        for name, value in REAL.as_dict().items():
+        for name, value in real.as_dict().items():
             unit, text = PARAMETER_INFO[name]
             self.add_real(name, "parameter", unit, f"real robot: {text}", value)
         self.add_integer("substeps", "parameter", "1", "RK4 sub-steps per communication step", 1)
@@ -56,6 +72,8 @@ class Plant5R(SlaveBase):
         self._build()
 
     def _build(self) -> None:
+        if self.design_problem is not None:
+            raise ValueError(self.design_problem)
         self.require_finite(("x0", "y0"), what="parameter")
         params = RobotParameters.from_mapping({n: getattr(self, n) for n in REAL.as_dict()})
         self.plant = RobotPlant(params, self.x0, self.y0, substeps=self.substeps)

@@ -1,9 +1,15 @@
-"""FMI slave ``Reference``: the trajectory generator with preview (thin wrapper of :mod:`fmus.runtime.reference`)."""
+"""FMI slave ``Reference``: the trajectory generator with preview (thin wrapper of :mod:`fmus.runtime.reference`).
+
+With the resource ``reference_table.csv`` the trajectory is that table
+(:mod:`fmus.runtime.reference_table`) and the sinusoid's parameters are ignored.
+"""
 
 import math
+import os
 from typing import Any
 
 from fmus.runtime.reference import PREVIEW_STEPS, SinusoidalReference, preview_names
+from fmus.runtime.reference_table import REFERENCE_TABLE_RESOURCE, TableReference, read_reference_table
 from fmus.runtime.slave_base import SlaveBase
 
 _UNITS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s2", "ay": "m/s2"}
@@ -16,10 +22,14 @@ _PARAMETERS = (
     ("phase_x", "rad", "phase of the x sinusoid"), ("phase_y", "rad", "phase of the y sinusoid"),
     ("ramp_time", "s", "duration of the smooth start-up envelope (0: none)"),
 )
+_IGNORED = f" (ignored with a table: the resource {REFERENCE_TABLE_RESOURCE})"
 
 
 class Reference(SlaveBase):
-    """Sinusoidal XY reference; outputs r(t_k + L + j Ts), j = 0..3, with velocity and acceleration.
+    """XY reference; outputs r(t_k + L + j Ts), j = 0..3, with velocity and acceleration.
+
+    The sinusoid of the parameters, or the table of the resource ``reference_table.csv``
+    when the FMU has one (read at instantiation; a bad one fails the initialisation).
 
     Parameters
     ----------
@@ -27,7 +37,9 @@ class Reference(SlaveBase):
         pythonfmu's slave arguments.
     """
 
-    description = "Sinusoidal TCP reference in the XY plane with a preview of the next 3 samples"
+    description = ("TCP reference in the XY plane with a preview of the next 3 samples: a sinusoid, or the table "
+                   f"of the resource {REFERENCE_TABLE_RESOURCE} if the FMU has one (then the sinusoid's parameters "
+                   "are ignored)")
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -39,12 +51,27 @@ class Reference(SlaveBase):
         self.add_real("preview_time", "output", "s", "time the preview's first point is for: t + preview_lead")
         defaults = SinusoidalReference()
         for name, unit, text in _PARAMETERS:
-            self.add_real(name, "parameter", unit, text, getattr(defaults, name))
+            self.add_real(name, "parameter", unit, text + _IGNORED, getattr(defaults, name))
         self.add_real("preview_step", "parameter", "s", "time between preview samples", 0.01)
         self.add_real("preview_lead", "parameter", "s", "lead L of the preview: at t it publishes r(t + L + j "
                       "preview_step), for a receiver that acts L later (the loop delay; 0 under our Gauss-Seidel "
                       "master)", 0.0)
+        self.add_integer("table_rows", "output", "1", f"rows of the trajectory table {REFERENCE_TABLE_RESOURCE} "
+                         "(0: the sinusoid of the parameters); published at initialisation")
         self.reference = None
+        self._table, self._table_error = None, None
+        path = os.path.join(self.resources, REFERENCE_TABLE_RESOURCE) if self.resources else None
+        if path is not None and os.path.exists(path):
+            try:
+                self._table = TableReference(read_reference_table(path))
+            except Exception as exc:  # noqa: BLE001 - reported at initialisation, never raised into pythonfmu
+                self._table_error = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+    def enter_initialization_mode(self) -> None:
+        """Fail on a bad table; publish ``table_rows``."""
+        if self._table_error is not None:
+            raise ValueError(self._table_error)
+        self.table_rows = self._table.rows if self._table is not None else 0
 
     def exit_initialization_mode(self) -> None:
         """Build the reference from the parameters and publish the preview at t = 0 (plus the lead)."""
@@ -52,7 +79,16 @@ class Reference(SlaveBase):
         self._publish(0.0)
 
     def _configure(self):
-        self.reference = SinusoidalReference(**{n: getattr(self, n) for n, _, _ in _PARAMETERS})
+        if self._table_error is not None:
+            raise ValueError(self._table_error)
+        rows = self._table.rows if self._table is not None else 0
+        if self.table_rows != rows:
+            raise ValueError(f"table_rows = {self.table_rows} (restored) but this FMU's trajectory has {rows} "
+                             "table rows: the FMU state is of another Reference")
+        if self._table is not None:
+            self.reference = self._table
+        else:
+            self.reference = SinusoidalReference(**{n: getattr(self, n) for n, _, _ in _PARAMETERS})
         if not self.preview_step > 0:
             raise ValueError(f"preview_step must be positive, got {self.preview_step}")
         if not (math.isfinite(self.preview_lead) and self.preview_lead >= 0.0):
@@ -71,6 +107,9 @@ class Reference(SlaveBase):
     def set_internal_state(self, internal: dict[str, Any]) -> None:
         """Rebuild the reference from the restored parameters if it had been built.
 
+        A state it cannot be rebuilt from (bad parameters, or a state of a Reference with
+        another trajectory: ``table_rows`` differs) fails the instance; nothing is raised.
+
         Parameters
         ----------
         internal : dict
@@ -78,7 +117,10 @@ class Reference(SlaveBase):
         """
         self.reference = None
         if internal["initialised"]:
-            self._configure()  # rebuilt from the restored parameters; outputs were restored
+            try:  # rebuilt from the restored parameters; outputs were restored
+                self._configure()
+            except ValueError as exc:  # a state of another Reference: fails the instance, raises nothing
+                self.fail(f"set_fmu_state: {exc}")
 
     def _publish(self, t):
         t = self.preview_time = t + self.preview_lead

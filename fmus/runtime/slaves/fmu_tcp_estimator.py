@@ -2,13 +2,15 @@
 
 A thin wrapper of :mod:`fmus.runtime.estimator` (forward kinematics), :mod:`fmus.runtime.monitor`
 (the encoders checked against the drives' rates; the fault status) and
-:mod:`fmus.runtime.sensor_faults` (fault injection).
+:mod:`fmus.runtime.sensor_faults` (fault injection). The identified geometry, the monitor's
+jerk bound and the sample period start at the embedded ``design.json``'s values.
 """
 
+import math
 import os
 from typing import Any
 
-from fmus.runtime.control.design_data import load_design
+from fmus.runtime.control.design_data import DesignFileError, load_design
 from fmus.runtime.estimator import TcpStateEstimator
 from fmus.runtime.monitor import PlausibilityMonitor
 from fmus.runtime.robot import GEOMETRY_NAMES, IDENTIFIED, PARAMETER_INFO
@@ -51,8 +53,12 @@ class TcpEstimator(SlaveBase):
     Parameters
     ----------
     **kwargs
-        pythonfmu's slave arguments; the monitor's jerk bound defaults to the embedded
-        ``design.json``'s ``monitor.joint_jerk_bound``.
+        pythonfmu's slave arguments; the identified geometry, the monitor's jerk bound and
+        the sample period default to the embedded ``design.json``'s ``identified`` set,
+        ``monitor.joint_jerk_bound`` and ``Ts``. Without a readable ``design.json`` the
+        instance is created (Table 1's identified geometry, NaN for the rest) and fails its
+        initialisation with the reason (:attr:`design_problem`, one line logged with status
+        error).
     """
 
     description = ("TCP position and velocity estimated from the actuated joints by forward "
@@ -63,14 +69,22 @@ class TcpEstimator(SlaveBase):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        design = load_design(os.path.join(self.resources or ".", "design.json"))
+        try:
+            design = load_design(os.path.join(self.resources or ".", "design.json"))
+            self.identified = design.robot_parameters("identified")
+            jerk_bound, sample_period = design.monitor_jerk_bound, design.Ts
+            self.design_problem: str | None = None
+        except DesignFileError as exc:  # reported by the initialisation (FMI status error), not raised here
+            self.identified, jerk_bound, sample_period = IDENTIFIED, math.nan, math.nan
+            self.design_problem = f"the embedded design: {exc}"
         for name, unit, text in _INPUTS:
             self.add_real(name, "input", unit, text)
         for name, unit, text in _OUTPUTS:
             self.add_real(name, "output", unit, text)
         for name in GEOMETRY_NAMES:
             unit, text = PARAMETER_INFO[name]
-            self.add_real(name, "parameter", unit, f"identified geometry: {text}", getattr(IDENTIFIED, name))
+            self.add_real(name, "parameter", unit, f"identified geometry: {text}",
+                          getattr(self.identified, name))
         self.add_integer("counts_per_revolution", "parameter", "1",
                          "encoder resolution in counts per revolution (0: ideal, no quantisation)", 0)
         self.add_integer("monitor", "parameter", "1",
@@ -78,9 +92,9 @@ class TcpEstimator(SlaveBase):
         self.add_real("monitor_jerk_bound", "parameter", "rad/s3",
                       "bound of the joint jerk under held torque (the design's, sampled over X and |tau| <= "
                       "tau_max); fixes the monitor's per-step allowance h^3 J / 12",
-                      design.monitor_jerk_bound)
+                      jerk_bound)
         self.add_real("sample_period", "parameter", "s", "sample period: the estimator reads the encoders at k "
-                      "sample_period and holds its outputs in between (the design's Ts)", design.Ts)
+                      "sample_period and holds its outputs in between (the design's Ts)", sample_period)
         for name, kind, unit, text, start in _FAULT_PARAMETERS:
             (self.add_integer if kind is int else self.add_real)(name, "parameter", unit, text, start)
         for name, kind, unit, text in _STATUS_OUTPUTS:
@@ -90,6 +104,11 @@ class TcpEstimator(SlaveBase):
         self.faults = None
         self.plausibility = None
         self.clock = None
+
+    def enter_initialization_mode(self) -> None:
+        """Refuse the initialisation of an instance without its design (:attr:`design_problem`)."""
+        if self.design_problem is not None:
+            raise ValueError(self.design_problem)
 
     def exit_initialization_mode(self) -> None:
         """Build the estimator, monitor and fault injection; estimate from the inputs set so far."""
@@ -112,9 +131,11 @@ class TcpEstimator(SlaveBase):
         self.x_hat, self.y_hat, self.vx_hat, self.vy_hat = estimate
 
     def _build(self) -> None:
+        if self.design_problem is not None:
+            raise ValueError(self.design_problem)
         self.require_finite(GEOMETRY_NAMES + ("sample_period",), what="parameter")
         self.clock = SampleClock(self.sample_period)
-        geometry = IDENTIFIED.with_values(**{n: getattr(self, n) for n in GEOMETRY_NAMES})
+        geometry = self.identified.with_values(**{n: getattr(self, n) for n in GEOMETRY_NAMES})
         self.estimator = TcpStateEstimator(geometry, self.counts_per_revolution)
         self.faults = MeasurementFaults(
             self.fault_stuck_after, self.fault_drop_every, self.fault_joint, self.fault_jump_at,
