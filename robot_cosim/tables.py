@@ -62,15 +62,17 @@ def rows_outside_workspace(table: ReferenceTable, design: ControllerDesign, tol:
     Returns
     -------
     list of (int, float, float, float)
-        ``(row, x, y, excess)``: the data row (1 = the first after the header) and by how
-        much it leaves X.
+        ``(row, x, y, excess)``: the row (the file's line, as the table's other messages
+        name rows; without line numbers the data row, 1 the first) and by how much it
+        leaves X.
     """
     n = table.rows
     v = (table.vx, table.vy) if table.vx is not None else (np.zeros(n), np.zeros(n))
     z = np.column_stack([table.x, table.y, v[0], v[1]])
     hs = design.sets["X"]
     excess = np.max(z @ hs.H.T - hs.h, axis=1)
-    return [(i + 1, float(z[i, 0]), float(z[i, 1]), float(excess[i])) for i in np.flatnonzero(excess > tol)]
+    rows = table.lines or tuple(range(1, n + 1))
+    return [(rows[i], float(z[i, 0]), float(z[i, 1]), float(excess[i])) for i in np.flatnonzero(excess > tol)]
 
 
 def _table_path(value: Any, where: str, base_dir: Path) -> Path:
@@ -136,7 +138,7 @@ def attach_reference_tables(data: dict[str, Any], scenario_dir: Path, fmu_dir: P
                 outside = rows_outside_workspace(table, design)
                 if outside:
                     row, x, y, excess = outside[0]
-                    raise CommandError(f"reference table {path}: data row {row}: the position ({x:.4g}, {y:.4g}) m "
+                    raise CommandError(f"reference table {path}: row {row}: the position ({x:.4g}, {y:.4g}) m "
                                        f"is outside the workspace X by {excess:.3g} ({len(outside)} row(s) "
                                        "outside); move the path inward")
             fmu_value = component.get("fmu", (base_components.get(name) or {}).get("fmu"))

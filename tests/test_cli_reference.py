@@ -68,7 +68,7 @@ def circle(rows: int = 301, radius: float = 0.05) -> str:
     ("NaN", "t,x,y\n0,0,0.95\n0.01,nan,0.95\n0.02,0,0.95\n", ["row 3", "column x", "not a finite"]),
     ("too few rows", "t,x,y\n0,0,0.95\n0.01,0,0.95\n", ["2 data rows", "at least 3"]),
     ("a missing column", "t,x\n0,0\n0.01,0\n0.02,0\n", ["missing the column y"]),
-    ("outside the workspace", "t,x,y\n0,0,0.95\n0.5,0,1.3\n1,0,0.95\n", ["data row 2", "outside the workspace"]),
+    ("outside the workspace", "t,x,y\n0,0,0.95\n0.5,0,1.3\n1,0,0.95\n", ["row 3", "outside the workspace"]),
 ])
 def test_a_bad_table_is_one_line_naming_the_file_and_row_and_nothing_is_written(project_fmus, tmp_path, case, text,
                                                                                   words):

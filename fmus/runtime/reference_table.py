@@ -62,6 +62,8 @@ class ReferenceTable:
         Times [s] (strictly increasing) and positions [m].
     vx, vy, ax, ay : tuple of float or None
         The knots' velocities [m/s] and accelerations [m/s2]; all four or none.
+    lines : tuple of int or None
+        The line of the text each knot was read from (1-based, as messages name rows).
     """
 
     name: str
@@ -72,6 +74,7 @@ class ReferenceTable:
     vy: tuple[float, ...] | None = None
     ax: tuple[float, ...] | None = None
     ay: tuple[float, ...] | None = None
+    lines: tuple[int, ...] | None = None
 
     @property
     def rows(self) -> int:
@@ -146,6 +149,7 @@ def parse_reference_table(text: str, name: str) -> ReferenceTable:
         text = text[1:]
     columns: list[str] | None = None
     values: list[list[float]] = []
+    lines: list[int] = []
     previous = ""
     for number, raw in enumerate(text.split("\n"), start=1):
         line = raw.strip(_BLANKS)
@@ -166,6 +170,7 @@ def parse_reference_table(text: str, name: str) -> ReferenceTable:
             if not math.isfinite(value):
                 fail(f"column {column}: {_shown(field)} is not a finite decimal number", number)
             target.append(value)
+        lines.append(number)
         if len(time) > 1 and not time[-1] > time[-2]:
             fail(f"time {_shown(fields[columns.index('t')])} is not after the previous row's "
                  f"{_shown(previous)}", number)
@@ -176,7 +181,7 @@ def parse_reference_table(text: str, name: str) -> ReferenceTable:
         fail(f"has {len(time)} data rows; at least {MIN_ROWS} are needed")
     by_name = {column: tuple(column_values) for column, column_values in zip(columns, values)}
     return ReferenceTable(name, by_name["t"], by_name["x"], by_name["y"],
-                          *(by_name.get(column) for column in DERIVATIVE_COLUMNS))
+                          *(by_name.get(column) for column in DERIVATIVE_COLUMNS), lines=tuple(lines))
 
 
 def read_reference_table(path: str | os.PathLike) -> ReferenceTable:
