@@ -71,7 +71,7 @@ from orchestrator.scenario import model_description
 from .errors import RobotCosimError
 from .fault_campaign import FaultModel, injected_fault
 from .preflight import admissibility_violation
-from .reference_samples import recorded_preview, samples_from_result
+from .reference_samples import preview_spacing, recorded_preview, samples_from_result
 from .system import design_for_scenario
 
 __all__ = ["MODELS", "PerturbationModel", "BoundPerturbation", "SampleMetrics", "perturbation_for",
@@ -330,9 +330,8 @@ def _admissible(result: SimulationResult, scenario: Any, design: ControllerDesig
     if sources is None:
         return None
     component = next(iter(sources.values()))[0]
-    step = scenario.components[component].parameters.get("preview_step") if component in scenario.components \
-        else None
-    samples = samples_from_result(result, sources, float(step) if step is not None else design.Ts)
+    spacing = preview_spacing(scenario, component, design) if component in scenario.components else design.Ts
+    samples = samples_from_result(result, sources, spacing)
     return admissibility_violation(samples, design_for_scenario(scenario, design)) is None
 
 

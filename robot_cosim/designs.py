@@ -19,8 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fmus.builder import design_build_dir
-from fmus.builder.design_identity import DesignIdentity, fmu_design_identity
-from fmus.builder.design_step import config_identity, folder_design
+from fmus.builder.design_identity import DesignIdentity, fmu_design_identity, folder_design_identity
+from fmus.builder.design_step import config_identity
 from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, load_design
 from orchestrator.scenario import Scenario
 
@@ -109,10 +109,9 @@ def design_of_folder(fmu_dir: Path, requested: RequestedDesign | None) -> Design
         In one line naming both designs, when the folder holds another design than the one
         asked for.
     """
-    held = folder_design(fmu_dir)
-    if held is None:
+    identity = folder_design_identity(fmu_dir)
+    if identity is None:
         return None
-    identity = DesignIdentity(*held)
     if requested is not None and identity.config_sha256 != requested.identity.config_sha256:
         raise CommandError(f"{fmu_dir} holds the design {identity.short} ({identity.config_source}), not the "
                            f"requested {requested.identity.short} ({requested.identity.config_source}); "

@@ -25,8 +25,8 @@ from orchestrator.errors import OrchestratorError
 from orchestrator.results import SimulationResult
 from orchestrator.scenario import Scenario, expand_connections, model_description
 
-__all__ = ["PREVIEW_INPUTS", "ReferenceSamples", "preview_sources", "recorded_preview", "sample_reference",
-           "samples_from_result"]
+__all__ = ["PREVIEW_INPUTS", "ReferenceSamples", "preview_sources", "preview_spacing", "recorded_preview",
+           "sample_reference", "samples_from_result"]
 
 #: The controllers' preview inputs, quantity by quantity (x_ref_0 .. ay_ref_3).
 PREVIEW_INPUTS = tuple(preview_names())
@@ -102,7 +102,7 @@ def _unsampleable(scenario: Scenario, sources: dict[str, tuple[str, str]]) -> st
     return None
 
 
-def _spacing(scenario: Scenario, component: str, design: ControllerDesign | None) -> float:
+def preview_spacing(scenario: Scenario, component: str, design: ControllerDesign | None) -> float:
     """The time between the preview's points: the component's ``preview_step``, else the sample period."""
     comp = scenario.components[component]
     if "preview_step" in comp.parameters:
@@ -198,7 +198,7 @@ def sample_reference(scenario: Scenario, design: ControllerDesign | None = None
         result = simulate(alone)
     except OrchestratorError as exc:
         return f"component '{name}' could not be run alone: {' '.join(str(exc).split())}"
-    samples = _SAMPLED[key] = samples_from_result(result, sources, _spacing(scenario, name, design))
+    samples = _SAMPLED[key] = samples_from_result(result, sources, preview_spacing(scenario, name, design))
     return samples
 
 
