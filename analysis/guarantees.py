@@ -19,6 +19,7 @@ it is no check of the tube; these are.
 
 from __future__ import annotations
 
+import hashlib
 from typing import Any
 
 import numpy as np
@@ -161,21 +162,24 @@ def shift_step_gauges(result: SimulationResult, design: ControllerDesign) -> np.
     return np.where(had_plan & planned[:-1] & planned[1:], g, np.nan)
 
 
-_SUM_CACHE: dict[int, tuple[ControllerDesign, np.ndarray]] = {}
+_SUM_CACHE: dict[bytes, np.ndarray] = {}  # V's support along Φ_K's rows, by the two sets' content
 
 
 def phi_plus_v(design: ControllerDesign) -> HalfSpaces:
     """An H-representation of an outer bound of Φ_K ⊕ V: Φ_K's rows with h_Φ + h_V(row).
 
-    ``h_V`` is V's support function (one LP per row). Φ_K's rows are its facets, so this
-    is the tightest bound with those normals.
+    ``h_V`` is V's support function (one LP per row), computed once per process for each
+    content of the two sets (the variants of one design share it). Φ_K's rows are its
+    facets, so this is the tightest bound with those normals.
     """
-    cached = _SUM_CACHE.get(id(design))
-    if cached is None or cached[0] is not design:
-        V = Polytope(design.sets["V"].H, design.sets["V"].h)
-        h = np.array([V.support(row) for row in design.sets["Phi"].H])
-        _SUM_CACHE[id(design)] = cached = (design, h)
-    return HalfSpaces(design.sets["Phi"].H, design.sets["Phi"].h + cached[1])
+    Phi, V = design.sets["Phi"], design.sets["V"]
+    key = hashlib.sha256(b"".join(np.ascontiguousarray(a, dtype=float).tobytes() + repr(np.shape(a)).encode()
+                                  for a in (Phi.H, V.H, V.h))).digest()
+    h_v = _SUM_CACHE.get(key)
+    if h_v is None:
+        box = Polytope(V.H, V.h)
+        h_v = _SUM_CACHE[key] = np.array([box.support(row) for row in Phi.H])
+    return HalfSpaces(Phi.H, Phi.h + h_v)
 
 
 def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol: float = 1e-9) -> int | None:

@@ -80,9 +80,15 @@ def _draw(ax: Any, vertices: np.ndarray | None, label: str, style: str, fill: bo
 
 
 def save_figure(fig: Any, path: str | os.PathLike) -> Path:
-    """Lay out ``fig``, write it atomically to ``path`` as PNG and close it."""
+    """Lay out ``fig``, write it atomically to ``path`` as PNG and close it.
+
+    The tight layout is applied once; the figure then has no layout engine, so ``savefig``
+    draws it once (with the placeholder engine ``tight_layout`` leaves, it would draw it a
+    second time, without output, only to lay it out again).
+    """
     try:
         fig.tight_layout()
+        fig.set_layout_engine(None)
         return write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png"))
     finally:
         plt.close(fig)

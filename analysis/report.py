@@ -12,7 +12,7 @@ Layout of a run directory::
 ``speed.png`` and ``report.md`` into ``RUN/``. Everything is read and checked first, the
 figures are drawn into a staging folder inside ``RUN/`` and only then moved into place
 (:func:`orchestrator.files.staged_output`), ``report.md`` last: on any error nothing is left
-half-written.
+half-written. The figures are drawn by up to two processes at once (:mod:`analysis.figures`).
 """
 
 from __future__ import annotations
@@ -27,10 +27,10 @@ from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, 
 from orchestrator.files import staged_output
 from orchestrator.results import SimulationResult, read_csv
 
-from . import guarantees, metrics, plots
+from . import guarantees, metrics
 from . import signals as sig
 from .errors import AnalysisError
-from .fault_plots import plot_stops
+from .figures import FIGURE_FILES, STOP_FIGURE, render_figures
 from .run_warnings import run_warnings
 
 __all__ = ["ReportError", "FIGURES", "load_run", "write_report", "render_report", "format_comparison_table",
@@ -40,16 +40,14 @@ SIGNALS_FILE = "signals.csv"
 SUMMARY_FILE = "summary.json"
 DESIGN_FILE = "design.json"
 REPORT_FILE = "report.md"
-#: Figure files and their captions, in report order.
-FIGURES = {
-    "paths.png": "TCP paths, workspace X, tightened X̄ and the tube x̄*(t) ⊕ Φ_K (paper Fig. 2a).",
-    "sets.png": "Sets of the design per axis and the input sets (paper Fig. 2b).",
-    "errors.png": "TCP position error and MSE per controller (paper Fig. 3).",
-    "torques.png": "Actuator torques with the limit ±tau_max.",
-    "speed.png": "True TCP velocity with the bounds of X and X̄.",
-}
-#: The figure of the controlled stops, drawn when a run detected a sensor fault.
-STOP_FIGURE = "stop.png"
+#: Figure files and their captions, in report order (:data:`analysis.figures.FIGURE_FILES`).
+FIGURES = dict(zip(FIGURE_FILES, (
+    "TCP paths, workspace X, tightened X̄ and the tube x̄*(t) ⊕ Φ_K (paper Fig. 2a).",
+    "Sets of the design per axis and the input sets (paper Fig. 2b).",
+    "TCP position error and MSE per controller (paper Fig. 3).",
+    "Actuator torques with the limit ±tau_max.",
+    "True TCP velocity with the bounds of X and X̄.",
+), strict=True))
 _HEADER = ["controller", "MSE true [m²]", "MSE est. [m²]", "MSE est. t≥0.5 s [m²]", "RMS err [mm]",
            "max err [mm]", "viol. X/τ/shift", "infeasible", "solve med [µs]", "solve p99 [µs]",
            "RMPC-T red. true [%]", "RMPC-T red. est. [%]"]
@@ -355,11 +353,6 @@ def render_report(run_dir: str | os.PathLike, design: ControllerDesign,
     design = guarantees.design_for_delay_of(design, results.values())  # the sets the runs' controllers used
     text = _markdown(title or run_dir.resolve().name, design, summaries, results)
     with staged_output(run_dir) as staging:
-        plots.plot_paths(results, design, staging / "paths.png")
-        plots.plot_sets(design, staging / "sets.png")
-        plots.plot_errors(results, staging / "errors.png", summaries=summaries)
-        plots.plot_torques(results, design, staging / "torques.png")
-        plots.plot_speed(results, design, staging / "speed.png")
-        plot_stops(results, summaries, staging / STOP_FIGURE)
+        render_figures(staging, design, results, summaries)
         (staging / REPORT_FILE).write_text(text)
     return run_dir / REPORT_FILE

@@ -4,12 +4,14 @@
   (:func:`section_2d`);
 - a projection is outer-approximated by its support function in 72 directions, one LP each
   (:func:`projection_2d`); exact for the decoupled box/zonotope sets of this design up to
-  the direction grid.
+  the direction grid. A projection is computed once per process for a set's content and
+  reused (the tube figure and the set figure project the same Φ_K).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import lru_cache
 
 import numpy as np
 
@@ -70,15 +72,27 @@ def projection_2d(hs: HalfSpaces, dims: Sequence[int], n_directions: int = 72) -
     Returns
     -------
     np.ndarray or None
-        Vertices, shape (k, 2), or None if the set is empty or unbounded.
+        Vertices, shape (k, 2), or None if the set is empty or unbounded. A new array on
+        every call; the LPs are solved once per set content, ``dims`` and ``n_directions``.
     """
+    H, h = np.asarray(hs.H, dtype=float), np.asarray(hs.h, dtype=float)
+    vertices = _projection(H.shape, H.tobytes(), h.tobytes(), tuple(int(d) for d in dims), int(n_directions))
+    return None if vertices is None else vertices.copy()
+
+
+@lru_cache(maxsize=32)
+def _projection(shape: tuple[int, int], H_bytes: bytes, h_bytes: bytes, dims: tuple[int, ...],
+                n_directions: int) -> np.ndarray | None:
+    """:func:`projection_2d` of the set whose rows and right-hand side have these bytes."""
+    H = np.frombuffer(H_bytes, dtype=float).reshape(shape)
+    h = np.frombuffer(h_bytes, dtype=float)
     angles = np.linspace(0.0, 2.0 * np.pi, n_directions, endpoint=False)
     D = np.column_stack([np.cos(angles), np.sin(angles)])
     support = []
     for d2 in D:
-        d = np.zeros(hs.H.shape[1])
+        d = np.zeros(shape[1])
         d[list(dims)] = d2
-        status, value, _ = maximize_linear(d, hs.H, hs.h)
+        status, value, _ = maximize_linear(d, H, h)
         if status != "optimal":
             return None
         support.append(value)

@@ -29,8 +29,8 @@ from .master import CoSimulation, SimulationError
 from .results import SimulationResult
 from .scenario import Scenario, ScenarioError
 
-__all__ = ["Evaluate", "MAX_OPEN", "Perturb", "check_overrides", "rerun_sample", "run_sample", "run_samples",
-           "warm_up"]
+__all__ = ["Evaluate", "MAX_OPEN", "Perturb", "SAMPLE_IMPORTS", "check_overrides", "rerun_sample", "run_sample",
+           "run_samples", "warm_up"]
 
 #: ``perturb(sample_id, seed) -> {component: {parameter: value}}``.
 Perturb = Callable[[int, int], Mapping[str, Mapping[str, Any]]]
@@ -39,6 +39,9 @@ Evaluate = Callable[[SimulationResult | None, Mapping[str, Any]], Mapping[str, A
 
 #: The most co-simulations a worker process keeps open (the least recently used is closed).
 MAX_OPEN = 8
+#: What running a sample imports where it first needs it (the FMI layer): a local cluster's
+#: worker processes have it imported before they start (:mod:`orchestrator.worker_server`).
+SAMPLE_IMPORTS = ("fmpy.fmi2", "fmpy.validation", "lxml.etree")
 
 _LOCK = threading.Lock()
 _CACHE: dict[tuple[str, str | None], CoSimulation] = {}

@@ -1,7 +1,10 @@
 """The Dask side of a campaign: a client to a running scheduler or to a local cluster.
 
 :func:`open_client` gives the ``distributed.Client`` :func:`orchestrator.sweep.run_campaign`
-submits its tasks to; :func:`worker_addresses` lists the workers it can see.
+submits its tasks to; :func:`worker_addresses` lists the workers it can see. The worker
+processes of a local cluster are forked from one server process (:func:`start_worker_server`,
+where the platform has one) that has imported what the tasks need: the imports are paid once
+for every worker, and, started early, while the client still prepares the campaign.
 :func:`wait_for_worker` and :func:`check_workers` are the checks before a campaign writes
 anything (a worker is there; every worker can import what the tasks need);
 :func:`publish_files` puts the files a campaign ships by content on the scheduler (as
@@ -14,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterable, Iterator, Mapping
@@ -23,14 +27,15 @@ from .campaign_cache import variable_name
 from .campaign_content import ShippedFile
 from .campaign_file import CampaignError
 from .errors import one_line
+from .worker_server import WORKER_START_METHOD, start_worker_server
 
-__all__ = ["check_workers", "on_each_worker", "open_client", "publish", "publish_files", "unpublish_files",
-           "wait_for_worker", "worker_addresses"]
+__all__ = ["check_workers", "in_background", "on_each_worker", "open_client", "publish", "publish_files",
+           "start_worker_server", "unpublish_files", "wait_for_worker", "worker_addresses"]
 
 
 @contextlib.contextmanager
 def open_client(workers: int | None = None, scheduler: str | None = None,
-                timeout: float = 10.0) -> Iterator[Any]:
+                timeout: float = 10.0, preload: Iterable[str] = ()) -> Iterator[Any]:
     """A ``distributed.Client``, closed on exit.
 
     Parameters
@@ -42,6 +47,10 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
         The address of a running scheduler to connect to.
     timeout : float, optional
         How long to try connecting to ``scheduler`` [s].
+    preload : iterable of str, optional
+        For a local cluster: the modules its workers' tasks import, imported once by the
+        server the worker processes are forked from (:func:`start_worker_server`; nothing
+        if it already runs).
 
     Yields
     ------
@@ -73,16 +82,96 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
         raise CampaignError(f"--workers must be at least 1, got {n}")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
-    try:
-        client = Client(cluster)
+    forked = start_worker_server(preload)
+    with contextlib.ExitStack() as stack:
+        if forked:  # for the cluster's life: a worker process restarted by its nanny is forked too
+            import dask
+            stack.enter_context(dask.config.set({"distributed.worker.multiprocessing-method": WORKER_START_METHOD}))
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR)
         try:
-            yield client
+            client = Client(cluster)
+            try:
+                yield client
+            finally:
+                client.close()
         finally:
-            client.close()
-    finally:
-        cluster.close()
+            cluster.close()
+
+
+class in_background:  # noqa: N801 - used like contextlib's lower-case managers
+    """A context manager (e.g. :func:`open_client`) entered in a thread, and exited in one when asked.
+
+    ``with in_background(open_client(...)) as held:`` begins entering it and goes on at once
+    (the cluster starts while the caller prepares); :meth:`value` waits for what it gives
+    (raising what entering raised); :meth:`close` begins its exit in a thread (the cluster
+    stops while the caller writes its figures). Leaving the block waits for that exit
+    (raising what it raised) or, without :meth:`close`, waits for the entry and exits the
+    manager there, as a plain ``with`` would.
+
+    Parameters
+    ----------
+    manager : context manager
+        What to enter.
+    """
+
+    def __init__(self, manager: contextlib.AbstractContextManager) -> None:
+        self._manager = manager
+        self._value: Any = None
+        self._entered = False
+        self._errors: dict[str, BaseException] = {}
+        self._opening = threading.Thread(target=self._enter, name="opening-in-background", daemon=True)
+        self._closing: threading.Thread | None = None
+
+    def _enter(self) -> None:
+        try:
+            self._value, self._entered = self._manager.__enter__(), True
+        except BaseException as exc:  # noqa: BLE001 - raised where the caller waits for it
+            self._errors["enter"] = exc
+
+    def _exit(self) -> None:
+        self._opening.join()
+        if self._entered:
+            try:
+                self._manager.__exit__(None, None, None)
+            except BaseException as exc:  # noqa: BLE001 - raised where the caller waits for it
+                self._errors["exit"] = exc
+
+    def __enter__(self) -> in_background:
+        self._opening.start()
+        return self
+
+    def value(self) -> Any:
+        """What the manager gives, once entered.
+
+        Raises
+        ------
+        BaseException
+            What entering it raised.
+        """
+        self._opening.join()
+        if "enter" in self._errors:
+            raise self._errors["enter"]
+        return self._value
+
+    def close(self) -> None:
+        """Begin the manager's exit in a thread (once)."""
+        if self._closing is None:
+            self._closing = threading.Thread(target=self._exit, name="closing-in-background", daemon=True)
+            self._closing.start()
+
+    def __exit__(self, *exc_info: Any) -> bool:
+        if self._closing is None:
+            self._opening.join()
+            if self._entered:
+                return bool(self._manager.__exit__(*exc_info))
+            if exc_info[0] is None and "enter" in self._errors:  # never asked for: reported here
+                raise self._errors["enter"]
+            return False
+        self._closing.join()
+        if exc_info[0] is None and "exit" in self._errors:
+            raise self._errors["exit"]
+        return False
 
 
 def worker_addresses(client: Any) -> list[str]:

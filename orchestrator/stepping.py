@@ -6,6 +6,12 @@ the Gauss-Seidel or Jacobi macro steps (the hot loop: one ``fmi2SetReal``, ``fmi
 and ``fmi2GetReal`` per component and step, plus one ``fmi2GetInteger``/``fmi2GetBoolean``
 only for components with such outputs), the NaN guard and the recorded rows.
 :class:`~orchestrator.master.CoSimulation` drives it and keeps the life cycle.
+
+The macro steps run in C where the loop compiles (:mod:`orchestrator.step_loop`: the same
+calls in the same order on the same buffers, the same rows, bit for bit), in chunks
+between the ``progress`` calls; elsewhere, or with ``RMPCT_STEP_LOOP=python``, in the
+Python loop of :meth:`Stepper.advance`. Either way a failure raises the same
+:class:`SimulationError`.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from .errors import OrchestratorError
 from .fmu import WORST_SUCCESS, FMUError, status_label
 from .layout import ComponentTables, Layout, StepPlan
 from .results import SimulationResult
+from .step_loop import CompiledLoop, LoopFailure, compiled_loop_library
 
 __all__ = ["SimulationError", "Stepper"]
 
@@ -103,6 +110,11 @@ class Stepper:
         The macro steps done since :meth:`restart`.
     phase : str
         What :meth:`initialise` was doing last (for messages).
+    compiled : CompiledLoop or None
+        The compiled loop; ``None``: the Python loop steps.
+    bus : sequence of float
+        The latest value of every recorded output (:mod:`orchestrator.layout`): the
+        compiled loop's C array, or a list for the Python loop.
     """
 
     def __init__(self, layout: Layout, *, n_steps: int, start_time: float, step_size: float,
@@ -113,10 +125,14 @@ class Stepper:
         self.step_size = step_size
         self.jacobi = jacobi
         self.record_inputs = record_inputs
-        self.bus = [0.0] * layout.n_bus
         self.rec = np.zeros((n_steps, layout.n_bus))
         self.rec_in = np.zeros((n_steps, len(layout.in_columns))) if record_inputs else None
-        # what the stepping loop binds to its locals (the names of StepPlan.LOOP_FIELDS)
+        library = compiled_loop_library()
+        self.compiled = None if library is None else CompiledLoop(
+            library, layout, self.rec, self.rec_in, start_time=start_time, step_size=step_size, jacobi=jacobi)
+        # the compiled loop's C array, or a list (what the Python loop slices fastest)
+        self.bus = self.compiled.bus if self.compiled is not None else [0.0] * layout.n_bus
+        # what the Python loop binds to its locals (the names of StepPlan.LOOP_FIELDS)
         self.loop_rows = [StepPlan(i, tables, record_inputs).loop_fields()
                           for i, tables in enumerate(layout.components)]
         self.k = 0
@@ -234,6 +250,9 @@ class Stepper:
         SimulationError
             If an FMI call fails or a connected output is not finite.
         """
+        if self.compiled is not None:
+            self._advance_compiled(k_end, progress)
+            return
         N = self.n_steps
         bus = self.bus
         rec = self.rec
@@ -289,6 +308,28 @@ class Stepper:
                     progress(k, N)
         finally:
             self.k = k
+
+    def _advance_compiled(self, k_end: int, progress: Callable[[int, int], Any] | None) -> None:
+        # advance()'s loop in C: in one call, or in chunks ending where the Python loop calls progress
+        N = self.n_steps
+        every = max(1, N // 100)
+        run = self.compiled.run
+        k = self.k
+        try:
+            while k < k_end:
+                k, failure = run(k, k_end if progress is None else min(k_end, (k // every + 1) * every))
+                if failure is not None:
+                    self._raise_failure(failure, self.start_time + k * self.step_size)
+                if progress is not None and (k % every == 0 or k == N):
+                    progress(k, N)
+        finally:
+            self.k = k
+
+    def _raise_failure(self, failure: LoopFailure, t: float) -> None:
+        if failure.function is None:
+            self._guard_outputs(self.layout.components[failure.component], t, "after fmi2DoStep")
+            raise AssertionError("the compiled loop saw a non-finite output the NaN guard does not")
+        self._fail(failure.component, failure.function, t, failure.status)
 
     def _fail(self, index: int, function: str, t: float, status: int) -> None:
         tables = self.layout.components[index]

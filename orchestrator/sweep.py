@@ -31,11 +31,12 @@ What travels
 Execution
     Nothing is written before the campaign is validated, a worker is connected and every
     worker imports what the tasks need (:func:`~orchestrator.cluster.check_workers`). Tasks
-    hold one variant and up to :data:`MAX_SAMPLES_PER_TASK` samples (about
-    :data:`TASKS_PER_WORKER` tasks per worker) and are submitted as the campaign goes, at
-    most :data:`IN_FLIGHT_PER_THREAD` per worker thread ahead, so the client's memory does
-    not grow with the number of samples. Before the samples, every worker present gets the
-    files and opens the co-simulation of each variant (the warm-up, timed apart:
+    hold one variant and up to :data:`MAX_SAMPLES_PER_TASK` samples, fewer as the campaign
+    nears its end (each about 1/:data:`TASK_SHARE` of a worker's share of the samples not yet
+    given out), and are submitted as the campaign goes, at most :data:`IN_FLIGHT_PER_THREAD`
+    per worker thread ahead, so the client's memory does not grow with the number of samples.
+    Before the samples, every worker present gets the files and opens the co-simulation of
+    each variant (the warm-up, timed apart:
     :class:`CampaignOutcome`); each worker process keeps one co-simulation per (scenario,
     variant), reset between samples (:mod:`orchestrator.campaign_worker`). A sample whose
     co-simulation fails is a row (``status = "failed"``), not an error of the campaign.
@@ -95,10 +96,12 @@ from .campaign_worker import (
 )
 from .cluster import (
     check_workers,
+    in_background,
     on_each_worker,
     open_client,
     publish,
     publish_files,
+    start_worker_server,
     unpublish_files,
     wait_for_worker,
     worker_addresses,
@@ -108,12 +111,13 @@ from .errors import one_line
 __all__ = ["Campaign", "CampaignError", "CampaignOutcome", "CSV_NAME", "META_NAME", "FIXED_COLUMNS", "ColumnTable",
            "Evaluate", "Perturb", "ShippedFile", "ShippingError", "WithFiles", "read_rows", "read_table",
            "run_campaign", "run_sample", "run_samples", "rerun_sample", "warm_up", "open_client", "file_digest",
-           "validate_campaign", "check_resume", "scan_done"]
+           "validate_campaign", "check_resume", "scan_done", "in_background", "start_worker_server",
+           "worker_modules"]
 
 
-#: Most samples in one task, and the fewest tasks per worker a campaign aims at.
-MAX_SAMPLES_PER_TASK = 8
-TASKS_PER_WORKER = 16
+#: Most samples in one task; a task holds about 1/TASK_SHARE of a worker's share of the samples left.
+MAX_SAMPLES_PER_TASK = 16
+TASK_SHARE = 3
 #: Tasks submitted ahead per worker thread, and at least (the window is resized as workers come and go).
 IN_FLIGHT_PER_THREAD = 4
 MIN_IN_FLIGHT = 16
@@ -125,25 +129,28 @@ WARMUP_WAIT_S = 300.0
 def _todo(campaign: Campaign, done: SampleSet, workers: int) -> tuple[int, Iterator[tuple[str | None, list[int]]]]:
     """The number of samples to run and their tasks, made as they are needed.
 
-    Tasks hold up to :data:`MAX_SAMPLES_PER_TASK` samples of one variant, small enough that
-    every worker gets about :data:`TASKS_PER_WORKER` of them (fewer, larger tasks cut the
-    per-task cost of the scheduler and the client; enough of them keep the workers evenly
-    loaded to the end).
+    A task holds samples of one variant: about 1/:data:`TASK_SHARE` of a worker's share of
+    the samples not yet in a task, at most :data:`MAX_SAMPLES_PER_TASK` and at least one.
+    The tasks shrink as the campaign goes: the first ones are large (few tasks, so little of
+    the scheduler's and the client's cost per task, and few round trips in which a worker
+    waits for its next task), the last ones small, so the workers finish together.
     """
     counts = {v: campaign.samples - done.count(label(v), campaign.samples) for v in campaign.variants}
 
     def tasks() -> Iterator[tuple[str | None, list[int]]]:
-        for variant, n in counts.items():
-            size = max(1, min(MAX_SAMPLES_PER_TASK, n // (TASKS_PER_WORKER * workers)))
+        left = sum(counts.values())
+        for variant in counts:
             chunk: list[int] = []
             for sid in range(campaign.samples):
                 if (label(variant), sid) in done:
                     continue
                 chunk.append(sid)
-                if len(chunk) == size:
+                if len(chunk) >= max(1, min(MAX_SAMPLES_PER_TASK, left // (TASK_SHARE * workers))):
+                    left -= len(chunk)
                     yield variant, chunk
                     chunk = []
             if chunk:
+                left -= len(chunk)
                 yield variant, chunk
     return sum(counts.values()), tasks()
 
@@ -152,6 +159,23 @@ def _module_of(obj: Any) -> str | None:
     if isinstance(obj, WithFiles):
         obj = obj.factory
     return getattr(obj, "__module__", None) or type(obj).__module__
+
+
+def worker_modules(perturb: Any, evaluate: Any) -> list[str]:
+    """The modules a campaign's tasks import on a worker: the tasks' own, and those of its callables.
+
+    Parameters
+    ----------
+    perturb, evaluate : object
+        The campaign's callables (a :class:`WithFiles`, a function or instance, or their class).
+
+    Returns
+    -------
+    list of str
+        Sorted (what :func:`~orchestrator.cluster.check_workers` checks, and what a local
+        cluster's workers import before they start: :func:`~orchestrator.cluster.open_client`).
+    """
+    return sorted({_module_of(run_shipped_samples), _module_of(perturb), _module_of(evaluate)} - {None})
 
 
 def _jobs(campaign: Campaign, store: str) -> dict[str | None, ShippedJob]:
@@ -259,8 +283,7 @@ def run_campaign(campaign: Campaign, out_dir: str | os.PathLike, client: Any, *,
     try:
         jobs = _jobs(campaign, store)
         wait_for_worker(client, WORKER_WAIT_S)
-        check_workers(client, {_module_of(run_shipped_samples), _module_of(campaign.perturb),
-                               _module_of(campaign.evaluate)} - {None}, log=log)
+        check_workers(client, worker_modules(campaign.perturb, campaign.evaluate), log=log)
         header, valid, done, lock = _prepare(campaign, out_dir, lock)
         writer = RowWriter(out_dir / CSV_NAME, header, valid)
         n_todo, tasks = _todo(campaign, done, max(1, len(worker_addresses(client))))

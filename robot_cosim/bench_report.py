@@ -33,10 +33,10 @@ def format_benchmark(report: dict) -> str:
               "| stepping only [s] | real-time factor | µs per step | first run in the process [s] |",
               "|---|---|---|---|---|---|---|---|"]
     ratios = report.get("jacobi_over_gauss_seidel", {})
-    for key in ("cosimulation", "cosimulation_jacobi", "cosimulation_native"):
+    for key in ("cosimulation", "cosimulation_jacobi", "cosimulation_native", "cosimulation_native_jacobi"):
         for name, e in report.get(key, {}).items():
             master = f"{e.get('master', 'gauss-seidel')}, {e.get('step_size', report['step_size']) * 1000:g} ms"
-            master += ", native FMUs" if key == "cosimulation_native" else ""
+            master += ", native FMUs" if key.startswith("cosimulation_native") else ""
             first = f"{e['first_run_s']:.3f}" if e.get("first_run_s") is not None else ""
             lines.append(f"| {name} | {master} | {e['wall_s_median']:.3f} | {e['real_time_factor']:.1f} | "
                          f"{e['stepping_s_median']:.3f} | {e['stepping_real_time_factor']:.1f} | "
@@ -47,6 +47,16 @@ def format_benchmark(report: dict) -> str:
     if report.get("pythonfmu_over_native"):
         lines.append("| stepping time pythonfmu / native FMUs | "
                      + ", ".join(f"{n} {r:.2f}" for n, r in report["pythonfmu_over_native"].items()) + " | | | | | | |")
+    if report.get("master_over_c_loop"):
+        lines += ["", "| native stepping | master, step | master [µs per 10 ms] | C loop of the same calls "
+                  "[µs per 10 ms] | master / C loop (median of pairs) | in CPU time: master / C loop [µs] "
+                  "| CPU ratio |", "|---|---|---|---|---|---|---|"]
+        for entries in report["master_over_c_loop"].values():
+            for name, e in entries.items():
+                lines.append(f"| {name} | {e['master']}, {e['step_size'] * 1000:g} ms | {e['master_us_per_10ms']:.1f} "
+                             f"| {e['c_loop_us_per_10ms']:.1f} | {e['ratio']:.2f} "
+                             f"| {e['master_cpu_us_per_10ms']:.1f} / {e['c_loop_cpu_us_per_10ms']:.1f} "
+                             f"| {e['cpu_ratio']:.2f} |")
     native = {name: e for name, e in report["blocks"].items() if "native_fmi" in e}
     if native:
         lines += ["", "| block | pythonfmu FMU median / p99 [µs] | native FMU median / p99 [µs] | pythonfmu / native |",

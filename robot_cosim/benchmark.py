@@ -15,7 +15,9 @@ machine it runs on, with medians and 99th percentiles over every step of several
 * the same FMU step of the block's native (C) FMU where one is built, and the ratio of the
   pythonfmu FMU's step to it;
 * the whole co-simulation per controller: wall time and real-time factor (beside it, on
-  the native FMUs where they are built);
+  the native FMUs where they are built, under Gauss-Seidel and in the Jacobi-ready
+  configuration, each with the master's stepping time per 10 ms beside that of a C loop of
+  the same FMI calls on the same FMUs, and their ratio: :mod:`robot_cosim.bench_cosim`);
 * optionally (:func:`robot_cosim.bench_sweep.add_sweep_throughput`) the campaign throughput
   with 1 and 2 workers.
 
@@ -51,6 +53,7 @@ from fmus.runtime.robot import IDENTIFIED, REAL, RobotParameters
 from orchestrator.scenario import model_description
 
 from .bench_cosim import time_cosimulations
+from .system import read_scenario
 
 
 def machine_probe_ms(repeats: int = 5) -> float:
@@ -339,15 +342,17 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
     jacobi : Scenario, optional
         The scenario's Jacobi-ready configuration, co-simulated beside it.
     native : Scenario, optional
-        The scenario on the native FMUs, co-simulated beside it.
+        The scenario on the native FMUs, co-simulated beside it (with ``jacobi``, in its
+        Jacobi-ready configuration too).
 
     Returns
     -------
     dict
         The report (``machine``, ``blocks``, ``cosimulation``, ``cosimulation_jacobi``,
-        ``jacobi_over_gauss_seidel``, ``cosimulation_native``, ``pythonfmu_over_native``,
-        ``rmpct_loop``, ``machine_probe_ms``). A block with a native build has its native
-        FMU's step (``native_fmi``) and the ratio ``pythonfmu_over_native``.
+        ``jacobi_over_gauss_seidel``, ``cosimulation_native``, ``cosimulation_native_jacobi``,
+        ``pythonfmu_over_native``, ``master_over_c_loop``, ``rmpct_loop``,
+        ``machine_probe_ms``). A block with a native build has its native FMU's step
+        (``native_fmi``) and the ratio ``pythonfmu_over_native``.
     """
     resources = Path(design_path).parent
     report = {"machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
@@ -357,7 +362,10 @@ def run_benchmark(scenario, design: ControllerDesign, design_path: Path, repeats
               "machine_probe_ms": {"start": machine_probe_ms()}}
     log(f"  machine probe (fixed pure-Python loop): {report['machine_probe_ms']['start']:.1f} ms")
     variants = scenario.variants or [None]
-    recorded = time_cosimulations(scenario, variants, repeats, report, log, jacobi, native)
+    native_jacobi = None
+    if native is not None and jacobi is not None:  # the native FMUs in the Jacobi-ready configuration
+        native_jacobi = read_scenario(native.path, native.fmu_dir, native.stop_time, jacobi.master, fmu_kind="native")
+    recorded = time_cosimulations(scenario, variants, repeats, report, log, jacobi, native, native_jacobi)
     for variant in variants:
         sc, result = scenario.with_variant(variant), recorded[variant]
         for comp in sc.components.values():

@@ -68,11 +68,9 @@ from fmus.runtime.robot import REAL
 from orchestrator.results import SimulationResult
 from orchestrator.scenario import model_description
 
+from .campaign_reference import sample_reference_admissible
 from .errors import RobotCosimError
 from .fault_campaign import FaultModel, injected_fault
-from .preflight import admissibility_violation
-from .reference_samples import preview_spacing, recorded_preview, samples_from_result
-from .system import design_for_scenario
 
 __all__ = ["MODELS", "PerturbationModel", "BoundPerturbation", "SampleMetrics", "perturbation_for",
            "guarantee_checks", "true_tube_violations", "gauge", "a_priori_envelope",
@@ -316,23 +314,8 @@ class SampleMetrics:
             values = {**real, **dict(scenario.components[plant].parameters), **dict(parameters.get(plant, {}))}
             row["plant_mass_ratio"] = (sum(float(values[n]) for n in MASS_NAMES)
                                        / sum(float(real[n]) for n in MASS_NAMES))
-            row["reference_admissible"] = _admissible(result, scenario, design)
+            row["reference_admissible"] = sample_reference_admissible(result, scenario, design)
         return row
-
-
-def _admissible(result: SimulationResult, scenario: Any, design: ControllerDesign) -> bool | None:
-    """Whether every preview point the sample's reference published is admissible (None: no preview recorded).
-
-    The points are the run's own recorded outputs (:func:`robot_cosim.preflight.samples_from_result`),
-    held to the sets of the variant's design as the preflight holds them.
-    """
-    sources = recorded_preview(result)
-    if sources is None:
-        return None
-    component = next(iter(sources.values()))[0]
-    spacing = preview_spacing(scenario, component, design) if component in scenario.components else design.Ts
-    samples = samples_from_result(result, sources, spacing)
-    return admissibility_violation(samples, design_for_scenario(scenario, design)) is None
 
 
 def reference_of(scenario: Any) -> SinusoidalReference:

@@ -248,17 +248,15 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
     Writes ``DIR/campaign.csv`` (a row per sample and variant, appended as samples finish),
     ``DIR/campaign.json`` (what the rows depend on), and at the end ``DIR/summary.json``,
     ``DIR/mse_distribution.png`` and ``DIR/worst_<controller>.png`` (the worst sample of
-    each controller, re-run here). Re-running the same command skips the samples done.
-    Everything the arguments decide is checked before anything is written. The FMUs and
-    ``design.json`` go to the workers by content (no shared folder needed); the summary
-    reads back only the columns it needs, so the client's memory stays nearly flat in the
-    number of samples (its peak is ``settings.timing.client_peak_rss_mib``).
+    each controller, re-run here: :mod:`.campaign_outputs`). Re-running the same command
+    skips the samples done. Everything the arguments decide is checked before anything is
+    written. The FMUs and ``design.json`` go to the workers by content (no shared folder
+    needed); the summary reads back only the columns it needs, so the client's memory stays
+    nearly flat in the number of samples (its peak is ``settings.timing.client_peak_rss_mib``).
+    A local cluster's workers import what the tasks need while the scenario is checked (they
+    are forked from one server that imports it: :func:`orchestrator.cluster.start_worker_server`),
+    the cluster starts while the campaign is prepared and stops while the figures are made.
     """
-    import resource
-
-    from analysis.campaign import format_campaign_table, plot_mse_distribution, summarise_campaign, worst_sample
-    from analysis.metrics import write_summary_json
-    from analysis.plots import plot_paths
     from orchestrator import sweep
 
     from .campaign import SampleMetrics, perturbation_for
@@ -282,9 +280,44 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
             faults = FaultModel() if kinds == ("all",) else FaultModel(kinds=kinds)
         except ValueError as exc:
             raise CommandError(f"--faults: {exc}") from None
+    worker_modules = sweep.worker_modules(perturbation_for, SampleMetrics)
+    if args.scheduler is None:  # the local workers' imports, while the scenario is checked
+        sweep.start_worker_server(worker_modules)
     system = _system(args, log, master=args.master)
-    scenario, variants = system.scenario, system.variants
-    perturb = perturbation_for(scenario, args.perturbation, faults)
+    campaign = _sweep_campaign(args, system, perturbation_for(system.scenario, args.perturbation, faults))
+    sweep.check_resume(out, campaign.identity)
+    where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else \
+        f"a local Dask cluster of {args.workers or os.cpu_count() or 1} worker process(es)"
+    log(f"Campaign: {args.samples} sample(s) x {len(system.variants)} controller(s) "
+        f"({', '.join(v or 'run' for v in system.variants)}), "
+        f"{system.scenario.stop_time - system.scenario.start_time:g} s each, perturbation "
+        f"'{campaign.perturb.model.name}'{' with sensor faults' if faults else ''}, seed {args.seed}, on {where}")
+    started = time.perf_counter()
+    progress = Progress("sweep")
+    with sweep.in_background(sweep.open_client(args.workers, args.scheduler, preload=worker_modules)) as cluster:
+        from .campaign_outputs import write_campaign_outputs  # its imports (matplotlib) while the cluster starts
+
+        client = cluster.value()
+        connected = time.perf_counter()
+        outcome = sweep.run_campaign(campaign, out, client, progress=progress, log=log)
+        cluster.close()  # the cluster stops while the summary and the figures are made
+        progress.end_line()
+        write_campaign_outputs(campaign, outcome, system, out, log, requested=args.samples, started=started,
+                               cluster_start_s=connected - started)
+    if outcome.lost:
+        variant, sid, reason = outcome.lost[0]
+        raise CommandError(f"{len(outcome.lost)} sample(s) could not be run (first: {variant} sample {sid}: "
+                           f"{reason}); re-run the same command to run them")
+    return 0
+
+
+def _sweep_campaign(args: argparse.Namespace, system: RobotSystem, perturb: Any) -> Any:
+    """The campaign of ``sweep``: the system's variants, the perturbation, the metrics and the identity."""
+    from orchestrator import sweep
+
+    from .campaign import SampleMetrics
+
+    scenario = system.scenario
     fmu_files = sorted({c.fmu for v in (scenario.variants or [None])
                         for c in scenario.with_variant(v).components.values()})
     missing = [str(f) for f in fmu_files if not f.is_file()]
@@ -303,64 +336,10 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
     }
     # the design travels by content: each worker builds the metrics on its cached copy
     evaluate = sweep.WithFiles.of(SampleMetrics, design_path=sweep.ShippedFile.of(system.design_path))
-    campaign = sweep.Campaign(scenario=scenario, variants=tuple(variants), samples=args.samples,
+    campaign = sweep.Campaign(scenario=scenario, variants=tuple(system.variants), samples=args.samples,
                               seed=args.seed, perturb=perturb, evaluate=evaluate, identity=identity)
     sweep.validate_campaign(campaign)
-    sweep.check_resume(out, identity)
-
-    where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else \
-        f"a local Dask cluster of {args.workers or os.cpu_count() or 1} worker process(es)"
-    log(f"Campaign: {args.samples} sample(s) x {len(variants)} controller(s) "
-        f"({', '.join(v or 'run' for v in variants)}), {scenario.stop_time - scenario.start_time:g} s each, "
-        f"perturbation '{perturb.model.name}'{' with sensor faults' if faults else ''}, seed {args.seed}, on {where}")
-    started = time.perf_counter()
-    progress = Progress("sweep")
-    with sweep.open_client(args.workers, args.scheduler) as client:
-        connected = time.perf_counter()
-        outcome = sweep.run_campaign(campaign, out, client, progress=progress, log=log)
-    progress.end_line()
-    # only what the summary, the histogram and the worst samples read (analysis.campaign), ~9 bytes a cell
-    rows = sweep.read_table(outcome.csv_path, (
-        "sample_id", "variant", "status", "error", "mpc", "mse", "mse_estimated", "mse_estimated_settled",
-        "violations.state_outside_X", "violations.torque_over_limit", "infeasible_steps", "qp_failures",
-        "tube_violations", "shift_step_failures", "shift_step_gauge_max", "true_tube_violations", "within_design",
-        "reference_admissible", "saturation_steps", "w_gauge_max", "v_gauge_max", "plant_mass_ratio",
-        "fault_injected", "fault.injected_time_s", "fault.detected", "fault.detection_delay_s",
-        "fault.time_to_rest_s", "fault.stopping_distance_m", "fault.max_excursion_m"))
-    timing = {"cluster_start_s": connected - started, "warmup_s": outcome.warmup_s,
-              "samples_s": outcome.samples_s, "samples_per_s": outcome.samples_per_s}
-    summary = summarise_campaign(rows, settings={
-        "csv": str(outcome.csv_path), "identity": identity,
-        "samples_requested": args.samples, "controllers_requested": [v or "run" for v in variants],
-        "new_rows": outcome.new_rows, "skipped": outcome.skipped,
-        "wall_time_s": time.perf_counter() - started, "lost": [list(x) for x in outcome.lost],
-        "notes": outcome.notes, "timing": timing})
-    write_summary_json(summary, out / "summary.json")
-    plot_mse_distribution(rows, out / "mse_distribution.png")
-    for variant in variants:
-        label = variant or "run"
-        worst = worst_sample(rows, label)
-        if worst is None:
-            continue
-        sid = int(worst["sample_id"])
-        result, _ = sweep.rerun_sample(scenario, variant, sid, args.seed, perturb)
-        if result is not None:
-            plot_paths({f"{label} (worst: sample {sid})": result}, system.design, out / f"worst_{label}.png")
-    timing["client_peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
-    write_summary_json(summary, out / "summary.json")  # again, with the peak over the whole command
-    rate = f" ({outcome.samples_per_s:.1f} samples/s)" if outcome.samples_per_s else ""
-    log(f"  sweep    {outcome.new_rows} new row(s), {outcome.skipped} already done, "
-        f"{time.perf_counter() - started:.1f} s: cluster start {connected - started:.1f} s, "
-        f"warm-up {outcome.warmup_s:.1f} s, samples {outcome.samples_s:.1f} s{rate}; "
-        f"client peak memory {timing['client_peak_rss_mib']:.0f} MiB")
-    log("")
-    log(format_campaign_table(summary))
-    log(f"\nCampaign in {out}/ ({sweep.CSV_NAME}, summary.json, mse_distribution.png, worst_*.png)")
-    if outcome.lost:
-        variant, sid, reason = outcome.lost[0]
-        raise CommandError(f"{len(outcome.lost)} sample(s) could not be run (first: {variant} sample {sid}: "
-                           f"{reason}); re-run the same command to run them")
-    return 0
+    return campaign
 
 
 def command_tune_ctc(args: argparse.Namespace, log: Log = print) -> int:

@@ -126,6 +126,24 @@ def _fix(kind: str, row: np.ndarray, workspace: bool) -> str:
 SETS = ("X", "Xbar", "Ubar", "Omega")
 
 
+def _first_of_each_time(samples: ReferenceSamples) -> np.ndarray | None:
+    """The positions (in publishing order) of each time's first point, if every later point of a time repeats it.
+
+    A reference publishes the point for one time at several steps (the preview is a window
+    that slides by one point a step); checking the first of equal points decides for all of
+    them. ``None`` (check every point) when no time repeats, or a repeat differs from the
+    first point of its time in any bit.
+    """
+    _, first, inverse = np.unique(samples.times, return_index=True, return_inverse=True)
+    points = samples.points
+    if len(first) == len(samples.times) or points.dtype != np.float64:
+        return None
+    bits = np.ascontiguousarray(points).view(np.uint64)
+    if not np.array_equal(bits, bits[first[inverse.ravel()]]):
+        return None
+    return np.sort(first)
+
+
 def admissibility_violation(samples: ReferenceSamples, design: ControllerDesign, tol: float = TOL,
                             sets: tuple[str, ...] = SETS) -> Violation | None:
     """The first preview point (in time) outside X, X̄, Ū or Ω's steady states.
@@ -147,9 +165,10 @@ def admissibility_violation(samples: ReferenceSamples, design: ControllerDesign,
         The earliest violation, X before the others at the same point; ``None`` if every
         point is admissible.
     """
-    p = samples.points
-    if not len(p):
+    if not len(samples.points):
         return None
+    kept = _first_of_each_time(samples)  # the repeats of a point decide as their first
+    times, p = (samples.times, samples.points) if kept is None else (samples.times[kept], samples.points[kept])
     state, accel = p[:, :4], p[:, 4:6]
     steady = np.column_stack([p[:, 0], p[:, 1], np.zeros(len(p)), np.zeros(len(p)), p[:, 0], p[:, 1]])
     every = {
@@ -161,7 +180,7 @@ def admissibility_violation(samples: ReferenceSamples, design: ControllerDesign,
                   "the invariant set for tracking Ω (λ-contracted steady states)", False),
     }
     checks = [every[name] for name in SETS if name in sets]
-    order = np.argsort(samples.times, kind="stable")
+    order = np.argsort(times, kind="stable")
     best: tuple[int, int] | None = None  # (position in time order, check)
     excesses = []
     for c, (_, _, z, hs, _, _) in enumerate(checks):
@@ -181,7 +200,7 @@ def admissibility_violation(samples: ReferenceSamples, design: ControllerDesign,
     row = int(np.nanargmax(np.where(np.isfinite(rows), rows, np.inf)))
     excess = float(rows[row]) if math.isfinite(rows[row]) else math.inf
     values = tuple(float(v) for v in (z[i][:2] if kind == "position" else z[i]))
-    return Violation(float(samples.times[i]), what, name, values, excess, _fix(kind, hs.H[row], workspace), workspace)
+    return Violation(float(times[i]), what, name, values, excess, _fix(kind, hs.H[row], workspace), workspace)
 
 
 def _design_words(design: ControllerDesign) -> str:

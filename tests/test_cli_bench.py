@@ -49,6 +49,23 @@ def test_bench_reports_every_block_run_and_sweep(project_fmus, tmp_path):
         native_run = report["cosimulation_native"][name]
         assert math.isclose(ratio, report["cosimulation"][name]["stepping_s_median"] / native_run["stepping_s_median"])
     assert "| stepping time pythonfmu / native FMUs |" in proc.stdout and "| native FMU median" in proc.stdout
+    # the native FMUs in the Jacobi-ready configuration too; both native systems beside a C loop of their calls
+    assert set(report["cosimulation_native_jacobi"]) == set(report["cosimulation"])
+    assert {e["master"] for e in report["cosimulation_native_jacobi"].values()} == {"jacobi"}
+    floors = report["master_over_c_loop"]
+    assert set(floors) == {"cosimulation_native", "cosimulation_native_jacobi"}
+    for key, entries in floors.items():
+        assert set(entries) == set(report["cosimulation"])
+        for name, e in entries.items():
+            run = report[key][name]
+            assert e["master"] == run["master"] and e["step_size"] == run["step_size"]
+            assert math.isclose(e["master_us_per_10ms"], run["stepping_s_median"] / 0.1 * 0.01 * 1e6)
+            for figure in ("c_loop_us_per_10ms", "ratio", "master_cpu_us_per_10ms", "c_loop_cpu_us_per_10ms",
+                           "cpu_ratio"):
+                assert _positive(e[figure]), (key, name, figure)
+            if e["master"] == "jacobi":
+                assert run["step_size"] < report["step_size"]  # the Jacobi-ready configuration's shorter step
+    assert "| native stepping | master, step | master [µs per 10 ms] | C loop of the same calls" in proc.stdout
     loop = report["rmpct_loop"]
     assert loop["blocks"] == ["Reference", "TcpEstimator", "RmpcT", "Plant5R"]
     assert math.isclose(loop["fmi_median_sum_us"], sum(report["blocks"][n]["fmi"]["median_us"] for n in loop["blocks"]))

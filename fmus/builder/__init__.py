@@ -16,6 +16,7 @@ The pythonfmu FMUs go into the build folder, the native ones into its ``native/`
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from pathlib import Path
 
@@ -134,18 +135,19 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
     design_file = None
     if any(spec.needs_design for spec in specs):
         design_file = ensure_design(out_dir, design_config, force=force, log=log)
-    daqp_missing = None  # DAQP's sources are checked when the first native MPC is to be built
-    paths = []
+    paths: list[Path] = []
+    builds: list[tuple[Callable[[], object], str]] = []  # (the build, its log line), in build order
+    pending_daqp = []  # native MPCs to build, once DAQP's sources are known to be there
     for spec in specs:
         resources = (Path(design_file).resolve(),) if spec.needs_design else ()
         if kind in ("python", "all"):
             target = out_dir / f"{spec.model_name}.fmu"
+            paths.append(target)
             if not force and is_up_to_date(spec, out_dir, resources):
                 log(f"  {spec.model_name:<13} up to date   {target}")
             else:
-                build_in_subprocess(spec, out_dir, resources)
-                log(f"  {spec.model_name:<13} built        {target}")
-            paths.append(target)
+                builds.append((functools.partial(build_in_subprocess, spec, out_dir, resources),
+                               f"  {spec.model_name:<13} built        {target}"))
         if kind in ("native", "all"):
             folder = native_dir(out_dir)
             target = folder / f"{spec.model_name}.fmu"
@@ -153,13 +155,61 @@ def build_fmus(out_dir: Path = DEFAULT_BUILD_DIR, names: list[str] | None = None
                 log(f"  {spec.model_name:<13} up to date   {target}")
                 paths.append(target)
                 continue
-            needs_daqp = NATIVE_MODELS[spec.model_name].daqp
-            if needs_daqp and daqp_missing is None:
-                daqp_missing = daqp_problem(kind, log)
-            if needs_daqp and daqp_missing:
-                log(f"  {spec.model_name:<13} native       not built (pythonfmu only)")
+            build = (functools.partial(build_native, spec, folder, resources),
+                     f"  {spec.model_name:<13} built        {target}")
+            if NATIVE_MODELS[spec.model_name].daqp:
+                pending_daqp.append((spec.model_name, target, build))
             else:
-                build_native(spec, folder, resources)
-                log(f"  {spec.model_name:<13} built        {target}")
-                paths.append(target)
+                builds.append(build)
+            paths.append(target)
+    if pending_daqp:
+        if daqp_problem(kind, log):  # one line, once
+            for name, target, _ in pending_daqp:
+                paths.remove(target)
+                log(f"  {name:<13} native       not built (pythonfmu only)")
+        else:
+            builds += [build for _, _, build in pending_daqp]
+    _run_builds(builds, log)
     return paths
+
+
+def build_jobs() -> int:
+    """How many FMUs are built at once: ``RMPCT_BUILD_JOBS``, else the processors this process may use."""
+    import os
+
+    value = os.environ.get("RMPCT_BUILD_JOBS", "")
+    if value.strip():
+        try:
+            jobs = int(value)
+        except ValueError:
+            raise BuildError(f"RMPCT_BUILD_JOBS must be a whole number of parallel builds, got {value!r}") from None
+        if jobs < 1:
+            raise BuildError(f"RMPCT_BUILD_JOBS must be at least 1, got {jobs}")
+        return jobs
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
+def _run_builds(builds: list[tuple[Callable[[], object], str]], log: Callable[[str], object]) -> None:
+    """Run the builds, :func:`build_jobs` at once, logging each line as its build ends.
+
+    Each build writes its own FMU atomically. The pythonfmu builds run in interpreters of
+    their own and the native ones mostly in the compiler, so threads overlap them. The
+    first failure (in build order) is raised once every started build has ended; the FMUs
+    already built stay (each is complete).
+    """
+    jobs = min(build_jobs(), len(builds))
+    if jobs <= 1:
+        for build, line in builds:
+            build()
+            log(line)
+        return
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    log(f"  building {len(builds)} FMUs, {jobs} at once ...")
+    with ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="fmu-build") as pool:
+        futures = {pool.submit(build): line for build, line in builds}
+        for future in as_completed(futures):
+            if future.exception() is None:
+                log(futures[future])
+    for future in futures:
+        future.result()  # raises the first failure in build order

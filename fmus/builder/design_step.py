@@ -6,7 +6,8 @@ design code, the robot model it samples, its configuration) differs from the sta
 :func:`write_design_json` writes the file atomically. A build folder holds one design: its
 ``design.json`` records the design's identity (``config_sha256``,
 :func:`fmus.design.config.design_config_sha256`), and :func:`ensure_design` refuses to make
-another design there (:func:`check_folder_design`).
+another design there (:func:`check_folder_design`). :func:`adopt_design` places a design
+computed in the caller's process into a folder the same way (design.json and its stamp).
 """
 
 from __future__ import annotations
@@ -223,6 +224,48 @@ def ensure_design(out_dir: Path, config: Path | None = None, force: bool = False
     stamp.parent.mkdir(exist_ok=True)
     stamp.write_text(digest + "\n")
     log(f"  {'design':<13} written      {target}")
+    return target
+
+
+def adopt_design(out_dir: Path, design: Design, source: str = "default") -> Path:
+    """Place a design computed in this process into a build folder, as :func:`ensure_design` would.
+
+    Writes ``out_dir/design.json`` and the stamp that makes the next build take it as up to
+    date for the current design code, so a design run once (in a notebook, a test session)
+    serves a build without a second run; a folder whose design is up to date is left as it
+    is. The folder keeps its design: one of another configuration is refused.
+
+    Parameters
+    ----------
+    out_dir : Path
+        The build folder (created if missing).
+    design : Design
+        A result of :func:`fmus.design.pipeline.run_design` made by the current design code.
+    source : str
+        Where the configuration came from (``config_source``): the file's name, or ``"default"``.
+
+    Returns
+    -------
+    Path
+        The design file.
+
+    Raises
+    ------
+    BuildError
+        If ``out_dir`` holds a design of another configuration (:func:`check_folder_design`).
+    """
+    from ..design.config import design_config_sha256
+
+    out_dir = Path(out_dir)
+    identity = design_config_sha256(design.config)
+    check_folder_design(out_dir, identity, source)
+    target, stamp = out_dir / "design.json", out_dir / ".stamps" / "design.sha256"
+    digest = design_inputs_hash(identity)
+    if target.exists() and stamp.exists() and stamp.read_text().strip() == digest:
+        return target  # up to date: rewriting it (other timings) would rebuild every FMU
+    write_design_json(design, target, source)
+    stamp.parent.mkdir(exist_ok=True)
+    write_atomic(stamp, digest + "\n")
     return target
 
 

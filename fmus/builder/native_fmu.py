@@ -20,6 +20,7 @@ slave's interface code, the compiler command and its version); the GUID derives 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib
 import os
@@ -34,7 +35,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .daqp_source import DAQP_CFLAGS, DAQP_SOURCES, extract_daqp
+from .daqp_source import DAQP_CFLAGS, DAQP_SOURCES, cache_dir, extract_daqp
 from .design_identity import resources_design_identity
 from .model_description import NativeInterface, model_description_xml
 from .pythonfmu_fmu import PROJECT_VERSION, check_slave_design, hash_files, hash_resources, python_files, stamp_matches
@@ -49,6 +50,8 @@ FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 #: Warnings are errors; no floating-point contraction, so the C rounds as the Python does.
 CFLAGS = ("-std=c11", "-D_POSIX_C_SOURCE=200809L", "-O2", "-fPIC", "-shared", "-fvisibility=hidden",
           "-ffp-contract=off", "-Wall", "-Wextra", "-Werror")
+#: The flags DAQP's objects are compiled with besides DAQP's own (:data:`.daqp_source.DAQP_CFLAGS`).
+DAQP_OBJECT_FLAGS = "-fPIC -fvisibility=hidden"
 
 
 @dataclass(frozen=True)
@@ -245,6 +248,9 @@ def compile_or_fail(model_name: str, command: list[str]) -> None:
 def compile_daqp(cc: str, folder: Path, objects: Path) -> list[Path]:
     """DAQP's C library into object files, with DAQP's own flags (:mod:`.daqp_source`).
 
+    Compiled once per (sources, compiler, flags) into the cache beside DAQP's archive
+    (``daqp-objects/<sha256>``, renamed into place whole): the MPCs and later builds link them.
+
     Parameters
     ----------
     cc : str
@@ -252,20 +258,38 @@ def compile_daqp(cc: str, folder: Path, objects: Path) -> list[Path]:
     folder : Path
         Where its sources are unpacked (the FMU's ``sources/daqp``).
     objects : Path
-        Where the object files go (created).
+        Where the object files are compiled when the cache cannot hold them (created).
 
     Returns
     -------
     list of Path
         The object files.
     """
+    sources = extract_daqp(folder)
+    digest = hashlib.sha256(f"{compiler_version(cc)}|{' '.join(DAQP_CFLAGS)}|{DAQP_OBJECT_FLAGS}".encode())
+    for source in sorted(folder.rglob("*")):
+        if source.is_file():
+            digest.update(f"{source.relative_to(folder).as_posix()}\0".encode() + source.read_bytes())
+    entry = cache_dir() / "daqp-objects" / digest.hexdigest()
+    names = [f"daqp_{source.stem}.o" for source in sources]
+    if all((entry / name).is_file() for name in names):
+        return [entry / name for name in names]
     objects.mkdir()
     out = []
-    for source in extract_daqp(folder):
-        target = objects / f"daqp_{source.stem}.o"
-        compile_or_fail("DAQP", [cc, "-c", "-fPIC", "-fvisibility=hidden", *DAQP_CFLAGS, "-I", str(folder),
+    for source, name in zip(sources, names):
+        target = objects / name
+        compile_or_fail("DAQP", [cc, "-c", *DAQP_OBJECT_FLAGS.split(), *DAQP_CFLAGS, "-I", str(folder),
                                  "-o", str(target), str(source)])
         out.append(target)
+    with contextlib.suppress(OSError):  # no cache (read-only home, a full disk): the objects of this build
+        entry.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=".new-", dir=entry.parent))
+        for target in out:
+            shutil.copy2(target, staging / target.name)
+        try:
+            os.rename(staging, entry)
+        except OSError:  # another build put the same entry in place first
+            shutil.rmtree(staging, ignore_errors=True)
     return out
 
 

@@ -27,7 +27,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import control
 import numpy as np
 
 from ..runtime.control.design_data import COMPENSATED_SETS
@@ -113,6 +112,8 @@ def terminal_and_tube_gains(A: np.ndarray, B: np.ndarray,
     DesignError
         If K_Ω does not stabilise A + B K_Ω (naming ``compensated.K_Omega``).
     """
+    import control  # on first use: it takes seconds to import (see :mod:`.stages`)
+
     Q, R = np.diag(c.Q), np.diag(c.R)
     try:
         K, _ = decoupled_lqr_gain(A, B, c.Q, c.R)
@@ -136,7 +137,8 @@ def terminal_and_tube_gains(A: np.ndarray, B: np.ndarray,
 
 def compensated_design(A: np.ndarray, B: np.ndarray, c: CompensatedConfig, X: Polytope, U: Polytope,
                        W_half_widths: np.ndarray, U_box: np.ndarray, M_x: np.ndarray, M_u: np.ndarray,
-                       lam: float, epsilon: float, centre: np.ndarray) -> CompensatedDesign:
+                       lam: float, epsilon: float, centre: np.ndarray,
+                       gains: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> CompensatedDesign:
     """K, K_Ω, P and the sets Φ (for W ⊕ B·D̄), X̄, Ū = U ⊖ (KΦ ⊕ D̄) and Ω (for K_Ω), checked.
 
     Parameters
@@ -157,6 +159,8 @@ def compensated_design(A: np.ndarray, B: np.ndarray, c: CompensatedConfig, X: Po
         Ω's contraction and Φ's approximation accuracy (the paper design's).
     centre : np.ndarray
         Workspace centre about which Ω's λ-contraction is taken.
+    gains : (np.ndarray, np.ndarray, np.ndarray), optional
+        K, K_Ω and P as :func:`terminal_and_tube_gains` computes them (default: computed here).
 
     Returns
     -------
@@ -167,7 +171,7 @@ def compensated_design(A: np.ndarray, B: np.ndarray, c: CompensatedConfig, X: Po
     DesignError
         Naming the configuration key and the set when a set is empty or a check fails.
     """
-    K, K_Omega, P = terminal_and_tube_gains(A, B, c)
+    K, K_Omega, P = terminal_and_tube_gains(A, B, c) if gains is None else gains
     D = np.asarray(c.disturbance_bound, dtype=float)
     W_dc = np.asarray(W_half_widths, dtype=float) + np.abs(B) @ D  # interval hull of W ⊕ B·D̄
     A_K = A + B @ K

@@ -20,6 +20,7 @@ state's error x(t_k + d) − ẑ_k over the samples (and the estimation error V 
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,16 +28,19 @@ import numpy as np
 from ..runtime.control.delay import DelayPrediction
 from ..runtime.estimator import TcpStateEstimator
 from ..runtime.plant import RobotPlant
-from ..runtime.robot import KinematicsError, forward_kinematics, inverse_kinematics, joint_rates, tcp_velocity
-from .config import DesignConfig, DesignError
+from ..runtime.robot import dynamics_matrices, inverse_kinematics
+from .config import DesignConfig
 from .planar import vertex_samples
 from .polytope import Polytope
 from .robot_sets import (
+    SAMPLE_FAILURES,
     DisturbanceSetResult,
+    ResidualSamples,
+    applied_torque,
     disturbance_result,
     disturbance_samples,
     double_integrator_matrices,
-    identified_torque,
+    true_state,
 )
 
 
@@ -86,35 +90,92 @@ def delayed_sets(config: DesignConfig, U: Polytope, V_half_widths: np.ndarray, d
     DesignError
         If no sample stayed in the reachable workspace.
     """
+    placed, n_unplaced, n_inputs = disturbance_samples(config, U)
+    previous = previous_inputs(config, U)
+    sampled = sample_delayed(config, previous, placed, delay)
+    return delayed_result(config, sampled, n_unplaced * len(previous), n_inputs, V_half_widths, delay)
+
+
+def previous_inputs(config: DesignConfig, U: Polytope) -> np.ndarray:
+    """The inputs u_prev whose torque is held over the delay, shape (k, 2).
+
+    0 and the maximisers over U of ``delay.previous_input_directions`` directions.
+    """
+    return np.vstack([np.zeros((1, 2)), vertex_samples(U, config.delay.previous_input_directions)])
+
+
+def sample_delayed(config: DesignConfig, previous: np.ndarray, pairs: list[tuple[np.ndarray, np.ndarray]],
+                   delay: float) -> ResidualSamples:
+    """The residuals of the predicted state (see the module docstring) at the pairs (x̂, u), for every u_prev.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        The models, Ts and the plant's sub-steps.
+    previous : np.ndarray
+        The held inputs u_prev (:func:`previous_inputs`).
+    pairs : list of (np.ndarray, np.ndarray)
+        The (x̂, u) pairs (:func:`~fmus.design.robot_sets.disturbance_samples`).
+    delay : float
+        d in (0, Ts] [s].
+
+    Returns
+    -------
+    ResidualSamples
+        Per pair and u_prev (in that order); ``errors`` holds x(t_k + d) − ẑ_k and
+        x(t_{k+1} + d) − ẑ_{k+1} of every kept sample. What happens before u acts (the torque
+        of u_prev, ẑ_k, D̂ and Ĥ at ẑ_k, and x(t_k + d)) depends on x̂ and u_prev only and is
+        computed once for all inputs u of a state; everything with plain floats.
+    """
     Ts, real, ident, mode = config.Ts, config.real, config.identified, config.working_mode_signs
-    assembly = config.assembly_mode_sign
     A, B = double_integrator_matrices(Ts)
-    estimator = TcpStateEstimator(ident, assembly_mode=assembly)
+    estimator = TcpStateEstimator(ident, assembly_mode=config.assembly_mode_sign)
     centre = np.mean(np.asarray(config.polygon), axis=0)
-    substeps = config.sampling.plant_substeps
-    plant = RobotPlant(real, float(centre[0]), float(centre[1]), substeps=substeps, working_mode=mode)
+    plant = RobotPlant(real, float(centre[0]), float(centre[1]), substeps=config.sampling.plant_substeps,
+                       working_mode=mode)
     # over the short delay one RK4 step is as exact as the plant's sub-steps over Ts (error ~ h^5)
     short = RobotPlant(real, float(centre[0]), float(centre[1]), substeps=1, working_mode=mode)
     prediction = DelayPrediction(ident, Ts, delay, 0.0)
-    previous = np.vstack([np.zeros((1, 2)), vertex_samples(U, config.delay.previous_input_directions)])
-    placed, n_unplaced, n_inputs = disturbance_samples(config, U)
-    residuals, true_residuals, errors, samples, max_torque = [], [], [], [], 0.0
-    n_skipped = n_unplaced * len(previous)
-    for x_hat, u in placed:
-        x, y, vx, vy = (float(v) for v in x_hat)
-        for u_prev in previous:
+    with contextlib.suppress(*SAMPLE_FAILURES):  # its model plant made at a valid pose, not at a sample's
+        prediction.predict((float(centre[0]), float(centre[1]), 0.0, 0.0))
+
+    def held(state: tuple, x_true: tuple, dynamics: tuple, u_prev: np.ndarray) -> tuple:
+        """τ(u_prev) at x̂, ẑ_k = the prediction with it, D̂, Ĥ at ẑ_k and x(t_k + d) = the real plant with it."""
+        tau_prev = applied_torque(dynamics, u_prev)
+        prediction.history = [tau_prev] * len(prediction.history)
+        z = prediction.predict(state)
+        at_z = dynamics_matrices(ident, *z, *inverse_kinematics(ident, z[0], z[1], mode))
+        short.state = x_true
+        x_apply = short.step(*tau_prev, delay)
+        z_array, x_apply_array = np.array(z), np.array(x_apply)  # and what the residuals take of them
+        return tau_prev, z, at_z, x_apply, z_array, A @ z_array, A @ x_apply_array, x_apply_array - z_array
+
+    residuals, true_residuals, errors, samples, max_torque, n_skipped = [], [], [], [], 0.0, 0
+    state, starts = None, {}
+    for x_hat, u in pairs:
+        Bu = B @ u
+        last, state = state, tuple(float(v) for v in x_hat)
+        if state != last:  # the pairs of one state come one after the other
+            starts = {}
             try:
-                q1, q2 = inverse_kinematics(ident, x, y, mode)
-                dq1, dq2 = joint_rates(ident, x, y, vx, vy, q1, q2)
-                xt, yt = forward_kinematics(real, q1, q2, assembly)
-                x_true = (xt, yt, *tcp_velocity(real, xt, yt, q1, q2, dq1, dq2))
-                tau_prev = identified_torque(ident, (x, y, vx, vy), (q1, q2), u_prev)
-                prediction.history = [tau_prev] * len(prediction.history)
-                z = np.array(prediction.predict((x, y, vx, vy)))
-                short.state = x_true
-                x_apply = np.array(short.step(*tau_prev, delay))
-                tau = identified_torque(ident, z, inverse_kinematics(ident, z[0], z[1], mode), u)
-                plant.state = tuple(x_apply)
+                joints, x_true = true_state(config, *state)
+                dynamics = dynamics_matrices(ident, *state, *joints)
+            except SAMPLE_FAILURES:
+                dynamics = None
+        for index, u_prev in enumerate(previous):
+            if dynamics is not None and index not in starts:
+                try:
+                    starts[index] = held(state, x_true, dynamics, u_prev)
+                except SAMPLE_FAILURES:
+                    starts[index] = None
+            start = None if dynamics is None else starts[index]
+            if start is None:
+                n_skipped += 1
+                continue
+            tau_prev, z_state, at_z, x_apply_state, z, Az, Ax_apply, apply_error = start
+            try:
+                tau = applied_torque(at_z, u)
+                plant.state = x_apply_state
                 if Ts - delay > 0.0:
                     plant.step(*tau, Ts - delay)
                 xh_next = estimator.estimate(*plant.joint_measurements())
@@ -122,19 +183,47 @@ def delayed_sets(config: DesignConfig, U: Polytope, V_half_widths: np.ndarray, d
                 z_next = np.array(prediction.predict(xh_next))
                 short.state = plant.state
                 x_apply_next = np.array(short.step(*tau, delay))
-            except (KinematicsError, FloatingPointError):
+            except SAMPLE_FAILURES:
                 n_skipped += 1
                 continue
             max_torque = max(max_torque, *(abs(v) for v in (*tau, *tau_prev)))
-            residuals.append(z_next - A @ z - B @ u)
-            true_residuals.append(x_apply_next - A @ x_apply - B @ u)
-            errors += [x_apply - z, x_apply_next - z_next]
+            residuals.append(z_next - Az - Bu)
+            true_residuals.append(x_apply_next - Ax_apply - Bu)
+            errors += [apply_error, x_apply_next - z_next]
             samples.append((z, u))
-    if not residuals:
-        raise DesignError(f"no W sample for the loop delay {delay:g} s stayed in the reachable workspace")
-    disturbance = disturbance_result(config, residuals, true_residuals, samples, n_skipped, n_inputs, max_torque,
-                                     state_key="x_pred")
+    return ResidualSamples.collect(residuals, true_residuals, samples, n_skipped, max_torque, errors)
+
+
+def delayed_result(config: DesignConfig, sampled: ResidualSamples, n_unplaced: int, n_inputs: int,
+                   V_half_widths: np.ndarray, delay: float) -> DelayedSetsResult:
+    """W and V_d of the loop delay from its samples (:func:`sample_delayed`).
+
+    Parameters
+    ----------
+    config : DesignConfig
+        Supplies ``w_margin``.
+    sampled : ResidualSamples
+        Every sample of the delay, in sampling order.
+    n_unplaced : int
+        Samples that could not be placed (per held input).
+    n_inputs : int
+        U's vertices used as inputs.
+    V_half_widths : np.ndarray
+        The estimation error's box (carried over d into V_d as a floor).
+    delay : float
+        d [s].
+
+    Returns
+    -------
+    DelayedSetsResult
+
+    Raises
+    ------
+    DesignError
+        If no sample stayed in the reachable workspace.
+    """
+    disturbance = disturbance_result(config, sampled, n_unplaced, n_inputs, state_key="x_pred")
     v = np.asarray(V_half_widths, dtype=float)
     carried = np.array([v[0] + delay * v[2], v[1] + delay * v[3], v[2], v[3]])
-    v_half = np.maximum(config.w_margin * np.max(np.abs(np.array(errors)), axis=0), carried)
+    v_half = np.maximum(config.w_margin * np.max(np.abs(sampled.errors), axis=0), carried)
     return DelayedSetsResult(delay, disturbance, Polytope.box(-v_half, v_half), v_half)

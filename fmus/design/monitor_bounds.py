@@ -18,6 +18,10 @@ from ..runtime.robot import KinematicsError, inverse_kinematics, joint_rates
 from .config import DesignConfig, DesignError
 from .planar import polygon_polytope
 
+#: A position this close to an edge of the polygon [m] has its membership tested on its own:
+#: far beyond the rounding of a block's evaluation, which may group the products otherwise.
+MEMBERSHIP_GUARD = 1e-9
+
 
 @dataclass(frozen=True)
 class MonitorBounds:
@@ -98,7 +102,7 @@ def monitor_bounds(config: DesignConfig, ubar_inner_box: np.ndarray) -> MonitorB
     Positions uniform in the workspace polygon, each velocity component uniform in
     [−speed_max, speed_max] and each torque uniform in [−τ_max, τ_max], with a third of
     the velocity and torque components pushed to the box's faces (where the velocity and
-    torque terms are largest).
+    torque terms are largest) (:class:`JerkCandidates`, each evaluated by :func:`sample_joint_jerk`).
 
     Parameters
     ----------
@@ -116,39 +120,161 @@ def monitor_bounds(config: DesignConfig, ubar_inner_box: np.ndarray) -> MonitorB
     DesignError
         If fewer than half the samples could be evaluated, or Ū's box is empty.
     """
-    m = config.monitor
-    rng = np.random.default_rng(m.seed)
-    polygon = np.asarray(config.polygon, dtype=float)
-    region = polygon_polytope(polygon)
-    low, high = polygon.min(axis=0), polygon.max(axis=0)
-    centre = polygon.mean(axis=0)
-    try:  # the plant supplies the flow; its own state (at rest at the centre) is not used
-        plant = RobotPlant(config.real, float(centre[0]), float(centre[1]), working_mode=config.working_mode_signs)
-    except KinematicsError as exc:
-        raise DesignError(f"monitor: the workspace centre is not a valid pose: {exc}") from None
-    largest, evaluated, tries = 0.0, 0, 0
-    while evaluated < m.jerk_samples and tries < 4 * m.jerk_samples:
-        tries += 1
-        position = rng.uniform(low, high)
-        if not region.contains(position, tol=0.0):
-            continue
-        velocity = rng.uniform(-config.speed_max, config.speed_max, 2)
-        tau = rng.uniform(-config.tau_max, config.tau_max, 2)
-        faces = rng.random(4) < 1.0 / 3.0
-        velocity = np.where(faces[:2], np.sign(velocity) * config.speed_max, velocity)
-        tau = np.where(faces[2:], np.sign(tau) * config.tau_max, tau)
-        state = (*position.tolist(), *velocity.tolist())
+    candidates = JerkCandidates(config)
+    while batch := candidates.draw():
+        candidates.evaluated(sample_joint_jerk(config, batch))
+    return candidates.bounds(ubar_inner_box)
+
+
+class JerkCandidates:
+    """The states and torques the joint jerk is sampled at, drawn in order until enough were evaluated.
+
+    The draws come from one generator (``monitor.seed``) in a fixed order, and a state is
+    drawn whatever became of the earlier ones, so batches of candidates can be evaluated
+    anywhere: :meth:`draw` hands out as many as samples are still missing (at most
+    4 × ``monitor.jerk_samples`` tries in all), :meth:`evaluated` takes their jerks back in
+    order, and :meth:`bounds` makes the result.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        The design configuration (``[monitor]``, the polygon, limits).
+
+    Raises
+    ------
+    DesignError
+        If the workspace centre is not a valid pose of the real robot.
+    """
+
+    def __init__(self, config: DesignConfig) -> None:
+        self.config = config
+        self.rng = np.random.default_rng(config.monitor.seed)
+        self.polygon = np.asarray(config.polygon, dtype=float)
+        self.region = polygon_polytope(self.polygon)
+        self.low, self.high = self.polygon.min(axis=0), self.polygon.max(axis=0)
+        centre = self.polygon.mean(axis=0)
+        try:  # the plant supplies the flow; its own state (at rest at the centre) is not used
+            RobotPlant(config.real, float(centre[0]), float(centre[1]), working_mode=config.working_mode_signs)
+        except KinematicsError as exc:
+            raise DesignError(f"monitor: the workspace centre is not a valid pose: {exc}") from None
+        self.largest, self.samples, self.tries = 0.0, 0, 0
+        self._values: list[float] = []  # the generator's numbers drawn so far, from the next one to take
+        self._next = 0
+        self._x: list[float] = []
+        self._y: list[float] = []
+        self._inside: list[bool] = []
+        self._sure: list[bool] = []
+
+    def draw(self) -> list[tuple[tuple[float, float, float, float], tuple[float, float]]]:
+        """The next candidates (state, torque), as many as evaluated samples are still missing (none: done).
+
+        A try draws a position, uniform in the polygon's bounding box, and keeps it if it is
+        in the polygon; then the velocity and the torque, uniform in their boxes, and for
+        each of their four components whether it is pushed to the box's face (probability
+        1/3). The generator's numbers are taken in that order, as ``uniform`` and
+        ``random`` calls per try would take them (``low + (high − low) · u``), a block at a time.
+        """
+        config = self.config
+        n, s, tau_max = config.monitor.jerk_samples, config.speed_max, config.tau_max
+        batch = []
+        while self.samples + len(batch) < n and self.tries < 4 * n:
+            self.tries += 1
+            position = self._position()
+            if position is None:
+                continue
+            u = self._uniforms(8)
+            velocity = [-s + (s - -s) * value for value in u[:2]]
+            tau = [-tau_max + (tau_max - -tau_max) * value for value in u[2:4]]
+            faces = [value < 1.0 / 3.0 for value in u[4:]]
+            velocity = [_face(v, s) if face else v for v, face in zip(velocity, faces[:2])]
+            tau = [_face(t, tau_max) if face else t for t, face in zip(tau, faces[2:])]
+            batch.append(((*position, *velocity), tuple(tau)))
+        return batch
+
+    def _position(self) -> tuple[float, float] | None:
+        """A try's position from the next two numbers, or None if it is outside the polygon.
+
+        The membership of the position every offset of the block would give is evaluated for
+        the whole block at once; a position within :data:`MEMBERSHIP_GUARD` of an edge is
+        tested on its own (``Polytope.contains``, as a try's own test would).
+        """
+        if self._next + 2 > len(self._values):
+            self._refill()
+        i = self._next
+        self._next += 2
+        x, y = self._x[i], self._y[i]
+        if self._sure[i]:
+            return (x, y) if self._inside[i] else None
+        return (x, y) if self.region.contains(np.array([x, y]), tol=0.0) else None
+
+    def _uniforms(self, count: int) -> list[float]:
+        """The generator's next ``count`` numbers in [0, 1)."""
+        if self._next + count > len(self._values):
+            self._refill()
+        self._next += count
+        return self._values[self._next - count:self._next]
+
+    def _refill(self) -> None:
+        """Append a block of the generator's numbers to those not yet taken; the positions they would give."""
+        block = np.concatenate([np.asarray(self._values[self._next:]), self.rng.random(4096)])
+        (x_low, y_low), (x_high, y_high) = self.low.tolist(), self.high.tolist()
+        x = x_low + (x_high - x_low) * block[:-1]  # the position of a try that starts at each offset
+        y = y_low + (y_high - y_low) * block[1:]
+        margin = np.min(self.region.h - np.column_stack([x, y]) @ self.region.H.T, axis=1)
+        self._values, self._next = block.tolist(), 0
+        self._x, self._y = x.tolist(), y.tolist()
+        self._inside = (margin > 0.0).tolist()
+        self._sure = (np.abs(margin) > MEMBERSHIP_GUARD).tolist()
+
+    def evaluated(self, jerks: list[float | None]) -> None:
+        """Take back the largest |jerk| of each candidate of the last :meth:`draw`, in order (None: not evaluable)."""
+        for jerk in jerks:
+            if jerk is not None:
+                self.largest = max(self.largest, jerk)
+                self.samples += 1
+
+    def bounds(self, ubar_inner_box: np.ndarray) -> MonitorBounds:
+        """The monitor's bounds from the samples (see :func:`monitor_bounds`)."""
+        m = self.config.monitor
+        if self.samples < m.jerk_samples // 2:
+            raise DesignError(f"monitor: only {self.samples} of {m.jerk_samples} joint-jerk samples could be "
+                              f"evaluated in the polygon; check the workspace")
+        box = float(np.min(ubar_inner_box))
+        if not box > 0.0:
+            raise DesignError(f"monitor: Ubar's inner box {ubar_inner_box} is empty; no deceleration to stop with")
+        return MonitorBounds(joint_jerk_bound=self.largest * m.jerk_margin, sampled_max=self.largest,
+                             samples=self.samples, stop_deceleration=m.stop_fraction * box, hold_kp=m.hold_kp,
+                             hold_after=m.hold_after)
+
+
+def _face(value: float, bound: float) -> float:
+    """``value`` pushed to the face of ``[-bound, bound]`` on its side (``sign(value) · bound``, 0 stays 0)."""
+    return bound if value > 0.0 else -bound if value < 0.0 else 0.0 * bound
+
+
+def sample_joint_jerk(config: DesignConfig,
+                      candidates: list[tuple[tuple[float, float, float, float], tuple[float, float]]]
+                      ) -> list[float | None]:
+    """The largest |joint jerk| (:func:`joint_jerk`) at each candidate (state, torque) of the real robot.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        Supplies the real robot and its working mode.
+    candidates : list of (state, torque)
+        From :meth:`JerkCandidates.draw`.
+
+    Returns
+    -------
+    list of float or None
+        None where a stencil point is out of reach or singular.
+    """
+    centre = np.asarray(config.polygon, dtype=float).mean(axis=0)
+    plant = RobotPlant(config.real, float(centre[0]), float(centre[1]), working_mode=config.working_mode_signs)
+    jerks = []
+    for state, tau in candidates:
         try:
-            jerk = joint_jerk(plant, state, tuple(tau.tolist()))
+            jerks.append(float(np.max(np.abs(joint_jerk(plant, state, tau)))))
         except (KinematicsError, ArithmeticError):  # a stencil point out of reach or singular
-            continue
-        largest = max(largest, float(np.max(np.abs(jerk))))
-        evaluated += 1
-    if evaluated < m.jerk_samples // 2:
-        raise DesignError(f"monitor: only {evaluated} of {m.jerk_samples} joint-jerk samples could be "
-                          f"evaluated in the polygon; check the workspace")
-    box = float(np.min(ubar_inner_box))
-    if not box > 0.0:
-        raise DesignError(f"monitor: Ubar's inner box {ubar_inner_box} is empty; no deceleration to stop with")
-    return MonitorBounds(joint_jerk_bound=largest * m.jerk_margin, sampled_max=largest, samples=evaluated,
-                         stop_deceleration=m.stop_fraction * box, hold_kp=m.hold_kp, hold_after=m.hold_after)
+            jerks.append(None)
+    return jerks

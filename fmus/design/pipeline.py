@@ -4,7 +4,10 @@
 gain K and the terminal weight P; the sets X (:mod:`.workspace`), V, U, W
 (:mod:`.robot_sets`); Φ_K (outer ε-approximation of the minimal RPI set of A + BK under W);
 X̄ = X ⊖ Φ_K, Ū = U ⊖ KΦ_K; and Ω, the invariant set for tracking over z = (x, θ) (the
-steps: :mod:`.stages`). Sign convention, used everywhere (docs/architecture.md, 'Conventions'):
+steps: :mod:`.stages`); then the disturbance-compensated variant's sets, the monitor's
+bounds and the designs for the loop delays. The independent parts run side by side on
+worker processes (:mod:`.design_steps`, :mod:`.parallel`), with the serial design's
+results bit for bit. Sign convention, used everywhere (docs/architecture.md, 'Conventions'):
 **u = K x** (so K = −K_dlqr); state x = [x, y, vx, vy], input u = [ax, ay], θ = [x_ref, y_ref]
 with x_s = M_x θ = [θ; 0], u_s = M_u θ = 0.
 
@@ -26,28 +29,16 @@ import numpy as np
 from ..runtime.control.design_data import MATRIX_NAMES, SCHEMA, SET_NAMES
 from .compensated import CompensatedDesign, compensated_document
 from .config import DesignConfig, design_config_sha256, load_design_config
-from .delay_sets import delayed_sets
-from .invariant_sets import (
-    RpiResult,
-)
-from .monitor_bounds import MonitorBounds, monitor_bounds
+from .design_steps import design_steps
+from .input_sets import InputSetResult
+from .invariant_sets import RpiResult
+from .monitor_bounds import MonitorBounds
+from .parallel import StepRunner, default_workers
 from .polytope import Polytope
-from .robot_sets import (
-    DisturbanceSetResult,
-    EstimationErrorResult,
-    InputSetResult,
-    disturbance_set,
-    double_integrator_matrices,
-    estimation_error_set,
-    input_set,
-)
-from .stages import (
-    check_discretisation,
-    lqr_gains,
-)
+from .robot_sets import DisturbanceSetResult, EstimationErrorResult
 from .tracking_set import TrackingSetResult
-from .tube import DelayDesign, tube_sets
-from .workspace import StateSetResult, state_set
+from .tube import DelayDesign
+from .workspace import StateSetResult
 from .zonotope import Zonotope
 
 CONVENTION = "u = K x; state [x, y, vx, vy]; Omega over [x, y, vx, vy, theta_x, theta_y]"
@@ -132,15 +123,22 @@ def _plain(value: Any) -> Any:
 
 
 def run_design(config: DesignConfig | None = None,
-               progress: Callable[[str], None] | None = None) -> Design:
+               progress: Callable[[str], None] | None = None, workers: int | None = None) -> Design:
     """Run the whole offline design.
+
+    Its steps (:mod:`.design_steps`) run on ``workers`` processes (:mod:`.parallel`); the
+    result is the same for any number of them.
 
     Parameters
     ----------
     config : DesignConfig, optional
         Default: :func:`~fmus.design.config.load_design_config` ().
     progress : callable, optional
-        Called with a one-line message before each long step.
+        Called with a one-line message at each stage and per tenth of the work, each
+        starting with the share of the design's estimated work done (``[ 40%]``).
+    workers : int, optional
+        Worker processes; default :func:`~fmus.design.parallel.default_workers` (the usable
+        cores, at most 4); 1 runs the design in this process.
 
     Returns
     -------
@@ -149,55 +147,27 @@ def run_design(config: DesignConfig | None = None,
     Raises
     ------
     DesignError
-        If any step is infeasible, with the set, the reason and the figures.
+        If any step is infeasible, with the set, the reason and the figures (the first in
+        the order of the steps above).
     """
     c = load_design_config() if config is None else config
-    say = progress or (lambda message: None)
-    timings: dict[str, float] = {}
-    clock = time.perf_counter()
-
-    def lap(name: str) -> None:
-        nonlocal clock
-        now = time.perf_counter()
-        timings[name] = now - clock
-        clock = now
-
-    A, B = double_integrator_matrices(c.Ts)
-    c2d_mismatch = check_discretisation(A, B, c.Ts)
-    K, P, rho = lqr_gains(A, B, c)
-    lap("gains")
-    say("checking the workspace polygon against both singularity types")
-    X_res = state_set(c)
-    lap("X")
-    say("sampling the estimation error V")
-    V_res = estimation_error_set(c)
-    lap("V")
-    say("intersecting the admissible input sets U")
-    U_res = input_set(c)
-    lap("U")
-    say("sampling the one-step disturbance W on the real plant")
-    W_res = disturbance_set(c, U_res.U)
-    lap("W")
-
-    M_x, M_u = np.vstack([np.eye(2), np.zeros((2, 2))]), np.zeros((2, 2))
-    centre = np.mean(np.asarray(c.polygon), axis=0)
-    tube = tube_sets(c, A, B, K, X_res.X, U_res, W_res.half_widths, M_x, M_u, centre, say, lap)
+    report = progress or (lambda message: None)
+    start = time.perf_counter()
+    runner = StepRunner(default_workers() if workers is None else workers,
+                        lambda share, message: report(f"[{100 * share:3.0f}%] {message}"), planned=0.0)
+    r = design_steps(c, runner)
+    stages = ["gains", "X", "V", "U", "W", "Phi", "Omega", "compensated", "monitor"]  # the serial design's order
+    timings = {name: runner.seconds[name] for name in sorted(runner.seconds, key=lambda name: (
+        stages.index(name) if name in stages else len(stages), name))}
+    timings["wall"] = time.perf_counter() - start
+    A, B, M_x, M_u, centre = (r[k] for k in ("A", "B", "M_x", "M_u", "centre"))
+    K, P, rho = r["gains"]
+    c2d_mismatch = r["c2d_mismatch"]
+    X_res, V_res, U_res, W_res, tube = (r[k] for k in ("X", "V", "U", "W", "tube"))
     rpi, Phi, KPhi, Xbar, Ubar, rpi_margins, omega, compensated = (
         tube[k] for k in ("rpi", "Phi", "KPhi", "Xbar", "Ubar", "rpi_margins", "omega", "compensated"))
-
     phi_hull = rpi.zonotope.interval_hull_half_widths()
-    ubar_box = Ubar.largest_inner_box_half_widths(np.ones(2), center=np.zeros(2))
-    say("sampling the joint jerk bound of the sensor-fault monitor")
-    monitor = monitor_bounds(c, ubar_box)
-    lap("monitor")
-    delays = []
-    for delay in c.delay.loop_delays:
-        say(f"sampling W and V for the loop delay {delay * 1000:g} ms and computing its sets")
-        delayed = delayed_sets(c, U_res.U, V_res.half_widths, delay)
-        sets = tube_sets(c, A, B, K, X_res.X, U_res, delayed.disturbance.half_widths, M_x, M_u, centre,
-                          lambda message: None, lambda name: None)
-        delays.append(DelayDesign(delay, delayed, sets))
-        lap(f"delay {delay * 1000:g} ms")
+    ubar_box, monitor, delays = r["Ubar box"], r["monitor"], r["delays"]
     info = _plain({
         "c2d_mismatch": c2d_mismatch,
         "spectral_radius_A_BK": rho,
@@ -305,6 +275,7 @@ def format_summary(design: Design) -> str:
     """A readable multi-line summary of a :func:`run_design` result, without a final newline."""
     c, info = design.config, design.info
     margins = info["singularity_margins"]
+    work = {name: seconds for name, seconds in info["timings_s"].items() if name != "wall"}
     lines = [
         f"RMPC-T design: Ts = {c.Ts:g} s, horizon {c.horizon}, tau_max = {c.tau_max:g} N.m, "
         f"speed_max = {c.speed_max:g} m/s, lambda = {c.lam:g}, epsilon = {c.epsilon:g}",
@@ -341,7 +312,7 @@ def format_summary(design: Design) -> str:
         f"{design.monitor.sampled_max:.4g} x {c.monitor.jerk_margin:g}, {design.monitor.samples} samples; "
         f"allowance {c.Ts ** 3 * design.monitor.joint_jerk_bound / 12:.3g} rad per step); stop deceleration "
         f"{design.monitor.stop_deceleration:.4g} m/s^2",
-        "  timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in info["timings_s"].items())
-        + f" (total {sum(info['timings_s'].values()):.1f} s)",
+        "  timings (processor time): " + ", ".join(f"{k} {v:.2f} s" for k, v in work.items())
+        + f" (total {sum(work.values()):.1f} s); wall clock {info['timings_s'].get('wall', 0.0):.1f} s",
     ]
     return "\n".join(lines)

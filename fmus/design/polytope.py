@@ -5,6 +5,7 @@ Zonotopes are in :mod:`.zonotope`; every LP goes through :func:`.lp.maximize_lin
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -12,7 +13,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
 from .frozen_arrays import store_read_only
-from .lp import maximize_linear
+from .lp import WarmMaximizer, maximize_linear
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,7 +209,7 @@ class Polytope:
         return Polytope(self.H, self.h - shrink)
 
     def without_redundant_rows(self, tol: float = 1e-9) -> Polytope:
-        """Equivalent polytope with redundant rows removed (one LP per row).
+        """Equivalent polytope with redundant rows removed (one LP per row, warm-started: :class:`~.lp.WarmMaximizer`).
 
         Rows are first scaled to unit norm; satisfied all-zero rows are dropped. Row i is
         redundant if ``max H_i z`` over the rows still kept (without i) is ``<= h_i + tol``.
@@ -236,13 +237,17 @@ class Polytope:
         H = self.H[nonzero] / norms[nonzero, None]
         h = self.h[nonzero] / norms[nonzero]
         keep = np.ones(H.shape[0], dtype=bool)
+        rows = WarmMaximizer(H, h)  # the LPs below, warm-started, each decided as maximize_linear's
+
+        def fresh(i: int) -> tuple:
+            # The row itself, relaxed by 1, keeps the LP bounded if the others do not.
+            return maximize_linear(H[i], np.vstack([H[keep], H[i]]), np.append(h[keep], h[i] + 1.0))
+
         for i in range(H.shape[0]):
             keep[i] = False
-            # The row itself, relaxed by 1, keeps the LP bounded if the others do not.
-            H_others = np.vstack([H[keep], H[i]])
-            h_others = np.append(h[keep], h[i] + 1.0)
-            status, value, _ = maximize_linear(H[i], H_others, h_others)
-            keep[i] = not (status == "optimal" and value <= h[i] + tol)
+            rows.set_bound(i, h[i] + 1.0)
+            keep[i] = rows.exceeds(H[i], h[i] + tol, exact=functools.partial(fresh, i))
+            rows.set_bound(i, h[i] if keep[i] else np.inf)
         return Polytope(H[keep], h[keep])
 
     def cartesian_product(self, other: Polytope) -> Polytope:

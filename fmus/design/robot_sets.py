@@ -5,7 +5,8 @@ x = [x, y, vx, vy] and the input order u = [ax, ay] (X, the workspace polygon ×
 speed box, is :func:`fmus.design.workspace.state_set`):
 
 - :func:`estimation_error_set`: V, the box bound of v = x − x̂ (real IK, identified FK);
-- :func:`input_set`: U = ∩ {u : |D̂(x̂) u + Ĥ(x̂)| ≤ τ_max} over sampled admissible x̂;
+- :func:`input_set`: U = ∩ {u : |D̂(x̂) u + Ĥ(x̂)| ≤ τ_max} over sampled admissible x̂
+  (:mod:`.input_sets`);
 - :func:`disturbance_set`: W, the box bound of the one-step residual of the estimated
   state, x̂⁺ − A x̂ − B u, with the real plant integrated over Ts.
 
@@ -18,8 +19,6 @@ See docs/architecture.md, section 'The offline design pipeline'.
 
 from __future__ import annotations
 
-import functools
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,7 +27,6 @@ from ..runtime.estimator import TcpStateEstimator
 from ..runtime.plant import RobotPlant
 from ..runtime.robot import (
     KinematicsError,
-    RobotParameters,
     dynamics_matrices,
     forward_kinematics,
     inverse_kinematics,
@@ -36,18 +34,13 @@ from ..runtime.robot import (
     tcp_velocity,
 )
 from .config import DesignConfig, DesignError
-from .lp import maximize_linear
-from .planar import (
-    clip_polygon,
-    polygon_polytope,
-    prune_2d,
-    pull_inside,
-    quadratic_extremes,
-    sample_positions,
-    speed_grid,
-    vertex_samples,
-)
+from .input_sets import InputSetResult, input_set
+from .planar import clip_polygon, polygon_polytope, pull_inside, sample_positions, speed_grid, vertex_samples
 from .polytope import Polytope
+
+__all__ = ["SAMPLE_FAILURES", "DisturbanceSetResult", "EstimationErrorResult", "InputSetResult", "ResidualSamples",
+           "applied_torque", "disturbance_result", "disturbance_samples", "disturbance_set",
+           "double_integrator_matrices", "estimation_error_set", "input_set", "sample_disturbances", "true_state"]
 
 
 def double_integrator_matrices(Ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -66,12 +59,6 @@ def double_integrator_matrices(Ts: float) -> tuple[np.ndarray, np.ndarray]:
     """
     I, Z = np.eye(2), np.zeros((2, 2))
     return np.block([[I, Ts * I], [Z, I]]), np.vstack([0.5 * Ts**2 * I, Ts * I])
-
-
-def _velocity_terms(p: RobotParameters, x: float, y: float, q1: float, q2: float,
-                    vx: float, vy: float) -> np.ndarray:
-    """``H(c, c')`` of ``tau = D c'' + H`` (velocity and gravity terms) of ``p`` at a known joint pose."""
-    return np.array(dynamics_matrices(p, x, y, vx, vy, q1, q2)[4:])
 
 
 def _box(half_widths: np.ndarray) -> Polytope:
@@ -118,7 +105,7 @@ def estimation_error_set(config: DesignConfig) -> EstimationErrorResult:
     estimator = TcpStateEstimator(config.identified, assembly_mode=config.assembly_mode_sign)
     velocities = speed_grid(config.speed_max, config.sampling.estimation_velocity_grid)
     errors = []
-    for x, y in sample_positions(config.polygon, config.sampling.estimation_grid):
+    for x, y in sample_positions(config.polygon, config.sampling.estimation_grid).tolist():  # plain floats
         q1, q2 = inverse_kinematics(config.real, x, y, config.working_mode_signs)
         for vx, vy in velocities:
             dq1, dq2 = joint_rates(config.real, x, y, vx, vy, q1, q2)
@@ -130,97 +117,6 @@ def estimation_error_set(config: DesignConfig) -> EstimationErrorResult:
     errors = np.array(errors)
     half = np.max(np.abs(errors), axis=0)
     return EstimationErrorResult(_box(half), half, errors.min(axis=0), errors.max(axis=0), len(errors))
-
-
-@dataclass(frozen=True, eq=False)
-class InputSetResult:
-    """U and what limits it.
-
-    Attributes
-    ----------
-    U : Polytope
-        Pruned H-representation over u = [ax, ay].
-    inner_box_half_widths : np.ndarray
-        Largest box about u = 0 inside U [m/s²].
-    tau_for_nonempty : float
-        Smallest τ_max for which the sampled U is non-empty [N·m].
-    velocity_torque : float
-        Largest |Ĥ_i| over the samples (the torque coasting needs) [N·m] ...
-    velocity_torque_state : tuple
-        ... and the state (x, y, vx, vy) where it occurs.
-    rows_before_pruning, n_positions : int
-    quadratic_fit_residual : float
-        Largest misfit of Ĥ to a quadratic in v on the velocity grid [N·m] (≈ 1e-13).
-    """
-
-    U: Polytope
-    inner_box_half_widths: np.ndarray
-    tau_for_nonempty: float
-    velocity_torque: float
-    velocity_torque_state: tuple
-    rows_before_pruning: int
-    n_positions: int
-    quadratic_fit_residual: float
-
-
-def input_set(config: DesignConfig) -> InputSetResult:
-    """U = ∩ over sampled x̂ ∈ X of {u : |D̂(x̂) u + Ĥ(x̂)| ≤ τ_max} (identified model).
-
-    D̂ depends on the position only and Ĥ is a quadratic form in the velocity (plus gravity),
-    so per position the bound over the speed box is the larger of the n × n grid
-    (``sampling.input_velocity_grid``, corners included) and the closed-form extremum of the
-    fitted quadratic; 4 rows per sampled position (``sampling.input_grid`` plus the vertices).
-
-    Raises
-    ------
-    DesignError
-        If U is empty, or does not contain u = 0 (then coasting at speed is impossible).
-    """
-    p, mode, s, tau = config.identified, config.working_mode_signs, config.speed_max, config.tau_max
-    velocities = speed_grid(s, config.sampling.input_velocity_grid)
-    rows, offsets, residual = [], [], 0.0
-    worst = (0.0, (0.0, 0.0, 0.0, 0.0))
-    positions = sample_positions(config.polygon, config.sampling.input_grid)
-    for x, y in positions:
-        try:
-            q1, q2 = inverse_kinematics(p, x, y, mode)
-        except KinematicsError as exc:
-            raise DesignError(f"identified model: {exc}") from None
-
-        h_at = functools.partial(_velocity_terms, p, x, y, q1, q2)  # Ĥ at this position, by (vx, vy)
-        d11, d12, d21, d22, h01, h02 = dynamics_matrices(p, x, y, 0.0, 0.0, q1, q2)
-        h0 = np.array([h01, h02])
-        a = (h_at(s, 0.0) - h0) / s**2
-        c = (h_at(0.0, s) - h0) / s**2
-        b = (h_at(s, s) - h0) / s**2 - a - c
-        grid = np.array([h_at(vx, vy) for vx, vy in velocities])
-        V = np.array(velocities)
-        fit = h0 + np.outer(V[:, 0] ** 2, a) + np.outer(V[:, 0] * V[:, 1], b) + np.outer(V[:, 1] ** 2, c)
-        residual = max(residual, float(np.max(np.abs(fit - grid))))
-        for i, D_row in enumerate(([d11, d12], [d21, d22])):
-            low, high = quadratic_extremes(h0[i], a[i], b[i], c[i], s)
-            low, high = min(low, grid[:, i].min()), max(high, grid[:, i].max())
-            rows += [D_row, [-D_row[0], -D_row[1]]]
-            offsets += [tau - high, tau + low]
-            k = int(np.argmax(np.abs(grid[:, i])))
-            if max(abs(low), abs(high)) > worst[0]:
-                worst = (max(abs(low), abs(high)), (float(x), float(y)) + velocities[k])
-    H, h = np.array(rows), np.array(offsets)
-    # The smallest tau_max with a non-empty U: min t s.t. H u <= (h - tau) + t, over (u, t).
-    status, value, _ = maximize_linear(np.array([0.0, 0.0, -1.0]),
-                                       np.hstack([H, -np.ones((len(h), 1))]), h - tau)
-    tau_needed = -value if status == "optimal" else math.inf
-    where = ", ".join(f"{v:.3g}" for v in worst[1])
-    advice = f"at (x, y, vx, vy) = ({where}); raise tau_max above {{:.1f}} N.m or lower speed_max"
-    if tau <= tau_needed * (1.0 + 1e-9):
-        raise DesignError(f"U is empty for tau_max = {tau:g} N.m: the velocity terms alone need "
-                          f"{worst[0]:.1f} N.m " + advice.format(max(tau_needed, worst[0])))
-    if tau < worst[0]:
-        raise DesignError(f"U does not contain u = 0 for tau_max = {tau:g} N.m (the robot cannot coast): "
-                          f"the velocity terms alone need {worst[0]:.1f} N.m " + advice.format(worst[0]))
-    U = prune_2d(H, h)
-    box = U.largest_inner_box_half_widths(np.ones(2), center=np.zeros(2))
-    return InputSetResult(U, box, tau_needed, worst[0], worst[1], len(h), len(positions), residual)
 
 
 @dataclass(frozen=True, eq=False)
@@ -261,17 +157,8 @@ def disturbance_set(config: DesignConfig, U: Polytope) -> DisturbanceSetResult:
 
     The closed loop only meets pairs (x̂, u) with x̂ ∈ X, u ∈ U and A x̂ + B u ∈ X (the
     nominal successor is in X̄ and A_K Φ_K ⊕ W ⊆ Φ_K, so A x̂ + B u ∈ X ⊖ W), and those are
-    sampled: estimated states x̂ with positions on ``sampling.disturbance_grid`` and
-    velocities on an n × n speed grid (n = ``sampling.disturbance_velocity_grid``); inputs
-    u ∈ {0} ∪ vertices of U ∩ {u : |v̂ + Ts u| ≤ speed_max} (U's vertices thinned to the
-    maximisers of ``sampling.disturbance_input_directions`` directions; 0 keeps them all); a
-    position whose successor would leave the polygon is moved towards the polygon's centre
-    (the vertex mean) until the successor is on its boundary. For each sample: q = IK_identified(x̂) and the joint rates
-    by the identified Jacobian (what the encoders must read for the estimator to say x̂); the
-    true state x from the REAL forward kinematics; τ = D̂(x̂) u + Ĥ(x̂) (identified model at x̂,
-    as the controllers apply it); the REAL plant integrates one Ts with τ held;
-    x̂⁺ = estimate(q(x⁺)); w = x̂⁺ − A x̂ − B u. This is the paper's w′ + (I − A) v as the
-    controller sees it. Samples whose x⁺ leaves the reachable workspace are skipped, counted.
+    sampled (:func:`disturbance_samples`, each residual by :func:`sample_disturbances`).
+    Samples whose x⁺ leaves the reachable workspace are skipped, counted.
 
     Parameters
     ----------
@@ -285,43 +172,150 @@ def disturbance_set(config: DesignConfig, U: Polytope) -> DisturbanceSetResult:
     DesignError
         If no sample stayed in the reachable workspace.
     """
-    Ts, real, ident, mode = config.Ts, config.real, config.identified, config.working_mode_signs
-    assembly = config.assembly_mode_sign
+    placed, n_unplaced, n_inputs = disturbance_samples(config, U)
+    return disturbance_result(config, sample_disturbances(config, placed), n_unplaced, n_inputs)
+
+
+@dataclass(frozen=True, eq=False)
+class ResidualSamples:
+    """The residuals sampled at some pairs (x̂, u), in sampling order (:func:`disturbance_result` bounds them).
+
+    Attributes
+    ----------
+    residuals, true_residuals : np.ndarray
+        Shape (n, 4): the residual of the controller's state and of the true state per kept sample.
+    states, inputs : np.ndarray
+        Shapes (n, 4) and (n, 2): each kept sample's state and input.
+    errors : np.ndarray
+        Shape (k, 4): the predicted state's errors of a loop with delay (k = 0 without).
+    n_skipped : int
+        Samples skipped (a state out of reach).
+    max_torque : float
+        Largest |τ_i| applied [N.m].
+    """
+
+    residuals: np.ndarray
+    true_residuals: np.ndarray
+    states: np.ndarray
+    inputs: np.ndarray
+    errors: np.ndarray
+    n_skipped: int
+    max_torque: float
+
+    @classmethod
+    def collect(cls, residuals: list, true_residuals: list, samples: list, n_skipped: int, max_torque: float,
+                errors: list = ()) -> ResidualSamples:
+        """From per-sample lists (``samples``: (state, input) pairs)."""
+        def rows(values: list, width: int) -> np.ndarray:
+            return np.array(values, dtype=float).reshape(-1, width)
+
+        return cls(rows(residuals, 4), rows(true_residuals, 4), rows([s for s, _ in samples], 4),
+                   rows([u for _, u in samples], 2), rows(list(errors), 4), n_skipped, max_torque)
+
+    @classmethod
+    def joined(cls, parts: list[ResidualSamples]) -> ResidualSamples:
+        """The samples of ``parts`` one after the other (the order of the sampling)."""
+        def stack(name: str) -> np.ndarray:
+            return np.concatenate([getattr(part, name) for part in parts])
+
+        return cls(stack("residuals"), stack("true_residuals"), stack("states"), stack("inputs"), stack("errors"),
+                   sum(part.n_skipped for part in parts), max([0.0, *(part.max_torque for part in parts)]))
+
+
+def true_state(config: DesignConfig, x: float, y: float, vx: float, vy: float) -> tuple[tuple, tuple]:
+    """The joints the encoders read for the estimate (x, y, vx, vy) and the true TCP state they mean.
+
+    q = IK_identified(x, y) and the joint rates by the identified Jacobian (what the
+    encoders must read for the estimator to say x̂); the true state from the REAL forward
+    kinematics and Jacobian.
+
+    Returns
+    -------
+    ((q1, q2), (x, y, vx, vy))
+        As floats.
+
+    Raises
+    ------
+    KinematicsError
+        If (x, y) is out of reach.
+    """
+    ident, real = config.identified, config.real
+    q1, q2 = inverse_kinematics(ident, x, y, config.working_mode_signs)
+    dq1, dq2 = joint_rates(ident, x, y, vx, vy, q1, q2)
+    xt, yt = forward_kinematics(real, q1, q2, config.assembly_mode_sign)
+    return (q1, q2), (xt, yt, *tcp_velocity(real, xt, yt, q1, q2, dq1, dq2))
+
+
+#: What a sample that leaves the reachable workspace raises: the kinematics' error, or, for
+#: a non-finite state, the plant's FloatingPointError (ZeroDivisionError where plain floats divide by 0).
+SAMPLE_FAILURES = (KinematicsError, FloatingPointError, ZeroDivisionError)
+
+
+def sample_disturbances(config: DesignConfig, pairs: list[tuple[np.ndarray, np.ndarray]]) -> ResidualSamples:
+    """The one-step residuals w = x̂⁺ − A x̂ − B u at the pairs (x̂, u) (:func:`disturbance_samples`).
+
+    For each pair: the joints and the true state x (:func:`true_state`); τ = D̂(x̂) u + Ĥ(x̂)
+    (identified model at x̂, as the controllers apply it); the REAL plant integrates one Ts
+    with τ held; x̂⁺ = estimate(q(x⁺)). This is the paper's w′ + (I − A) v as the controller
+    sees it. Everything per sample is computed with plain floats (the robot functions are
+    written for them); pairs of one state share its kinematics.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        The models, Ts and the plant's sub-steps.
+    pairs : list of (np.ndarray, np.ndarray)
+        The (x̂, u) pairs, shapes (4,) and (2,).
+
+    Returns
+    -------
+    ResidualSamples
+    """
+    Ts, ident = config.Ts, config.identified
     A, B = double_integrator_matrices(Ts)
-    estimator = TcpStateEstimator(ident, assembly_mode=assembly)
+    estimator = TcpStateEstimator(ident, assembly_mode=config.assembly_mode_sign)
     centre = np.mean(np.asarray(config.polygon), axis=0)
-    plant = RobotPlant(real, float(centre[0]), float(centre[1]), substeps=config.sampling.plant_substeps,
-                       working_mode=mode)
-    placed, n_skipped, n_inputs = disturbance_samples(config, U)
-    residuals, true_residuals, samples, max_torque = [], [], [], 0.0
-    for x_hat, u in placed:
-        x, y, vx, vy = x_hat
+    plant = RobotPlant(config.real, float(centre[0]), float(centre[1]), substeps=config.sampling.plant_substeps,
+                       working_mode=config.working_mode_signs)
+    residuals, true_residuals, samples, max_torque, n_skipped = [], [], [], 0.0, 0
+    state, start = None, None
+    for x_hat, u in pairs:
+        previous, state = state, tuple(float(v) for v in x_hat)
+        if state != previous:  # what the inputs of one state share: its kinematics, D̂, Ĥ, A x̂ and A x
+            try:
+                joints, x_true = true_state(config, *state)
+                start = dynamics_matrices(ident, *state, *joints), x_true, A @ x_hat, A @ np.array(x_true)
+            except SAMPLE_FAILURES:
+                start = None
+        if start is None:
+            n_skipped += 1
+            continue
+        dynamics, x_true, A_x_hat, A_x_true = start
         try:
-            q1, q2 = inverse_kinematics(ident, x, y, mode)
-            dq1, dq2 = joint_rates(ident, x, y, vx, vy, q1, q2)
-            xt, yt = forward_kinematics(real, q1, q2, assembly)
-            x_true = np.array([xt, yt, *tcp_velocity(real, xt, yt, q1, q2, dq1, dq2)])
-            tau1, tau2 = identified_torque(ident, x_hat, (q1, q2), u)
-            plant.state = tuple(float(v) for v in x_true)
+            tau1, tau2 = applied_torque(dynamics, u)
+            plant.state = x_true
             x_next = np.array(plant.step(tau1, tau2, Ts))
             xh_next = np.array(estimator.estimate(*plant.joint_measurements()))
-        except (KinematicsError, FloatingPointError):
+        except SAMPLE_FAILURES:
             n_skipped += 1
             continue
         max_torque = max(max_torque, abs(tau1), abs(tau2))
-        residuals.append(xh_next - A @ x_hat - B @ u)
-        true_residuals.append(x_next - A @ x_true - B @ u)
+        Bu = B @ u
+        residuals.append(xh_next - A_x_hat - Bu)
+        true_residuals.append(x_next - A_x_true - Bu)
         samples.append((x_hat, u))
-    if not residuals:
-        raise DesignError("no W sample stayed in the reachable workspace over one step")
-    return disturbance_result(config, residuals, true_residuals, samples, n_skipped, n_inputs, max_torque)
+    return ResidualSamples.collect(residuals, true_residuals, samples, n_skipped, max_torque)
 
 
-def identified_torque(params: RobotParameters, state, joints: tuple[float, float], u) -> tuple[float, float]:
-    """τ = D̂(x) u + Ĥ(x) of the model ``params`` at ``state`` (joint angles ``joints``), as the controllers apply it."""
-    x, y, vx, vy = state
-    d11, d12, d21, d22, h1, h2 = dynamics_matrices(params, x, y, vx, vy, *joints)
-    return d11 * u[0] + d12 * u[1] + h1, d21 * u[0] + d22 * u[1] + h2
+def applied_torque(dynamics: tuple[float, ...], u) -> tuple[float, float]:
+    """τ = D u + H from ``dynamics = (d11, d12, d21, d22, h1, h2)`` (:func:`~fmus.runtime.robot.dynamics_matrices`).
+
+    With the identified model's D̂(x̂), Ĥ(x̂) this is the torque the controllers apply for u.
+    Returns plain floats whatever ``u`` is (numpy scalars would slow every later step of the plant).
+    """
+    d11, d12, d21, d22, h1, h2 = dynamics
+    u0, u1 = float(u[0]), float(u[1])
+    return d11 * u0 + d12 * u1 + h1, d21 * u0 + d22 * u1 + h2
 
 
 def disturbance_samples(config: DesignConfig, U: Polytope) -> tuple[list[tuple[np.ndarray, np.ndarray]], int, int]:
@@ -361,37 +355,42 @@ def disturbance_samples(config: DesignConfig, U: Polytope) -> tuple[list[tuple[n
     return placed, n_skipped, len(vertices)
 
 
-def disturbance_result(config: DesignConfig, residuals: list, true_residuals: list, samples: list, n_skipped: int,
-                       n_inputs: int, max_torque: float, state_key: str = "x_hat") -> DisturbanceSetResult:
+def disturbance_result(config: DesignConfig, sampled: ResidualSamples, n_unplaced: int, n_inputs: int,
+                       state_key: str = "x_hat") -> DisturbanceSetResult:
     """The box W (× ``w_margin``) of sampled residuals, with where each component's maximum occurs.
 
     Parameters
     ----------
     config : DesignConfig
         Supplies ``w_margin``.
-    residuals, true_residuals : list of np.ndarray
-        The residuals of the controller's state and of the true state, one per sample.
-    samples : list of (np.ndarray, np.ndarray)
-        The (state, input) of each sample.
-    n_skipped, n_inputs : int
-        Samples skipped; U's vertices used as inputs.
-    max_torque : float
-        The largest |τ_i| applied [N.m].
+    sampled : ResidualSamples
+        The residuals, states and inputs of every kept sample.
+    n_unplaced, n_inputs : int
+        Samples that could not be placed (skipped besides ``sampled.n_skipped``); U's vertices used as inputs.
     state_key : str
         The name of the sample's state in ``worst_samples``.
 
     Returns
     -------
     DisturbanceSetResult
+
+    Raises
+    ------
+    DesignError
+        If no sample was kept.
     """
-    w, w_true = np.array(residuals), np.array(true_residuals)
+    w, w_true = sampled.residuals, sampled.true_residuals
+    if not len(w):
+        raise DesignError("no W sample stayed in the reachable workspace over one step"
+                          if state_key == "x_hat" else
+                          "no W sample for the loop delay stayed in the reachable workspace")
     raw = np.max(np.abs(w), axis=0)
     worst = []
     for i, name in enumerate(("x", "y", "vx", "vy")):
         k = int(np.argmax(np.abs(w[:, i])))
-        worst.append({"component": name, "w": float(w[k, i]), state_key: np.asarray(samples[k][0]).tolist(),
-                      "u": np.asarray(samples[k][1]).tolist()})
+        worst.append({"component": name, "w": float(w[k, i]), state_key: sampled.states[k].tolist(),
+                      "u": sampled.inputs[k].tolist()})
     half = config.w_margin * raw
     return DisturbanceSetResult(_box(half), half, raw, np.max(np.abs(w_true), axis=0),
-                                np.max(np.abs(w - w_true), axis=0), worst, len(w), n_skipped,
-                                n_inputs, max_torque)
+                                np.max(np.abs(w - w_true), axis=0), worst, len(w),
+                                n_unplaced + sampled.n_skipped, n_inputs, sampled.max_torque)

@@ -1,12 +1,13 @@
 """The design steps around the sets: discretisation check, gains, Φ_K check, X̄, Ū and Ω.
 
 Each is one step of :func:`fmus.design.pipeline.run_design` and raises
-:class:`~fmus.design.config.DesignError` with the set, the reason and the figures.
+:class:`~fmus.design.config.DesignError` with the set, the reason and the figures. The
+steps that need python-control import it when they run: the import takes seconds, and the
+design's worker processes (:mod:`.parallel`) never need it.
 """
 
 from __future__ import annotations
 
-import control
 import numpy as np
 
 from .config import DesignConfig, DesignError
@@ -40,6 +41,8 @@ def check_discretisation(A: np.ndarray, B: np.ndarray, Ts: float) -> float:
     DesignError
         If it exceeds 1e-12.
     """
+    import control
+
     I, Z = np.eye(2), np.zeros((2, 2))
     continuous = control.ss(np.block([[Z, I], [Z, Z]]), np.vstack([Z, I]), np.eye(4), np.zeros((4, 2)))
     discrete = control.c2d(continuous, Ts, method="zoh")
@@ -73,6 +76,8 @@ def lqr_gains(A: np.ndarray, B: np.ndarray, c: DesignConfig) -> tuple[np.ndarray
     DesignError
         If A + BK is not Schur stable or K couples the axes.
     """
+    import control
+
     K, rho = decoupled_lqr_gain(A, B, c.Q_K, c.R_K)
     P, _, _ = control.dare(A, B, np.diag(c.Q), np.diag(c.R))
     return K, np.asarray(P, dtype=float), rho
@@ -107,6 +112,8 @@ def decoupled_lqr_gain(A: np.ndarray, B: np.ndarray, Q: tuple[float, ...],
         If A + BK is not Schur stable or K couples the axes (Φ's exact H-representation
         needs a K that acts per axis).
     """
+    import control
+
     K_lqr, _, _ = control.dlqr(A, B, np.diag(Q), np.diag(R))
     K = -np.asarray(K_lqr, dtype=float)
     rho = spectral_radius(A + B @ K)

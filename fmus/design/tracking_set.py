@@ -1,7 +1,8 @@
 """The maximal admissible invariant set for tracking Ω of the offline design.
 
 :func:`invariant_set_for_tracking`: the set of Limon, Alvarado, Alamo, Camacho, Automatica
-2008, by the Gilbert–Tan iteration (IEEE TAC 1991) with one LP per row;
+2008, by the Gilbert–Tan iteration (IEEE TAC 1991) with one LP per row (warm-started, each
+decided as a fresh solve would decide it: :class:`~fmus.design.lp.WarmMaximizer`);
 :func:`is_invariant_for_tracking` checks a candidate.
 """
 
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .invariant_sets import invariance_margins, square_matrix
-from .lp import maximize_linear
+from .lp import WarmMaximizer
 from .polytope import Polytope
 
 
@@ -146,6 +147,7 @@ def invariant_set_for_tracking(
         raise ValueError("the constraints on (x, θ) are infeasible: Ω would be empty")
 
     power = A_aug.copy()  # A_aug^{t+1}
+    O_t = WarmMaximizer(H_set, h_set)  # the redundancy LPs over O_t, warm-started, decided as maximize_linear's
     for t in range(max_iterations + 1):
         new_H = G @ power
         scale = np.linalg.norm(new_H, axis=1)
@@ -155,8 +157,7 @@ def invariant_set_for_tracking(
         for i, (row, offset, norm) in enumerate(zip(new_H, g, scale)):
             if norm == 0.0:
                 continue
-            status, value, _ = maximize_linear(row / norm, H_set, h_set)
-            keep[i] = not (status == "optimal" and value <= offset / norm + tol)
+            keep[i] = O_t.exceeds(row / norm, offset / norm + tol)
         if not np.any(keep):  # converged
             omega = Polytope(H_set, h_set)
             return TrackingSetResult(omega.without_redundant_rows(tol), t, omega.n_rows)
@@ -166,6 +167,7 @@ def invariant_set_for_tracking(
         h_set = np.concatenate([h_set, g[keep] / scale[keep]])
         if Polytope(H_set, h_set).is_empty():
             raise ValueError(f"O_{t + 1} is empty: no admissible invariant set for tracking")
+        O_t.add_rows(new_H[keep] / scale[keep, None], g[keep] / scale[keep])
         power = A_aug @ power
     raise ValueError(f"Gilbert–Tan iteration has not converged in {max_iterations} iterations")
 

@@ -7,7 +7,6 @@ for the one-step disturbance without delay, and once more for each configured lo
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -68,8 +67,11 @@ class DelayDesign:
 
 def tube_sets(c: DesignConfig, A: np.ndarray, B: np.ndarray, K: np.ndarray, X: Polytope,
                U_res: InputSetResult, W_half_widths: np.ndarray, M_x: np.ndarray, M_u: np.ndarray,
-               centre: np.ndarray, say: Callable[[str], None], lap: Callable[[str], None]) -> dict[str, Any]:
+               centre: np.ndarray, compensated_gains: tuple | None = None) -> dict[str, Any]:
     """Φ_K, X̄, Ū, Ω and the compensated variant's sets for the disturbance box ``W_half_widths``.
+
+    :func:`paper_tube`, then :func:`~fmus.design.compensated.compensated_design` (the two
+    do not depend on each other; :func:`fmus.design.pipeline.run_design` runs them apart).
 
     Parameters
     ----------
@@ -87,8 +89,8 @@ def tube_sets(c: DesignConfig, A: np.ndarray, B: np.ndarray, K: np.ndarray, X: P
         Steady-state parametrisation.
     centre : np.ndarray
         Centre of Ω's λ-contraction.
-    say, lap : callable
-        Progress messages and timings (by step name).
+    compensated_gains : tuple, optional
+        The compensated variant's K, K_Ω, P (default: computed here).
 
     Returns
     -------
@@ -100,8 +102,51 @@ def tube_sets(c: DesignConfig, A: np.ndarray, B: np.ndarray, K: np.ndarray, X: P
     DesignError
         If a set is empty or the RPI computation fails.
     """
+    tube = paper_tube(c, A, B, K, X, U_res, W_half_widths, M_x, M_u, centre)
+    tube["compensated"] = compensated_design(A, B, c.compensated, X, U_res.U, W_half_widths,
+                                             U_res.inner_box_half_widths, M_x, M_u, c.lam, c.epsilon, centre,
+                                             compensated_gains)
+    return tube
+
+
+def paper_tube(c: DesignConfig, A: np.ndarray, B: np.ndarray, K: np.ndarray, X: Polytope,
+               U_res: InputSetResult, W_half_widths: np.ndarray, M_x: np.ndarray, M_u: np.ndarray,
+               centre: np.ndarray) -> dict[str, Any]:
+    """Φ_K, X̄, Ū (:func:`phi_sets`) and Ω of the paper's RMPC-T for the disturbance box ``W_half_widths``.
+
+    The parameters are those of :func:`tube_sets`.
+
+    Returns
+    -------
+    dict
+        ``rpi, Phi, KPhi, Xbar, Ubar, rpi_margins, omega``.
+
+    Raises
+    ------
+    DesignError
+        If a set is empty or the RPI computation fails.
+    """
+    sets = phi_sets(c, A, B, K, X, U_res, W_half_widths)
+    return {**sets, "omega": tracking_set(A, B, K, M_x, M_u, sets["Xbar"], sets["Ubar"], c.lam, centre)}
+
+
+def phi_sets(c: DesignConfig, A: np.ndarray, B: np.ndarray, K: np.ndarray, X: Polytope,
+             U_res: InputSetResult, W_half_widths: np.ndarray) -> dict[str, Any]:
+    """Φ_K, K Φ_K, X̄ = X ⊖ Φ_K, Ū = U ⊖ K Φ_K and Φ_K's RPI check, for the disturbance box ``W_half_widths``.
+
+    The parameters are those of :func:`tube_sets`.
+
+    Returns
+    -------
+    dict
+        ``rpi, Phi, KPhi, Xbar, Ubar, rpi_margins``.
+
+    Raises
+    ------
+    DesignError
+        If a set is empty or the RPI computation fails.
+    """
     A_K = A + B @ K
-    say("computing Phi_K, Xbar, Ubar")
     try:
         rpi = minimal_rpi_outer_approximation(A_K, W_half_widths, c.epsilon)
         Phi = decoupled_zonotope_halfspaces(rpi.zonotope, AXIS_GROUPS)
@@ -111,13 +156,4 @@ def tube_sets(c: DesignConfig, A: np.ndarray, B: np.ndarray, K: np.ndarray, X: P
     Xbar = tightened_state_set(X, rpi.zonotope)
     Ubar = tightened_input_set(U_res.U, KPhi, U_res.inner_box_half_widths)
     rpi_margins = verify_rpi(A_K, W_half_widths, Phi, rpi.zonotope)
-    lap("Phi")
-    say("computing Omega (Gilbert-Tan iteration, one LP per row)")
-    omega = tracking_set(A, B, K, M_x, M_u, Xbar, Ubar, c.lam, centre)
-    lap("Omega")
-    say("computing the disturbance-compensated variant's Phi, Xbar, Ubar and Omega")
-    compensated = compensated_design(A, B, c.compensated, X, U_res.U, W_half_widths,
-                                     U_res.inner_box_half_widths, M_x, M_u, c.lam, c.epsilon, centre)
-    lap("compensated")
-    return {"rpi": rpi, "Phi": Phi, "KPhi": KPhi, "Xbar": Xbar, "Ubar": Ubar, "rpi_margins": rpi_margins,
-            "omega": omega, "compensated": compensated}
+    return {"rpi": rpi, "Phi": Phi, "KPhi": KPhi, "Xbar": Xbar, "Ubar": Ubar, "rpi_margins": rpi_margins}

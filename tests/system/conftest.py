@@ -10,6 +10,7 @@ import pytest
 
 from fmus.runtime.control.design_data import load_design
 from robot_cosim.system import default_scenario, read_scenario
+from tests.conftest import cache_lock
 
 
 def paper_scenario(fmu_dir: Path, stop_time: float | None = None, master: str | None = None):
@@ -41,7 +42,8 @@ def payload_run(payload_fmus):
     """
     folder = payload_fmus
     out = folder.parent / "results"
-    proc = orchestrator("run", "--design-config", ROOT / "examples" / "payload.toml", "--fmu-dir", folder,
-                        "--controller", "rmpct,ctc", "--stop-time", "2", "--out", out)
+    with cache_lock("payload"):  # the folder may be the test build cache's, shared by xdist's workers
+        proc = orchestrator("run", "--design-config", ROOT / "examples" / "payload.toml", "--fmu-dir", folder,
+                            "--controller", "rmpct,ctc", "--stop-time", "2", "--out", out)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return folder, out, proc

@@ -60,11 +60,16 @@ class ExternalCluster:
         self.scheduler_file = base / "scheduler.json"
         self._start([str(DASK), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                      "--scheduler-file", str(self.scheduler_file)], "scheduler")
-        deadline = time.monotonic() + 60
-        while not self.scheduler_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert self.scheduler_file.exists(), self.log("scheduler")
-        self.address = json.loads(self.scheduler_file.read_text())["address"]
+        self.address = self._read_address(time.monotonic() + 60)
+
+    def _read_address(self, deadline: float) -> str:
+        """The scheduler's address from its file, once the scheduler has written it whole (it may be empty first)."""
+        while time.monotonic() < deadline:
+            try:
+                return json.loads(self.scheduler_file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                time.sleep(0.05)
+        raise AssertionError(f"the scheduler wrote no address into {self.scheduler_file}:\n{self.log('scheduler')}")
 
     def log(self, name: str) -> str:
         path = self.base / f"{name}.log"

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import cache_lock
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -27,7 +29,8 @@ def test_figure_eight(project_fmus, tmp_path):
 
 def test_payload(payload_run, tmp_path):
     folder, _, _ = payload_run
-    proc = run_example("payload", "--out", tmp_path, "--fmu-dir", folder)
+    with cache_lock("payload"):  # it may build into the payload's folder, which xdist's workers share
+        proc = run_example("payload", "--out", tmp_path, "--fmu-dir", folder)
     assert "(payload.toml)" in proc.stdout and "starts with m_c = 2.5 kg" in proc.stdout
     assert (tmp_path / "results" / "report.md").is_file()
 
