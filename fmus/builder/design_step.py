@@ -211,7 +211,7 @@ def ensure_design(out_dir: Path, config: Path | None = None, force: bool = False
     if not force and target.exists() and stamp.exists() and stamp.read_text().strip() == digest:
         log(f"  {'design':<13} up to date   {target}")
         return target
-    log(f"  {'design':<13} running the offline design (about 45 s) ...")
+    log(f"  {'design':<13} running the offline design (its progress: python -m fmus design) ...")
     fresh = out_dir / ".design.json.new"  # checked before it replaces design.json
     run_python_module("fmus", ["design", "--out", str(fresh), *(["--config", str(config)] if config else [])],
                       "the offline design")
