@@ -3,8 +3,9 @@
 :func:`open_client` gives the ``distributed.Client`` :func:`orchestrator.sweep.run_campaign`
 submits its tasks to; :func:`worker_addresses` lists the workers it can see. The worker
 processes of a local cluster are forked from one server process (:func:`start_worker_server`,
-where the platform has one) that has imported what the tasks need: the imports are paid once
-for every worker, and, started early, while the client still prepares the campaign.
+:mod:`orchestrator.worker_server`, where the platform has one) that has imported what the
+tasks need: the imports are paid once for every worker. :class:`in_background` starts the
+cluster while the caller goes on, and stops it while the caller finishes.
 :func:`wait_for_worker` and :func:`check_workers` are the checks before a campaign writes
 anything (a worker is there; every worker can import what the tasks need);
 :func:`publish_files` puts the files a campaign ships by content on the scheduler (as
@@ -27,10 +28,10 @@ from .campaign_cache import variable_name
 from .campaign_content import ShippedFile
 from .campaign_file import CampaignError
 from .errors import one_line
-from .worker_server import WORKER_START_METHOD, start_worker_server
+from .worker_server import WORKER_START_METHOD, can_fork_here, start_worker_server
 
-__all__ = ["check_workers", "in_background", "on_each_worker", "open_client", "publish", "publish_files",
-           "start_worker_server", "unpublish_files", "wait_for_worker", "worker_addresses"]
+__all__ = ["can_fork_here", "check_workers", "in_background", "on_each_worker", "open_client", "publish",
+           "publish_files", "start_worker_server", "unpublish_files", "wait_for_worker", "worker_addresses"]
 
 
 @contextlib.contextmanager

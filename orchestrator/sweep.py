@@ -95,6 +95,7 @@ from .campaign_worker import (
     warm_up,
 )
 from .cluster import (
+    can_fork_here,
     check_workers,
     in_background,
     on_each_worker,
@@ -111,8 +112,8 @@ from .errors import one_line
 __all__ = ["Campaign", "CampaignError", "CampaignOutcome", "CSV_NAME", "META_NAME", "FIXED_COLUMNS", "ColumnTable",
            "Evaluate", "Perturb", "ShippedFile", "ShippingError", "WithFiles", "read_rows", "read_table",
            "run_campaign", "run_sample", "run_samples", "rerun_sample", "warm_up", "open_client", "file_digest",
-           "validate_campaign", "check_resume", "scan_done", "in_background", "start_worker_server",
-           "worker_modules"]
+           "validate_campaign", "check_resume", "scan_done", "can_fork_here", "in_background",
+           "start_worker_server", "worker_modules"]
 
 
 #: Most samples in one task; a task holds about 1/TASK_SHARE of a worker's share of the samples left.

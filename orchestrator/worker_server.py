@@ -1,50 +1,70 @@
-"""The server a local cluster's worker processes are forked from: their imports done once, early.
+"""The server a local cluster's worker processes are forked from: their imports (and more) done once.
 
 A Dask ``LocalCluster`` starts each worker process afresh (``spawn``): a new interpreter that
-imports Dask, the project and what a sample runs on, per worker, before it can take a task.
-:func:`start_worker_server` starts instead one server process that imports all that (in the
-background: the client prepares the campaign meanwhile), and every worker process
-:func:`orchestrator.cluster.open_client` starts is a fork of it, its imports done (the
-``forkserver`` start method, where the platform has it). The server is a single-threaded
-process of its own, started with the environment Dask gives its workers (numpy's BLAS on one
-thread: forks of the client would keep its BLAS threads, and its own threads' locks), so its
-forks are safe and run as spawned workers do.
+imports Dask, the project and what a sample runs on, per worker, before it can take a task,
+and then computes on its own what every sample needs once per process. :func:`start_worker_server`
+gives the cluster one server instead (the ``forkserver`` start method, where the platform has
+it), and every worker process :func:`orchestrator.cluster.open_client` starts is a fork of it:
+
+- forked from this process, where it can be (:func:`can_fork_here`: a single thread, a fork
+  server whose protocol this module knows): the server is a copy of this process as it is,
+  with what it imported and computed (a ``prepare`` callable computes, before the fork, what
+  every worker would compute on its own). Forking a process that runs one thread is safe; its
+  numpy keeps the BLAS threads it started with, and the fork holds none of its files' locks
+  as long as none is taken before (the campaign's folder lock is taken later);
+- else spawned, as multiprocessing does it: a new interpreter that imports the modules,
+  started with the environment Dask gives its workers (numpy's BLAS on one thread, ...).
+
+The server lives as long as this process; once it runs, later calls change nothing.
 """
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import multiprocessing
 import os
+import socket
 import sys
-from collections.abc import Iterable
+import threading
+from collections.abc import Callable, Iterable
+from typing import Any
 
 from .campaign_worker import SAMPLE_IMPORTS
 
-__all__ = ["WORKER_START_METHOD", "start_worker_server"]
+__all__ = ["WORKER_START_METHOD", "can_fork_here", "start_worker_server"]
 
 #: The start method of a local cluster's worker processes, where the platform has it.
 WORKER_START_METHOD = "forkserver"
+#: What this module sets of multiprocessing's fork server when it forks one from this process
+#: (its layout in CPython 3.11 to 3.13: from 3.14 the server also checks an authentication key).
+_SERVER_STATE = ("_forkserver_address", "_forkserver_alive_fd", "_forkserver_pid")
 
 
-def _load_distributed_defaults() -> None:
-    """Put ``distributed``'s configuration defaults into Dask's configuration, as importing it does.
+def _server() -> Any:
+    from multiprocessing import forkserver
 
-    Read from its own file (``distributed.yaml``) without importing it: importing it imports
-    numpy, which must not happen here before the server's environment is known. Where the
-    file cannot be read, ``distributed`` is imported.
-    """
-    if "distributed" in sys.modules:
-        return
-    import dask
-    import yaml
+    return forkserver._forkserver
 
-    spec = importlib.util.find_spec("distributed")
+
+def _running() -> bool:
+    pid = getattr(_server(), "_forkserver_pid", None)
     try:
-        with open(os.path.join(os.path.dirname(spec.origin), "distributed.yaml")) as f:  # type: ignore[union-attr]
-            dask.config.update_defaults(yaml.safe_load(f))
-    except (AttributeError, TypeError, OSError, yaml.YAMLError):
-        import distributed  # noqa: F401 - its import loads them
+        return pid is not None and os.waitpid(pid, os.WNOHANG) == (0, 0)
+    except ChildProcessError:  # gone: a new one is started
+        return False
+
+
+def can_fork_here() -> bool:
+    """Whether :func:`start_worker_server` would fork the server from this process.
+
+    Returns
+    -------
+    bool
+        The platform has a fork server, this process runs one thread, and the fork server is
+        the one this module knows how to stand in for (CPython before 3.14).
+    """
+    return (WORKER_START_METHOD in multiprocessing.get_all_start_methods() and threading.active_count() == 1
+            and sys.version_info < (3, 14) and all(hasattr(_server(), name) for name in _SERVER_STATE))
 
 
 def _pre_spawn_environ() -> dict[str, str]:
@@ -54,8 +74,8 @@ def _pre_spawn_environ() -> dict[str, str]:
     already set winning, and Dask's fixed ``PYTHONHASHSEED`` unless one is set.
     """
     import dask
+    import distributed  # noqa: F401 - its configuration defaults
 
-    _load_distributed_defaults()
     config = dask.config.get("distributed.nanny.pre-spawn-environ")
     environ = {k: os.environ.get(k, str(v)) for k, v in config.items() if v is not None}
     if environ.get("PYTHONHASHSEED") in (None, "0"):
@@ -63,36 +83,73 @@ def _pre_spawn_environ() -> dict[str, str]:
     return environ
 
 
-def start_worker_server(preload: Iterable[str] = ()) -> bool:
-    """Start the process a local cluster's worker processes are forked from, importing ``preload``.
+def _fork_server() -> None:
+    """Fork multiprocessing's fork server from this process and register it, as ``ensure_running`` spawns one."""
+    from multiprocessing import connection, forkserver, resource_tracker
 
-    Returns at once: the server imports ``distributed``, what a sample runs on
-    (:data:`~orchestrator.campaign_worker.SAMPLE_IMPORTS`) and ``preload`` in the background (a
-    module that cannot be imported is skipped: the tasks import it where they need it), and
-    each worker process :func:`~orchestrator.cluster.open_client` starts is then a fork of it,
-    its imports done. The server starts with the environment Dask gives a worker process
-    (``distributed.nanny.pre-spawn-environ``: numpy's BLAS on one thread, ...), which this
-    process's environment then holds too, as Dask's ``Nanny`` does when it starts a worker;
-    Dask's configuration is read without importing ``distributed`` here (which would delay
-    the server). It lives as long as this process; once it runs, later calls change nothing.
+    resource_tracker.ensure_running()  # before the fork: the server and its forks share it, as when spawned
+    address = connection.arbitrary_address("AF_UNIX")
+    with socket.socket(socket.AF_UNIX) as listener:
+        listener.bind(address)
+        os.chmod(address, 0o600)
+        listener.listen()
+        alive_r, alive_w = os.pipe()  # the server exits when this process has closed alive_w (it ended)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # the server: never returns into the caller's code
+            try:
+                os.close(alive_w)
+                forkserver.main(listener.fileno(), alive_r, [])
+            finally:
+                os._exit(0)
+        os.close(alive_r)
+    server = _server()
+    server._forkserver_address, server._forkserver_alive_fd, server._forkserver_pid = address, alive_w, pid
+
+
+def start_worker_server(preload: Iterable[str] = (), prepare: Callable[[], Any] | None = None) -> bool:
+    """Start the server a local cluster's worker processes are forked from (see the module docstring).
+
+    Forked from this process (:func:`can_fork_here`), after importing ``distributed``, what a
+    sample runs on (:data:`~orchestrator.campaign_worker.SAMPLE_IMPORTS`) and ``preload``
+    here, and calling ``prepare``; else spawned, importing them in the background. A module
+    that cannot be imported is skipped: the tasks import it where they need it.
 
     Parameters
     ----------
     preload : iterable of str
         Modules the workers' tasks import (those of the task functions and their arguments).
+    prepare : callable, optional
+        ``prepare()`` computes in this process what every worker process would compute on its
+        own (its results kept in module-level caches the forks inherit); called only when the
+        server is forked from this process now.
 
     Returns
     -------
     bool
-        Whether the workers are forked from the server (``False``: the platform has no fork
-        server, and each worker process starts afresh).
+        Whether the workers are forked from a server (``False``: the platform has none, and
+        each worker process starts afresh).
     """
     if WORKER_START_METHOD not in multiprocessing.get_all_start_methods():
         return False
-    from multiprocessing import forkserver
-
+    if _running():
+        return True
+    modules = list(dict.fromkeys(["distributed", *SAMPLE_IMPORTS, *preload]))
+    if can_fork_here():
+        for name in modules:
+            try:
+                importlib.import_module(name)
+            except ImportError:
+                continue
+        if prepare is not None:
+            prepare()
+        _fork_server()
+        return True
     os.environ.update(_pre_spawn_environ())
     context = multiprocessing.get_context(WORKER_START_METHOD)
-    context.set_forkserver_preload(list(dict.fromkeys(["distributed", *SAMPLE_IMPORTS, *preload])))
+    context.set_forkserver_preload(modules)
+    from multiprocessing import forkserver
+
     forkserver.ensure_running()
     return True

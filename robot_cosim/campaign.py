@@ -49,15 +49,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from analysis.guarantees import gauge, guarantee_checks, true_tube_violations
+from analysis.guarantees import gauge, guarantee_checks, phi_plus_v, true_tube_violations
 from analysis.metrics import summarise_run
+from analysis.signals import is_mpc
 
 # Imported here, before a worker loads any FMU: importing scipy.optimize (HiGHS) AFTER the
 # pythonfmu FMUs were loaded makes the Dask worker process abort at exit (glibc "free():
@@ -69,10 +69,12 @@ from orchestrator.results import SimulationResult
 from orchestrator.scenario import model_description
 
 from .campaign_reference import sample_reference_admissible
+from .design_envelope import a_priori_envelope
 from .errors import RobotCosimError
 from .fault_campaign import FaultModel, injected_fault
+from .system import design_for_scenario
 
-__all__ = ["MODELS", "PerturbationModel", "BoundPerturbation", "SampleMetrics", "perturbation_for",
+__all__ = ["MODELS", "PerturbationModel", "BoundPerturbation", "SampleMetrics", "perturbation_for", "prepare_metrics",
            "guarantee_checks", "true_tube_violations", "gauge", "a_priori_envelope",
            "MASS_NAMES", "INERTIA_NAMES", "LENGTH_NAMES"]
 
@@ -318,6 +320,31 @@ class SampleMetrics:
         return row
 
 
+def prepare_metrics(scenario: Any, variants: Sequence[str | None], design: ControllerDesign) -> None:
+    """Compute in this process what :class:`SampleMetrics` computes once per process for ``variants``.
+
+    That is the Φ_K ⊕ V bound of each MPC variant's design (:func:`analysis.guarantees.phi_plus_v`,
+    one LP per row of Φ_K, kept by the sets' content), which the checks of every MPC sample
+    use: worker processes forked from this one start with it
+    (:func:`orchestrator.cluster.start_worker_server`) instead of each solving the LPs again.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The campaign's scenario.
+    variants : sequence of str or None
+        Its variants run.
+    design : ControllerDesign
+        The design file's design.
+    """
+    for variant in variants:
+        run = scenario.with_variant(variant)
+        outputs = {f"{c.name}.{v.name}" for c in run.components.values()
+                   for v in model_description(c.fmu).modelVariables if v.causality == "output"}
+        if is_mpc(outputs):  # the samples that check the true state against x̄ ⊕ Φ_K ⊕ V
+            phi_plus_v(design_for_scenario(run, design))
+
+
 def reference_of(scenario: Any) -> SinusoidalReference:
     """The sinusoid of the scenario's component running ``Reference.fmu``, which the campaign perturbs.
 
@@ -337,43 +364,3 @@ def reference_of(scenario: Any) -> SinusoidalReference:
         return SinusoidalReference(**{k: float(v) for k, v in component.parameters.items() if k in fields})
     except ValueError as exc:
         raise CampaignSetupError(f"component '{name}': {exc}") from None
-
-
-# --------------------------------------------------------------------------------------
-# a-priori check of the design envelope (slow: one W sampling of the design per call)
-
-
-def a_priori_envelope(real_overrides: Sequence[Mapping[str, float]],
-                      config_path: str | os.PathLike | None = None) -> list[dict[str, list[float]]]:
-    """W and V of the design's own sampling relative to the nominal design's, per perturbed plant.
-
-    The sampling is :mod:`fmus.design.robot_sets`' (about 3 s per plant). A ratio above 1: the
-    perturbed plant can produce, somewhere in X × U, a disturbance the design did not plan
-    for. (:func:`guarantee_checks` checks the disturbances a run actually meets, which is what
-    the tube's invariance needs.)
-
-    Parameters
-    ----------
-    real_overrides : sequence of mapping
-        Parameter values of the real robot, one mapping per plant.
-    config_path : path-like, optional
-        A design configuration overlaid on the defaults.
-
-    Returns
-    -------
-    list of dict
-        One ``{"W_ratio": [x, y, vx, vy], "V_ratio": [...]}`` per override: the sampled
-        max |w_i| over X × U / W_i (W with the design's margin) and V_i(perturbed) / V_i.
-    """
-    from fmus.design.config import load_design_config
-    from fmus.design.robot_sets import disturbance_set, estimation_error_set, input_set
-
-    base = load_design_config(config_path)
-    U = input_set(base).U  # U depends on the identified model only
-    W0, V0 = disturbance_set(base, U).half_widths, estimation_error_set(base).half_widths
-    out = []
-    for overrides in real_overrides:
-        config = load_design_config(config_path, {"robot": {"real": dict(overrides)}})
-        out.append({"W_ratio": (disturbance_set(config, U).raw_max / W0).tolist(),
-                    "V_ratio": (estimation_error_set(config).half_widths / V0).tolist()})
-    return out

@@ -9,6 +9,7 @@ previous results (or nothing) behind.
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import shutil
 import time
@@ -253,13 +254,14 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
     written. The FMUs and ``design.json`` go to the workers by content (no shared folder
     needed); the summary reads back only the columns it needs, so the client's memory stays
     nearly flat in the number of samples (its peak is ``settings.timing.client_peak_rss_mib``).
-    A local cluster's workers import what the tasks need while the scenario is checked (they
-    are forked from one server that imports it: :func:`orchestrator.cluster.start_worker_server`),
-    the cluster starts while the campaign is prepared and stops while the figures are made.
+    A local cluster's workers are forks of one server (:func:`orchestrator.cluster.start_worker_server`):
+    forked from this process once the campaign is checked, with its imports and the designs'
+    Φ⊕V bounds (:func:`.campaign.prepare_metrics`), or spawned while the scenario is checked;
+    the cluster starts while the figures' modules are imported and stops while the figures are made.
     """
     from orchestrator import sweep
 
-    from .campaign import SampleMetrics, perturbation_for
+    from .campaign import SampleMetrics, perturbation_for, prepare_metrics
     from .fault_campaign import FaultModel
 
     if args.samples < 1:
@@ -281,7 +283,8 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
         except ValueError as exc:
             raise CommandError(f"--faults: {exc}") from None
     worker_modules = sweep.worker_modules(perturbation_for, SampleMetrics)
-    if args.scheduler is None:  # the local workers' imports, while the scenario is checked
+    local = args.scheduler is None
+    if local and not sweep.can_fork_here():  # a spawned server imports while the scenario is checked
         sweep.start_worker_server(worker_modules)
     system = _system(args, log, master=args.master)
     campaign = _sweep_campaign(args, system, perturbation_for(system.scenario, args.perturbation, faults))
@@ -292,6 +295,9 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
         f"({', '.join(v or 'run' for v in system.variants)}), "
         f"{system.scenario.stop_time - system.scenario.start_time:g} s each, perturbation "
         f"'{campaign.perturb.model.name}'{' with sensor faults' if faults else ''}, seed {args.seed}, on {where}")
+    if local:  # forked from here, the workers start with the imports and the designs' bounds of this process
+        sweep.start_worker_server(worker_modules, prepare=functools.partial(
+            prepare_metrics, system.scenario, system.variants, system.design))
     started = time.perf_counter()
     progress = Progress("sweep")
     with sweep.in_background(sweep.open_client(args.workers, args.scheduler, preload=worker_modules)) as cluster:
