@@ -8,10 +8,11 @@ it), and every worker process :func:`orchestrator.cluster.open_client` starts is
 
 - forked from this process, where it can be (:func:`can_fork_here`: a single thread, a fork
   server whose protocol this module knows): the server is a copy of this process as it is,
-  with what it imported and computed (a ``prepare`` callable computes, before the fork, what
-  every worker would compute on its own). Forking a process that runs one thread is safe; its
-  numpy keeps the BLAS threads it started with, and the fork holds none of its files' locks
-  as long as none is taken before (the campaign's folder lock is taken later);
+  with what it imported, and it computes, before it serves, what every worker would compute
+  on its own (a ``prepare`` callable, while this process goes on), so that the workers start
+  with it. Forking a process that runs one thread is safe; its numpy keeps the BLAS threads
+  it started with, and the fork holds none of its files' locks as long as none is taken
+  before (the campaign's folder lock is taken later);
 - else spawned, as multiprocessing does it: a new interpreter that imports the modules,
   started with the environment Dask gives its workers (numpy's BLAS on one thread, ...).
 
@@ -20,6 +21,7 @@ The server lives as long as this process; once it runs, later calls change nothi
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import multiprocessing
 import os
@@ -47,11 +49,20 @@ def _server() -> Any:
 
 
 def _running() -> bool:
-    pid = getattr(_server(), "_forkserver_pid", None)
-    try:
-        return pid is not None and os.waitpid(pid, os.WNOHANG) == (0, 0)
-    except ChildProcessError:  # gone: a new one is started
+    """Whether a fork server of this process runs (one found ended is forgotten, as ``ensure_running`` does)."""
+    server = _server()
+    pid = getattr(server, "_forkserver_pid", None)
+    if pid is None:
         return False
+    try:
+        if os.waitpid(pid, os.WNOHANG)[0] == 0:
+            return True
+    except ChildProcessError:  # reaped elsewhere
+        pass
+    with contextlib.suppress(OSError):
+        os.close(server._forkserver_alive_fd)
+    server._forkserver_address = server._forkserver_alive_fd = server._forkserver_pid = None
+    return False
 
 
 def can_fork_here() -> bool:
@@ -83,8 +94,12 @@ def _pre_spawn_environ() -> dict[str, str]:
     return environ
 
 
-def _fork_server() -> None:
-    """Fork multiprocessing's fork server from this process and register it, as ``ensure_running`` spawns one."""
+def _fork_server(prepare: Callable[[], Any] | None) -> None:
+    """Fork multiprocessing's fork server from this process and register it, as ``ensure_running`` spawns one.
+
+    The server calls ``prepare`` before it serves (while this process goes on); should it
+    fail, the server serves all the same (each worker then computes it on its own).
+    """
     from multiprocessing import connection, forkserver, resource_tracker
 
     resource_tracker.ensure_running()  # before the fork: the server and its forks share it, as when spawned
@@ -100,6 +115,9 @@ def _fork_server() -> None:
         if pid == 0:  # the server: never returns into the caller's code
             try:
                 os.close(alive_w)
+                if prepare is not None:
+                    with contextlib.suppress(Exception):
+                        prepare()
                 forkserver.main(listener.fileno(), alive_r, [])
             finally:
                 os._exit(0)
@@ -111,19 +129,20 @@ def _fork_server() -> None:
 def start_worker_server(preload: Iterable[str] = (), prepare: Callable[[], Any] | None = None) -> bool:
     """Start the server a local cluster's worker processes are forked from (see the module docstring).
 
-    Forked from this process (:func:`can_fork_here`), after importing ``distributed``, what a
+    Forked from this process (:func:`can_fork_here`) after importing ``distributed``, what a
     sample runs on (:data:`~orchestrator.campaign_worker.SAMPLE_IMPORTS`) and ``preload``
-    here, and calling ``prepare``; else spawned, importing them in the background. A module
-    that cannot be imported is skipped: the tasks import it where they need it.
+    here, the server calling ``prepare`` before it serves; else spawned, importing them in
+    the background. A module that cannot be imported is skipped: the tasks import it where
+    they need it.
 
     Parameters
     ----------
     preload : iterable of str
         Modules the workers' tasks import (those of the task functions and their arguments).
     prepare : callable, optional
-        ``prepare()`` computes in this process what every worker process would compute on its
-        own (its results kept in module-level caches the forks inherit); called only when the
-        server is forked from this process now.
+        ``prepare()`` computes what every worker process would compute on its own (its
+        results kept in module-level caches the forks inherit); called by a server forked
+        from this process now, and by no other.
 
     Returns
     -------
@@ -142,9 +161,7 @@ def start_worker_server(preload: Iterable[str] = (), prepare: Callable[[], Any] 
                 importlib.import_module(name)
             except ImportError:
                 continue
-        if prepare is not None:
-            prepare()
-        _fork_server()
+        _fork_server(prepare)
         return True
     os.environ.update(_pre_spawn_environ())
     context = multiprocessing.get_context(WORKER_START_METHOD)

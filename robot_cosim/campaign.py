@@ -325,8 +325,9 @@ def prepare_metrics(scenario: Any, variants: Sequence[str | None], design: Contr
 
     That is the Φ_K ⊕ V bound of each MPC variant's design (:func:`analysis.guarantees.phi_plus_v`,
     one LP per row of Φ_K, kept by the sets' content), which the checks of every MPC sample
-    use: worker processes forked from this one start with it
-    (:func:`orchestrator.cluster.start_worker_server`) instead of each solving the LPs again.
+    use: worker processes forked from this one (the worker server calls this before it serves:
+    :func:`orchestrator.cluster.start_worker_server`) start with it instead of each solving
+    the LPs again.
 
     Parameters
     ----------

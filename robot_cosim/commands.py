@@ -295,7 +295,7 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
         f"({', '.join(v or 'run' for v in system.variants)}), "
         f"{system.scenario.stop_time - system.scenario.start_time:g} s each, perturbation "
         f"'{campaign.perturb.model.name}'{' with sensor faults' if faults else ''}, seed {args.seed}, on {where}")
-    if local:  # forked from here, the workers start with the imports and the designs' bounds of this process
+    if local:  # forked from here: the workers start with this process's imports and the designs' bounds
         sweep.start_worker_server(worker_modules, prepare=functools.partial(
             prepare_metrics, system.scenario, system.variants, system.design))
     started = time.perf_counter()
