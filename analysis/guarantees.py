@@ -19,7 +19,7 @@ it is no check of the tube; these are.
 
 from __future__ import annotations
 
-import hashlib
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -162,24 +162,28 @@ def shift_step_gauges(result: SimulationResult, design: ControllerDesign) -> np.
     return np.where(had_plan & planned[:-1] & planned[1:], g, np.nan)
 
 
-_SUM_CACHE: dict[bytes, np.ndarray] = {}  # V's support along Φ_K's rows, by the two sets' content
-
-
 def phi_plus_v(design: ControllerDesign) -> HalfSpaces:
     """An H-representation of an outer bound of Φ_K ⊕ V: Φ_K's rows with h_Φ + h_V(row).
 
     ``h_V`` is V's support function (one LP per row), computed once per process for each
-    content of the two sets (the variants of one design share it). Φ_K's rows are its
+    content of the two sets (the variants of one design share it), as
+    :func:`analysis.set_views.projection_2d` caches its projections. Φ_K's rows are its
     facets, so this is the tightest bound with those normals.
     """
     Phi, V = design.sets["Phi"], design.sets["V"]
-    key = hashlib.sha256(b"".join(np.ascontiguousarray(a, dtype=float).tobytes() + repr(np.shape(a)).encode()
-                                  for a in (Phi.H, V.H, V.h))).digest()
-    h_v = _SUM_CACHE.get(key)
-    if h_v is None:
-        box = Polytope(V.H, V.h)
-        h_v = _SUM_CACHE[key] = np.array([box.support(row) for row in Phi.H])
+    rows, V_H, V_h = (np.ascontiguousarray(a, dtype=float) for a in (Phi.H, V.H, V.h))
+    h_v = _support_along(rows.shape, rows.tobytes(), V_H.shape, V_H.tobytes(), V_h.tobytes())
     return HalfSpaces(Phi.H, Phi.h + h_v)
+
+
+@lru_cache(maxsize=16)
+def _support_along(rows_shape: tuple[int, int], rows_bytes: bytes, H_shape: tuple[int, int], H_bytes: bytes,
+                   h_bytes: bytes) -> np.ndarray:
+    """The support of the set with these bytes of rows and right-hand side along each of the rows given."""
+    box = Polytope(np.frombuffer(H_bytes).reshape(H_shape), np.frombuffer(h_bytes))
+    h_v = np.array([box.support(row) for row in np.frombuffer(rows_bytes).reshape(rows_shape)])
+    h_v.flags.writeable = False  # shared by every caller
+    return h_v
 
 
 def true_tube_violations(result: SimulationResult, design: ControllerDesign, tol: float = 1e-9) -> int | None:
