@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import tempfile
 import threading
 import time
 import uuid
@@ -43,7 +44,8 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
     ----------
     workers : int, optional
         The worker processes of a new ``LocalCluster`` (one thread each, no dashboard;
-        default: one per CPU), when no ``scheduler`` is given.
+        default: one per CPU), when no ``scheduler`` is given; their scratch space is a
+        temporary folder of the cluster's, removed when it closes.
     scheduler : str, optional
         The address of a running scheduler to connect to.
     timeout : float, optional
@@ -84,9 +86,15 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
     if n < 1:
         raise CampaignError(f"--workers must be at least 1, got {n}")
     forked = start_worker_server(preload)
+    import dask
+
     with contextlib.ExitStack() as stack:
+        # the scheduler's, nannies' and workers' scratch space (dask-scratch-space) in a folder of this
+        # cluster's own, removed when it closes (not in the system's temporary folder, where it would stay)
+        scratch = stack.enter_context(tempfile.TemporaryDirectory(prefix="orchestrator-cluster-",
+                                                                  ignore_cleanup_errors=True))
+        stack.enter_context(dask.config.set({"temporary-directory": scratch}))
         if forked:  # for the cluster's life: a worker process restarted by its nanny is forked too
-            import dask
             stack.enter_context(dask.config.set({"distributed.worker.multiprocessing-method": WORKER_START_METHOD}))
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                silence_logs=logging.ERROR)

@@ -4,8 +4,8 @@ A scenario describes a co-simulation: the components (one FMU instance each) wit
 parameters and ``output_time``, the connections (Real values only: ``component.variable``
 ends, or a shorthand between two components), the ``[simulation]`` settings (step, start
 and stop time, master, order, ``fmu_dir``) and named variants deep-merged over the base.
-:func:`load_scenario` reads the TOML file (:func:`scenario_from_dict` parsed data) into a
-:class:`Scenario`. Validation has two stages returning one-line problems:
+:func:`load_scenario` reads the TOML file (:func:`read_scenario_file`; :func:`scenario_from_dict`
+parsed data) into a :class:`Scenario`. Validation has two stages returning one-line problems:
 :func:`validate_scenario` on its own (:mod:`orchestrator.validation`) and
 :func:`validate_against_fmus` against the FMUs (:mod:`orchestrator.fmu_validation`);
 :func:`checked_model_descriptions` runs the second and raises. All are importable here.
@@ -32,7 +32,7 @@ from .fmu_validation import (
     read_model_descriptions,
     validate_against_fmus,
 )
-from .validation import MASTERS, OUTPUT_TIMES, STEP_TOLERANCE, deep_merge, structure_problems
+from .validation import MASTERS, MAX_DEPTH, OUTPUT_TIMES, STEP_TOLERANCE, deep_merge, structure_problems
 
 __all__ = [
     "ScenarioError",
@@ -40,6 +40,7 @@ __all__ = [
     "Connection",
     "Scenario",
     "load_scenario",
+    "read_scenario_file",
     "scenario_from_dict",
     "validate_scenario",
     "validate_against_fmus",
@@ -222,24 +223,55 @@ class Scenario:
 # reading
 
 
-def load_scenario(path: str | os.PathLike) -> Scenario:
-    """Read and validate the scenario file ``path`` (relative FMU paths resolve against its folder).
+def read_scenario_file(path: str | os.PathLike) -> dict[str, Any]:
+    """The parsed TOML of the scenario file ``path``, not yet validated.
 
-    A :class:`ScenarioError` says why a file cannot be read, is not TOML or is not a valid
-    scenario.
+    Parameters
+    ----------
+    path : path-like
+        The scenario file.
+
+    Returns
+    -------
+    dict
+        The TOML data.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the file: it is missing or cannot be read, is not UTF-8 text (TOML
+        files are), is not valid TOML, or nests arrays or tables too deeply to be parsed.
     """
     path = Path(path)
     try:
-        text = path.read_bytes().decode("utf-8")
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise ScenarioError(f"{path}: scenario file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(f"{path}: cannot read the scenario file: {exc}") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the scenario file: {exc.strerror or exc}") from None
     try:
-        data = tomllib.loads(text)
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ScenarioError(f"{path}: the scenario file is not UTF-8 text (byte 0x{raw[exc.start]:02x} on line "
+                            f"{line}); TOML files are UTF-8: save it as UTF-8") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: malformed TOML: {exc}") from None
-    return scenario_from_dict(data, path.parent, path=path)
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: arrays or tables nested too deeply to be parsed (a scenario nests them "
+                            f"at most {MAX_DEPTH} levels deep)") from None
+
+
+def load_scenario(path: str | os.PathLike) -> Scenario:
+    """Read and validate the scenario file ``path`` (relative FMU paths resolve against its folder).
+
+    A :class:`ScenarioError` says why a file cannot be read (:func:`read_scenario_file`) or
+    is not a valid scenario.
+    """
+    path = Path(path)
+    return scenario_from_dict(read_scenario_file(path), path.parent, path=path)
 
 
 def scenario_from_dict(data: Mapping[str, Any], base_dir: str | os.PathLike = ".",
@@ -317,9 +349,12 @@ def _parse_connection(table: Mapping[str, Any]) -> Connection:
 def validate_scenario(scenario: Scenario | Mapping[str, Any]) -> list[str]:
     """Problems of a scenario on its own, without the FMUs (stage 1); ``[]`` = fine.
 
-    Unknown keys, types, the time grid (a positive step; ``(stop - start) / step_size`` a
-    whole number N to ``1e-9 * max(1, N)``), the order, connection syntax and endpoints,
-    inputs driven twice, and every variant merged into the base.
+    Unknown keys, types, the nesting of the data (:data:`~orchestrator.validation.MAX_DEPTH`),
+    the time grid (a step of at least :data:`~orchestrator.validation.MIN_STEP_SIZE`;
+    ``(stop - start) / step_size`` a whole number N to ``1e-9 * max(1, N)``, at most
+    :data:`~orchestrator.validation.MAX_STEPS`), the component names
+    (:data:`~orchestrator.validation.COMPONENT_NAME_RULE`), the order, connection syntax and
+    endpoints, inputs driven twice, and every variant merged into the base.
 
     Parameters
     ----------

@@ -3,24 +3,56 @@
 :func:`structure_problems` checks every section (``[simulation]``, ``[components]``, the
 order, ``[[connections]]``, ``[variants]``) and then every variant merged into the base;
 :func:`orchestrator.scenario.validate_scenario` is its public face. Problems are one-line
-strings naming the section; an empty list means the data is valid. Stage 2, against the
-FMUs' model descriptions, is :mod:`orchestrator.fmu_validation`.
+strings naming the section; an empty list means the data is valid. The bounds a scenario is
+held to are here: the time grid (:data:`MIN_STEP_SIZE`, :data:`MAX_STEPS`), the component
+names (:data:`COMPONENT_NAME_RULE`) and the data's nesting (:data:`MAX_DEPTH`). Stage 2,
+against the FMUs' model descriptions, is :mod:`orchestrator.fmu_validation`.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+import re
 from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
-__all__ = ["MASTERS", "OUTPUT_TIMES", "STEP_TOLERANCE", "deep_merge", "is_number", "structure_problems",
-           "type_name"]
+__all__ = ["COMPONENT_NAME_RULE", "MASTERS", "MAX_DEPTH", "MAX_NAME_LENGTH", "MAX_STEPS", "MIN_STEP_SIZE",
+           "OUTPUT_TIMES", "STEP_TOLERANCE", "deep_merge", "is_number", "nested_deeper_than",
+           "structure_problems", "type_name"]
 
 MASTERS = ("gauss-seidel", "jacobi")
 OUTPUT_TIMES = ("step_start", "step_end")
 STEP_TOLERANCE = 1e-9
 """Largest deviation, in steps, of (stop - start) / step_size from a whole number."""
+MIN_STEP_SIZE = 1e-9
+"""The smallest communication step [s]: a nanosecond.
+
+The SSP export writes the step as whole nanoseconds (:func:`orchestrator.ssp.step_size_nanoseconds`)
+for the importers that count time in them, and the sampled-data blocks this master runs step
+at milliseconds; a step under a nanosecond is a slip of units, refused before it is run.
+"""
+MAX_STEPS = 10_000_000
+"""The most communication steps N = (stop - start) / step_size of one co-simulation.
+
+The master records every output at every step, in memory (8 bytes per output and step): at
+10^7 steps the robot system's ~70 outputs take 5.6 GB, and its ~150 µs per step (pythonfmu
+FMUs) 25 minutes of stepping, for 28 hours of simulated time at its 10 ms step; a longer
+grid is a mistake (a step or stop time in the wrong unit), refused before it is run.
+"""
+MAX_DEPTH = 32
+"""The deepest nesting of tables and arrays in a scenario's data.
+
+The deepest value a scenario has is six levels down (``variants.<v>.components.<c>.parameters.<p>``);
+the bound keeps the copies and merges of the data (recursive) far from Python's recursion limit.
+"""
+MAX_NAME_LENGTH = 64
+COMPONENT_NAME_RULE = (f"a component name is 1 to {MAX_NAME_LENGTH} ASCII letters, digits, '_' or '-', "
+                       "beginning with a letter or '_'")
+"""The rule a component's name follows: it is the FMU instance's name (pythonfmu's FMUs crash on
+one that is not ASCII), its working folder's (no ``/``, ``..`` or over-long file names) and its
+result columns' prefix (no dot: ``component.variable``)."""
+_COMPONENT_NAME = re.compile(rf"[A-Za-z_][A-Za-z0-9_-]{{0,{MAX_NAME_LENGTH - 1}}}")
 
 _TOP_KEYS = {"simulation", "components", "connections", "variants"}
 _SIMULATION_KEYS = {"step_size", "stop_time", "start_time", "master", "order", "fmu_dir"}
@@ -77,6 +109,9 @@ def structure_problems(data: Any) -> list[str]:
     """
     if not isinstance(data, Mapping):
         return [f"the scenario must be a table, not {type_name(data)}"]
+    if nested_deeper_than(data, MAX_DEPTH):  # before anything copies or merges the data
+        return [f"the scenario nests tables and arrays more than {MAX_DEPTH} levels deep (a scenario's values "
+                "are at most 6 levels down: variants.<v>.components.<c>.parameters.<p>)"]
     problems = _section_problems(data)
     variants = data.get("variants")
     if isinstance(variants, Mapping) and not problems:
@@ -88,6 +123,33 @@ def structure_problems(data: Any) -> list[str]:
                 vproblems = structure_problems(merged)
             problems += [f"variant '{vname}': {p}" for p in vproblems]
     return problems
+
+
+def nested_deeper_than(data: Any, limit: int) -> bool:
+    """Whether tables and arrays nest in ``data`` more than ``limit`` levels deep (a table alone: 1).
+
+    Iterative: a structure of any depth is measured without recursion, up to ``limit + 1``.
+
+    Parameters
+    ----------
+    data : Any
+        Parsed TOML data.
+    limit : int
+        The deepest nesting allowed.
+
+    Returns
+    -------
+    bool
+    """
+    pending = [(data, 1)]
+    while pending:
+        value, depth = pending.pop()
+        children = value.values() if isinstance(value, Mapping) else value if isinstance(value, list) else None
+        if children is not None:
+            if depth > limit:
+                return True
+            pending += [(child, depth + 1) for child in children]
+    return False
 
 
 # --------------------------------------------------------------------------------------
@@ -166,16 +228,27 @@ def _simulation_problems(sim: Mapping[str, Any]) -> list[str]:
 
 
 def _time_grid_problems(start: float | None, step: float | None, stop: float | None) -> list[str]:
-    """A positive step and a stop time a whole number of steps after the start (``None``: unusable)."""
+    """A step of :data:`MIN_STEP_SIZE` or more; a stop time a whole number of steps, at most :data:`MAX_STEPS`, on.
+
+    ``None``: a value that is missing or unusable.
+    """
     problems = []
     if step is not None and step <= 0:
         problems.append(f"[simulation] step_size must be > 0, not {step:g}")
+        step = None
+    elif step is not None and step < MIN_STEP_SIZE:
+        problems.append(f"[simulation] step_size {step:g} s is below the smallest step the master runs, "
+                        f"{MIN_STEP_SIZE:g} s (a nanosecond): give the step in seconds")
         step = None
     if stop is not None and start is not None and stop <= start:
         problems.append(f"[simulation] stop_time ({stop:g}) must be greater than start_time ({start:g})")
     elif step is not None and stop is not None and start is not None:
         n = (stop - start) / step
-        if abs(n - round(n)) > STEP_TOLERANCE * max(1.0, abs(n)):
+        if not n <= MAX_STEPS + 0.5:  # also an infinite n: a span beyond the largest float
+            problems.append(f"[simulation] stop_time - start_time = {stop - start:g} s is {n:.3g} steps of "
+                            f"{step:g} s, more than the {MAX_STEPS} steps a co-simulation may have: "
+                            f"shorten the time span or lengthen step_size")
+        elif abs(n - round(n)) > STEP_TOLERANCE * max(1.0, abs(n)):
             problems.append(f"[simulation] stop_time - start_time = {stop - start:g} s is not a whole "
                             f"number of steps of {step:g} s ({n:.12g} steps)")
     return problems
@@ -194,10 +267,11 @@ def _components_problems(data: Mapping[str, Any]) -> tuple[list[str], list[str]]
 
 
 def _component_problems(name: str, table: Any) -> list[str]:
-    where = f"[components.{name}]"
+    shown = _shown_name(name)
+    where = f"[components.{shown}]"
     problems = []
-    if not name or "." in name:
-        problems.append(f"invalid component name '{name}' (no dots allowed)")
+    if not _COMPONENT_NAME.fullmatch(name):
+        problems.append(f"invalid component name '{shown}': {COMPONENT_NAME_RULE}")
     if not isinstance(table, Mapping):
         return problems + [_type_problem(where, table, "a table")]
     problems += _unknown_keys(table, _COMPONENT_KEYS, where=f" in {where}")
@@ -216,6 +290,12 @@ def _component_problems(name: str, table: Any) -> list[str]:
             problems.append(_type_problem(f"{where} parameter '{pname}'", value,
                                           "a number, boolean or string"))
     return problems
+
+
+def _shown_name(name: str) -> str:
+    """A name as a message shows it: its unprintable characters escaped, a long one cut."""
+    shown = name if name.isprintable() else repr(name)[1:-1]
+    return shown if len(shown) <= 2 * MAX_NAME_LENGTH else f"{shown[:MAX_NAME_LENGTH]}... ({len(name)} characters)"
 
 
 def _order_problems(sim: Mapping[str, Any], names: list[str]) -> list[str]:

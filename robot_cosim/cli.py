@@ -13,22 +13,28 @@ Jacobi-ready system for any master, and the Gauss-Seidel one for ours);
 ``tune-ctc`` searches the CTC gains. The handlers are in :mod:`.commands`.
 
 Errors are one line ``error: ...`` on stderr and exit code 1; every package's base error
-is caught here, once.
+is caught here, once. The arguments every command shares are checked here before the
+command starts (:func:`check_arguments`): ``--stop-time``, the ``--out`` folder, and the
+scenario file's text.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from analysis.errors import AnalysisError
 from fmus.runtime.errors import FmusError
 from orchestrator.errors import OrchestratorError
+from orchestrator.files import check_output_folder
+from orchestrator.scenario import read_scenario_file
 
 from . import commands
-from .errors import RobotCosimError
+from .errors import CommandError, RobotCosimError
 from .system import DEFAULT_FMU_DIR, FMU_KINDS
 
 DEFAULT_OUT = "results"
@@ -36,6 +42,8 @@ DEFAULT_EXPORT_DIR = os.path.join("build", "ssp")
 SCENARIO_HELP = "scenario TOML (default: the paper's scenario)"
 #: The errors a command reports as one line (anything else is a bug and shows its traceback).
 REPORTED_ERRORS = (RobotCosimError, FmusError, OrchestratorError, AnalysisError)
+#: The commands whose ``--out`` is a folder (``bench --out`` is a file).
+OUT_FOLDER_COMMANDS = ("run", "export", "sweep")
 
 
 def _common(parser: argparse.ArgumentParser, *, controller: bool = True, build: bool = True,
@@ -123,6 +131,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def check_arguments(args: argparse.Namespace) -> None:
+    """Check the arguments the commands share, before a command builds or runs anything.
+
+    ``--stop-time`` is a positive, finite number of seconds; the ``--out`` folder of ``run``,
+    ``export`` and ``sweep`` is a folder that exists or can be created, and can be written
+    (:func:`orchestrator.files.check_output_folder`); the scenario file, if it is a file,
+    is UTF-8 TOML that can be parsed (:func:`orchestrator.scenario.read_scenario_file`; a
+    missing one is reported where it is read). Its content is validated when it is read.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed arguments.
+
+    Raises
+    ------
+    CommandError, OrchestratorError
+        The first argument that is not usable, in one line.
+    """
+    stop_time = getattr(args, "stop_time", None)
+    if stop_time is not None and not (0.0 < stop_time < math.inf):
+        raise CommandError(f"--stop-time must be a positive number of seconds, got {stop_time}")
+    if args.command in OUT_FOLDER_COMMANDS:
+        check_output_folder(args.out, "--out")
+    scenario = getattr(args, "scenario", None)
+    try:
+        is_file = bool(scenario) and Path(scenario).is_file()
+    except OSError as exc:  # a name longer than the system allows, ...
+        raise CommandError(f"scenario {scenario} cannot be read: {exc.strerror or exc}") from None
+    if is_file:
+        read_scenario_file(scenario)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line.
 
@@ -139,6 +180,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     args = build_parser().parse_args(argv)
     try:
+        check_arguments(args)
         return args.handler(args)
     except REPORTED_ERRORS as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)

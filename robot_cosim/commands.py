@@ -149,6 +149,7 @@ def command_export(args: argparse.Namespace, log: Log = print) -> int:
     importing process; the others as their pythonfmu FMU.
     """
     from orchestrator.ssp import write_ssp
+    from orchestrator.ssp.connections import connection_table
 
     scenario_path = Path(args.scenario) if args.scenario else default_scenario()
     requested = requested_design(args.design_config)
@@ -193,7 +194,12 @@ def command_export(args: argparse.Namespace, log: Log = print) -> int:
                         copied[component.fmu.name] = source
         if design is not None:
             shutil.copy2(fmu_dir / "design.json", stage / "design.json")
-    log(f"FMUs ({', '.join(sorted(copied))}) and {len(variants) * len(configurations)} SSP file(s) in {out}/")
+        first = configurations[0][1].with_variant(variants[0])  # the same wiring in every variant
+        (stage / "connections.md").write_text(f"# Connections of {scenario_path.name} (every variant; "
+                                              "docs/other-tools.md)\n\n"
+                                              + connection_table(first))
+    log(f"FMUs ({', '.join(sorted(copied))}) and {len(variants) * len(configurations)} SSP file(s) in {out}/; "
+        "the wiring in connections.md")
     return 0
 
 
@@ -270,11 +276,7 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
         raise CommandError(f"--workers must be at least 1, got {args.workers}")
     if args.seed < 0:
         raise CommandError(f"--seed must be a non-negative integer, got {args.seed}")
-    if args.stop_time is not None and not (0.0 < args.stop_time < float("inf")):
-        raise CommandError(f"--stop-time must be a positive number of seconds, got {args.stop_time}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CommandError(f"--out {out} is a file, not a folder")
+    out = Path(args.out)  # a usable folder (robot_cosim.cli.check_arguments), as --stop-time
     faults = None
     if args.faults is not None:
         try:

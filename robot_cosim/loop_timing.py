@@ -6,12 +6,16 @@ plant and the reference step at every communication point. Under our Gauss-Seide
 same communication point: the loop has no delay, whatever step divides Ts. A master that
 exchanges after every FMU stepped (Jacobi, libcosim) delays every connection by one
 communication step h: the estimate is h old when the controller computes, its torque acts h
-later. :func:`configure_loop` sets the blocks for that: the controller computes at
-``h + k Ts`` with ``measurement_delay = actuation_delay = h`` and predicts the state over 2 h;
-the reference leads its preview by 2 h; the design must have sets for the loop delay 2 h.
+later. :func:`configure_loop` sets the blocks for that: the estimator reads the encoders at
+``h + k Ts`` (``sample_offset = h``: every block samples only values that crossed an
+exchange, so a master that starts the connected inputs at 0 instead of exchanging the
+initial outputs runs the same), the controller computes at ``2 h + k Ts`` with
+``measurement_delay = actuation_delay = h`` and predicts the state over 2 h; the reference
+leads its preview by 2 h; the design must have sets for the loop delay 2 h.
 
 The components are found by their parameters (``actuation_delay``: a controller,
-``preview_lead``: the reference), so a scenario may name them as it likes.
+``preview_lead``: the reference, ``sample_offset``: the estimator and the controllers), so a
+scenario may name them as it likes.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from .errors import CommandError
 #: the loop delay 2 ms, designed by default).
 JACOBI_STEP = 0.001
 #: Parameters by which the blocks are recognised.
-CONTROLLER_PARAMETER, REFERENCE_PARAMETER = "actuation_delay", "preview_lead"
+CONTROLLER_PARAMETER, REFERENCE_PARAMETER, SAMPLED_PARAMETER = "actuation_delay", "preview_lead", "sample_offset"
 
 
 def _parameters_of(fmu: Path) -> set[str]:
@@ -65,10 +69,10 @@ def configure_loop(data: dict[str, Any], fmu_dir: Path, base_dir: Path, period: 
 
     Under Jacobi a scenario at the sample period (10 ms, written for Gauss-Seidel) gets the
     Jacobi-ready step :data:`JACOBI_STEP`; any step that divides the period is kept. The
-    controllers' ``measurement_delay`` and ``actuation_delay`` and the reference's
-    ``preview_lead`` are set for the master (h, h, 2h under Jacobi; 0 under Gauss-Seidel,
-    their defaults): with ``force`` (the master was chosen on the command line) always, else
-    unless the scenario sets them itself.
+    controllers' ``measurement_delay`` and ``actuation_delay``, the reference's
+    ``preview_lead`` and the sampled blocks' ``sample_offset`` are set for the master (h, h,
+    2h, h under Jacobi; 0 under Gauss-Seidel, their defaults): with ``force`` (the master
+    was chosen on the command line) always, else unless the scenario sets them itself.
 
     Parameters
     ----------
@@ -86,8 +90,9 @@ def configure_loop(data: dict[str, Any], fmu_dir: Path, base_dir: Path, period: 
     Raises
     ------
     CommandError
-        If the step does not divide the period, or the start time or a controller's
-        ``measurement_delay`` is off the grid of communication points.
+        If the step does not divide the period, or the start time, a block's
+        ``sample_offset`` or a controller's ``measurement_delay`` is off the grid of
+        communication points.
     """
     simulation = data.get("simulation", {})
     master = simulation.get("master", "gauss-seidel")
@@ -108,7 +113,7 @@ def configure_loop(data: dict[str, Any], fmu_dir: Path, base_dir: Path, period: 
         raise CommandError(f"the start time {start:g} s is not a whole number of communication steps "
                            f"({step * 1000:g} ms): the blocks sample at multiples of {period * 1000:g} ms")
     timing = {"measurement_delay": step if jacobi else 0.0, "actuation_delay": step if jacobi else 0.0,
-              "preview_lead": 2.0 * step if jacobi else 0.0}
+              "preview_lead": 2.0 * step if jacobi else 0.0, "sample_offset": step if jacobi else 0.0}
     folder = Path(simulation.get("fmu_dir", fmu_dir))
     if not folder.is_absolute():
         folder = base_dir / folder
@@ -123,7 +128,8 @@ def configure_loop(data: dict[str, Any], fmu_dir: Path, base_dir: Path, period: 
                 fmu = Path(table["fmu"])
                 names = _parameters_of(fmu if fmu.is_absolute() else folder / fmu)
                 keys = (["measurement_delay", "actuation_delay"] if CONTROLLER_PARAMETER in names else []) + (
-                    ["preview_lead"] if REFERENCE_PARAMETER in names else [])
+                    ["preview_lead"] if REFERENCE_PARAMETER in names else []) + (
+                    ["sample_offset"] if SAMPLED_PARAMETER in names else [])
             else:  # a variant's parameters for the base component's FMU: the timing it sets itself
                 keys = [key for key in timing if key in parameters]
             for key in keys:
@@ -131,11 +137,12 @@ def configure_loop(data: dict[str, Any], fmu_dir: Path, base_dir: Path, period: 
                     parameters[key] = timing[key]
                 elif jacobi:
                     parameters.setdefault(key, timing[key])
-            offset = parameters.get("measurement_delay", 0.0)
-            if (isinstance(offset, (int, float)) and not isinstance(offset, bool) and offset > 0
-                    and not divides(step, offset)):
-                raise CommandError(f"component '{name}': measurement_delay = {offset:g} s is not a whole number of "
-                                   f"communication steps ({step * 1000:g} ms): the controller samples at it")
+            for key in ("sample_offset", "measurement_delay"):
+                offset = parameters.get(key, 0.0)
+                if (isinstance(offset, (int, float)) and not isinstance(offset, bool) and offset > 0
+                        and not divides(step, offset)):
+                    raise CommandError(f"component '{name}': {key} = {offset:g} s is not a whole number of "
+                                       f"communication steps ({step * 1000:g} ms): the block samples at it")
 
 
 def loop_delay_of(scenario: Scenario) -> float:

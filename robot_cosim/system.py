@@ -7,7 +7,6 @@ design and check every variant's reference against it (:mod:`.preflight`).
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
@@ -17,7 +16,7 @@ from typing import Any
 from analysis.guarantees import design_for_run
 from fmus.builder import DEFAULT_BUILD_DIR, build_fmus, native_dir
 from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, load_design
-from orchestrator.scenario import Scenario, model_description, scenario_from_dict
+from orchestrator.scenario import Scenario, model_description, read_scenario_file, scenario_from_dict
 
 from .designs import check_fmu_designs, design_of_folder, fmu_dir_for, identity_of, requested_design
 from .errors import CommandError
@@ -83,19 +82,16 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
     Raises
     ------
     CommandError
-        If the file is missing, a folder or not TOML, or the kind is unknown (a
-        ``ScenarioError`` if the scenario is invalid).
+        If the file is missing or a folder, or the kind is unknown (a ``ScenarioError`` if
+        the file is not UTF-8 TOML or the scenario is invalid).
     """
     if fmu_kind not in FMU_KINDS:
         raise CommandError(f"unknown FMU kind {fmu_kind!r}; use one of {', '.join(FMU_KINDS)}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise CommandError(f"scenario {path} does not exist") from None
-    except IsADirectoryError:
-        raise CommandError(f"scenario {path} is a folder, not a TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CommandError(f"scenario {path} is not valid TOML: {exc}") from None
+    if not path.exists():
+        raise CommandError(f"scenario {path} does not exist")
+    if path.is_dir():
+        raise CommandError(f"scenario {path} is a folder, not a TOML file")
+    data = read_scenario_file(path)  # one line for a file that is not UTF-8, not TOML or nested too deeply
     simulation = data.get("simulation")
     if isinstance(simulation, dict):
         simulation.setdefault("fmu_dir", str(fmu_dir.resolve()))

@@ -1,21 +1,33 @@
 """``python -m orchestrator run`` end to end in a subprocess: the files it writes, and bad input."""
 
 import json
+import os
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
 
 from orchestrator.results import read_csv
-from robot_cosim.system import default_scenario
+from orchestrator.ssp import SSD_NAME, write_ssp
+from robot_cosim.system import default_scenario, read_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_cli(*args, cwd=ROOT):
-    return subprocess.run([sys.executable, "-m", "orchestrator", "run", *map(str, args)],
-                          cwd=cwd, capture_output=True, text=True, timeout=600)
+def run_cli(*args, cwd=ROOT, command="run", env=None):
+    return subprocess.run([sys.executable, "-m", "orchestrator", command, *map(str, args)],
+                          cwd=cwd, capture_output=True, text=True, timeout=600, env=env)
+
+
+def assert_one_error_line(proc, *words):
+    """Exit code 1 and one ``error:`` line on stderr holding every one of ``words``."""
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:"), proc.stderr
+    for word in words:
+        assert word in lines[0], (word, lines[0])
 
 
 def test_short_run_writes_signals_summaries_plots_and_report(project_fmus, tmp_path):
@@ -87,9 +99,18 @@ def _scenario_text(**replacements):
     ("negative-delay", "measurement_delay = -0.001 must be a non-negative time"),
     ("undesigned-delay", "the loop delay 4 ms (measurement_delay + actuation_delay) has no design"),
     ("jacobi-undesigned-step", "the loop delay 10 ms (measurement_delay + actuation_delay) has no design"),
+    ("stop-time-1e308", "stop_time - start_time = 1e+308 s is inf steps of 0.01 s, more than the 10000000 steps"),
+    ("option-stop-time-1e308", "1e+308 s is inf steps of 0.01 s, more than the 10000000 steps"),
+    ("step-1e-7", "6 s is 6e+07 steps of 1e-07 s, more than the 10000000 steps"),
+    ("step-1e-300", "step_size 1e-300 s is below the smallest step the master runs, 1e-09 s"),
+    ("not-utf8", "the scenario file is not UTF-8 text (byte 0xe9 on line 1); TOML files are UTF-8"),
+    ("deep-array", "arrays or tables nested too deeply to be parsed"),
+    ("long-name", "invalid component name 'eeeeeeeeeeeeeeee"),
+    ("non-ascii-name", "invalid component name 'estimateur_é': a component name is 1 to 64 ASCII letters"),
 ])
 def test_bad_input_is_one_line_nonzero_and_leaves_results_alone(project_fmus, tmp_path, case, words):
     scenario = tmp_path / "scenario.toml"
+    stop_time = ["--stop-time", "0.2"]
     if case == "malformed":
         scenario.write_text("[simulation\nstep_size = 0.01\n")
     elif case == "unknown-key":
@@ -110,13 +131,72 @@ def test_bad_input_is_one_line_nonzero_and_leaves_results_alone(project_fmus, tm
     elif case == "jacobi-undesigned-step":  # Jacobi at 5 ms: a loop delay of 10 ms, not designed
         scenario.write_text(_scenario_text(**{"step_size = 0.01": "step_size = 0.005",
                                               'master = "gauss-seidel"': 'master = "jacobi"'}))
+    elif case in ("stop-time-1e308", "step-1e-7", "step-1e-300"):  # the scenario's own time grid
+        stop_time = []
+        scenario.write_text(_scenario_text(**{"stop_time = 6.0": "stop_time = 1e308"} if case == "stop-time-1e308"
+                                           else {"step_size = 0.01": f"step_size = {case[5:]}"}))
+    elif case == "option-stop-time-1e308":
+        stop_time = ["--stop-time", "1e308"]
+        scenario.write_text(_scenario_text())
+    elif case == "not-utf8":
+        scenario.write_bytes("# Caf\xe9 (Latin-1)\n".encode("latin-1") + _scenario_text().encode())
+    elif case == "deep-array":
+        scenario.write_text(_scenario_text(**{"ramp_time = 0.5": "ramp_time = 0.5\ndeep = "
+                                              + "[" * 100_000 + "]" * 100_000}))
+    elif case in ("long-name", "non-ascii-name"):
+        name = "e" * 100_000 if case == "long-name" else "estimateur_é"
+        scenario.write_text(_scenario_text(**{"[components.estimator]": f'[components."{name}"]',
+                                              '"estimator"': f'"{name}"'}))
     out = tmp_path / "results"
     out.mkdir()
     (out / "previous.txt").write_text("kept")
     extra = ["--controller", "mpc"] if case == "unknown-controller" else []
-    proc = run_cli(scenario, "--stop-time", "0.2", "--out", out, "--fmu-dir", project_fmus, "--no-build", *extra)
-    assert proc.returncode == 1
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error:") and words in lines[0], proc.stderr
+    proc = run_cli(scenario, *stop_time, "--out", out, "--fmu-dir", project_fmus, "--no-build", *extra)
+    assert_one_error_line(proc, words)
     assert "Traceback" not in proc.stderr
     assert sorted(p.name for p in out.iterdir()) == ["previous.txt"]
+
+
+@pytest.mark.parametrize("case, words", [
+    ("option", "1e+308 s is inf steps of 0.01 s, more than the 10000000 steps"),
+    ("archive", "1e+308 s is inf steps of 0.01 s, more than the 10000000 steps"),
+    ("archive-step", "step_size 1e-300 s is below the smallest step the master runs, 1e-09 s"),
+])
+def test_an_ssp_beyond_the_time_grid_bounds_is_one_line(project_fmus, tmp_path, case, words):
+    ssp = tmp_path / "rmpct.ssp"
+    write_ssp(read_scenario(default_scenario(), project_fmus, 0.2).with_variant("rmpct"), ssp)
+    option = ["--stop-time", "1e308"] if case == "option" else []
+    if case != "option":  # the archive's own stop time or step
+        edited = tmp_path / "edited.ssp"
+        with zipfile.ZipFile(ssp) as zin, zipfile.ZipFile(edited, "w") as zout:
+            for item in zin.infolist():
+                data = zin.read(item.filename)
+                if item.filename == SSD_NAME:
+                    old, new = ('stopTime="0.2"', 'stopTime="1e308"') if case == "archive" else \
+                        ('stepSize="0.01"', 'stepSize="1e-300"')
+                    assert old.encode() in data
+                    data = data.replace(old.encode(), new.encode())
+                zout.writestr(item, data)
+        ssp = edited
+    out = tmp_path / "out"
+    proc = run_cli("--ssp", ssp, *option, "--out", out)
+    assert_one_error_line(proc, str(ssp), words)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("out, words", [
+    ("/dev/null", "--out /dev/null is a character device, not a folder"),
+    ("/proc/x", "--out /proc/x cannot be created in /proc: No such file or directory"),
+    ("", "--out is empty: name the folder to write to"),
+])
+@pytest.mark.parametrize("command", ["run", "export", "sweep"])
+def test_an_output_folder_that_cannot_be_written_is_refused_first(project_fmus, tmp_path, command, out, words):
+    if out.startswith("/proc") and not Path("/proc/self").is_dir():
+        pytest.skip("no /proc on this system")
+    work = tmp_path / "work"  # the working folder, which --out "" would have written into
+    work.mkdir()
+    samples = ["--samples", "1"] if command == "sweep" else []
+    proc = run_cli("--out", out, "--fmu-dir", project_fmus, "--no-build", *samples, cwd=work, command=command,
+                   env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert_one_error_line(proc, words)
+    assert not list(work.iterdir())

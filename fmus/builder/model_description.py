@@ -4,7 +4,7 @@ pythonfmu's own description fails ``fmpy validate`` (Integer variables declared 
 outputs without ``initial`` or InitialUnknowns) and carries no units. This module writes a
 complete FMI 2.0 Co-Simulation description instead: a unit and a description on every
 variable, UnitDefinitions in SI base units, InitialUnknowns, a DefaultExperiment with the
-10 ms step, the generation tool, a GUID that the builder derives from the build inputs and
+10 ms step over 5 s, the generation tool, a GUID that the builder derives from the build inputs and
 the vendor annotation that records the design the FMU was built for
 (:func:`~.design_identity.vendor_annotations`).
 """
@@ -40,6 +40,10 @@ UNIT_EXPONENTS: dict[str, dict[str, int]] = {
 }
 
 DEFAULT_STEP_SIZE = 0.01
+#: The DefaultExperiment's stop time [s], which every FMU alone runs with nothing set (its inputs
+#: start at the shipped system's values at t = 0): 500 steps of 10 ms, so an importer that steps
+#: at stop time / 500 (the FMU Compliance Checker's default) steps at the sample period.
+DEFAULT_STOP_TIME = 5.0
 
 
 @dataclass(frozen=True)
@@ -156,7 +160,8 @@ def model_description_xml(slave, guid: str, generation_tool: str,
     categories = SubElement(root, "LogCategories")
     for name, text in slave.log_categories.items():
         SubElement(categories, "Category", {"name": name, "description": text})
-    SubElement(root, "DefaultExperiment", {"startTime": "0.0", "stepSize": repr(step_size)})
+    SubElement(root, "DefaultExperiment", {"startTime": "0.0", "stopTime": repr(DEFAULT_STOP_TIME),
+                                           "stepSize": repr(step_size)})
     if design is not None:
         root.append(vendor_annotations(design))
 

@@ -2,20 +2,19 @@
 
 A native FMU needs no Python in the importing process: the shared FMI glue
 (``fmi2_glue.c``), the block's model file and the robot model (``robot5r.c``) compiled
-with the host's C compiler into ``binaries/<platform>/<Model>.so``; the MPCs also DAQP's C
-library (:mod:`.daqp_source`) and, as the resource ``tube_mpc_qp.bin``, their condensed QP
-(:mod:`.native_mpc_data`). Its interface is the
-pythonfmu slave's, read from an instance of the slave class: :func:`variables_source`
-writes the value references, kinds, causalities and start values into ``variables.h`` /
-``variables.c``, and the model description comes from the same writer
-(:func:`~.model_description.model_description_xml`) with the native additions (no
-execution tool, ``SourceFiles``, Model Exchange for the plant) and the same vendor annotation
-naming the embedded design (:mod:`.design_identity`). ``sources/`` in the FMU holds
-everything needed to compile it elsewhere (the FMI 2.0 headers come from fmpy's copy,
-DAQP's files are in ``sources/daqp``).
-
-The build is skipped when a stamp records the same hash of all inputs (the C sources, the
-slave's interface code, the compiler command and its version); the GUID derives from it.
+with the host's C compiler into ``binaries/<platform>/<Model>.so`` (with MinGW-w64 also into
+``binaries/win64/<Model>.dll``: :mod:`.native_win64`); the MPCs also DAQP's C library
+(:mod:`.daqp_source`) and, as the resource ``tube_mpc_qp.bin``, their condensed QP
+(:mod:`.native_mpc_data`). Its interface is the pythonfmu slave's, read from an instance of
+the slave class: :func:`variables_source` writes the value references, kinds, causalities
+and start values into ``variables.h`` / ``variables.c``, and the model description comes
+from the same writer (:func:`~.model_description.model_description_xml`) with the native
+additions (no execution tool, ``SourceFiles``, Model Exchange for the plant) and the same
+vendor annotation naming the embedded design (:mod:`.design_identity`). ``sources/`` in the
+FMU holds everything needed to compile it elsewhere (the FMI 2.0 headers come from fmpy's
+copy, DAQP's files are in ``sources/daqp``). The build is skipped when a stamp records the
+same hash of all inputs (the C sources, the slave's interface code, the compilers' commands
+and versions); the GUID derives from it.
 """
 
 from __future__ import annotations
@@ -38,13 +37,14 @@ from pathlib import Path
 from .daqp_source import DAQP_CFLAGS, DAQP_SOURCES, cache_dir, extract_daqp
 from .design_identity import resources_design_identity
 from .model_description import NativeInterface, model_description_xml
+from .native_win64 import win64_identity, write_win64_binary
 from .pythonfmu_fmu import PROJECT_VERSION, check_slave_design, hash_files, hash_resources, python_files, stamp_matches
 from .specs import BUILDER_DIR, RUNTIME_DIR, BuildError, FmuSpec
 
 #: The C sources of every native FMU.
 NATIVE_DIR = Path(__file__).resolve().parents[1] / "native"
 #: Compiled into every native FMU besides its model file.
-COMMON_SOURCES = ("fmi2_glue.c", "robot5r.c", "robot_plant.c")
+COMMON_SOURCES = ("fmi2_glue.c", "fmi2_model_exchange.c", "robot5r.c", "robot_plant.c", "glibc_baseline.c")
 COMMON_HEADERS = ("model.h", "robot5r.h", "robot_plant.h", "wall_clock.h")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 #: Warnings are errors; no floating-point contraction, so the C rounds as the Python does.
@@ -300,7 +300,7 @@ def native_inputs_hash(spec: FmuSpec, cc: str, resources: tuple[Path, ...] = ())
 
     # numpy too: the MPCs' QP resource is computed with it at build time
     digest.update(f"{spec}|native|{PROJECT_VERSION}|{' '.join(CFLAGS)}|{compiler_version(cc)}|"
-                  f"numpy {numpy.__version__}".encode())
+                  f"numpy {numpy.__version__}|{win64_identity()}".encode())
     hash_files(digest, sorted(NATIVE_DIR.glob("*.[ch]")), NATIVE_DIR.parent)
     hash_files(digest, list(python_files(RUNTIME_DIR)) + list(python_files(BUILDER_DIR)), RUNTIME_DIR.parent)
     hash_resources(digest, resources)
@@ -384,6 +384,7 @@ def build_native(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ())
         with zipfile.ZipFile(final, "w", zipfile.ZIP_DEFLATED) as fmu:
             fmu.writestr("modelDescription.xml", xml)
             fmu.write(binary, f"binaries/{platform_folder()}/{spec.model_name}.so")
+            write_win64_binary(fmu, spec.model_name, src, (*own, "variables.c"), model.daqp, tmp)
             for f in sorted(src.rglob("*")):
                 if f.is_file():
                     fmu.write(f, f"sources/{f.relative_to(src).as_posix()}")

@@ -41,9 +41,10 @@ static int delay_samples(double delay, double period)
 
 static fmi2Status build_timing(ModelInstance *m, Controller *c)
 {
-    static const fmi2ValueReference timing[] = {VR_sample_period, VR_measurement_delay, VR_actuation_delay};
+    static const fmi2ValueReference timing[] = {VR_sample_period, VR_sample_offset, VR_measurement_delay,
+                                                VR_actuation_delay};
     const double *r = m->r;
-    if (model_require_finite(m, timing, 3, "parameter", fmi2Error)) return fmi2Error;
+    if (model_require_finite(m, timing, 4, "parameter", fmi2Error)) return fmi2Error;
     double period = r[VR_sample_period], d_m = r[VR_measurement_delay], d_a = r[VR_actuation_delay];
     if (fabs(period - DESIGN_TS) > 1e-9 * DESIGN_TS)
         return model_fail(m, fmi2Error, "sample_period = %.9g s differs from the design's Ts = %.9g s (the MPC's "
@@ -54,7 +55,9 @@ static fmi2Status build_timing(ModelInstance *m, Controller *c)
     if (!(d_a >= 0.0)) return model_fail(m, fmi2Error, "actuation_delay = %g must be a non-negative time [s]", d_a);
     double delay = d_m + d_a;
     int n = delay_samples(delay, period);
-    c->clock = sample_clock(period, d_m);
+    char error[SAMPLE_ERROR_SIZE];
+    if (sample_offset_problem(r[VR_sample_offset], period, error)) return model_fail(m, fmi2Error, "%s", error);
+    c->clock = sample_clock(period, r[VR_sample_offset] + d_m);
     static const double designed[DESIGNED_LOOP_DELAY_COUNT] = DESIGNED_LOOP_DELAYS;
     int found = 0;
     for (int k = 0; k < DESIGNED_LOOP_DELAY_COUNT; k++) found |= fabs(delay - designed[k]) <= DESIGN_DELAY_TOLERANCE;

@@ -2,10 +2,10 @@
  *
  * The glue checks the calls' order and arguments, keeps every variable's value by value
  * reference, copies and serialises the FMU state, and turns the model's errors into FMI
- * statuses with a log line; it knows nothing of robots. Co-Simulation always, Model
- * Exchange where the model has continuous states (MODEL_EXCHANGE_STATES > 0). It is over
- * 400 lines because it is the whole FMI 2.0 API, one definition per function, shared by
- * every model file.
+ * statuses with a log line; it knows nothing of robots. Co-Simulation here; Model Exchange,
+ * where the model has continuous states (MODEL_EXCHANGE_STATES > 0), in
+ * fmi2_model_exchange.c. It is over 400 lines because it is the whole FMI 2.0 API but Model
+ * Exchange, one definition per function, shared by every model file.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -80,6 +80,7 @@ int model_require_finite(ModelInstance *m, const fmi2ValueReference *vrs, size_t
 static void set_start_values(ModelInstance *m)
 {
     memset(m->block, 0, m->block_size);
+    m->refusal_logged = 0;
     for (size_t vr = 0; vr < N_VARIABLES; vr++) {
         if (VARIABLE_KIND[vr] == 'r') m->r[vr] = VARIABLE_START[vr];
         else m->i[vr] = (int)VARIABLE_START[vr];
@@ -336,6 +337,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     if (!m) return fmi2Error;
     if (!FMUstate) return model_fail(m, fmi2Error, "fmi2SetFMUstate: no FMU state");
     memcpy(m->block, FMUstate, m->block_size);
+    m->refusal_logged = 0;
     return model_state_restored(m);
 }
 
@@ -412,9 +414,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     (void)noSetFMUStatePriorToCurrentPoint;
     ModelInstance *m = c;
     if (!m) return fmi2Error;
-    if (m->status->failed) {
-        model_log(m, fmi2Error, "%s '%s': refusing to step after an earlier error (%s)", MODEL_NAME,
-                  m->instance_name, m->status->failure);
+    if (m->status->failed) {  /* still Discard with fmi2Terminated, as the pythonfmu twin; logged once */
+        if (!m->refusal_logged++)
+            model_log(m, fmi2Error, "%s '%s': refusing to step after an earlier error (%s)", MODEL_NAME,
+                      m->instance_name, m->status->failure);
         return fmi2Discard;
     }
     if (m->type != fmi2CoSimulation || m->status->phase != PHASE_RUNNING)
@@ -475,126 +478,11 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     ModelInstance *m = c;
     if (!m || !value) return fmi2Error;
     if (s != fmi2Terminated) return fmi2Discard;
-    *value = fmi2False;
+    *value = m->status->failed ? fmi2True : fmi2False;  /* a failed step ends the simulation (FMI 2.0 4.2.3) */
     return fmi2OK;
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
     return (void)s, (void)value, c ? fmi2Discard : fmi2Error;
-}
-
-/* ---- Model Exchange ------------------------------------------------------------------- */
-
-static fmi2Status check_model_exchange(ModelInstance *m, const char *function)
-{
-    if (!m) return fmi2Error;
-    if (m->type != fmi2ModelExchange || MODEL_EXCHANGE_STATES == 0)
-        return model_fail(m, fmi2Error, "%s is allowed only for a Model Exchange instance", function);
-    return fmi2OK;
-}
-
-fmi2Status fmi2EnterEventMode(fmi2Component c) { return check_model_exchange(c, "fmi2EnterEventMode"); }
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
-{
-    return check_model_exchange(c, "fmi2EnterContinuousTimeMode");
-}
-
-fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
-{
-    fmi2Status status = check_model_exchange(c, "fmi2NewDiscreteStates");
-    if (status != fmi2OK || !info) return status != fmi2OK ? status : fmi2Error;
-    info->newDiscreteStatesNeeded = fmi2False;
-    info->terminateSimulation = fmi2False;
-    info->nominalsOfContinuousStatesChanged = fmi2False;
-    info->valuesOfContinuousStatesChanged = fmi2False;
-    info->nextEventTimeDefined = fmi2False;
-    info->nextEventTime = 0.0;
-    return fmi2OK;
-}
-
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
-{
-    (void)noSetFMUStatePriorToCurrentPoint;
-    fmi2Status status = check_model_exchange(c, "fmi2CompletedIntegratorStep");
-    if (status != fmi2OK) return status;
-    if (enterEventMode) *enterEventMode = fmi2False;
-    if (terminateSimulation) *terminateSimulation = fmi2False;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
-{
-    ModelInstance *m = c;
-    fmi2Status status = check_model_exchange(m, "fmi2SetTime");
-    if (status != fmi2OK) return status;
-    m->status->time = time;
-    return fmi2OK;
-}
-
-static fmi2Status check_state_count(ModelInstance *m, size_t n, const char *function)
-{
-    fmi2Status status = check_model_exchange(m, function);
-    if (status != fmi2OK) return status;
-    if (n != MODEL_EXCHANGE_STATES)
-        return model_fail(m, fmi2Error, "%s: %zu states given, the model has %d", function, n,
-                          MODEL_EXCHANGE_STATES);
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
-{
-    ModelInstance *m = c;
-    fmi2Status status = check_state_count(m, nx, "fmi2SetContinuousStates");
-    if (status != fmi2OK) return status;
-#if MODEL_EXCHANGE_STATES > 0
-    model_set_continuous_states(m, x);
-    m->status->outputs_stale = 1;
-#else
-    (void)x;
-#endif
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
-{
-    ModelInstance *m = c;
-    fmi2Status status = check_state_count(m, nx, "fmi2GetContinuousStates");
-    if (status != fmi2OK) return status;
-#if MODEL_EXCHANGE_STATES > 0
-    model_get_continuous_states(m, x);
-#else
-    (void)x;
-#endif
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
-{
-    ModelInstance *m = c;
-    fmi2Status status = check_state_count(m, nx, "fmi2GetDerivatives");
-    if (status != fmi2OK) return status;
-#if MODEL_EXCHANGE_STATES > 0
-    return model_get_derivatives(m, derivatives);
-#else
-    (void)derivatives;
-    return fmi2Error;
-#endif
-}
-
-fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
-{
-    (void)eventIndicators;
-    fmi2Status status = check_model_exchange(c, "fmi2GetEventIndicators");
-    if (status != fmi2OK) return status;
-    return ni == 0 ? fmi2OK : model_fail(c, fmi2Error, "fmi2GetEventIndicators: the model has no event indicators");
-}
-
-fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
-{
-    fmi2Status status = check_state_count(c, nx, "fmi2GetNominalsOfContinuousStates");
-    if (status != fmi2OK) return status;
-    for (size_t k = 0; k < nx; k++) x_nominal[k] = 1.0;
-    return fmi2OK;
 }

@@ -37,6 +37,7 @@ typedef struct ModelInstance {
     int *i;
     void *state;
     char *resource_location;  /* fmuResourceLocation as the host gave it (NULL if none) */
+    int refusal_logged;       /* a step after a failure was refused and logged (logged once) */
     /* What a model keeps outside the snapshot block (read-only data, a solver's workspace):
      * set by the model file, released with free_runtime at fmi2FreeInstance. */
     void *runtime;
@@ -75,7 +76,9 @@ fmi2Status model_update_outputs(ModelInstance *m);
 void model_log(ModelInstance *m, fmi2Status status, const char *format, ...)
     __attribute__((format(printf, 3, 4)));
 /* Log `<model> '<instance>': <message>` with status error, mark the instance failed and
- * return `status` (fmi2Discard from a step, fmi2Error from initialisation). */
+ * return `status` (fmi2Discard from a step, fmi2Error from initialisation). A failed
+ * instance reports fmi2Terminated = true, so an importer stops at the Discard; a later
+ * fmi2DoStep is refused with fmi2Discard again (logged once). */
 fmi2Status model_fail(ModelInstance *m, fmi2Status status, const char *format, ...)
     __attribute__((format(printf, 3, 4)));
 /* 0 if every Real named by `vrs` is finite; otherwise fails the instance naming the first

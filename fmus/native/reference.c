@@ -11,7 +11,6 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-#include <strings.h>
 
 #include "model.h"
 #include "reference_table.h"
@@ -92,7 +91,7 @@ static fmi2Status load_table(ModelInstance *m)
     ReferenceTable *table = calloc(1, sizeof *table);
     if (!table) return model_fail(m, fmi2Error, "out of memory for the reference table");
     const char *location = m->resource_location;
-    if (location && strncasecmp(location, "file:", 5) == 0) {  /* no resources (or not local): the sinusoid */
+    if (location && ascii_strncasecmp(location, "file:", 5) == 0) {  /* no resources (or not local): the sinusoid */
         char path[4096], error[1024];
         if (model_resource_path(m, REFERENCE_TABLE_RESOURCE, path, sizeof path)) {
             free(table);

@@ -10,6 +10,13 @@ SampleClock sample_clock(double period, double offset)
     return clock;
 }
 
+int sample_offset_problem(double offset, double period, char error[SAMPLE_ERROR_SIZE])
+{
+    if (offset >= 0.0 && offset < period) return 0;
+    snprintf(error, SAMPLE_ERROR_SIZE, "sample_offset = %.9g s must be in [0, sample_period = %.9g s)", offset, period);
+    return 1;
+}
+
 int sample_clock_is_instant(const SampleClock *clock, double t, double step, char error[SAMPLE_ERROR_SIZE])
 {
     int on_instant = 0;

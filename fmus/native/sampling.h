@@ -17,6 +17,10 @@ typedef struct {
 SampleClock sample_clock(double period, double offset);
 #define SAMPLE_ERROR_SIZE 256
 
+/* first_sample: 0 if 0 <= offset < period, else 1 with the problem in `error` (the sample_offset
+ * parameter of the estimator and the controllers). */
+int sample_offset_problem(double offset, double period, char error[SAMPLE_ERROR_SIZE]);
+
 /* SampleClock.is_instant: 1 if the step [t, t + step] starts on an instant, 0 between two,
  * -1 if it would pass an instant strictly inside it (the step and the instant named in `error`). */
 int sample_clock_is_instant(const SampleClock *clock, double t, double step, char error[SAMPLE_ERROR_SIZE]);

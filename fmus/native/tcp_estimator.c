@@ -62,21 +62,23 @@ static int state_from_joints(const Estimator *e, const double joints[4], double 
 static fmi2Status build(ModelInstance *m)
 {
     static const fmi2ValueReference finite[] = {VR_a1x, VR_a1y, VR_a2x, VR_a2y, VR_L1, VR_L2, VR_l1, VR_l2,
-                                                VR_sample_period};
+                                                VR_sample_period, VR_sample_offset};
     Estimator *e = estimator_of(m);
     const double *r = m->r;
     const int *i = m->i;
     if (model_require_finite(m, finite, sizeof finite / sizeof finite[0], "parameter", fmi2Error)) return fmi2Error;
     if (!(r[VR_sample_period] > 0.0))
         return model_fail(m, fmi2Error, "sample_period = %g must be a positive time", r[VR_sample_period]);
+    char error[FAULTS_ERROR_SIZE > MONITOR_ERROR_SIZE ? FAULTS_ERROR_SIZE : MONITOR_ERROR_SIZE];
+    if (sample_offset_problem(r[VR_sample_offset], r[VR_sample_period], error))
+        return model_fail(m, fmi2Error, "%s", error);
     RobotParameters geometry = ROBOT_IDENTIFIED;   /* its geometry replaced by the parameters */
     geometry.a1x = r[VR_a1x], geometry.a1y = r[VR_a1y], geometry.a2x = r[VR_a2x], geometry.a2y = r[VR_a2y];
     geometry.L1 = r[VR_L1], geometry.L2 = r[VR_L2], geometry.l1 = r[VR_l1], geometry.l2 = r[VR_l2];
-    char error[FAULTS_ERROR_SIZE > MONITOR_ERROR_SIZE ? FAULTS_ERROR_SIZE : MONITOR_ERROR_SIZE];
     if (robot_parameters_problem(&geometry, error, sizeof error)) return model_fail(m, fmi2Error, "%s", error);
     if (i[VR_counts_per_revolution] < 0)
         return model_fail(m, fmi2Error, "counts_per_revolution must be >= 0, got %d", i[VR_counts_per_revolution]);
-    Estimator fresh = {.geometry = geometry, .clock = sample_clock(r[VR_sample_period], 0.0)};
+    Estimator fresh = {.geometry = geometry, .clock = sample_clock(r[VR_sample_period], r[VR_sample_offset])};
     if (faults_init(&fresh.faults, r[VR_fault_stuck_after], i[VR_fault_drop_every], i[VR_fault_joint],
                     r[VR_fault_jump_at], r[VR_fault_jump_size], r[VR_fault_noise_after], r[VR_fault_noise_std],
                     i[VR_fault_noise_seed], error))

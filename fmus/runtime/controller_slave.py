@@ -30,8 +30,9 @@ from .control.linearisation import FeedbackLinearisation
 from .control.stop import STOP_BRAKING, STOP_HOLDING, STOP_NONE, ControlledStop
 from .reference import PREVIEW_STEPS, preview_names
 from .robot import IDENTIFIED, PARAMETER_INFO, RobotParameters
-from .sampling import SampleClock
+from .sampling import SAMPLE_OFFSET_TEXT, SampleClock, first_sample
 from .slave_base import SlaveBase
+from .start_values import system_start
 
 STATE_INPUTS = ("x_hat", "y_hat", "vx_hat", "vy_hat")
 _STATE_TEXT = {"x_hat": ("m", "estimated TCP x position"), "y_hat": ("m", "estimated TCP y position"),
@@ -60,13 +61,15 @@ class ControllerSlave(SlaveBase):
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         self.design = load_design(os.path.join(self.resources or ".", "design.json"))
-        for name in STATE_INPUTS:
+        # the inputs start at the loop at rest with the default reference (fmus.runtime.start_values)
+        start = system_start(self.design.robot_parameters("real"), self.design.robot_parameters("identified"))
+        for name, value in zip(STATE_INPUTS, start.estimate):
             unit, text = _STATE_TEXT[name]
-            self.add_real(name, "input", unit, text)
+            self.add_real(name, "input", unit, text, value)
         self.preview_inputs = preview_names(PREVIEW_STEPS)
-        for name in self.preview_inputs:
+        for name, value in zip(self.preview_inputs, start.preview):
             quantity, _, j = name.rsplit("_", 2)
-            self.add_real(name, "input", _PREVIEW_UNITS[quantity], f"reference {quantity} at t + {j} steps")
+            self.add_real(name, "input", _PREVIEW_UNITS[quantity], f"reference {quantity} at t + {j} steps", value)
         self.add_real("fault_time", "input", "s", "time a sensor fault was detected (negative: none); "
                       "on a fault the controller brings the robot to a controlled stop", -1.0)
         self.add_real("tau1", "output", "N.m", "torque command of joint 1 (saturated at tau_max)")
@@ -90,6 +93,8 @@ class ControllerSlave(SlaveBase):
         self.add_real("sample_period", "parameter", "s", "sample period: the controller computes at "
                       "measurement_delay + k sample_period and holds its outputs in between (the design's Ts)",
                       self.design.Ts)
+        self.add_real("sample_offset", "parameter", "s", SAMPLE_OFFSET_TEXT + ": the estimator's first reading; "
+                      "the controller computes at sample_offset + measurement_delay + k sample_period", 0.0)
         self.add_real("measurement_delay", "parameter", "s", "age of the estimate when the controller computes "
                       "(0 under our Gauss-Seidel master; one communication step under a Jacobi master)", 0.0)
         self.add_real("actuation_delay", "parameter", "s", "time from the computation to the torque acting on "
@@ -131,13 +136,15 @@ class ControllerSlave(SlaveBase):
             Naming a sample period other than the design's, a negative delay, or a delay
             the design file has no design for.
         """
-        self.require_finite(("sample_period", "measurement_delay", "actuation_delay"), what="parameter")
+        self.require_finite(("sample_period", "sample_offset", "measurement_delay", "actuation_delay"),
+                            what="parameter")
         if abs(self.sample_period - self.design.Ts) > 1e-9 * self.design.Ts:
             raise ValueError(f"sample_period = {self.sample_period:.9g} s differs from the design's Ts = "
                              f"{self.design.Ts:.9g} s (the MPC's model and sets are made for Ts)")
         prediction = DelayPrediction(self.identified_model(), self.sample_period, self.measurement_delay,
                                      self.actuation_delay)
-        self.clock = SampleClock(self.sample_period, self.measurement_delay)
+        self.clock = SampleClock(self.sample_period, first_sample(self.sample_offset, self.sample_period)
+                                 + self.measurement_delay)
         self.loop_design = self.design.for_delay(prediction.delay)
         self.prediction = prediction
         self.loop_delay = prediction.delay

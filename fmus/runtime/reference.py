@@ -97,15 +97,17 @@ class SinusoidalReference:
         If a value is not finite or ``ramp_time`` is negative.
     """
 
+    # the defaults are the paper scenario's Lissajous (robot_cosim/scenarios/paper.toml), so the
+    # Reference FMU alone with nothing set runs it and the controllers' preview inputs start at it
     center_x: float = 0.0
     center_y: float = 0.95
-    amplitude_x: float = 0.2
-    amplitude_y: float = 0.15
+    amplitude_x: float = 0.25
+    amplitude_y: float = 0.18
     frequency_x: float = 1.0
     frequency_y: float = 2.0
     phase_x: float = 0.0
     phase_y: float = 0.0
-    ramp_time: float = 0.0
+    ramp_time: float = 0.5
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():

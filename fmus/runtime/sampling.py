@@ -14,6 +14,37 @@ import math
 #: Times closer than this fraction of the sample period to an instant are on it.
 RELATIVE_TOLERANCE = 1e-7
 
+#: What the ``sample_offset`` parameter of the estimator and the controllers is.
+SAMPLE_OFFSET_TEXT = ("time of the loop's first sample, 0 <= sample_offset < sample_period (0 under our Gauss-Seidel "
+                      "master; one communication step in the Jacobi-ready systems, so that every block samples only "
+                      "values that crossed an exchange and a master that starts connected inputs at 0 runs as one "
+                      "with an initial exchange)")
+
+
+def first_sample(offset: float, period: float) -> float:
+    """Check a block's ``sample_offset`` against its ``sample_period``.
+
+    Parameters
+    ----------
+    offset : float
+        The time of the loop's first sample [s].
+    period : float
+        The sample period [s].
+
+    Returns
+    -------
+    float
+        ``offset``.
+
+    Raises
+    ------
+    ValueError
+        If ``offset`` is negative or not below ``period`` (naming both).
+    """
+    if not 0.0 <= offset < period:
+        raise ValueError(f"sample_offset = {offset:.9g} s must be in [0, sample_period = {period:.9g} s)")
+    return offset
+
 
 class SampleClock:
     """The sample instants ``offset + k * period`` (k = 0, 1, ...) of a block.

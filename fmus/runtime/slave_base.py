@@ -85,6 +85,7 @@ class SlaveBase(Fmi2Slave):
         super().__init__(**kwargs)
         self.variable_units: dict[str, str] = {}
         self.failure: str | None = None
+        self._refusal_logged = False  # a step after the failure was refused and logged (once)
         # value reference -> attribute name, per type: the fast paths of get/set below
         self._real_attributes: dict[int, str] = {}
         self._integer_attributes: dict[int, str] = {}
@@ -259,8 +260,12 @@ class SlaveBase(Fmi2Slave):
             ``True`` if the step was made, ``False`` (``fmi2Discard``) if it failed now or
             the instance had failed before.
         """
-        if self.failure is not None:
-            return self.fail(f"refusing to step after an earlier error ({self.failure})")
+        if self.failure is not None:  # logged once, as the native glue does
+            if not self._refusal_logged:
+                self._refusal_logged = True
+                self.log(f"{self.modelName} '{self.instance_name}': refusing to step after an earlier error "
+                         f"({self.failure})", Fmi2Status.error)
+            return False
         try:
             self.step(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 - every failure becomes an FMI status
@@ -322,6 +327,7 @@ class SlaveBase(Fmi2Slave):
                 value = int(value)
             setattr(self, name, value)
         self.failure = state["failure"]
+        self._refusal_logged = False
         self.set_internal_state(state["internal"])
 
     @staticmethod

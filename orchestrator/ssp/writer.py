@@ -4,17 +4,19 @@ Archive layout::
 
     SystemStructure.ssd           the system (exactly this name: libcosim looks for it)
     resources/<Model>.fmu         every FMU the system uses, once
-    resources/<component>.ssv     the parameter values of a component, if it has any
+    resources/<component>.ssv     the parameter values of a component, and its connected inputs' starts
 
 The SSD holds one flat ``ssd:System`` with an ``ssd:Component`` per component, a
 connector for every input and output of its FMU (units declared in ``ssd:Units``), ONE
 ``ssd:ParameterBinding`` per component with parameters (libcosim applies only the first)
-pointing to its ``.ssv`` file; the connections as the orchestrator runs them (shorthands
-expanded); ``ssd:DefaultExperiment`` with the OSP ``FixedStepAlgorithm baseStepSize``
-(libcosim's step; a whole number of ns, written so that libcosim's truncating conversion
-gives that number); and the master settings SSP 1.0 cannot express as the vendor
-annotation :data:`~orchestrator.ssp.model.ANNOTATION_TYPE`, so that our own round trip is
-exact.
+pointing to its ``.ssv`` file; the ``.ssv`` also gives every connected input its value at
+the start, as our master's initial exchange leaves it (:func:`connected_input_starts`), so a
+master that starts the inputs from the ``.ssv`` without exchanging starts consistently; the
+connections as the orchestrator runs them (shorthands expanded); ``ssd:DefaultExperiment``
+with the OSP ``FixedStepAlgorithm baseStepSize`` (libcosim's step; a whole number of ns,
+written so that libcosim's truncating conversion gives that number); and the master
+settings SSP 1.0 cannot express as the vendor annotation
+:data:`~orchestrator.ssp.model.ANNOTATION_TYPE`, so that our own round trip is exact.
 """
 
 from __future__ import annotations
@@ -42,14 +44,48 @@ from .model import (
 )
 from .model import qualified as _q
 
-__all__ = ["write_ssp"]
+__all__ = ["connected_input_starts", "write_ssp"]
 
 _SI_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
+def connected_input_starts(scenario: Scenario) -> dict[str, dict[str, float]]:
+    """Each connected input's value after our master's initialisation (its initial exchange).
+
+    The FMUs are instantiated and initialised with the scenario's parameters
+    (:meth:`~orchestrator.master.CoSimulation.initialise`), and each connection's source
+    output is read.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (a variant applied, if any).
+
+    Returns
+    -------
+    dict
+        Component -> input -> value (the scenario's own settings of an input are kept).
+
+    Raises
+    ------
+    SimulationError
+        If the system cannot be initialised.
+    """
+    from ..master import CoSimulation  # the master imports the scenario layer this module sits beside
+
+    with CoSimulation(scenario) as sim:
+        sim.initialise()
+        mds = sim.model_descriptions
+        starts: dict[str, dict[str, float]] = {}
+        for src, out, dst, inp in expand_connections(scenario, mds):
+            if inp not in scenario.components[dst].parameters:
+                starts.setdefault(dst, {})[inp] = sim.value(f"{src}.{out}")
+    return starts
+
+
 def write_ssp(scenario: Scenario, path: str | os.PathLike, *, name: str | None = None,
-              description: str | None = None, generation_tool: str = "rmpct-5r orchestrator"
-              ) -> Path:
+              description: str | None = None, generation_tool: str = "rmpct-5r orchestrator",
+              input_starts: Mapping[str, Mapping[str, Any]] | None = None) -> Path:
     """Write a scenario (a variant applied, if any) as an SSP 1.0 archive.
 
     The archive is written to a temporary file beside ``path`` and moved into place
@@ -67,6 +103,10 @@ def write_ssp(scenario: Scenario, path: str | os.PathLike, *, name: str | None =
         The system's description.
     generation_tool : str, optional
         The SSD's ``generationTool``.
+    input_starts : mapping, optional
+        Component -> input -> start value, written into the component's ``.ssv`` after its
+        parameters; by default the system's own (:func:`connected_input_starts`, which
+        initialises the system once), none with ``{}``.
 
     Returns
     -------
@@ -78,6 +118,8 @@ def write_ssp(scenario: Scenario, path: str | os.PathLike, *, name: str | None =
     SspError
         If the scenario is not valid against its FMUs or cannot be expressed in SSP 1.0
         (a step that is not a whole number of nanoseconds, a parameter type SSV cannot carry).
+    SimulationError
+        If the system's input starts are computed and it cannot be initialised.
     """
     path = Path(path)
     try:
@@ -93,7 +135,10 @@ def write_ssp(scenario: Scenario, path: str | os.PathLike, *, name: str | None =
     if description:
         system.set("description", description)
     fmu_names = _archive_names(scenario)
-    ssv_files, units = _add_components(ET.SubElement(system, _q("ssd", "Elements")), scenario, mds, fmu_names)
+    if input_starts is None:
+        input_starts = connected_input_starts(scenario)
+    ssv_files, units = _add_components(ET.SubElement(system, _q("ssd", "Elements")), scenario, mds, fmu_names,
+                                       input_starts)
     connections = ET.SubElement(system, _q("ssd", "Connections"))
     for src, out, dst, inp in expand_connections(scenario, mds):
         ET.SubElement(connections, _q("ssd", "Connection"),
@@ -150,7 +195,8 @@ def _archive_names(scenario: Scenario) -> dict[Path, str]:
 
 
 def _add_components(elements: ET.Element, scenario: Scenario, mds: Mapping[str, Any],
-                    fmu_names: Mapping[Path, str]) -> tuple[dict[str, bytes], list[str]]:
+                    fmu_names: Mapping[Path, str], input_starts: Mapping[str, Mapping[str, Any]]
+                    ) -> tuple[dict[str, bytes], list[str]]:
     """An ``ssd:Component`` per component, in order: ``(ssv files by archive name, units used)``."""
     ssv_files: dict[str, bytes] = {}
     used_units: list[str] = []
@@ -170,10 +216,12 @@ def _add_components(elements: ET.Element, scenario: Scenario, mds: Mapping[str, 
                 if var.unit not in used_units:
                     used_units.append(var.unit)
             ET.SubElement(conn, _q("ssc", var.type), attrs)
-        if comp.parameters:
+        values = {**comp.parameters, **{k: v for k, v in input_starts.get(cname, {}).items()
+                                        if k not in comp.parameters}}
+        if values:
             ssv_name = f"resources/{cname}.ssv"
             variables = {v.name: v for v in md.modelVariables}
-            ssv_files[ssv_name] = _ssv_xml(cname, comp.parameters, variables)
+            ssv_files[ssv_name] = _ssv_xml(cname, values, variables)
             bindings = ET.SubElement(elem, _q("ssd", "ParameterBindings"))
             ET.SubElement(bindings, _q("ssd", "ParameterBinding"), {"type": SSV_TYPE, "source": ssv_name})
     return ssv_files, used_units

@@ -362,7 +362,7 @@ def test_bad_ssp_is_a_one_line_error_naming_the_element(exported, tmp_path, kind
     assert not (tmp_path / "out" / "rmpct").exists()
 
 
-@pytest.mark.parametrize("step", [0.01 + 1e-12, 2.5e-10])
+@pytest.mark.parametrize("step", [0.01 + 1e-12, 1.5e-9])
 def test_a_step_that_is_not_whole_nanoseconds_is_refused(project_fmus, tmp_path, step):
     data = {"simulation": {"step_size": step, "stop_time": 100 * step},
             "components": {"ref": {"fmu": str(project_fmus / "Reference.fmu")}}}

@@ -3,23 +3,74 @@
  *   fmi2_host BINARY GUID RESOURCE_URI STEP_SIZE [--real VR=V]... [--integer VR=V]...
  *             [--inputs VR,VR,... | --steps N] --outputs VR,VR,...
  *
- * Loads BINARY with dlopen, instantiates it, sets the parameters and initialises. Then, per
- * step, it reads one line of input values from stdin (as many as --inputs names; "nan" and
- * "inf" are read as such) until stdin ends, or it steps N times if the FMU takes no inputs;
- * it sets them, steps by STEP_SIZE and prints the outputs (%.17g), also after initialisation.
+ * Loads BINARY with dlopen (LoadLibrary on Windows: the same file compiles with MinGW-w64 and
+ * runs an FMU's win64 DLL, under Wine in tests/native/test_win64.py), instantiates it, sets the
+ * parameters and initialises. Then, per step, it reads one line of input values from stdin (as
+ * many as --inputs names; "nan" and "inf" are read as such) until stdin ends, or it steps N
+ * times if the FMU takes no inputs; it sets them, steps by STEP_SIZE and prints the outputs
+ * (%.17g), also after initialisation.
  * The FMU's log messages go to stderr. Exit status: 0 after the last step; 2 if a call
  * returned a status other than fmi2OK (the message names the call, the step and the status);
  * 3 if a Python interpreter is in the process (the native FMUs must not need one); 1 for a
  * usage or loading error.
  */
+#ifdef _WIN32
+#define __USE_MINGW_ANSI_STDIO 1  /* MinGW: C99 scanf/printf ("nan", "inf", exact %.17g), as Microsoft's UCRT */
+#define WIN32_LEAN_AND_MEAN
+#include <windows.h>
+#include <tlhelp32.h>
+#else
 #define _GNU_SOURCE  /* RTLD_DEFAULT */
 #include <dlfcn.h>
+#endif
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
+
+#ifdef _WIN32
+typedef HMODULE Library;
+
+static Library load_library(const char *path) { return LoadLibraryA(path); }
+
+static void *library_symbol(Library library, const char *name) { return (void *)GetProcAddress(library, name); }
+
+static const char *load_error(void)
+{
+    static char message[64];
+    snprintf(message, sizeof message, "Windows error %lu", (unsigned long)GetLastError());
+    return message;
+}
+
+/* Windows has no global symbol scope: whether a module of the process exports Py_IsInitialized. */
+static int python_in_process(Library library)
+{
+    (void)library;
+    int found = 0;
+    HANDLE snapshot = CreateToolhelp32Snapshot(TH32CS_SNAPMODULE, GetCurrentProcessId());
+    if (snapshot == INVALID_HANDLE_VALUE) return 0;
+    MODULEENTRY32 module = {.dwSize = sizeof module};
+    for (BOOL more = Module32First(snapshot, &module); more && !found; more = Module32Next(snapshot, &module))
+        found = GetProcAddress(module.hModule, "Py_IsInitialized") != NULL;
+    CloseHandle(snapshot);
+    return found;
+}
+#else
+typedef void *Library;
+
+static Library load_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+
+static void *library_symbol(Library library, const char *name) { return dlsym(library, name); }
+
+static const char *load_error(void) { return dlerror(); }
+
+static int python_in_process(Library library)
+{
+    return dlsym(RTLD_DEFAULT, "Py_IsInitialized") || dlsym(library, "Py_IsInitialized");
+}
+#endif
 
 #define MAX_REFS 64
 
@@ -35,28 +86,29 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
     fputc('\n', stderr);
 }
 
-/* The value references of a comma-separated list; exits if there are more than MAX_REFS. */
+/* The value references of a comma-separated list (empty fields skipped); exits if there are
+ * more than MAX_REFS. */
 static size_t parse_refs(const char *text, fmi2ValueReference refs[MAX_REFS])
 {
     size_t n = 0;
-    char *copy = strdup(text), *save = NULL;
-    if (!copy) {
-        fprintf(stderr, "fmi2_host: out of memory\n");
-        exit(1);
-    }
-    for (char *tok = strtok_r(copy, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
+    for (const char *field = text; *field;) {
+        if (*field == ',') {
+            field++;
+            continue;
+        }
         if (n == MAX_REFS) {
             fprintf(stderr, "fmi2_host: more than %d value references in %s\n", MAX_REFS, text);
             exit(1);
         }
-        refs[n++] = (fmi2ValueReference)strtoul(tok, NULL, 10);
+        char *end;
+        refs[n++] = (fmi2ValueReference)strtoul(field, &end, 10);
+        field = end + strcspn(end, ",");
     }
-    free(copy);
     return n;
 }
 
 #define LOAD(name)                                                                          \
-    fmi2##name##TYPE *name = (fmi2##name##TYPE *)dlsym(library, "fmi2" #name);              \
+    fmi2##name##TYPE *name = (fmi2##name##TYPE *)library_symbol(library, "fmi2" #name);     \
     if (!name) {                                                                            \
         fprintf(stderr, "fmi2_host: %s exports no fmi2" #name "\n", argv[1]);               \
         return 1;                                                                           \
@@ -79,12 +131,12 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: fmi2_host BINARY GUID RESOURCE_URI STEP_SIZE [options] --outputs VR,...\n");
         return 1;
     }
-    void *library = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    Library library = load_library(argv[1]);
     if (!library) {
-        fprintf(stderr, "fmi2_host: cannot load %s: %s\n", argv[1], dlerror());
+        fprintf(stderr, "fmi2_host: cannot load %s: %s\n", argv[1], load_error());
         return 1;
     }
-    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized") || dlsym(library, "Py_IsInitialized")) {
+    if (python_in_process(library)) {
         fprintf(stderr, "fmi2_host: a Python interpreter is in the process\n");
         return 3;
     }

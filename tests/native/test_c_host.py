@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import subprocess
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -31,9 +32,11 @@ SANITIZERS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno
 SANITIZER_ENV = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0", "UBSAN_OPTIONS": "print_stacktrace=1"}
 
 
-def compile_host(out: Path, flags: tuple[str, ...] = ()) -> Path:
-    subprocess.run([compiler(), "-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", *flags, "-I",
-                    str(fmi_headers_dir()), str(HOST_SOURCE), "-o", str(out), "-ldl"], check=True)
+def compile_host(out: Path, flags: tuple[str, ...] = (), cc: str | None = None,
+                 libraries: tuple[str, ...] = ("-ldl",)) -> Path:
+    """``fmi2_host.c`` compiled into ``out`` by ``cc`` (default: the native build's compiler)."""
+    subprocess.run([cc or compiler(), "-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", *flags, "-I",
+                    str(fmi_headers_dir()), str(HOST_SOURCE), "-o", str(out), *libraries], check=True)
     return out
 
 
@@ -80,9 +83,17 @@ class Unpacked:
 
 
 def run_host(args: list[str], rows: np.ndarray | None, env: dict | None = None) -> subprocess.CompletedProcess:
-    """Run the host in a cleared environment (``env``: the only variables it gets)."""
+    """Run the host in a cleared environment (``env``: the only variables it gets).
+
+    Its output is read from files, not pipes: a process the host starts that outlives it (Wine's
+    wineserver) would hold a pipe open for seconds.
+    """
     text = "" if rows is None else "".join(" ".join(repr(float(v)) for v in row) + "\n" for row in rows)
-    return subprocess.run(args, input=text, capture_output=True, text=True, env=dict(env or {}), timeout=120)
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.run(args, input=text, stdout=out, stderr=err, text=True, env=dict(env or {}), timeout=120)
+        out.seek(0)
+        err.seek(0)
+        return subprocess.CompletedProcess(args, proc.returncode, out.read(), err.read())
 
 
 def parse(stdout: str) -> np.ndarray:

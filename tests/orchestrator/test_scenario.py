@@ -26,6 +26,12 @@ def base(**simulation) -> dict:
     return d
 
 
+def renamed(d: dict, name: str) -> None:
+    """Rename component ``b`` of :data:`BASE` data to ``name`` (its connection follows)."""
+    d["components"][name] = d["components"].pop("b")
+    d["connections"][0]["to"] = f"{name}.u"
+
+
 def one_problem(d: dict, *fragments: str) -> str:
     problems = validate_scenario(d)
     assert len(problems) == 1, problems
@@ -105,11 +111,47 @@ to = "b.u"
     (lambda d: d.update(variants={"v": {"connections": []}}), ["variant 'v'", "unknown key 'connections'"]),
     (lambda d: d.update(variants={"v": {"components": {"a": {"output_time": "later"}}}}),
      ["variant 'v'", "unknown output_time 'later'"]),
+    # the time grid's bounds: round(inf) once overflowed, and 1e-7 s steps ran for minutes
+    (lambda d: d["simulation"].update(stop_time=1e308),
+     ["stop_time - start_time = 1e+308 s is inf steps of 0.01 s", "more than the 10000000 steps"]),
+    (lambda d: d["simulation"].update(start_time=-1e308, stop_time=1e308), ["= inf s is inf steps"]),
+    (lambda d: d["simulation"].update(step_size=1e-7, stop_time=6.0),
+     ["6 s is 6e+07 steps of 1e-07 s, more than the 10000000 steps"]),
+    (lambda d: d["simulation"].update(step_size=1e-300),
+     ["step_size 1e-300 s is below the smallest step the master runs, 1e-09 s"]),
+    (lambda d: d.update(variants={"long": {"simulation": {"stop_time": 1e308}}}),
+     ["variant 'long'", "more than the 10000000 steps"]),
+    # component names: the pythonfmu FMUs crash on a name that is not ASCII; a long one is no folder name
+    (lambda d: renamed(d, "estimateur_é"), ["invalid component name 'estimateur_é': a component name is 1 to 64 "
+                                           "ASCII letters, digits, '_' or '-', beginning with a letter or '_'"]),
+    (lambda d: renamed(d, "e" * 100_000), ["invalid component name 'eeee", "... (100000 characters)"]),
+    (lambda d: d["components"].update({"../up": {"fmu": "C.fmu"}}), ["invalid component name '../up'"]),
+    (lambda d: d["components"].update({"c.d": {"fmu": "C.fmu"}}), ["invalid component name 'c.d'"]),
+    # nesting that would overflow the recursive copies of a variant's merge
+    (lambda d: d.update(variants={"v": {"components": {"a": {"parameters": {"p": nested_list(100_000)}}}}}),
+     ["nests tables and arrays more than 32 levels deep"]),
 ])
 def test_each_problem_is_named(mutate, fragments):
     d = base()
     mutate(d)
     one_problem(d, *fragments)
+
+
+def nested_list(depth: int) -> list:
+    """``[[[...]]]``, ``depth`` arrays deep (built without recursion)."""
+    value: list = []
+    for _ in range(depth - 1):
+        value = [value]
+    return value
+
+
+def test_the_bounds_themselves_are_valid():
+    assert validate_scenario(base(step_size=1e-7, stop_time=1.0)) == []  # 10^7 steps
+    assert validate_scenario(base(step_size=1e-9, stop_time=1e-3)) == []  # the smallest step
+    d = base()
+    d["variants"] = {"v": {"components": {"a": {"parameters": {"p": 1.0}}}}}  # the deepest value: 6 levels
+    renamed(d, "B_2-" + "x" * 60)  # 64 characters
+    assert validate_scenario(d) == []
 
 
 def test_whole_number_of_steps_tolerance():
@@ -125,7 +167,7 @@ def test_load_scenario_errors(tmp_path):
     with pytest.raises(ScenarioError) as info:
         load_scenario(bad)
     text = str(info.value)
-    assert str(bad) in text and "malformed TOML" in text and "line 3" in text
+    assert str(bad) in text and "not valid TOML" in text and "line 3" in text
     assert "\n" not in text
     invalid = tmp_path / "invalid.toml"
     invalid.write_text('x = 1\n[simulation]\nstep_size = 0\nstop_time = 1\n'
@@ -135,6 +177,20 @@ def test_load_scenario_errors(tmp_path):
     text = str(info.value)
     assert text.startswith(f"{invalid}: ")
     assert "unknown top-level key 'x'" in text and "; " in text and "step_size must be > 0" in text
+
+
+@pytest.mark.parametrize("content, words", [
+    ("[simulation]\n# caf\xe9\nstep_size = 0.01\n".encode("latin-1"),
+     "the scenario file is not UTF-8 text (byte 0xe9 on line 2); TOML files are UTF-8"),
+    (("x = " + "[" * 100_000 + "]" * 100_000 + "\n").encode(), "arrays or tables nested too deeply to be parsed"),
+])
+def test_a_file_that_cannot_be_parsed_is_one_line_naming_it(tmp_path, content, words):
+    path = tmp_path / "s.toml"
+    path.write_bytes(content)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    text = str(info.value)
+    assert text.startswith(f"{path}: ") and words in text and "\n" not in text, text
 
 
 def test_variants(tmp_path):

@@ -12,6 +12,7 @@ from fmus.runtime.control.design_data import DesignFileError, load_design
 from fmus.runtime.plant import RobotPlant
 from fmus.runtime.robot import PARAMETER_INFO, REAL, RobotParameters
 from fmus.runtime.slave_base import SlaveBase
+from fmus.runtime.start_values import REST_POSE
 
 _OUTPUTS = (
     ("q1", "rad", "actuated angle of joint 1 (encoder 1)"),
@@ -55,8 +56,8 @@ class Plant5R(SlaveBase):
         self.add_real("tau2", "input", "N.m", "torque of actuated joint 2")
         for name, unit, text in _OUTPUTS:
             self.add_real(name, "output", unit, text)
-        self.add_real("x0", "parameter", "m", "initial TCP x position (robot at rest)", 0.0)
-        self.add_real("y0", "parameter", "m", "initial TCP y position (robot at rest)", 0.95)
+        self.add_real("x0", "parameter", "m", "initial TCP x position (robot at rest)", REST_POSE[0])
+        self.add_real("y0", "parameter", "m", "initial TCP y position (robot at rest)", REST_POSE[1])
         for name, value in real.as_dict().items():
             unit, text = PARAMETER_INFO[name]
             self.add_real(name, "parameter", unit, f"real robot: {text}", value)

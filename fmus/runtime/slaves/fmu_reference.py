@@ -11,6 +11,7 @@ from typing import Any
 from fmus.runtime.reference import PREVIEW_STEPS, SinusoidalReference, preview_names
 from fmus.runtime.reference_table import REFERENCE_TABLE_RESOURCE, TableReference, read_reference_table
 from fmus.runtime.slave_base import SlaveBase
+from fmus.runtime.start_values import DEFAULT_PREVIEW_STEP
 
 _UNITS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s2", "ay": "m/s2"}
 _TEXT = {"x": "x position", "y": "y position", "vx": "x velocity", "vy": "y velocity",
@@ -52,7 +53,7 @@ class Reference(SlaveBase):
         defaults = SinusoidalReference()
         for name, unit, text in _PARAMETERS:
             self.add_real(name, "parameter", unit, text + _IGNORED, getattr(defaults, name))
-        self.add_real("preview_step", "parameter", "s", "time between preview samples", 0.01)
+        self.add_real("preview_step", "parameter", "s", "time between preview samples", DEFAULT_PREVIEW_STEP)
         self.add_real("preview_lead", "parameter", "s", "lead L of the preview: at t it publishes r(t + L + j "
                       "preview_step), for a receiver that acts L later (the loop delay; 0 under our Gauss-Seidel "
                       "master)", 0.0)

@@ -13,10 +13,11 @@ from typing import Any
 from fmus.runtime.control.design_data import DesignFileError, load_design
 from fmus.runtime.estimator import TcpStateEstimator
 from fmus.runtime.monitor import PlausibilityMonitor
-from fmus.runtime.robot import GEOMETRY_NAMES, IDENTIFIED, PARAMETER_INFO
-from fmus.runtime.sampling import SampleClock
+from fmus.runtime.robot import GEOMETRY_NAMES, IDENTIFIED, PARAMETER_INFO, REAL
+from fmus.runtime.sampling import SAMPLE_OFFSET_TEXT, SampleClock, first_sample
 from fmus.runtime.sensor_faults import OFF, MeasurementFaults
 from fmus.runtime.slave_base import SlaveBase
+from fmus.runtime.start_values import system_start
 
 _INPUTS = (("q1", "rad", "measured angle of joint 1"), ("q2", "rad", "measured angle of joint 2"),
            ("dq1", "rad/s", "measured rate of joint 1"), ("dq2", "rad/s", "measured rate of joint 2"))
@@ -71,14 +72,15 @@ class TcpEstimator(SlaveBase):
         super().__init__(**kwargs)
         try:
             design = load_design(os.path.join(self.resources or ".", "design.json"))
-            self.identified = design.robot_parameters("identified")
+            self.identified, real = design.robot_parameters("identified"), design.robot_parameters("real")
             jerk_bound, sample_period = design.monitor_jerk_bound, design.Ts
             self.design_problem: str | None = None
         except DesignFileError as exc:  # reported by the initialisation (FMI status error), not raised here
-            self.identified, jerk_bound, sample_period = IDENTIFIED, math.nan, math.nan
+            self.identified, real, jerk_bound, sample_period = IDENTIFIED, REAL, math.nan, math.nan
             self.design_problem = f"the embedded design: {exc}"
-        for name, unit, text in _INPUTS:
-            self.add_real(name, "input", unit, text)
+        # the inputs start at the plant's joints at rest (start_values.system_start)
+        for (name, unit, text), start in zip(_INPUTS, system_start(real, self.identified).joints):
+            self.add_real(name, "input", unit, text, start)
         for name, unit, text in _OUTPUTS:
             self.add_real(name, "output", unit, text)
         for name in GEOMETRY_NAMES:
@@ -95,6 +97,8 @@ class TcpEstimator(SlaveBase):
                       jerk_bound)
         self.add_real("sample_period", "parameter", "s", "sample period: the estimator reads the encoders at k "
                       "sample_period and holds its outputs in between (the design's Ts)", sample_period)
+        self.add_real("sample_offset", "parameter", "s", SAMPLE_OFFSET_TEXT + ": the estimator reads the encoders "
+                      "at sample_offset + k sample_period", 0.0)
         for name, kind, unit, text, start in _FAULT_PARAMETERS:
             (self.add_integer if kind is int else self.add_real)(name, "parameter", unit, text, start)
         for name, kind, unit, text in _STATUS_OUTPUTS:
@@ -133,8 +137,9 @@ class TcpEstimator(SlaveBase):
     def _build(self) -> None:
         if self.design_problem is not None:
             raise ValueError(self.design_problem)
-        self.require_finite(GEOMETRY_NAMES + ("sample_period",), what="parameter")
-        self.clock = SampleClock(self.sample_period)
+        self.require_finite(GEOMETRY_NAMES + ("sample_period", "sample_offset"), what="parameter")
+        offset = first_sample(self.sample_offset, SampleClock(self.sample_period).period)  # the period first
+        self.clock = SampleClock(self.sample_period, offset)
         geometry = self.identified.with_values(**{n: getattr(self, n) for n in GEOMETRY_NAMES})
         self.estimator = TcpStateEstimator(geometry, self.counts_per_revolution)
         self.faults = MeasurementFaults(
