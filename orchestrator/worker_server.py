@@ -25,8 +25,10 @@ import contextlib
 import importlib
 import multiprocessing
 import os
+import shutil
 import socket
 import sys
+import tempfile
 import threading
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -94,16 +96,35 @@ def _pre_spawn_environ() -> dict[str, str]:
     return environ
 
 
+#: Bytes a Unix socket's path may have (sun_path: 108 on Linux, 104 on macOS, with its NUL).
+_SOCKET_PATH_MAX = 103
+
+
+def _socket_folder() -> str:
+    """A private folder (mode 700) for the fork server's socket, in TMPDIR if its path is short enough.
+
+    A socket's path is limited (:data:`_SOCKET_PATH_MAX`): under a deep TMPDIR the folder is
+    made in ``/tmp`` instead (multiprocessing's own choice, ``pymp-*/listener-*`` in TMPDIR,
+    fails there with "AF_UNIX path too long", and is left behind by a process that ends
+    with ``os._exit``).
+    """
+    base = tempfile.gettempdir()
+    if len(os.fsencode(os.path.join(base, "rmpct-forkserver-xxxxxxxx", "listener"))) > _SOCKET_PATH_MAX:
+        base = "/tmp"
+    return tempfile.mkdtemp(prefix="rmpct-forkserver-", dir=base)
+
+
 def _fork_server(prepare: Callable[[], Any] | None) -> None:
     """Fork multiprocessing's fork server from this process and register it, as ``ensure_running`` spawns one.
 
     The server calls ``prepare`` before it serves (while this process goes on); should it
     fail, the server serves all the same (each worker then computes it on its own).
     """
-    from multiprocessing import connection, forkserver, resource_tracker
+    from multiprocessing import forkserver, resource_tracker
 
     resource_tracker.ensure_running()  # before the fork: the server and its forks share it, as when spawned
-    address = connection.arbitrary_address("AF_UNIX")
+    folder = _socket_folder()
+    address = os.path.join(folder, "listener")
     with socket.socket(socket.AF_UNIX) as listener:
         listener.bind(address)
         os.chmod(address, 0o600)
@@ -119,7 +140,8 @@ def _fork_server(prepare: Callable[[], Any] | None) -> None:
                     with contextlib.suppress(Exception):
                         prepare()
                 forkserver.main(listener.fileno(), alive_r, [])
-            finally:
+            finally:  # this process ended (even by os._exit): the socket's folder goes with the server
+                shutil.rmtree(folder, ignore_errors=True)
                 os._exit(0)
         os.close(alive_r)
     server = _server()

@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,3 +21,10 @@ def test_a_local_cluster_leaves_no_scratch_space_in_the_temporary_folder(project
     assert (out / "campaign.csv").is_file()
     left = sorted(p.name for p in temporary.iterdir())
     assert "dask-scratch-space" not in left and not [n for n in left if n.startswith("orchestrator-cluster-")], left
+    # the worker fork server removes its socket's folder when it ends, just after the command
+    for _ in range(100):
+        left = sorted(p.name for p in temporary.iterdir() if p.name.startswith(("pymp-", "rmpct-forkserver-")))
+        if not left:
+            break
+        time.sleep(0.1)
+    assert not left, left

@@ -14,7 +14,9 @@ fixed-step algorithm), the order of the ``ssd:Elements`` and ``output_time = "st
 The step comes from our annotation, else from ``osp:FixedStepAlgorithm baseStepSize``,
 else from the FMUs' common DefaultExperiment ``stepSize``; the stop time from
 ``ssd:DefaultExperiment stopTime``, else from the FMUs' common ``stopTime``. Parameter
-bindings apply in document order, a later value overriding an earlier one.
+bindings apply in document order, a later value overriding an earlier one; a value bound to
+a connected input is its start (as our writer puts it there for masters without an initial
+exchange) and is not a parameter: our master's initial exchange sets that input.
 """
 
 from __future__ import annotations
@@ -88,9 +90,11 @@ def read_ssp(path: str | os.PathLike, workdir: str | os.PathLike, *, stop_time: 
     start_time, ssd_stop, osp_step = reader.default_experiment(root, osp_step=settings.step_size is None)
     sim = {"start_time": start_time, "master": master if master is not None else settings.master,
            "order": settings.order}
+    connected = {(b, y) for _, _, b, y in connections}  # their .ssv values are starts the initial exchange sets
     data: dict[str, Any] = {
         "simulation": sim,
-        "components": {n: {"fmu": c.fmu, "output_time": settings.output_times[n], "parameters": c.parameters}
+        "components": {n: {"fmu": c.fmu, "output_time": settings.output_times[n],
+                           "parameters": {k: v for k, v in c.parameters.items() if (n, k) not in connected}}
                        for n, c in components.items()},
         "connections": [{"from": f"{a}.{x}", "to": f"{b}.{y}"} for a, x, b, y in connections],
     }

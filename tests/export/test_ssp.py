@@ -24,6 +24,7 @@ from orchestrator.master import simulate
 from orchestrator.results import read_csv
 from orchestrator.scenario import expand_connections, read_model_descriptions, scenario_from_dict
 from orchestrator.ssp import ANNOTATION_TYPE, NS, SSD_NAME, SspError, read_ssp, write_ssp
+from orchestrator.ssp.writer import connected_input_starts
 from robot_cosim.system import default_scenario, read_scenario
 from tests.export.conftest import ROOT, STOP_TIME, WALL_TIME, run_cli
 
@@ -87,6 +88,7 @@ def test_archive_holds_the_system_exactly_as_the_orchestrator_runs_it(exported, 
     assert raw.count(b"<ssd:SystemStructureDescription") == 1 and b"<ssc:Real" in raw
     assert ssvs and all(b"Float64" not in data and (b"<ssv:Real" in data or b"<ssv:Integer" in data)
                         for data in ssvs.values())
+    system_starts = connected_input_starts(scenario)
     root = ET.fromstring(raw)
     system = root.find(q("ssd", "System"))
     components = system.find(q("ssd", "Elements")).findall(q("ssd", "Component"))
@@ -99,16 +101,22 @@ def test_archive_holds_the_system_exactly_as_the_orchestrator_runs_it(exported, 
         assert [c.get("name") for c in connectors] == md_io
         assert all(len(list(c)) == 1 and list(c)[0].tag.startswith(f"{{{NS['ssc']}}}") for c in connectors)
         bindings = elem.findall(f"{q('ssd', 'ParameterBindings')}/{q('ssd', 'ParameterBinding')}")
-        assert len(bindings) == (1 if comp.parameters else 0), comp.name
-        if comp.parameters:
+        connected = [inp for _, _, dst, inp in expand_connections(scenario, mds) if dst == comp.name]
+        assert len(bindings) == (1 if comp.parameters or connected else 0), comp.name
+        if bindings:
             pset = ET.fromstring(ssvs[bindings[0].get("source")])
             written = {}
             for p in pset.iter(q("ssv", "Parameter")):
                 (value,) = list(p)
                 written[p.get("name")] = (value.tag.split("}")[1], value.get("value"))
-            types = {v.name: v.type for v in mds[comp.name].modelVariables}
-            assert written == {name: (types[name], repr(float(v)) if types[name] == "Real" else str(v))
-                               for name, v in comp.parameters.items()}
+            variables = {v.name: v for v in mds[comp.name].modelVariables}
+            assert {k: v for k, v in written.items() if k in comp.parameters} == {
+                name: (variables[name].type, repr(float(v)) if variables[name].type == "Real" else str(v))
+                for name, v in comp.parameters.items()}
+            # then every connected input's start: its value after our master's initial exchange
+            starts = {k: v for k, v in written.items() if k not in comp.parameters}
+            assert starts == {name: ("Real", repr(value)) for name, value in system_starts.get(comp.name, {}).items()}
+            assert list(starts) == [inp for inp in connected if inp not in comp.parameters]
     connections = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
                    for c in system.find(q("ssd", "Connections"))]
     # plant → estimator (q, dq), estimator → controller (x̂ and fault_time), reference → controller, controller → plant
@@ -290,8 +298,7 @@ def test_foreign_ssp_runs_with_the_documented_defaults(exported, tmp_path):
     bare = rewrite(no_ours, tmp_path / "bare.ssp",
                    ssd=lambda t: strip(t, "<ssd:Annotations>", "</ssd:Annotations>")
                    .replace(f' stopTime="{STOP_TIME!r}"', ""))
-    with pytest.raises(SspError, match="no stop time"):
-        read_ssp(bare, tmp_path / "b")
+    assert read_ssp(bare, tmp_path / "b").stop_time == 5.0  # the FMUs' common DefaultExperiment
     scenario = read_ssp(bare, tmp_path / "c", stop_time=0.2)
     assert scenario.step_size == 0.01 and scenario.n_steps == 20  # step from the FMUs' DefaultExperiment
 

@@ -56,14 +56,15 @@ def _stack(result, names):
 def _samples(result):
     """The controller's sample rows and the rows of their application instants, from the time grid.
 
-    Gauss-Seidel at 10 ms: every row, acting at once. Jacobi at 1 ms: the controller computes on
-    rows 1, 11, 21, ... (1 ms after each estimate) and its torque acts one row later.
+    Gauss-Seidel at 10 ms: every row, acting at once. Jacobi at 1 ms: the estimator reads at rows
+    1, 11, 21, ... (``sample_offset`` 1 ms), the controller computes on rows 2, 12, 22, ... (1 ms
+    after each estimate) and its torque acts one row later.
     """
     step = result.time[1] - result.time[0]
     if abs(step - 0.01) < 1e-12:
         rows = np.arange(len(result))
         return rows, rows
-    rows = np.arange(1, len(result) - 1, 10)
+    rows = np.arange(2, len(result) - 1, 10)
     return rows, rows + 1
 
 
