@@ -1,8 +1,11 @@
-"""Command line: ``python -m analysis report DIR``.
+"""Command line: ``python -m analysis report DIR`` and ``python -m analysis animate DIR``.
 
-Regenerates the figures and ``report.md`` of a run directory from its files alone, then
-prints the path of the report and the comparison table. Any error is one line
-``error: ...`` on stderr with exit status 1 (no traceback; nothing half-written).
+``report`` regenerates the figures and ``report.md`` of a run directory from its files
+alone, then prints the path of the report and the comparison table. ``animate`` draws the
+arm in motion of one or more variants side by side (:mod:`analysis.animation`; a GIF, or an
+MP4 when the file name ends in ``.mp4`` and ``ffmpeg`` is on ``PATH``) and prints its path,
+frames, size and playing time. Any error is one line ``error: ...`` on stderr with exit
+status 1 (no traceback; nothing half-written).
 """
 
 from __future__ import annotations
@@ -24,7 +27,27 @@ def _parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="regenerate the figures and report.md of a run directory")
     report.add_argument("run_dir", type=Path, metavar="DIR",
                         help="run directory: design.json and <controller>/{signals.csv,summary.json}")
+    animate = sub.add_parser("animate", help="the arm in motion: a GIF (or MP4) of one or more variants of a run")
+    animate.add_argument("run_dir", type=Path, metavar="DIR", help="run directory (as for report)")
+    animate.add_argument("--variant", "-v", action="append", metavar="V", dest="variants",
+                         help="a variant to draw (repeat for side by side; default: the headline, rmpct)")
+    animate.add_argument("--out", "-o", type=Path, metavar="FILE",
+                         help="the file (.gif, or .mp4 with ffmpeg; default: DIR/arm.gif, with --variant "
+                              "DIR/arm-<variants>.gif)")
     return parser
+
+
+def _animate(args: argparse.Namespace) -> str:
+    """``animate``: write the animation; the line printed."""
+    from .animation import ANIMATION_FILE, animate_arm
+    from .report import load_run
+
+    design, results, summaries = load_run(args.run_dir)
+    out = args.out or (args.run_dir / (ANIMATION_FILE if not args.variants
+                                       else f"arm-{'-'.join(args.variants)}.gif"))
+    made = animate_arm(out, design, results, args.variants, summaries)
+    return (f"{made.path}\n{made.frames} frames, {made.size[0]}x{made.size[1]} px, plays {made.duration_s:.2f} s "
+            f"({', '.join(made.variants)})")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -45,6 +68,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .report import format_comparison_table, load_run, render_report
 
     try:
+        if args.command == "animate":
+            print(_animate(args))
+            return 0
         design, results, summaries = load_run(args.run_dir)
         path = render_report(args.run_dir, design, results, summaries)
     except AnalysisError as exc:

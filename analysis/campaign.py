@@ -18,9 +18,10 @@ from typing import Any
 import numpy as np
 
 from . import signals as sig
+from .styles import variant_style
 
-__all__ = ["QUANTILES", "fault_figures", "format_campaign_table", "format_fault_table", "plot_mse_distribution",
-           "summarise_campaign", "worst_sample"]
+__all__ = ["CAMPAIGN_TABLE_NOTES", "QUANTILES", "fault_figures", "format_campaign_table", "format_fault_table",
+           "plot_mse_distribution", "summarise_campaign", "worst_sample"]
 
 
 def _num(value: Any) -> float | None:
@@ -245,8 +246,33 @@ def _sci(x: float | None) -> str:
     return "-" if x is None else f"{x:.3g}"
 
 
+#: What the campaign table's percentages and MSEs are, printed under it.
+CAMPAIGN_TABLE_NOTES = (
+    "violations: % of the samples with a row where the true state is outside X or a torque is over τ_max.",
+    "feasible: % of the samples whose every QP was solved (MPC only; - for the others).",
+    "shift step in tube: % of the samples whose every shift step stays in the tube Φ_K "
+    "(the hypothesis of recursive feasibility; MPC only).",
+    "in design: % of the samples whose realised disturbance w stays in W and estimation error x − x̂ in V "
+    "at every step: the design's hypotheses, outside which its guarantees do not apply.",
+    "MSE p5 … max: quantiles of the true-TCP MSE over the completed samples [m²]; "
+    "MSE x̂ t≥0.5 s p50: the median of the estimate's MSE over the settled part.",
+)
+
+
 def format_campaign_table(summary: Mapping[str, Any]) -> str:
-    """A plain-text table of :func:`summarise_campaign`'s per-controller figures."""
+    """A plain-text table of :func:`summarise_campaign`'s per-controller figures, with what its columns mean.
+
+    Parameters
+    ----------
+    summary : mapping
+        :func:`summarise_campaign`'s result.
+
+    Returns
+    -------
+    str
+        The table, :data:`CAMPAIGN_TABLE_NOTES` under it and, when a fault was injected or
+        detected, :func:`format_fault_table`'s table.
+    """
     head = ["controller", "samples", "failed", "violations", "feasible", "shift step in tube", "in design",
             "MSE p5", "MSE p50", "MSE p95", "MSE max", "MSE x̂ t≥0.5 s p50"]
     lines = []
@@ -262,7 +288,7 @@ def format_campaign_table(summary: Mapping[str, Any]) -> str:
     out = [fmt.format(*head), fmt.format(*("-" * w for w in widths))]
     out += [fmt.format(*line) for line in lines]
     faults = format_fault_table(summary)
-    return "\n".join(out) + ("\n\n" + faults if faults else "")
+    return "\n".join(out + [""] + list(CAMPAIGN_TABLE_NOTES)) + ("\n\n" + faults if faults else "")
 
 
 def _spread(q: Mapping[str, float] | None, scale: float = 1.0, digits: int = 0) -> str:
@@ -272,13 +298,25 @@ def _spread(q: Mapping[str, float] | None, scale: float = 1.0, digits: int = 0) 
 
 
 def format_fault_table(summary: Mapping[str, Any]) -> str:
-    """A plain-text table of the sensor-fault figures per controller ('' if the campaign has none)."""
+    """A plain-text table of the sensor-fault figures per controller.
+
+    Parameters
+    ----------
+    summary : mapping
+        :func:`summarise_campaign`'s result.
+
+    Returns
+    -------
+    str
+        ``''`` if no sample of any controller had a fault injected or detected (a table of
+        zeros says nothing).
+    """
     head = ["controller", "injected", "detected", "false alarms", "missed", "outside X", "not at rest",
             "delay ms p50/p95/max", "to rest ms p50/p95/max", "stop mm p50/p95/max"]
     lines = []
     for name, s in summary["controllers"].items():
         f = s.get("faults")
-        if not f:
+        if not f or not (f["injected"] or f["detected"]):
             continue
         missed = str(f["missed"]) + (" (" + ", ".join(f"{k} {v}" for k, v in sorted(f["missed_by_kind"].items()))
                                       + ")" if f["missed"] else "")
@@ -295,6 +333,9 @@ def format_fault_table(summary: Mapping[str, Any]) -> str:
 
 def plot_mse_distribution(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike) -> Path:
     """Histogram (log-spaced bins) of the true-TCP MSE of the completed samples per controller.
+
+    Each controller's histogram in its style (:mod:`analysis.styles`), a dotted line at its
+    median; the legend right of the axes.
 
     Parameters
     ----------
@@ -316,18 +357,18 @@ def plot_mse_distribution(rows: Sequence[Mapping[str, Any]], path: str | os.Path
                                      if r.get("variant") == c and r.get("status") == "ok")
                          if v is not None and v > 0]) for c in controllers}
     values = np.concatenate([v for v in data.values() if v.size]) if any(v.size for v in data.values()) else np.zeros(0)
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = plt.subplots(figsize=(10.5, 4.5))
     if values.size:
         lo, hi = float(values.min()), float(values.max())
         bins = np.geomspace(lo / 1.05, hi * 1.05, 40) if hi > lo else np.array([lo / 1.1, hi * 1.1])
         for c in controllers:
             if data[c].size:
-                color = plots.controller_color(c, controllers)
-                ax.hist(data[c], bins=bins, histtype="step", lw=1.5, color=color,
-                        label=f"{sig.label(c)} (n = {data[c].size}, median {np.median(data[c]):.2e})")
-                ax.axvline(np.median(data[c]), color=color, ls="--", lw=0.8)
+                style = variant_style(c)
+                ax.hist(data[c], bins=bins, histtype="step", lw=1.5, **style.line(
+                    label=f"{sig.label(c)} (n = {data[c].size}, median {np.median(data[c]):.2e})"))
+                ax.axvline(np.median(data[c]), color=style.color, ls=":", lw=0.8)
         ax.set_xscale("log")
-        ax.legend(fontsize=8)
+        plots.legend_outside(ax)
     else:
         ax.text(0.5, 0.5, "no completed sample", ha="center", va="center", transform=ax.transAxes)
     ax.set_xlabel("MSE of the true TCP [m²]")

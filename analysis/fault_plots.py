@@ -15,6 +15,7 @@ from . import plots
 from . import signals as sig
 from .faults import REST_SPEED
 from .samples import stack_columns
+from .styles import variant_style
 
 __all__ = ["plot_stops"]
 
@@ -45,7 +46,7 @@ def plot_stops(results: Mapping[str, SimulationResult], summaries: Mapping[str, 
              if (summaries.get(n) or {}).get("fault") and summaries[n]["fault"].get("detection_time_s") is not None]
     if not names:
         return None
-    fig, (ax_speed, ax_travel) = plt.subplots(2, 1, figsize=(9, 6.4), sharex=True)
+    fig, (ax_speed, ax_travel) = plt.subplots(2, 1, figsize=(10.5, 6.4), sharex=True)
     for name in names:
         res, detected = results[name], summaries[name]["fault"]["detection_time_s"]
         t = res.time - detected
@@ -54,15 +55,15 @@ def plot_stops(results: Mapping[str, SimulationResult], summaries: Mapping[str, 
         position = stack_columns(res, sig.TRUE_POSITION)
         start = position[int(np.searchsorted(res.time, detected - 1e-9))]
         travel = np.hypot(*(position[window] - start).T)
-        color = plots.controller_color(name, names)
-        ax_speed.semilogy(t[window], np.maximum(np.hypot(*velocity.T), 1e-7), color=color, lw=1.0,
-                          label=f"{sig.label(name)} (detected at {detected:.2f} s)")
-        ax_travel.plot(t[window], 1e3 * travel, color=color, lw=1.0, label=sig.label(name))
+        style = variant_style(name)
+        ax_speed.semilogy(t[window], np.maximum(np.hypot(*velocity.T), 1e-7),
+                          **style.line(lw=1.0, label=f"{sig.label(name)} (detected at {detected:.2f} s)"))
+        ax_travel.plot(t[window], 1e3 * travel, **style.line(lw=1.0, label=sig.label(name)))
     ax_speed.axhline(REST_SPEED, color="k", ls="--", lw=0.9, label="at rest: 1 mm/s")
     for ax in (ax_speed, ax_travel):
         ax.axvline(0.0, color="tab:red", lw=0.8)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
+        plots.legend_outside(ax)
     ax_speed.set_ylabel("true TCP speed [m/s]")
     ax_travel.set_ylabel("distance from the TCP\nat detection [mm]")
     ax_travel.set_xlabel("time since the fault was detected [s]")

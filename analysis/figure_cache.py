@@ -31,8 +31,8 @@ CACHE_VARIABLE = "RMPCT_FIGURE_CACHE"
 #: How many figures the cache keeps (the most recently used).
 KEPT_FIGURES = 32
 #: The modules whose code the figures of the design are drawn with (their sources are in the key).
-_CODE = ("analysis.plots", "analysis.set_views", "analysis.figure_cache", "fmus.design.polytope", "fmus.design.lp",
-         "fmus.runtime.control.design_data")
+_CODE = ("analysis.plots", "analysis.styles", "analysis.set_views", "analysis.figure_cache", "fmus.design.polytope",
+         "fmus.design.lp", "fmus.runtime.control.design_data")
 #: The distributions whose versions are in the key (drawing, LPs, PNG encoding).
 _LIBRARIES = ("matplotlib", "numpy", "scipy", "pillow", "contourpy", "kiwisolver", "pyparsing", "fonttools")
 

@@ -1,7 +1,8 @@
 """The figures of a run report, drawn by up to two processes at once.
 
-:func:`render_figures` writes every figure of a report (:data:`FIGURE_FILES`, and
-:data:`STOP_FIGURE` when a run detected a sensor fault) into a folder. The figures come in
+:func:`render_figures` writes every figure of a report (:data:`FIGURE_FILES`,
+:data:`STOP_FIGURE` when a run detected a sensor fault, and the animation of the arm
+:data:`ANIMATION_FILE` when the runs can be animated: :func:`animated_variants`) into a folder. The figures come in
 groups of about equal cost (:data:`GROUPS`, or :data:`GROUPS_SETS_KEPT` when the set figure
 of the design is in the cache of :mod:`analysis.figure_cache` and costs a copy); the first
 group is drawn by the calling process, each other group by a worker process forked from it
@@ -31,12 +32,13 @@ from typing import Any
 from fmus.runtime.control.design_data import ControllerDesign
 from orchestrator.results import SimulationResult
 
-from . import figure_cache, plots
+from . import figure_cache, plots, time_plots
+from .animation import ANIMATION_FILE, animate_arm, animation_problem, default_variants
 from .errors import AnalysisError
 from .fault_plots import plot_stops
 
-__all__ = ["FIGURE_FILES", "GROUPS", "GROUPS_SETS_KEPT", "STOP_FIGURE", "WORKERS_VARIABLE", "figure_processes",
-           "render_figures"]
+__all__ = ["ANIMATION_FILE", "FIGURE_FILES", "GROUPS", "GROUPS_SETS_KEPT", "STOP_FIGURE", "WORKERS_VARIABLE",
+           "animated_variants", "figure_processes", "render_figures"]
 
 #: The environment variable that caps the processes drawing a report's figures (``1``: the calling one only).
 WORKERS_VARIABLE = "RMPCT_FIGURE_WORKERS"
@@ -61,19 +63,47 @@ def _draw_sets(run: _Run, path: Path) -> Path:
     return figure_cache.draw_or_reuse(path, run.sets_key, lambda target: plots.plot_sets(run.design, target))
 
 
+def animated_variants(design: ControllerDesign, results: Mapping[str, SimulationResult]) -> list[str]:
+    """The variants the report animates: the headline one (:func:`analysis.animation.default_variants`).
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        The runs' design (its real robot).
+    results : mapping of str to SimulationResult
+        The runs.
+
+    Returns
+    -------
+    list of str
+        Empty when they cannot be animated (:func:`analysis.animation.animation_problem`:
+        no joint angles recorded, no real robot in the design).
+    """
+    variants = default_variants(results)
+    return variants if animation_problem(design, results, variants) is None else []
+
+
+def _draw_animation(run: _Run, path: Path) -> Path | None:
+    """The animation of the arm (None, nothing written, when the runs cannot be animated)."""
+    variants = animated_variants(run.design, run.results)
+    return animate_arm(path, run.design, run.results, variants, run.summaries).path if variants else None
+
+
 _DRAW: dict[str, Callable[[_Run, Path], Path | None]] = {
     "paths.png": lambda run, path: plots.plot_paths(run.results, run.design, path),
     "sets.png": _draw_sets,
-    "errors.png": lambda run, path: plots.plot_errors(run.results, path, summaries=run.summaries),
-    "torques.png": lambda run, path: plots.plot_torques(run.results, run.design, path),
-    "speed.png": lambda run, path: plots.plot_speed(run.results, run.design, path),
+    "errors.png": lambda run, path: time_plots.plot_errors(run.results, path, summaries=run.summaries),
+    "torques.png": lambda run, path: time_plots.plot_torques(run.results, run.design, path),
+    "speed.png": lambda run, path: time_plots.plot_speed(run.results, run.design, path),
     STOP_FIGURE: lambda run, path: plot_stops(run.results, run.summaries, path),
+    ANIMATION_FILE: _draw_animation,
 }
 #: The figures one process draws in a row: the set figures (they share Φ_K's projection,
-#: :func:`analysis.set_views.projection_2d`), then the time plots; about equal in cost.
-GROUPS = (("sets.png", "paths.png"), ("errors.png", "torques.png", "speed.png", STOP_FIGURE))
+#: :func:`analysis.set_views.projection_2d`) and a time plot, then the other time plots and
+#: the animation; about equal in cost.
+GROUPS = (("sets.png", "paths.png", "speed.png"), ("errors.png", "torques.png", ANIMATION_FILE, STOP_FIGURE))
 #: The groups when the set figure is a copy from the cache.
-GROUPS_SETS_KEPT = (("sets.png", "paths.png", "speed.png"), ("errors.png", "torques.png", STOP_FIGURE))
+GROUPS_SETS_KEPT = (("sets.png", "paths.png", ANIMATION_FILE), ("errors.png", "torques.png", "speed.png", STOP_FIGURE))
 
 _WORKER_RUN: _Run | None = None  # a worker's copy of the run, set when it starts
 
@@ -164,7 +194,7 @@ def render_figures(folder: str | os.PathLike, design: ControllerDesign, results:
     -------
     list of Path
         The files written, in the order of their groups (``stop.png`` only when a run
-        detected a fault).
+        detected a fault, ``arm.gif`` only when the runs can be animated).
 
     Raises
     ------

@@ -90,8 +90,8 @@ from .faults import fault_summary
 from .guarantees import design_for_run, guarantee_checks, planned_rows, shift_step_gauges
 from .samples import controlled_state, reference_at, sample_rows, stack_columns
 
-__all__ = ["SCHEMA", "SETTLE_TIME", "SummaryError", "compare", "read_summary_json", "summarise_run",
-           "tracking_error", "write_summary_json"]
+__all__ = ["SCHEMA", "SETTLE_TIME", "TOL", "SummaryError", "compare", "read_summary_json", "row_violations",
+           "summarise_run", "tracking_error", "write_summary_json"]
 
 SCHEMA = "rmpct-5r.summary/1"
 TOL = 1e-9
@@ -109,8 +109,8 @@ def _require(result: SimulationResult, names: tuple[str, ...] | list[str]) -> No
         raise SummaryError(f"the result lacks the column(s) {', '.join(missing)}")
 
 
-def _row_violations(hs: HalfSpaces, z: np.ndarray) -> np.ndarray:
-    """max(H z_k − h) per row; +inf for a row with a non-finite entry."""
+def row_violations(hs: HalfSpaces, z: np.ndarray) -> np.ndarray:
+    """max(H z_k − h) per row of ``z`` (shape (rows, n)); +inf for a row with a non-finite entry."""
     if len(z) == 0:
         return np.zeros(0)
     with np.errstate(invalid="ignore"):
@@ -220,7 +220,7 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         mse_est_settled = float(np.mean(sq_est[settled])) if np.any(settled) else None
 
     X = design.sets["X"]
-    v_true = _row_violations(X, stack_columns(result, sig.TRUE_STATE))
+    v_true = row_violations(X, stack_columns(result, sig.TRUE_STATE))
     taus = np.abs(stack_columns(result, sig.TAUS))
     with np.errstate(invalid="ignore"):
         over = np.any(~(taus <= design.tau_max + TOL), axis=1)
@@ -228,7 +228,7 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         "state_outside_X": _count_outside(v_true),
         "state_outside_X_max": _max_violation(v_true),
         "torque_over_limit": int(np.count_nonzero(over)),
-        "estimate_outside_X": _count_outside(_row_violations(X, stack_columns(result, sig.EST_STATE)))
+        "estimate_outside_X": _count_outside(row_violations(X, stack_columns(result, sig.EST_STATE)))
         if has_est else None,
     }
 
@@ -244,7 +244,7 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         qp_failures = int(np.count_nonzero(~(np.round(status) == sig.QP_SOLVED)))
         if has_est and all(n in result for n in sig.XBAR_STATE):
             dev = controlled_state(result, planned) - stack_columns(result, sig.XBAR_STATE)[planned]
-            tube_violations = _count_outside(_row_violations(design.sets["Phi"], dev))
+            tube_violations = _count_outside(row_violations(design.sets["Phi"], dev))
     timing = sig.SOLVE_TIME if mpc and sig.SOLVE_TIME in result else sig.COMPUTE_TIME
     times = result.column(timing)[planned] if timing in result else np.zeros(0)
     compute = result.column(sig.COMPUTE_TIME)[rows] if sig.COMPUTE_TIME in result else np.zeros(0)

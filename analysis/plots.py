@@ -1,4 +1,10 @@
-"""Figures of a run (the paper's Figs. 2 and 3 and the constraint checks), as PNG files.
+"""The figures of a run's paths and of the design's sets (the paper's Figs. 2a and 2b), as PNG files.
+
+The time plots (errors, torques, speeds) are :mod:`analysis.time_plots`; this module also
+holds what every figure shares: :func:`save_figure`, :func:`legend_outside`,
+:func:`controller_order` and the drawing of the sets (:func:`draw_set`,
+:func:`workspace_polygon`). Every line of a controller variant has its style of
+:mod:`analysis.styles`; every legend is outside the data.
 
 Every ``plot_*`` function draws with matplotlib's Agg backend, saves one PNG (written to a
 temporary name in the target folder, then moved into place with ``os.replace``) and
@@ -36,27 +42,16 @@ from fmus.runtime.control.design_data import ControllerDesign  # noqa: E402
 from orchestrator.files import write_atomic  # noqa: E402
 from orchestrator.results import SimulationResult  # noqa: E402
 
-from . import guarantees, metrics  # noqa: E402
+from . import guarantees  # noqa: E402
 from . import signals as sig  # noqa: E402
 from .set_views import projection_2d, section_2d, support_value, vertices_2d  # noqa: E402
+from .styles import SET_STYLES, variant_style  # noqa: E402
+from .zoom import ZOOM_LARGEST, draw_zoom, zoom_window  # noqa: E402
 
-__all__ = ["plot_paths", "plot_sets", "plot_errors", "plot_torques", "plot_speed",
-           "section_2d", "projection_2d", "DPI"]
+__all__ = ["DPI", "PathTube", "controller_order", "draw_path_view", "draw_set", "legend_outside", "plot_paths",
+           "plot_sets", "projection_2d", "save_figure", "section_2d", "workspace_polygon"]
 
 DPI = 120
-_SET_STYLE = {"X": ("black", "-"), "Xbar": ("tab:gray", "--"), "Phi": ("tab:purple", "-"),
-              "Omega": ("tab:green", "-"), "Omega2": ("tab:olive", ":"), "U": ("black", "-"),
-              "Ubar": ("tab:red", "--")}
-
-
-def controller_color(name: str, order: Sequence[str]) -> str:
-    """The line colour of controller ``name`` among ``order`` (fixed for the shipped controllers)."""
-    fixed = {"rmpct": "tab:blue", "rmpc": "tab:orange", "ctc": "tab:green"}
-    if name in fixed:
-        return fixed[name]
-    extra = ["tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:cyan", "tab:olive"]
-    others = [n for n in order if n not in fixed]
-    return extra[others.index(name) % len(extra)] if name in others else "tab:gray"
 
 
 def controller_order(names: Sequence[str]) -> list[str]:
@@ -69,14 +64,50 @@ def _scaled(vertices: np.ndarray | None, factors: tuple[float, float]) -> np.nda
     return None if vertices is None else np.asarray(vertices) * np.asarray(factors)
 
 
-def _draw(ax: Any, vertices: np.ndarray | None, label: str, style: str, fill: bool = False) -> None:
+def draw_set(ax: Any, vertices: np.ndarray | None, label: str | None, style: str, fill: bool = False) -> None:
+    """Draw a 2-D set (its vertices) in its style of :data:`analysis.styles.SET_STYLES`.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+        Where.
+    vertices : np.ndarray or None
+        Shape (k, 2); nothing is drawn for None (an empty or unbounded view).
+    label : str or None
+        The legend entry.
+    style : str
+        The set's name in :data:`~analysis.styles.SET_STYLES`.
+    fill : bool
+        Filled (translucent) instead of an outline.
+    """
     if vertices is None:
         return
-    color, ls = _SET_STYLE[style]
+    color, ls = SET_STYLES[style]
     ax.add_patch(PolygonPatch(vertices, closed=True, fill=fill, alpha=0.25 if fill else 1.0,
                               facecolor=color if fill else "none", edgecolor=color, ls=ls, lw=1.4,
                               label=label))
     ax.autoscale_view()
+
+
+def legend_outside(ax: Any, where: str = "right", **options: Any) -> Any:
+    """The legend of ``ax`` outside its data: to the right of the axes, or below them.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+        Whose handles.
+    where : str
+        ``"right"`` (top-aligned beside the axes) or ``"below"``.
+    **options
+        Further ``Axes.legend`` options (``ncol``, ``handles``, ...).
+
+    Returns
+    -------
+    matplotlib Legend
+    """
+    anchor = {"right": ("upper left", (1.01, 1.0)), "below": ("upper center", (0.5, -0.14))}[where]
+    return ax.legend(loc=anchor[0], bbox_to_anchor=anchor[1], borderaxespad=0.0,
+                     **{"fontsize": 8, "frameon": False, **options})
 
 
 def save_figure(fig: Any, path: str | os.PathLike) -> Path:
@@ -94,7 +125,19 @@ def save_figure(fig: Any, path: str | os.PathLike) -> Path:
         plt.close(fig)
 
 
-def _workspace(design: ControllerDesign) -> np.ndarray | None:
+def workspace_polygon(design: ControllerDesign) -> np.ndarray | None:
+    """The workspace X in the XY plane: the design's polygon, else X's section at v = 0.
+
+    Parameters
+    ----------
+    design : ControllerDesign
+        The design.
+
+    Returns
+    -------
+    np.ndarray or None
+        Vertices, shape (k, 2) [m].
+    """
     polygon = (design.raw.get("workspace") or {}).get("polygon")
     if polygon is not None and len(polygon) >= 3:
         return np.asarray(polygon, dtype=float)
@@ -117,9 +160,84 @@ def _theta_centre(design: ControllerDesign) -> np.ndarray:
         return np.zeros(2)
 
 
+class PathTube:
+    """Φ_K's (x, y) projection (``shape``) around sampled nominal positions x̄*(t) (``centres``).
+
+    Parameters
+    ----------
+    results : mapping of str to SimulationResult
+        The runs; the tube is that of the first MPC run in ``names``' order (none without one).
+    names : sequence of str
+        The runs' names in drawing order.
+    design : ControllerDesign
+        The design for the runs' loop delay.
+    samples : int
+        How many nominal positions, evenly spaced in the rows.
+    """
+
+    def __init__(self, results: Mapping[str, SimulationResult], names: Sequence[str], design: ControllerDesign,
+                 samples: int) -> None:
+        self.shape: np.ndarray | None = None
+        self.centres: list[np.ndarray] = []
+        self.label: str | None = None
+        tube_of = next((n for n in names if sig.is_mpc(results[n])), None)
+        if tube_of is None:
+            return
+        res = results[tube_of]
+        self.shape = projection_2d(guarantees.design_for_run(design, res).sets["Phi"], (0, 1))
+        if self.shape is None or not len(res):
+            return
+        centres = np.column_stack([res.column(sig.XBAR_X), res.column(sig.XBAR_Y)])
+        idx = np.unique(np.linspace(0, len(res) - 1, min(samples, len(res))).astype(int))
+        self.centres = [c for c in centres[idx] if np.all(np.isfinite(c))]
+        self.label = rf"tube $\bar{{x}}^*(t) \oplus \Phi_K$ ({sig.label(tube_of)})"
+
+
+def draw_path_view(ax: Any, results: Mapping[str, SimulationResult], names: Sequence[str],
+                   design: ControllerDesign, tube: PathTube | None, lw: float = 1.0,
+                   labels: Mapping[str, str] | None = None) -> None:
+    """X, X̄ (XY plane at v = 0), the tube, the reference and each run's true TCP path in its style.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+        Where.
+    results : mapping of str to SimulationResult
+        The runs (the reference is the first's).
+    names : sequence of str
+        The runs drawn, in order (variant names: their styles).
+    design : ControllerDesign
+        Supplies X and X̄ (for the runs' loop delay).
+    tube : PathTube or None
+        The tube drawn (None: none).
+    lw : float
+        The paths' line width.
+    labels : mapping of str to str, optional
+        A run's legend entry (default: its label and "(true TCP)").
+    """
+    draw_set(ax, workspace_polygon(design), "X (workspace)", "X")
+    draw_set(ax, section_2d(design.sets["Xbar"], (0, 1), np.zeros(4)), r"$\bar{X} = X \ominus \Phi_K$", "Xbar")
+    for k, centre in enumerate(tube.centres if tube is not None else ()):
+        ax.add_patch(PolygonPatch(tube.shape + centre, closed=True, facecolor="tab:purple", edgecolor="none",
+                                  alpha=0.25, label=tube.label if k == 0 else None))
+    if not names:
+        return
+    ref = results[names[0]]
+    ax.plot(ref.column(sig.REF_X), ref.column(sig.REF_Y), color="k", ls=(0, (4, 2)), lw=lw, label="reference r(t)")
+    for name in names:
+        res = results[name]
+        label = (labels or {}).get(name, f"{sig.label(name)} (true TCP)")
+        ax.plot(res.column(sig.TRUE_X), res.column(sig.TRUE_Y), **variant_style(name).line(lw=lw, label=label))
+
+
 def plot_paths(results: Mapping[str, SimulationResult], design: ControllerDesign,
                path: str | os.PathLike, tube_samples: int = 80) -> Path:
-    """XY paths of the true TCP against the reference, X, X̄ and the tube (paper Fig. 2a).
+    """XY paths of the true TCP against the reference, X, X̄ and the tube (paper Fig. 2a), with a zoom.
+
+    The zoom (right) shows the square of :func:`analysis.zoom.zoom_window`, where the paths
+    lie on top of each other at the scale of the workspace (none when that square would be
+    wider than :data:`~analysis.zoom.ZOOM_LARGEST` of the workspace); a rectangle marks it on
+    the whole view. The legend is below the zoom, outside both.
 
     Parameters
     ----------
@@ -139,37 +257,27 @@ def plot_paths(results: Mapping[str, SimulationResult], design: ControllerDesign
         ``path``.
     """
     design = guarantees.design_for_delay_of(design, results.values())
-    fig, ax = plt.subplots(figsize=(7.5, 6.5))
     names = controller_order(list(results))
-    _draw(ax, _workspace(design), "X (workspace)", "X")
-    _draw(ax, section_2d(design.sets["Xbar"], (0, 1), np.zeros(4)), r"$\bar{X} = X \ominus \Phi_K$", "Xbar")
-    tube_of = next((n for n in names if sig.is_mpc(results[n])), None)
-    if tube_of is not None:
-        res = results[tube_of]
-        phi = projection_2d(guarantees.design_for_run(design, res).sets["Phi"], (0, 1))
-        if phi is not None and len(res):
-            centres = np.column_stack([res.column(sig.XBAR_X), res.column(sig.XBAR_Y)])
-            idx = np.unique(np.linspace(0, len(res) - 1, min(tube_samples, len(res))).astype(int))
-            for k, i in enumerate(idx):
-                if np.all(np.isfinite(centres[i])):
-                    ax.add_patch(PolygonPatch(phi + centres[i], closed=True, facecolor="tab:purple",
-                                              edgecolor="none", alpha=0.25,
-                                              label=rf"tube $\bar{{x}}^*(t) \oplus \Phi_K$ ({sig.label(tube_of)})"
-                                              if k == 0 else None))
-    if names:
-        ref = results[names[0]]
-        ax.plot(ref.column(sig.REF_X), ref.column(sig.REF_Y), "k--", lw=1.2, label="reference r(t)")
-    for name in names:
-        res = results[name]
-        ax.plot(res.column(sig.TRUE_X), res.column(sig.TRUE_Y), color=controller_color(name, names), lw=1.0,
-                label=f"{sig.label(name)} (true TCP)")
+    fig = plt.figure(figsize=(12.5, 6.8))
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.45, 1.0), height_ratios=(1.0, 0.62))
+    ax = fig.add_subplot(grid[:, 0])
+    tube = PathTube(results, names, design, tube_samples)
+    draw_path_view(ax, results, names, design, tube)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title("TCP paths in the operational workspace (sets at v = 0)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
+    workspace = workspace_polygon(design)
+    extent = float(np.max(np.ptp(workspace, axis=0))) if workspace is not None else 0.0
+    window = zoom_window(results, ZOOM_LARGEST * extent) if names and extent > 0.0 else None
+    if window is not None:
+        draw_zoom(fig.add_subplot(grid[0, 1]), ax, window, lambda zoom: draw_path_view(
+            zoom, results, names, design, None, lw=1.6), "where the paths overlap")
+    legend_slot = fig.add_subplot(grid[1, 1])
+    legend_slot.axis("off")
+    legend_slot.legend(*ax.get_legend_handles_labels(), loc="upper left", fontsize=8, frameon=False)
     return save_figure(fig, path)
 
 
@@ -178,7 +286,8 @@ def plot_sets(design: ControllerDesign, path: str | os.PathLike) -> Path:
 
     Rows: x–vx and y–vy planes with X, X̄ and two sections of Ω (slices: module docstring),
     Φ_K around 0 (zoomed, its own axes); right column: U and Ū in the (ax, ay) plane and
-    Φ_K's (x, y) projection.
+    Φ_K's (x, y) projection. The legends are below their axes (a panel of one set has its
+    name in the title instead).
 
     Parameters
     ----------
@@ -194,15 +303,15 @@ def plot_sets(design: ControllerDesign, path: str | os.PathLike) -> Path:
     """
     S = design.sets
     theta_c = _theta_centre(design)
-    fig, axes = plt.subplots(2, 3, figsize=(14, 8.5))
+    fig, axes = plt.subplots(2, 3, figsize=(14, 9.5))
     for row, (axis, name) in enumerate(((0, "x"), (1, "y"))):
         other = 1 - axis
         dims = (axis, axis + 2)
         point = np.zeros(4)
         point[other] = theta_c[other]
         ax = axes[row, 0]
-        _draw(ax, section_2d(S["X"], dims, point), "X", "X")
-        _draw(ax, section_2d(S["Xbar"], dims, point), r"$\bar{X}$", "Xbar")
+        draw_set(ax, section_2d(S["X"], dims, point), "X", "X")
+        draw_set(ax, section_2d(S["Xbar"], dims, point), r"$\bar{X}$", "Xbar")
         half = 0.0
         lo, hi = support_value(S["Xbar"], -np.eye(4)[axis]), support_value(S["Xbar"], np.eye(4)[axis])
         if lo is not None and hi is not None:
@@ -212,176 +321,32 @@ def plot_sets(design: ControllerDesign, path: str | os.PathLike) -> Path:
             theta[axis] += shift
             z = np.concatenate([np.zeros(4), theta])
             z[other] = theta[other]
-            _draw(ax, section_2d(S["Omega"], dims, z),
-                  rf"$\Omega$ at $\theta$ = ({theta[0]:.3g}, {theta[1]:.3g}) m", style, fill=(k == 0))
+            draw_set(ax, section_2d(S["Omega"], dims, z),
+                     rf"$\Omega$ at $\theta$ = ({theta[0]:.3g}, {theta[1]:.3g}) m", style, fill=(k == 0))
         ax.set_xlabel(f"{name} [m]")
         ax.set_ylabel(f"v{name} [m/s]")
         ax.set_title(f"{name}–v{name} plane (at {'yx'[axis]} = {theta_c[other]:.3g} m, v{'yx'[axis]} = 0)")
         ax = axes[row, 1]  # the tube's position widths are millimetres: ticks in mm stay legible
-        _draw(ax, _scaled(section_2d(S["Phi"], dims, np.zeros(4)), (1e3, 1.0)), r"$\Phi_K$", "Phi", fill=True)
+        draw_set(ax, _scaled(section_2d(S["Phi"], dims, np.zeros(4)), (1e3, 1.0)), None, "Phi", fill=True)
         ax.set_xlabel(f"{name} − {name}̄ [mm]")
         ax.set_ylabel(f"v{name} − v{name}̄ [m/s]")
         ax.set_title(rf"$\Phi_K$ in the {name}–v{name} plane (other axis at 0)")
     ax = axes[0, 2]
-    _draw(ax, vertices_2d(S["U"].H, S["U"].h) if S["U"].H.shape[1] == 2 else None, "U", "U")
-    _draw(ax, section_2d(S["Ubar"], (0, 1), np.zeros(2)), r"$\bar{U} = U \ominus K\Phi_K$", "Ubar")
+    draw_set(ax, vertices_2d(S["U"].H, S["U"].h) if S["U"].H.shape[1] == 2 else None, "U", "U")
+    draw_set(ax, section_2d(S["Ubar"], (0, 1), np.zeros(2)), r"$\bar{U} = U \ominus K\Phi_K$", "Ubar")
     ax.set_xlabel(r"$a_x$ [m/s²]")
     ax.set_ylabel(r"$a_y$ [m/s²]")
     ax.set_title("input sets")
     ax.set_aspect("equal", adjustable="datalim")
     ax = axes[1, 2]
-    _draw(ax, _scaled(projection_2d(S["Phi"], (0, 1)), (1e3, 1e3)), r"$\Phi_K$ projected on (x, y)", "Phi",
-          fill=True)
+    draw_set(ax, _scaled(projection_2d(S["Phi"], (0, 1)), (1e3, 1e3)), None, "Phi", fill=True)
     ax.set_xlabel("x − x̄ [mm]")
     ax.set_ylabel("y − ȳ [mm]")
-    ax.set_title(r"tube cross-section $\Phi_K$ (x, y)")
+    ax.set_title(r"tube cross-section: $\Phi_K$ projected on (x, y)")
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
         ax.autoscale_view()
-        if ax.get_legend_handles_labels()[0]:  # the state planes' lower left corner is outside X̄'s sets
-            ax.legend(fontsize=7, loc="lower left" if ax in axes[:, 0] else "best")
+        if ax.get_legend_handles_labels()[0]:
+            legend_outside(ax, "below", ncol=2, fontsize=7.5)
     fig.suptitle("Sets of the offline design")
     return save_figure(fig, path)
-
-
-def plot_errors(results: Mapping[str, SimulationResult], path: str | os.PathLike, *,
-                summaries: Mapping[str, Mapping[str, Any]] | None = None) -> Path:
-    """TCP position error over time and the MSE per controller (paper Fig. 3).
-
-    Parameters
-    ----------
-    results : mapping of str to SimulationResult
-        Controller name → run.
-    path : path-like
-        PNG to write.
-    summaries : mapping, optional
-        Controller name → summary; if given, the bars show its ``mse`` / ``mse_estimated``
-        (which respect its ``skip_time_s``), otherwise the MSE over all rows.
-
-    Returns
-    -------
-    Path
-        ``path``.
-    """
-    names = controller_order(list(results))
-    fig, (ax, bx) = plt.subplots(2, 1, figsize=(9, 7.5), gridspec_kw={"height_ratios": [3, 2]})
-    true_mse, est_mse = [], []
-    for name in names:
-        res = results[name]
-        e = np.linalg.norm(metrics.tracking_error(res), axis=1)
-        ax.plot(res.time, 1e3 * e, color=controller_color(name, names), lw=1.0, label=f"{sig.label(name)} (true TCP)")
-        has_est = all(n in res for n in sig.EST_POSITION)
-        if has_est:
-            ee = np.linalg.norm(metrics.tracking_error(res, estimated=True), axis=1)
-            ax.plot(res.time, 1e3 * ee, color=controller_color(name, names), lw=0.8, ls=":",
-                    label=f"{sig.label(name)} (estimate x̂)")
-        s = (summaries or {}).get(name)
-        if s is not None:
-            true_mse.append(s.get("mse"))
-            est_mse.append(s.get("mse_estimated"))
-        else:
-            true_mse.append(float(np.mean(e ** 2)))
-            est_mse.append(float(np.mean(ee ** 2)) if has_est else None)
-    skip = max((float(s.get("skip_time_s") or 0.0) for s in (summaries or {}).values()), default=0.0)
-    if skip > 0.0:
-        ax.axvline(skip, color="k", lw=0.8, ls="--", label=f"MSE from t = {skip:g} s")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("|p − r| [mm]")
-    ax.set_title("TCP position error")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, ncol=2, loc="upper right")
-    x = np.arange(len(names))
-    vals_t = np.array([v if v is not None else np.nan for v in true_mse], dtype=float)
-    vals_e = np.array([v if v is not None else np.nan for v in est_mse], dtype=float)
-    bars = [bx.bar(x - 0.2, vals_t, 0.4, label="true TCP", color=[controller_color(n, names) for n in names]),
-            bx.bar(x + 0.2, vals_e, 0.4, label="estimate x̂", color=[controller_color(n, names) for n in names],
-                   alpha=0.45, hatch="//")]
-    for group in bars:
-        bx.bar_label(group, fmt="%.2e", fontsize=7)
-    finite = np.concatenate([vals_t, vals_e])
-    finite = finite[np.isfinite(finite) & (finite > 0)]
-    if finite.size and finite.max() / finite.min() > 50:
-        bx.set_yscale("log")
-    bx.set_xticks(x, [sig.label(n) for n in names])
-    bx.set_ylabel("MSE [m²]")
-    bx.set_title("mean squared position error")
-    bx.grid(True, axis="y", alpha=0.3)
-    bx.legend(fontsize=8)
-    return save_figure(fig, path)
-
-
-def _time_plot(results: Mapping[str, SimulationResult], columns: Sequence[str], ylabels: Sequence[str],
-               bounds: Sequence[list[tuple[float, str, str]]], title: str, path: str | os.PathLike) -> Path:
-    names = controller_order(list(results))
-    fig, axes = plt.subplots(len(columns), 1, figsize=(9, 3.2 * len(columns)), sharex=True)
-    for ax, column, ylabel, lines in zip(np.atleast_1d(axes), columns, ylabels, bounds):
-        for name in names:
-            res = results[name]
-            if column in res:
-                ax.plot(res.time, res.column(column), color=controller_color(name, names), lw=1.0,
-                        label=sig.label(name))
-        for value, text, style in lines:
-            ax.axhline(value, color="k" if style == "-" else "tab:gray", ls=style, lw=0.9, label=text)
-            ax.axhline(-value, color="k" if style == "-" else "tab:gray", ls=style, lw=0.9)
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right", ncol=2)
-    np.atleast_1d(axes)[-1].set_xlabel("t [s]")
-    np.atleast_1d(axes)[0].set_title(title)
-    return save_figure(fig, path)
-
-
-def plot_torques(results: Mapping[str, SimulationResult], design: ControllerDesign,
-                 path: str | os.PathLike) -> Path:
-    """Torque commands tau1, tau2 over time with the ±tau_max limits.
-
-    Parameters
-    ----------
-    results : mapping of str to SimulationResult
-        The runs by controller name; each needs the torque columns.
-    design : ControllerDesign
-        Its ``tau_max`` is drawn as the limit.
-    path : path-like
-        The PNG file.
-
-    Returns
-    -------
-    Path
-        The written figure (``path``).
-    """
-    limit = [(design.tau_max, f"±tau_max = {design.tau_max:g} N·m", "-")]
-    return _time_plot(results, sig.TAUS, ["tau1 [N·m]", "tau2 [N·m]"], [limit, limit],
-                      "actuator torques", path)
-
-
-def plot_speed(results: Mapping[str, SimulationResult], design: ControllerDesign,
-               path: str | os.PathLike) -> Path:
-    """True TCP velocity components with the bound of X and the tightened bound of X̄.
-
-    Parameters
-    ----------
-    results : mapping of str to SimulationResult
-        The runs by controller name, with the plant's true velocity columns.
-    design : ControllerDesign
-        Supplies X and X̄ (bounds = their support functions along ±vx, ±vy; for the runs'
-        loop delay).
-    path : path-like
-        Where the PNG goes.
-
-    Returns
-    -------
-    Path
-        ``path``, written.
-    """
-    design = guarantees.design_for_delay_of(design, results.values())
-    bounds = []
-    for axis, name in ((2, "vx"), (3, "vy")):
-        lines = []
-        for set_name, text, style in (("X", "X", "-"), ("Xbar", "X̄", "--")):
-            e = np.eye(4)[axis]
-            hi, lo = support_value(design.sets[set_name], e), support_value(design.sets[set_name], -e)
-            if hi is not None and lo is not None:
-                lines.append((max(hi, lo), f"{text}: |{name}| ≤ {max(hi, lo):.3g} m/s", style))
-        bounds.append(lines)
-    return _time_plot(results, (sig.TRUE_VX, sig.TRUE_VY), ["vx [m/s]", "vy [m/s]"], bounds,
-                      "true TCP velocity", path)

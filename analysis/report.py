@@ -9,8 +9,10 @@ Layout of a run directory::
       ...
 
 :func:`write_report` writes ``paths.png``, ``sets.png``, ``errors.png``, ``torques.png``,
-``speed.png`` and ``report.md`` into ``RUN/``. Everything is read and checked first, the
-figures are drawn into a staging folder inside ``RUN/`` and only then moved into place
+``speed.png``, the animation of the arm ``arm.gif`` (when the runs recorded the joint angles
+and the design has the real robot: :mod:`analysis.animation`) and ``report.md`` into
+``RUN/``. Everything is read and checked first, the figures are drawn into a staging folder
+inside ``RUN/`` and only then moved into place
 (:func:`orchestrator.files.staged_output`), ``report.md`` last: on any error nothing is left
 half-written. The figures are drawn by up to two processes at once (:mod:`analysis.figures`).
 """
@@ -30,7 +32,7 @@ from orchestrator.results import SimulationResult, read_csv
 from . import guarantees, metrics
 from . import signals as sig
 from .errors import AnalysisError
-from .figures import FIGURE_FILES, STOP_FIGURE, render_figures
+from .figures import ANIMATION_FILE, FIGURE_FILES, STOP_FIGURE, animated_variants, render_figures
 from .run_warnings import run_warnings
 
 __all__ = ["ReportError", "FIGURES", "load_run", "write_report", "render_report", "format_comparison_table",
@@ -42,9 +44,11 @@ DESIGN_FILE = "design.json"
 REPORT_FILE = "report.md"
 #: Figure files and their captions, in report order (:data:`analysis.figures.FIGURE_FILES`).
 FIGURES = dict(zip(FIGURE_FILES, (
-    "TCP paths, workspace X, tightened X̄ and the tube x̄*(t) ⊕ Φ_K (paper Fig. 2a).",
+    "TCP paths, workspace X, tightened X̄ and the tube x̄*(t) ⊕ Φ_K (paper Fig. 2a); right, a zoom where "
+    "the paths lie on top of each other (the red square).",
     "Sets of the design per axis and the input sets (paper Fig. 2b).",
-    "TCP position error and MSE per controller (paper Fig. 3).",
+    "Position error of the true TCP and of the estimate x̂ the controllers see (log axes), and the MSE per "
+    "controller (paper Fig. 3).",
     "Actuator torques with the limit ±tau_max.",
     "True TCP velocity with the bounds of X and X̄.",
 ), strict=True))
@@ -275,6 +279,21 @@ def _fault_section(summaries: Mapping[str, Mapping[str, Any]]) -> list[str]:
     return lines
 
 
+def _animation_section(design: ControllerDesign, results: Mapping[str, SimulationResult]) -> list[str]:
+    """The arm in motion (nothing when the runs cannot be animated)."""
+    variants = animated_variants(design, results)
+    if not variants:
+        return []
+    names = " and ".join(sig.label(v) for v in variants)
+    caption = (f"The five-bar under {names}, from the recorded joint angles plant.q1, plant.q2 and the real "
+               "robot's geometry: base joints (squares), proximal and distal links, the true TCP and its trail "
+               "in the workspace X and the tightened X̄, the reference r; beside it the millimetre view around "
+               "the true TCP with the estimate x̂ (×) and r (○). A sensor fault (✖ where it was detected) and "
+               "the controlled stop are written under that view when they happen; the bar is the simulated "
+               "time. `python -m analysis animate DIR --variant V ...` draws others, side by side.")
+    return ["## The arm in motion", "", f"![The arm in motion ({names})]({ANIMATION_FILE})", "", f"*{caption}*", ""]
+
+
 def _markdown(title: str, design: ControllerDesign, summaries: Mapping[str, Mapping[str, Any]],
               results: Mapping[str, SimulationResult] | None = None) -> str:
     lines = [f"# Run report: {title}", "",
@@ -300,6 +319,7 @@ def _markdown(title: str, design: ControllerDesign, summaries: Mapping[str, Mapp
             f"{name}: {s.get('saturation_steps', 0)} saturated steps, QP failures {_fmt(s.get('qp_failures'), 'd')}"
             for name, s in other) + ".", ""]
     lines += _fault_section(summaries)
+    lines += _animation_section(design, results or {})
     lines += ["## Figures", ""]
     for file, caption in FIGURES.items():
         lines += [f"![{caption}]({file})", "", f"*{caption}*", ""]

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from .campaign_file import FIXED_COLUMNS, CampaignError
+from .errors import OrchestratorError
 
 __all__ = ["ColumnNotReadError", "ColumnTable", "SampleSet", "read_rows", "read_table", "scan_done"]
 
@@ -217,7 +218,7 @@ def read_table(path: str | os.PathLike, columns: Iterable[str] | None = None) ->
     return table if table is not None else ColumnTable(scan.header or [], wanted)
 
 
-class ColumnNotReadError(LookupError):
+class ColumnNotReadError(OrchestratorError, LookupError):
     """A column of the file that the table was not asked to keep (not a ``KeyError``: loud in ``get``)."""
 
 

@@ -97,7 +97,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None,
         if forked:  # for the cluster's life: a worker process restarted by its nanny is forked too
             stack.enter_context(dask.config.set({"distributed.worker.multiprocessing-method": WORKER_START_METHOD}))
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+                               scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=logging.ERROR)
         try:
             client = Client(cluster)
             try:

@@ -1,6 +1,7 @@
 """A thin wrapper of one FMI 2.0 Co-Simulation FMU instance over ``fmpy.fmi2.FMU2Slave``.
 
-:class:`FMUInstance` extracts the FMU into a folder given by the caller, loads and
+:class:`FMUInstance` extracts the FMU into a folder given by the caller (a pythonfmu FMU into
+one whose resource URI pythonfmu reads right, :mod:`orchestrator.fmu_resources`), loads and
 instantiates it with a per-instance logger, and offers the FMI life cycle
 (``setup_experiment`` → ``set_parameters`` → ``enter_initialization_mode`` →
 ``exit_initialization_mode`` → ``do_step``…; ``reset``) with every failing call turned into
@@ -55,6 +56,7 @@ from .fmi import (
     slave_class,
     status_label,
 )
+from .fmu_resources import is_pythonfmu, pythonfmu_extraction_folder, pythonfmu_resources_problem
 
 __all__ = ["FMUError", "FMUInstance", "Fmi2Status", "Port", "STATUS_LABELS", "WORST_SUCCESS", "status_label"]
 
@@ -75,7 +77,10 @@ class FMUInstance:
         The instance name (used in every message).
     unzipdir : path-like
         The folder to extract into (created if missing); always removed by :meth:`close`,
-        which also runs when the constructor fails.
+        which also runs when the constructor fails. A pythonfmu FMU goes into a folder of its
+        own in a temporary folder instead when pythonfmu would misread the resource URI of
+        this one (:func:`~orchestrator.fmu_resources.pythonfmu_extraction_folder`: a path
+        with a character a URI escapes, but spaces); :attr:`unzipdir` is the folder used.
     model_description : fmpy ModelDescription, optional
         The model description of ``path``, if already read.
     log_size : int, optional
@@ -93,7 +98,7 @@ class FMUInstance:
                  model_description: Any = None, log_size: int = 20, visible: bool = False) -> None:
         self.path = Path(path)
         self.name = name
-        self.unzipdir = Path(unzipdir)
+        self.unzipdir = Path(os.path.abspath(unzipdir))  # a file URI needs an absolute path
         self.messages: collections.deque[str] = collections.deque(maxlen=log_size)
         self.errors_logged = 0
         self.state = "new"
@@ -128,12 +133,19 @@ class FMUInstance:
         self.variables = {v.name: v for v in md.modelVariables}
         self._vr = {v.name: v.valueReference for v in md.modelVariables}
 
-        self.unzipdir.mkdir(parents=True, exist_ok=True)
-        self.state = "extracted"
+        pythonfmu = is_pythonfmu(self.path)
         try:
+            if pythonfmu:  # its binary segfaults on a resource URI it misreads
+                self.unzipdir = pythonfmu_extraction_folder(self.unzipdir)
+            self.unzipdir.mkdir(parents=True, exist_ok=True)
+            self.state = "extracted"
             extract(str(self.path), str(self.unzipdir), include=for_this_platform)
+            (self.unzipdir / "resources").mkdir(exist_ok=True)  # the folder the resource URI names
         except Exception as exc:  # noqa: BLE001
             raise FMUError(self.name, "extracting", None, detail=f"{self.path}: {exc}") from exc
+        problem = pythonfmu_resources_problem(self.unzipdir / "resources") if pythonfmu else None
+        if problem:
+            raise FMUError(self.name, "fmi2Instantiate", None, detail=f"not called: {problem}")
 
         cwd = os.getcwd()  # fmpy changes into the library folder and may not change back
         try:

@@ -1,15 +1,26 @@
-"""A copy of an FMU with files added to (or replaced in) its ``resources/`` folder.
+"""An FMU's ``resources/`` folder: copies with files added, and where pythonfmu finds it.
 
-:func:`with_resource_files` writes the copy atomically (:func:`orchestrator.files.write_atomic`)
-under a name keyed by its content, so the same FMU with the same files always maps to one
-file, which is reused when it is already there. It knows FMI archives, nothing of what the
-files mean to the FMU.
+:func:`with_resource_files` writes a copy of an FMU with files added to (or replaced in) its
+``resources/`` folder, atomically (:func:`orchestrator.files.write_atomic`) under a name keyed
+by its content, so the same FMU with the same files always maps to one file, which is reused
+when it is already there. It knows FMI archives, nothing of what the files mean to the FMU.
+
+pythonfmu 0.7's binary does not decode the resource URI it is given: it replaces every
+``%20`` by a space and deletes ``file://`` (its ``fmi2.cpp``, ``fmi2Instantiate``), and when
+the result is not the extracted ``resources/`` folder with ``slavemodule.txt`` and the module
+it names, ``fmi2Instantiate`` calls a null Python object and the process dies with SIGSEGV
+(``PySlaveInstance.cpp``: ``findClass`` returns null without a Python exception, which
+``handle_py_exception`` ignores). fmpy passes the percent-encoded URI of the folder, so a
+folder path with any character that is escaped but a space (``^``, ``%``, ``é``...) crashes.
+:func:`pythonfmu_extraction_folder` gives a folder whose URI pythonfmu reads back right, and
+:func:`pythonfmu_resources_problem` the reason pythonfmu would not find its slave in one.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import tempfile
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -17,11 +28,14 @@ from pathlib import Path
 from .errors import OrchestratorError
 from .files import write_atomic
 
-__all__ = ["FmuResourceError", "resource_copy_name", "with_resource_files"]
+__all__ = ["FmuResourceError", "is_pythonfmu", "pythonfmu_decoded_path", "pythonfmu_extraction_folder",
+           "pythonfmu_reads_uri_of", "pythonfmu_resources_problem", "resource_copy_name", "with_resource_files"]
 
 #: Hex digits of the content hash in a copy's name.
 HASH_DIGITS = 12
 _RESOURCES = "resources/"
+#: The file in ``resources/`` whose first line names a pythonfmu FMU's slave module.
+SLAVE_MODULE_FILE = "slavemodule.txt"
 
 
 class FmuResourceError(OrchestratorError, ValueError):
@@ -132,3 +146,133 @@ def with_resource_files(fmu: str | os.PathLike, files: Mapping[str, str | os.Pat
     except OSError as exc:
         raise FmuResourceError(f"cannot write the FMU copy {target}: {exc.strerror or exc}") from None
     return target
+
+
+def is_pythonfmu(fmu: str | os.PathLike) -> bool:
+    """Whether ``fmu`` is a pythonfmu FMU: its archive has ``resources/slavemodule.txt``.
+
+    Parameters
+    ----------
+    fmu : path-like
+        The FMU archive.
+
+    Returns
+    -------
+    bool
+        False also for a file that is not a readable zip archive.
+    """
+    try:
+        with zipfile.ZipFile(fmu) as archive:
+            names = {name.removeprefix("./") for name in archive.namelist()}
+    except (zipfile.BadZipFile, OSError, EOFError):
+        return False
+    return _RESOURCES + SLAVE_MODULE_FILE in names
+
+
+def pythonfmu_decoded_path(uri: str) -> str:
+    """The path pythonfmu 0.7's ``fmi2Instantiate`` makes of a resource URI.
+
+    Every ``%20`` becomes a space and the first ``file://`` (``file:///`` on Windows) is
+    deleted; nothing else is decoded.
+
+    Parameters
+    ----------
+    uri : str
+        The ``fmuResourceLocation``.
+
+    Returns
+    -------
+    str
+    """
+    path = uri.replace("%20", " ")
+    scheme = "file:///" if os.name == "nt" else "file://"
+    at = path.find("file://")
+    return path if at < 0 else path[:at] + path[at + len(scheme):]
+
+
+def pythonfmu_reads_uri_of(folder: str | os.PathLike) -> bool:
+    """Whether pythonfmu reads the URI fmpy makes of ``<folder>/resources`` back as that folder.
+
+    Parameters
+    ----------
+    folder : path-like
+        An absolute folder (the extraction folder).
+
+    Returns
+    -------
+    bool
+        True when the folder's path has no character that a file URI escapes, but spaces.
+    """
+    resources = Path(folder, "resources")
+    return pythonfmu_decoded_path(resources.as_uri()) == resources.as_posix()
+
+
+def _temporary_folders() -> list[str]:
+    """Where a pythonfmu FMU may be extracted: TMPDIR, then the system's temporary folders."""
+    bases = [tempfile.gettempdir()]
+    if os.name != "nt":
+        bases += ["/tmp", "/var/tmp", "/usr/tmp"]
+    return bases + [os.getcwd()]
+
+
+def pythonfmu_extraction_folder(unzipdir: str | os.PathLike) -> Path:
+    """The folder to extract a pythonfmu FMU into, instead of ``unzipdir`` if need be.
+
+    Parameters
+    ----------
+    unzipdir : path-like
+        The folder the caller chose.
+
+    Returns
+    -------
+    Path
+        ``unzipdir`` (absolute) if pythonfmu reads its resource URI back
+        (:func:`pythonfmu_reads_uri_of`); else a new empty folder
+        ``orchestrator-fmu-*`` in the first of TMPDIR, ``/tmp``, ``/var/tmp``, ``/usr/tmp``
+        and the working folder whose path pythonfmu reads.
+
+    Raises
+    ------
+    FmuResourceError
+        In one line, if none of them is such a folder and writable.
+    """
+    unzipdir = Path(os.path.abspath(unzipdir))
+    if pythonfmu_reads_uri_of(unzipdir):
+        return unzipdir
+    bases = _temporary_folders()
+    for base in bases:
+        base = os.path.abspath(base)
+        if pythonfmu_reads_uri_of(Path(base, "orchestrator-fmu-x")) and os.path.isdir(base):
+            try:
+                return Path(tempfile.mkdtemp(prefix="orchestrator-fmu-", dir=base))
+            except OSError:
+                continue
+    raise FmuResourceError(
+        f"cannot extract a pythonfmu FMU into {unzipdir}: pythonfmu decodes no character of its resource "
+        f"URI but spaces, and none of {', '.join(dict.fromkeys(bases))} is a writable folder whose path has "
+        "only letters, digits, spaces and '-._~/'; set TMPDIR to one")
+
+
+def pythonfmu_resources_problem(resources: str | os.PathLike) -> str | None:
+    """Why pythonfmu would not find its slave in ``resources`` (its ``fmi2Instantiate`` then crashes).
+
+    Parameters
+    ----------
+    resources : path-like
+        The extracted ``resources/`` folder of a pythonfmu FMU.
+
+    Returns
+    -------
+    str or None
+        One line naming the missing file, or None if ``slavemodule.txt`` names a module whose
+        ``.py`` file is there.
+    """
+    resources = Path(resources)
+    try:
+        with open(resources / SLAVE_MODULE_FILE, "rb") as listing:
+            module = listing.readline().rstrip(b"\n").decode("utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        return f"{resources / SLAVE_MODULE_FILE} cannot be read: {getattr(exc, 'strerror', None) or exc}"
+    if not module or not (resources / f"{module}.py").is_file():
+        return f"{resources / SLAVE_MODULE_FILE} names the module {module!r}, which has no .py file there"
+    return None

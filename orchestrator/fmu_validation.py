@@ -3,7 +3,8 @@
 :func:`read_model_descriptions` reads each component's ``modelDescription.xml`` (cached per
 process by :func:`model_description`), :func:`validate_against_fmus` checks the scenario
 against them (connected variables exist with the right causality and type Real,
-parameters exist, are settable and have a value of the right type, shorthand connections
+parameters exist, are settable and have a value of the right type (an Integer's within 32
+bits), shorthand connections
 match), :func:`expand_connections` lists the connections as the master runs them.
 :func:`orchestrator.scenario.checked_model_descriptions` combines the first two and raises.
 """
@@ -129,6 +130,9 @@ def expand_connections(scenario: Scenario, model_descriptions: Mapping[str, Any]
     return out
 
 
+#: The range of an ``fmi2Integer`` (a C ``int``): a larger value would wrap when set.
+FMI2_INTEGER_MIN, FMI2_INTEGER_MAX = -(2**31), 2**31 - 1
+
 _PARAM_TYPES = {
     "Real": (is_number, "a number"),
     "Integer": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
@@ -172,6 +176,9 @@ def parameter_problem(component: str, variables: Mapping[str, Any], name: str, v
     if not check(value):
         return (f"component '{component}': parameter '{name}' is {v.type}, so its value "
                 f"must be {wanted}, not {type_name(value)} {value!r}")
+    if v.type in ("Integer", "Enumeration") and not FMI2_INTEGER_MIN <= value <= FMI2_INTEGER_MAX:
+        return (f"component '{component}': parameter '{name}' is {v.type}, a 32-bit fmi2Integer, so its "
+                f"value must be in [{FMI2_INTEGER_MIN}, {FMI2_INTEGER_MAX}], not {value}")
     return None
 
 

@@ -17,7 +17,7 @@ from typing import Any
 
 from analysis.campaign import format_campaign_table, plot_mse_distribution, summarise_campaign, worst_sample
 from analysis.metrics import write_summary_json
-from analysis.plots import plot_paths
+from analysis.worst_plot import plot_worst_sample
 from orchestrator import sweep
 
 from .system import RobotSystem
@@ -83,7 +83,7 @@ def write_campaign_outputs(campaign: sweep.Campaign, outcome: sweep.CampaignOutc
         sid = int(worst["sample_id"])
         result, _ = sweep.rerun_sample(campaign.scenario, variant, sid, campaign.seed, campaign.perturb)
         if result is not None:
-            plot_paths({f"{label} (worst: sample {sid})": result}, system.design, out / f"worst_{label}.png")
+            plot_worst_sample(result, system.design, label, sid, out / f"worst_{label}.png")
     timing["client_peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
     write_summary_json(summary, out / "summary.json")  # again, with the peak over the whole command
     rate = f" ({outcome.samples_per_s:.1f} samples/s)" if outcome.samples_per_s else ""

@@ -21,6 +21,7 @@ scenario file's text.
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import math
 import os
 import sys
@@ -65,14 +66,23 @@ def _common(parser: argparse.ArgumentParser, *, controller: bool = True, build: 
         parser.add_argument("--no-build", action="store_true", help="use the FMUs in --fmu-dir as they are")
     parser.add_argument("--fmu-kind", choices=FMU_KINDS, default=fmu_kind,
                         help="pythonfmu FMUs, or native (C) FMUs for the blocks that have one and pythonfmu for "
-                             "the others (default: %(default)s; README, 'Without Python: the native FMUs')")
+                             "the others (default: %(default)s; docs/results.md, 'Without Python: the native FMUs')")
     parser.add_argument("--stop-time", type=float, default=None, help="override the scenario's stop time [s]")
+
+
+def package_version() -> str:
+    """The installed package's version (pyproject.toml's, through the package metadata)."""
+    try:
+        return importlib.metadata.version("rmpct-5r")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown (the project is not installed: pip install -e .)"
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m orchestrator``."""
     parser = argparse.ArgumentParser(prog="python -m orchestrator",
                                      description="Co-simulate the 5R RMPC-T system with fmpy.")
+    parser.add_argument("--version", action="version", version=f"rmpct-5r {package_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="co-simulate a scenario for one or all controllers")
@@ -195,7 +205,7 @@ def run_and_exit() -> None:
 
     pythonfmu 0.7's native layer can leave the heap in a state that glibc rejects during the
     interpreter's teardown (an abort *after* all results are written), which would turn a
-    successful command into a crash (see the README's "Known limits").
+    successful command into a crash (see docs/limits.md).
     """
     code = main()
     sys.stdout.flush()

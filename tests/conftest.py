@@ -184,8 +184,8 @@ def fmu_instance(fmu_dir: Path, model: str, tmp_path: Path, parameters: dict | N
 # may reject while the interpreter tears down ("corrupted double-linked list" and the like,
 # after every test has passed and been reported; seen more often after FMUs logged errors
 # during initialisation). The results are complete by then, so the test process ends
-# without the teardown, keeping pytest's exit status. docs/other-tools.md and the README's
-# "Known limits" describe the native issue.
+# without the teardown, keeping pytest's exit status. docs/other-tools.md and docs/limits.md
+# describe the native issue.
 @pytest.hookimpl(tryfirst=True)
 def pytest_sessionfinish(session, exitstatus):
     session.config._final_exit_status = int(exitstatus)

@@ -1,7 +1,9 @@
 """``python -m orchestrator run`` end to end in a subprocess: the files it writes, and bad input."""
 
+import io
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -107,6 +109,10 @@ def _scenario_text(**replacements):
     ("deep-array", "arrays or tables nested too deeply to be parsed"),
     ("long-name", "invalid component name 'eeeeeeeeeeeeeeee"),
     ("non-ascii-name", "invalid component name 'estimateur_é': a component name is 1 to 64 ASCII letters"),
+    ("substeps-2**32+1", "component 'plant': parameter 'substeps' is Integer, a 32-bit fmi2Integer, so its "
+                         "value must be in [-2147483648, 2147483647], not 4294967297"),
+    ("counts-2**32+16384", "component 'estimator': parameter 'counts_per_revolution' is Integer, a 32-bit "
+                           "fmi2Integer, so its value must be in [-2147483648, 2147483647], not 4294983680"),
 ])
 def test_bad_input_is_one_line_nonzero_and_leaves_results_alone(project_fmus, tmp_path, case, words):
     scenario = tmp_path / "scenario.toml"
@@ -143,6 +149,11 @@ def test_bad_input_is_one_line_nonzero_and_leaves_results_alone(project_fmus, tm
     elif case == "deep-array":
         scenario.write_text(_scenario_text(**{"ramp_time = 0.5": "ramp_time = 0.5\ndeep = "
                                               + "[" * 100_000 + "]" * 100_000}))
+    elif case == "substeps-2**32+1":
+        scenario.write_text(_scenario_text(**{"y0 = 0.95": f"y0 = 0.95\nsubsteps = {2**32 + 1}"}))
+    elif case == "counts-2**32+16384":
+        scenario.write_text(_scenario_text(**{'fmu = "TcpEstimator.fmu"': 'fmu = "TcpEstimator.fmu"\nparameters = '
+                                              f'{{ counts_per_revolution = {2**32 + 16384} }}'}))
     elif case in ("long-name", "non-ascii-name"):
         name = "e" * 100_000 if case == "long-name" else "estimateur_é"
         scenario.write_text(_scenario_text(**{"[components.estimator]": f'[components."{name}"]',
@@ -200,3 +211,65 @@ def test_an_output_folder_that_cannot_be_written_is_refused_first(project_fmus, 
                    env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert_one_error_line(proc, words)
     assert not list(work.iterdir())
+
+
+def _signals_but_timing(folder: Path) -> list[list[str]]:
+    """The columns of a run's signals.csv as written, but its wall-clock measurements (solve and compute times)."""
+    columns = list(zip(*(line.split(",") for line in (folder / "signals.csv").read_text().splitlines())))
+    return [list(column) for column in columns if not column[0].endswith(("solve_time", "compute_time"))]
+
+
+def test_a_tmpdir_whose_file_uri_pythonfmu_misreads_runs_and_leaves_nothing(project_fmus, tmp_path):
+    # pythonfmu 0.7 decodes only %20 in its resource URI and segfaulted on any other escape
+    args = ("--stop-time", "0.1", "-c", "rmpct", "--fmu-dir", project_fmus, "--no-build")
+    proc = run_cli(*args, "--out", tmp_path / "plain")
+    assert proc.returncode == 0, proc.stderr
+    expected = _signals_but_timing(tmp_path / "plain" / "rmpct")
+    for name in ("a^b", "a%b %20 é日本"):
+        tmpdir = tmp_path / name
+        tmpdir.mkdir()
+        proc = run_cli(*args, "--out", tmp_path / "out", env={**os.environ, "TMPDIR": str(tmpdir)})
+        assert proc.returncode == 0, (name, proc.returncode, proc.stderr)
+        assert _signals_but_timing(tmp_path / "out" / "rmpct") == expected
+        assert not list(tmpdir.iterdir()), name
+
+
+def _with_design(fmu: bytes, edit) -> bytes:
+    """An FMU archive's bytes with its ``resources/design.json`` edited by ``edit``."""
+    out = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(fmu)) as zin, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "resources/design.json":
+                design = json.loads(data)
+                edit(design)
+                data = json.dumps(design).encode()
+            zout.writestr(item, data)
+    return out.getvalue()
+
+
+def test_a_design_with_a_nan_tau_max_is_one_line_from_an_ssp_and_from_a_folder(project_fmus, tmp_path):
+    def nan_tau_max(design):
+        design["tau_max"] = "NaN"
+
+    words = "design file's 'tau_max' is 'NaN', not a positive finite number"
+    ssp = tmp_path / "ctc.ssp"  # native FMUs: they take tau_max from their parameters, not the design
+    write_ssp(read_scenario(default_scenario(), project_fmus, 0.2, fmu_kind="native").with_variant("ctc"), ssp)
+    edited = tmp_path / "nan.ssp"
+    with zipfile.ZipFile(ssp) as zin, zipfile.ZipFile(edited, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            zout.writestr(item, _with_design(data, nan_tau_max) if item.filename.endswith(".fmu") else data)
+    proc = run_cli("--ssp", edited, "--out", tmp_path / "from-ssp")
+    assert_one_error_line(proc, words)
+    assert not (tmp_path / "from-ssp").exists()
+
+    folder = tmp_path / "fmus"
+    shutil.copytree(project_fmus, folder, ignore=shutil.ignore_patterns(".stamps"))
+    design = json.loads((folder / "design.json").read_text())
+    nan_tau_max(design)
+    (folder / "design.json").write_text(json.dumps(design))
+    proc = run_cli("--stop-time", "0.1", "-c", "ctc", "--fmu-dir", folder, "--no-build", "--fmu-kind", "native",
+                   "--out", tmp_path / "from-folder")
+    assert_one_error_line(proc, words)
+    assert not (tmp_path / "from-folder").exists()

@@ -43,8 +43,8 @@ from .specs import BUILDER_DIR, RUNTIME_DIR, BuildError, FmuSpec
 
 #: The C sources of every native FMU.
 NATIVE_DIR = Path(__file__).resolve().parents[1] / "native"
-#: Compiled into every native FMU besides its model file.
-COMMON_SOURCES = ("fmi2_glue.c", "fmi2_model_exchange.c", "robot5r.c", "robot_plant.c", "glibc_baseline.c")
+COMMON_SOURCES = ("fmi2_glue.c", "fmi2_sequence.c", "fmi2_state.c", "fmi2_model_exchange.c", "robot5r.c",
+                  "robot_plant.c", "glibc_baseline.c")  #: compiled into every native FMU besides its model file
 COMMON_HEADERS = ("model.h", "robot5r.h", "robot_plant.h", "wall_clock.h")
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 #: Warnings are errors; no floating-point contraction, so the C rounds as the Python does.

@@ -3,6 +3,7 @@
  * control/linearisation.py, operation for operation. */
 #include "controller.h"
 
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 
@@ -31,13 +32,15 @@ static fmi2Status identified_model(ModelInstance *m, RobotParameters *model)
     return fmi2OK;
 }
 
-/* delay_samples: how many past torques act within the delay. */
-static int delay_samples(double delay, double period)
+/* delay_samples: how many past torques act within the delay (a double: it may exceed an int). */
+static double delay_samples(double delay, double period)
 {
-    if (delay <= 0.0) return 0;
+    if (delay <= 0.0) return 0.0;
     double n = ceil(delay / period - 1e-9);
-    return n > 1.0 ? (int)n : 1;
+    return n > 1.0 ? n : 1.0;
 }
+
+int controller_count(int count, int more) { return count > INT_MAX - more ? INT_MAX : count + more; }
 
 static fmi2Status build_timing(ModelInstance *m, Controller *c)
 {
@@ -50,12 +53,15 @@ static fmi2Status build_timing(ModelInstance *m, Controller *c)
         return model_fail(m, fmi2Error, "sample_period = %.9g s differs from the design's Ts = %.9g s (the MPC's "
                           "model and sets are made for Ts)", period, DESIGN_TS);
     if (identified_model(m, &c->model) != fmi2OK) return fmi2Error;
+    char error[SAMPLE_ERROR_SIZE];
     if (!(d_m >= 0.0))
         return model_fail(m, fmi2Error, "measurement_delay = %g must be a non-negative time [s]", d_m);
+    if (model_time_beyond_bound("measurement_delay", d_m, error, sizeof error))
+        return model_fail(m, fmi2Error, "%s", error);
     if (!(d_a >= 0.0)) return model_fail(m, fmi2Error, "actuation_delay = %g must be a non-negative time [s]", d_a);
-    double delay = d_m + d_a;
-    int n = delay_samples(delay, period);
-    char error[SAMPLE_ERROR_SIZE];
+    if (model_time_beyond_bound("actuation_delay", d_a, error, sizeof error))
+        return model_fail(m, fmi2Error, "%s", error);
+    double delay = d_m + d_a, samples = delay_samples(delay, period);
     if (sample_offset_problem(r[VR_sample_offset], period, error)) return model_fail(m, fmi2Error, "%s", error);
     c->clock = sample_clock(period, r[VR_sample_offset] + d_m);
     static const double designed[DESIGNED_LOOP_DELAY_COUNT] = DESIGNED_LOOP_DELAYS;
@@ -70,9 +76,10 @@ static fmi2Status build_timing(ModelInstance *m, Controller *c)
                           "configuration (delays up to Ts) and rebuild (python -m fmus build --design-config FILE)",
                           delay * 1000.0, made, delay);
     }
-    if (n > MAX_DELAY_SAMPLES)   /* a design for it exists, yet it spans more samples than this build provides */
-        return model_fail(m, fmi2Error, "a loop delay of %g s spans %d samples; at most %d are provided", delay, n,
-                          MAX_DELAY_SAMPLES);
+    if (samples > MAX_DELAY_SAMPLES)   /* a design for it exists, yet it spans more samples than this build has */
+        return model_fail(m, fmi2Error, "a loop delay of %g s spans %.0f samples; at most %d are provided", delay,
+                          samples, MAX_DELAY_SAMPLES);
+    int n = (int)samples;
     c->segments = n, c->pose_checked = 0;
     for (int i = n, s = 0; i > 0; i--, s++) {   /* oldest torque first */
         double rest = delay - (double)i * period;
@@ -108,7 +115,61 @@ fmi2Status controller_build(ModelInstance *m, Controller *c)
     if (!(m->r[VR_tau_max] > 0.0))
         return model_fail(m, fmi2Error, "tau_max must be positive, got %g", m->r[VR_tau_max]);
     c->tau_max = m->r[VR_tau_max];
-    return build_stop(m, c);
+    if (build_stop(m, c) != fmi2OK) return fmi2Error;
+    c->built = 1;
+    return fmi2OK;
+}
+
+static int finite_values(const double *v, int n)
+{
+    for (int k = 0; k < n; k++)
+        if (!isfinite(v[k])) return 0;
+    return 1;
+}
+
+int controller_state_problem(ModelInstance *candidate, const Controller *saved, Controller *fresh, char *error,
+                             size_t size)
+{
+    const Controller *c = saved;
+    const int *i = candidate->i;
+    *fresh = (Controller){0};
+    if (c->built != 1) {
+        snprintf(error, size, "the controller is not built (flag %d) in a state after the initialisation", c->built);
+        return 1;
+    }
+    if (controller_build(candidate, fresh) != fmi2OK) {
+        snprintf(error, size, "%s", candidate->status->failure);
+        return 1;
+    }
+    if (c->segments != fresh->segments) {   /* the torques the prediction reads */
+        snprintf(error, size, "the delay prediction has %d torque segments; its loop delay gives %d", c->segments,
+                 fresh->segments);
+        return 1;
+    }
+    const char *field = NULL;
+    if (memcmp(c->segment_duration, fresh->segment_duration, (size_t)c->segments * sizeof(double)) ||
+        memcmp(c->segment_index, fresh->segment_index, (size_t)c->segments * sizeof(int)))
+        field = "delay prediction's segments differ from its loop delay's";
+    else if (!MODEL_SAME(c, fresh, model) || !MODEL_SAME(c, fresh, clock) || !MODEL_SAME(c, fresh, tau_max) ||
+             !MODEL_SAME(c, fresh, deceleration) || !MODEL_SAME(c, fresh, hold_kp) ||
+             !MODEL_SAME(c, fresh, hold_kd) || !MODEL_SAME(c, fresh, hold_after))
+        field = "identified model, sample clock, torque limit or stop differ from its parameters'";
+    else if (!finite_values(&c->history[0][0], 2 * c->segments))
+        field = "torque history is not finite";
+    else if ((c->pose_checked != 0 && c->pose_checked != 1) || (c->stop_active != 0 && c->stop_active != 1) ||
+             (c->has_hold_point != 0 && c->has_hold_point != 1))
+        field = "flags are not 0 or 1";
+    else if (c->stop_active && !(finite_values(c->stop_start_state, 4) && isfinite(c->stop_start_time) &&
+                                 fabs(c->stop_start_time) <= 2.0 * MODEL_TIME_BOUND))
+        field = "controlled stop's start is not finite";
+    else if (c->has_hold_point && !finite_values(c->hold_point, 2))
+        field = "standstill hold point is not finite";
+    else if (i[VR_sample_count] < 0 || i[VR_saturation_count] < 0 || i[VR_stopping] < STOP_NONE ||
+             i[VR_stopping] > STOP_HOLDING)
+        field = "counters (sample_count, saturation_count) or stop (stopping) are out of range";
+    if (!field) return 0;
+    snprintf(error, size, "the controller's %s", field);
+    return 1;
 }
 
 /* ---- the controlled stop (ControlledStop) ----------------------------------------------- */
@@ -189,7 +250,7 @@ fmi2Status controller_apply_torque(ModelInstance *m, Controller *c, const double
         return model_fail(m, fmi2Discard, "t = %.6g s: torque command (%g, %g) is not finite", m->status->time, tau1,
                           tau2);
     m->r[VR_tau1] = tau1, m->r[VR_tau2] = tau2, m->r[VR_u_x] = ux, m->r[VR_u_y] = uy;
-    m->i[VR_saturation_count] += clipped;
+    m->i[VR_saturation_count] = controller_count(m->i[VR_saturation_count], clipped);
     m->r[VR_compute_time] = wall_clock_seconds() - c->started;
     return fmi2OK;
 }
@@ -237,7 +298,7 @@ fmi2Status controller_step(ModelInstance *m, Controller *c, double t, double h, 
     double x[4] = {m->r[VR_x_hat], m->r[VR_y_hat], m->r[VR_vx_hat], m->r[VR_vy_hat]};
     if (predict(m, c, x) != fmi2OK) return fmi2Discard;
     m->r[VR_x_pred] = x[0], m->r[VR_y_pred] = x[1], m->r[VR_vx_pred] = x[2], m->r[VR_vy_pred] = x[3];
-    m->i[VR_sample_count] += 1;
+    m->i[VR_sample_count] = controller_count(m->i[VR_sample_count], 1);
     double apply_time = m->r[VR_application_time] = t + m->r[VR_actuation_delay];
     fmi2Status status;
     /* hold_still: the standstill hold once the stop has reached it */

@@ -36,6 +36,7 @@ typedef struct {
     int stop_active, has_hold_point;
     double stop_start_time, stop_start_state[4], hold_point[2];
     double started;   /* the monotonic clock at the start of this sample's computation (compute_time) */
+    int built;        /* 1 once controller_build succeeded */
 } Controller;
 
 /* The law's step at the application instant on the predicted state x (ControllerSlave.control_step). */
@@ -52,5 +53,13 @@ fmi2Status controller_preview(ModelInstance *m, Controller *c, double t, const d
                               double preview[6][PREVIEW_POINTS]);
 /* apply_torque: (ux, uy) feedback-linearised at x, clipped, published with the diagnostics. */
 fmi2Status controller_apply_torque(ModelInstance *m, Controller *c, const double x[4], double ux, double uy);
+/* A restored controller (`saved`, after the initialisation) against a fresh build from the
+ * candidate's parameters into `fresh`: 0 if its settings are the parameters' and its state one it
+ * can be in (the delay's torque segments, a finite torque history and stop, counters >= 0); else
+ * 1 with the first field that is not in `error`. */
+int controller_state_problem(ModelInstance *candidate, const Controller *saved, Controller *fresh, char *error,
+                             size_t size);
+/* `count` + `more`, saturated at INT_MAX (the Integer counters of the outputs). */
+int controller_count(int count, int more);
 
 #endif

@@ -6,6 +6,7 @@
  * then with the stop's gains and the feedforward on), feedback-linearised into torques.
  */
 #include <math.h>
+#include <stdio.h>
 
 #include "controller.h"
 
@@ -75,4 +76,24 @@ fmi2Status model_state_restored(ModelInstance *m)
 {
     ctc_of(m)->controller.pose_checked = 0;
     return fmi2OK;
+}
+
+/* After the initialisation: the controller's checks, then the gains are the parameters'. */
+int model_state_problem(ModelInstance *candidate, const void *saved, char *error, size_t size)
+{
+    const Ctc *ctc = saved;
+    Controller fresh;
+    if (candidate->status->phase < PHASE_RUNNING) return 0;   /* built by the initialisation */
+    if (controller_state_problem(candidate, &ctc->controller, &fresh, error, size)) return 1;
+    Ctc *built = ctc_of(candidate);   /* the candidate's copy, built afresh from its parameters */
+    if (model_exit_initialization(candidate) != fmi2OK) {
+        snprintf(error, size, "%s", candidate->status->failure);
+        return 1;
+    }
+    if (!MODEL_SAME(ctc, built, kp) || !MODEL_SAME(ctc, built, kd) || !MODEL_SAME(ctc, built, stop_kp) ||
+        !MODEL_SAME(ctc, built, stop_kd) || !MODEL_SAME(ctc, built, feedforward)) {
+        snprintf(error, size, "the CTC's gains or feedforward differ from its parameters'");
+        return 1;
+    }
+    return 0;
 }

@@ -1,11 +1,12 @@
 /* The FMI 2.0 functions of every native FMU, over one model file (see model.h).
  *
- * The glue checks the calls' order and arguments, keeps every variable's value by value
- * reference, copies and serialises the FMU state, and turns the model's errors into FMI
- * statuses with a log line; it knows nothing of robots. Co-Simulation here; Model Exchange,
- * where the model has continuous states (MODEL_EXCHANGE_STATES > 0), in
- * fmi2_model_exchange.c. It is over 400 lines because it is the whole FMI 2.0 API but Model
- * Exchange, one definition per function, shared by every model file.
+ * The glue checks the calls' order (the calling-sequence table of fmi2_sequence.c) and
+ * arguments, keeps every variable's value by value reference, refuses non-finite outputs and
+ * times beyond MODEL_TIME_BOUND, and turns the model's errors into FMI statuses with a log
+ * line; it knows nothing of robots. Co-Simulation here; the FMU state in fmi2_state.c; Model
+ * Exchange, where the model has continuous states (MODEL_EXCHANGE_STATES > 0), in
+ * fmi2_model_exchange.c. It is over 400 lines because it is the whole FMI 2.0 API but the FMU
+ * state and Model Exchange, one definition per function, shared by every model file.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -14,8 +15,6 @@
 #include <string.h>
 
 #include "model.h"
-
-#define STATE_MAGIC "rmpct-5r.native-fmu-state/1"
 
 static const char *status_category(fmi2Status status)
 {
@@ -56,7 +55,7 @@ fmi2Status model_fail(ModelInstance *m, fmi2Status status, const char *format, .
     vsnprintf(text, sizeof text, format, args);
     va_end(args);
     memcpy(m->status->failure, text, sizeof text);
-    m->status->failed = 1;
+    m->status->failed = status == fmi2Discard ? FAILED_STEP : FAILED_ERROR;
     model_log(m, fmi2Error, "%s '%s': %s", MODEL_NAME, m->instance_name, text);
     return status;
 }
@@ -73,6 +72,21 @@ int model_require_finite(ModelInstance *m, const fmi2ValueReference *vrs, size_t
         }
     }
     return 0;
+}
+
+int model_require_finite_outputs(ModelInstance *m, fmi2Status status)
+{
+    for (fmi2ValueReference vr = 0; vr < N_VARIABLES; vr++)
+        if (VARIABLE_CAUSALITY[vr] == 'o' && VARIABLE_KIND[vr] == 'r' && !isfinite(m->r[vr]))
+            return model_require_finite(m, &vr, 1, "output", status);
+    return 0;
+}
+
+int model_time_beyond_bound(const char *name, double value, char *error, size_t size)
+{
+    if (!(fabs(value) > MODEL_TIME_BOUND)) return 0;
+    snprintf(error, size, "%s = %g s is beyond the FMUs' time bound of %g s", name, value, MODEL_TIME_BOUND);
+    return 1;
 }
 
 /* ---- instance ------------------------------------------------------------------------ */
@@ -99,6 +113,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!fmuGUID || strcmp(fmuGUID, INSTANTIATION_TOKEN) != 0) {
         model_log(&probe, fmi2Error, "%s: GUID %s does not match this FMU's %s", MODEL_NAME,
                   fmuGUID ? fmuGUID : "(none)", INSTANTIATION_TOKEN);
+        return NULL;
+    }
+    if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) {
+        model_log(&probe, fmi2Error, "%s: fmuType %d is neither fmi2ModelExchange (0) nor fmi2CoSimulation (1)",
+                  MODEL_NAME, (int)fmuType);
         return NULL;
     }
     if (fmuType == fmi2ModelExchange && MODEL_EXCHANGE_STATES == 0) {
@@ -128,14 +147,16 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     m->r = (double *)(m->block + head);
     m->i = (int *)(m->block + head + N_VARIABLES * sizeof(double));
     m->state = m->block + head + tail;
+    model_mark_live(m, 1);
     set_start_values(m);
     return m;
 }
 
 void fmi2FreeInstance(fmi2Component c)
 {
-    ModelInstance *m = c;
+    ModelInstance *m = model_instance(c);   /* a freed instance (or another FMU's) is left alone */
     if (!m) return;
+    model_mark_live(m, 0);
     if (m->runtime && m->free_runtime) m->free_runtime(m->runtime);
     free(m->block);
     free(m->instance_name);
@@ -150,8 +171,9 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
                                const fmi2String categories[])
 {
     (void)nCategories, (void)categories;
-    if (!c) return fmi2Error;
-    ((ModelInstance *)c)->logging_on = loggingOn;
+    ModelInstance *m = model_enter(c, CALL_SetDebugLogging, "fmi2SetDebugLogging");
+    if (!m) return fmi2Error;
+    m->logging_on = loggingOn;
     return fmi2OK;
 }
 
@@ -159,40 +181,38 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
     (void)toleranceDefined, (void)tolerance, (void)stopTimeDefined, (void)stopTime;
-    ModelInstance *m = c;
+    ModelInstance *m = model_enter(c, CALL_SetupExperiment, "fmi2SetupExperiment");
+    char error[128];
     if (!m) return fmi2Error;
-    if (m->status->phase != PHASE_INSTANTIATED)
-        return model_fail(m, fmi2Error, "fmi2SetupExperiment is allowed only after fmi2Instantiate");
+    if (!isfinite(startTime)) return model_fail(m, fmi2Error, "fmi2SetupExperiment: startTime = %g s is not finite",
+                                                startTime);
+    if (model_time_beyond_bound("startTime", startTime, error, sizeof error))
+        return model_fail(m, fmi2Error, "fmi2SetupExperiment: %s", error);
     m->status->time = startTime;
     return fmi2OK;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
-    ModelInstance *m = c;
+    ModelInstance *m = model_enter(c, CALL_EnterInitializationMode, "fmi2EnterInitializationMode");
     if (!m) return fmi2Error;
-    if (m->status->failed) return fmi2Error;
-    if (m->status->phase != PHASE_INSTANTIATED)
-        return model_fail(m, fmi2Error, "fmi2EnterInitializationMode is allowed only after fmi2Instantiate");
     m->status->phase = PHASE_INITIALIZATION;
     return model_enter_initialization(m);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
-    ModelInstance *m = c;
+    ModelInstance *m = model_enter(c, CALL_ExitInitializationMode, "fmi2ExitInitializationMode");
     if (!m) return fmi2Error;
-    if (m->status->failed) return fmi2Error;
-    if (m->status->phase != PHASE_INITIALIZATION)
-        return model_fail(m, fmi2Error, "fmi2ExitInitializationMode is allowed only in initialization mode");
     fmi2Status status = model_exit_initialization(m);
-    if (status <= fmi2Warning) m->status->phase = PHASE_RUNNING;
+    if (status <= fmi2Warning && model_require_finite_outputs(m, fmi2Error)) status = fmi2Error;
+    if (status <= fmi2Warning) m->status->phase = PHASE_RUNNING, m->status->continuous_time = 0;   /* ME: event mode */
     return status;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    ModelInstance *m = c;
+    ModelInstance *m = model_enter(c, CALL_Terminate, "fmi2Terminate");
     if (!m) return fmi2Error;
     m->status->phase = PHASE_TERMINATED;
     return fmi2OK;
@@ -200,7 +220,7 @@ fmi2Status fmi2Terminate(fmi2Component c)
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
-    ModelInstance *m = c;
+    ModelInstance *m = model_enter(c, CALL_Reset, "fmi2Reset");
     if (!m) return fmi2Error;
     set_start_values(m);
     return fmi2OK;
@@ -208,17 +228,24 @@ fmi2Status fmi2Reset(fmi2Component c)
 
 /* ---- values ------------------------------------------------------------------------------ */
 
-static fmi2Status check_references(ModelInstance *m, const fmi2ValueReference vr[], size_t nvr, char kind,
-                                   const char *function)
+/* `c` as an instance if `call` is allowed and every value reference names a variable of `kind`. */
+static ModelInstance *check_references(fmi2Component c, Fmi2Call call, const fmi2ValueReference vr[], size_t nvr,
+                                       const void *values, char kind, const char *function)
 {
-    if (!m) return fmi2Error;
-    if (nvr > 0 && !vr) return model_fail(m, fmi2Error, "%s: no value references", function);
-    for (size_t k = 0; k < nvr; k++) {
-        if (vr[k] >= N_VARIABLES || VARIABLE_KIND[vr[k]] != kind)
-            return model_fail(m, fmi2Error, "%s: value reference %u is not a variable of that type",
-                              function, (unsigned)vr[k]);
+    ModelInstance *m = model_enter(c, call, function);
+    if (!m) return NULL;
+    if (nvr > 0 && (!vr || !values)) {
+        model_fail(m, fmi2Error, "%s: no value references or values", function);
+        return NULL;
     }
-    return fmi2OK;
+    for (size_t k = 0; k < nvr; k++) {
+        if (vr[k] >= N_VARIABLES || VARIABLE_KIND[vr[k]] != kind) {
+            model_fail(m, fmi2Error, "%s: value reference %u is not a variable of that type", function,
+                       (unsigned)vr[k]);
+            return NULL;
+        }
+    }
+    return m;
 }
 
 static fmi2Status check_settable(ModelInstance *m, fmi2ValueReference vr, const char *function)
@@ -236,7 +263,9 @@ static fmi2Status refresh_outputs(ModelInstance *m)
 #if MODEL_EXCHANGE_STATES > 0
     if (m->status->outputs_stale) {
         m->status->outputs_stale = 0;
-        return model_update_outputs(m);
+        fmi2Status status = model_update_outputs(m);
+        if (status <= fmi2Warning && model_require_finite_outputs(m, fmi2Error)) return fmi2Error;
+        return status;
     }
 #else
     (void)m;
@@ -246,9 +275,9 @@ static fmi2Status refresh_outputs(ModelInstance *m)
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
 {
-    ModelInstance *m = c;
-    fmi2Status status = check_references(m, vr, nvr, 'r', "fmi2GetReal");
-    if (status != fmi2OK) return status;
+    ModelInstance *m = check_references(c, CALL_GetValue, vr, nvr, value, 'r', "fmi2GetReal");
+    fmi2Status status;
+    if (!m) return fmi2Error;
     if ((status = refresh_outputs(m)) > fmi2Warning) return status;
     for (size_t k = 0; k < nvr; k++) value[k] = m->r[vr[k]];
     return fmi2OK;
@@ -256,30 +285,27 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
 {
-    ModelInstance *m = c;
-    fmi2Status status = check_references(m, vr, nvr, 'i', "fmi2GetInteger");
-    if (status != fmi2OK) return status;
+    ModelInstance *m = check_references(c, CALL_GetValue, vr, nvr, value, 'i', "fmi2GetInteger");
+    if (!m) return fmi2Error;
     for (size_t k = 0; k < nvr; k++) value[k] = m->i[vr[k]];
     return fmi2OK;
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
 {
-    (void)value;
-    return check_references(c, vr, nvr, 'b', "fmi2GetBoolean");
+    return check_references(c, CALL_GetValue, vr, nvr, value, 'b', "fmi2GetBoolean") ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
 {
-    (void)value;
-    return check_references(c, vr, nvr, 's', "fmi2GetString");
+    return check_references(c, CALL_GetValue, vr, nvr, value, 's', "fmi2GetString") ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
-    ModelInstance *m = c;
-    fmi2Status status = check_references(m, vr, nvr, 'r', "fmi2SetReal");
-    if (status != fmi2OK) return status;
+    ModelInstance *m = check_references(c, CALL_SetReal, vr, nvr, value, 'r', "fmi2SetReal");
+    fmi2Status status;
+    if (!m) return fmi2Error;
     for (size_t k = 0; k < nvr; k++) {
         if ((status = check_settable(m, vr[k], "fmi2SetReal")) != fmi2OK) return status;
         m->r[vr[k]] = value[k];
@@ -290,9 +316,9 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
 {
-    ModelInstance *m = c;
-    fmi2Status status = check_references(m, vr, nvr, 'i', "fmi2SetInteger");
-    if (status != fmi2OK) return status;
+    ModelInstance *m = check_references(c, CALL_SetOther, vr, nvr, value, 'i', "fmi2SetInteger");
+    fmi2Status status;
+    if (!m) return fmi2Error;
     for (size_t k = 0; k < nvr; k++) {
         if ((status = check_settable(m, vr[k], "fmi2SetInteger")) != fmi2OK) return status;
         m->i[vr[k]] = value[k];
@@ -302,98 +328,12 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
 {
-    (void)value;
-    return check_references(c, vr, nvr, 'b', "fmi2SetBoolean");
+    return check_references(c, CALL_SetOther, vr, nvr, value, 'b', "fmi2SetBoolean") ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
 {
-    (void)value;
-    return check_references(c, vr, nvr, 's', "fmi2SetString");
-}
-
-/* ---- FMU state: a copy of the instance's block; serialised behind a header --------------- */
-
-typedef struct {
-    char magic[32];
-    char token[64];
-    unsigned long long size;
-} StateHeader;
-
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
-{
-    ModelInstance *m = c;
-    if (!m || !FMUstate) return fmi2Error;
-    unsigned char *copy = *FMUstate ? *FMUstate : malloc(m->block_size);
-    if (!copy) return model_fail(m, fmi2Error, "fmi2GetFMUstate: out of memory");
-    memcpy(copy, m->block, m->block_size);
-    *FMUstate = copy;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
-{
-    ModelInstance *m = c;
-    if (!m) return fmi2Error;
-    if (!FMUstate) return model_fail(m, fmi2Error, "fmi2SetFMUstate: no FMU state");
-    memcpy(m->block, FMUstate, m->block_size);
-    m->refusal_logged = 0;
-    return model_state_restored(m);
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
-{
-    if (!c || !FMUstate) return fmi2Error;
-    free(*FMUstate);
-    *FMUstate = NULL;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
-{
-    ModelInstance *m = c;
-    (void)FMUstate;
-    if (!m || !size) return fmi2Error;
-    *size = sizeof(StateHeader) + m->block_size;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size)
-{
-    ModelInstance *m = c;
-    if (!m || !FMUstate || !serializedState) return fmi2Error;
-    if (size < sizeof(StateHeader) + m->block_size)
-        return model_fail(m, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes, %zu needed", size,
-                          sizeof(StateHeader) + m->block_size);
-    StateHeader header;
-    memset(&header, 0, sizeof header);
-    strncpy(header.magic, STATE_MAGIC, sizeof header.magic - 1);
-    strncpy(header.token, INSTANTIATION_TOKEN, sizeof header.token - 1);
-    header.size = m->block_size;
-    memcpy(serializedState, &header, sizeof header);
-    memcpy(serializedState + sizeof header, FMUstate, m->block_size);
-    return fmi2OK;
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
-                                   fmi2FMUstate *FMUstate)
-{
-    ModelInstance *m = c;
-    StateHeader header;
-    if (!m || !serializedState || !FMUstate) return fmi2Error;
-    if (size != sizeof header + m->block_size)
-        return model_fail(m, fmi2Error, "fmi2DeSerializeFMUstate: %zu bytes, a state of this FMU has %zu", size,
-                          sizeof header + m->block_size);
-    memcpy(&header, serializedState, sizeof header);
-    if (strncmp(header.magic, STATE_MAGIC, sizeof header.magic) != 0 ||
-        strncmp(header.token, INSTANTIATION_TOKEN, sizeof header.token) != 0 || header.size != m->block_size)
-        return model_fail(m, fmi2Error, "fmi2DeSerializeFMUstate: not a state of this FMU (%s %s)",
-                          STATE_MAGIC, INSTANTIATION_TOKEN);
-    unsigned char *copy = malloc(m->block_size);
-    if (!copy) return model_fail(m, fmi2Error, "fmi2DeSerializeFMUstate: out of memory");
-    memcpy(copy, serializedState + sizeof header, m->block_size);
-    *FMUstate = copy;
-    return fmi2OK;
+    return check_references(c, CALL_SetOther, vr, nvr, value, 's', "fmi2SetString") ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
@@ -401,8 +341,9 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[])
 {
     (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
-    if (!c) return fmi2Error;
-    return model_fail(c, fmi2Error, "fmi2GetDirectionalDerivative is not provided (providesDirectionalDerivative "
+    ModelInstance *m = model_enter(c, CALL_GetDirectionalDerivative, "fmi2GetDirectionalDerivative");
+    if (!m) return fmi2Error;
+    return model_fail(m, fmi2Error, "fmi2GetDirectionalDerivative is not provided (providesDirectionalDerivative "
                       "is false)");
 }
 
@@ -412,7 +353,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     (void)noSetFMUStatePriorToCurrentPoint;
-    ModelInstance *m = c;
+    ModelInstance *m = model_instance(c);
+    char error[128];
     if (!m) return fmi2Error;
     if (m->status->failed) {  /* still Discard with fmi2Terminated, as the pythonfmu twin; logged once */
         if (!m->refusal_logged++)
@@ -420,13 +362,16 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                       m->instance_name, m->status->failure);
         return fmi2Discard;
     }
-    if (m->type != fmi2CoSimulation || m->status->phase != PHASE_RUNNING)
-        return model_fail(m, fmi2Error, "fmi2DoStep is allowed only in step mode of a Co-Simulation instance");
+    if (!model_enter(c, CALL_DoStep, "fmi2DoStep")) return fmi2Error;
     if (!isfinite(currentCommunicationPoint) || !(communicationStepSize > 0.0) || !isfinite(communicationStepSize))
         return model_fail(m, fmi2Error, "fmi2DoStep: t = %g s, step %g s: a step must be positive and finite",
                           currentCommunicationPoint, communicationStepSize);
+    if (model_time_beyond_bound("t", currentCommunicationPoint, error, sizeof error) ||
+        model_time_beyond_bound("t + step", currentCommunicationPoint + communicationStepSize, error, sizeof error))
+        return model_fail(m, fmi2Error, "fmi2DoStep: %s", error);
     m->status->time = currentCommunicationPoint;
     fmi2Status status = model_do_step(m, currentCommunicationPoint, communicationStepSize);
+    if (status <= fmi2Warning && model_require_finite_outputs(m, fmi2Discard)) status = fmi2Discard;
     if (status <= fmi2Warning) m->status->time = currentCommunicationPoint + communicationStepSize;
     return status;
 }
@@ -435,33 +380,35 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        const fmi2Integer order[], const fmi2Real value[])
 {
     (void)vr, (void)nvr, (void)order, (void)value;
-    if (!c) return fmi2Error;
-    return model_fail(c, fmi2Error, "fmi2SetRealInputDerivatives: inputs are held (canInterpolateInputs is false)");
+    ModelInstance *m = model_enter(c, CALL_SetRealInputDerivatives, "fmi2SetRealInputDerivatives");
+    if (!m) return fmi2Error;
+    return model_fail(m, fmi2Error, "fmi2SetRealInputDerivatives: inputs are held (canInterpolateInputs is false)");
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[])
 {
     (void)vr, (void)nvr, (void)order, (void)value;
-    if (!c) return fmi2Error;
-    return model_fail(c, fmi2Error, "fmi2GetRealOutputDerivatives is not provided (maxOutputDerivativeOrder 0)");
+    ModelInstance *m = model_enter(c, CALL_GetRealOutputDerivatives, "fmi2GetRealOutputDerivatives");
+    if (!m) return fmi2Error;
+    return model_fail(m, fmi2Error, "fmi2GetRealOutputDerivatives is not provided (maxOutputDerivativeOrder 0)");
 }
 
+/* Steps are synchronous (canRunAsynchronuously is false): never in progress, so never cancelled. */
 fmi2Status fmi2CancelStep(fmi2Component c)
 {
-    if (!c) return fmi2Error;
-    return model_fail(c, fmi2Error, "fmi2CancelStep: steps are synchronous (canRunAsynchronuously is false)");
+    return model_enter(c, CALL_CancelStep, "fmi2CancelStep") ? fmi2OK : fmi2Error;
 }
 
 /* No asynchronous steps: nothing pending to report. */
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
-    return (void)s, (void)value, c ? fmi2Discard : fmi2Error;
+    return (void)s, (void)value, model_enter(c, CALL_GetStatus, "fmi2GetStatus") ? fmi2Discard : fmi2Error;
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
-    ModelInstance *m = c;
+    ModelInstance *m = model_enter(c, CALL_GetStatus, "fmi2GetRealStatus");
     if (!m || !value) return fmi2Error;
     if (s != fmi2LastSuccessfulTime) return fmi2Discard;
     *value = m->status->time;
@@ -470,12 +417,12 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
-    return (void)s, (void)value, c ? fmi2Discard : fmi2Error;
+    return (void)s, (void)value, model_enter(c, CALL_GetStatus, "fmi2GetIntegerStatus") ? fmi2Discard : fmi2Error;
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
-    ModelInstance *m = c;
+    ModelInstance *m = model_enter(c, CALL_GetStatus, "fmi2GetBooleanStatus");
     if (!m || !value) return fmi2Error;
     if (s != fmi2Terminated) return fmi2Discard;
     *value = m->status->failed ? fmi2True : fmi2False;  /* a failed step ends the simulation (FMI 2.0 4.2.3) */
@@ -484,5 +431,5 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
-    return (void)s, (void)value, c ? fmi2Discard : fmi2Error;
+    return (void)s, (void)value, model_enter(c, CALL_GetStatus, "fmi2GetStringStatus") ? fmi2Discard : fmi2Error;
 }

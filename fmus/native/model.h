@@ -7,25 +7,30 @@
  * FMU have one interface. The glue owns the instance: every variable's value by value
  * reference (r[] for Real, i[] for Integer), the model's own state (MODEL_STATE_SIZE bytes
  * at `state`), the life-cycle phase and the failure flag, all in one block that an FMU state
- * copies and serialises bit for bit.
+ * copies and serialises bit for bit. The glue is three files: fmi2_glue.c (instance, values,
+ * Co-Simulation), fmi2_sequence.c (the FMI 2.0 calling-sequence table) and fmi2_state.c (FMU
+ * states, checked before they are restored), with fmi2_model_exchange.c for Model Exchange.
  */
 #ifndef MODEL_H
 #define MODEL_H
 
 #include <stddef.h>
+#include <string.h>
 
 #include "fmi2Functions.h"
 #include "variables.h"
 
 typedef struct {
     double time;
-    int phase;          /* Phase below */
-    int failed;         /* after an error every later step is refused */
-    int outputs_stale;  /* Model Exchange: continuous states set since the outputs were computed */
-    char failure[256];  /* the error that failed the instance */
+    int phase;            /* Phase below */
+    int failed;           /* Failed below: after a failure every later step is refused */
+    int outputs_stale;    /* Model Exchange: continuous states set since the outputs were computed */
+    int continuous_time;  /* Model Exchange: 1 in continuous-time mode, 0 in event mode */
+    char failure[256];    /* the error that failed the instance */
 } InstanceStatus;
 
 typedef struct ModelInstance {
+    const void *tag;          /* this library's tag while the instance lives (model_mark_live) */
     fmi2Type type;
     char *instance_name;
     fmi2CallbackFunctions callbacks;
@@ -45,6 +50,15 @@ typedef struct ModelInstance {
 } ModelInstance;
 
 enum { PHASE_INSTANTIATED, PHASE_INITIALIZATION, PHASE_RUNNING, PHASE_TERMINATED };
+/* A failed step (fmi2Discard: FMI's stepFailed state) or an error (fmi2Error: its error state). */
+enum { FAILED_NONE, FAILED_STEP, FAILED_ERROR };
+
+/* The longest time [s] the FMUs accept as a communication point, a delay or a period (about 32
+ * years): beyond it a step is refused, so no time reaches a conversion to an integer it overflows. */
+#define MODEL_TIME_BOUND 1e9
+
+/* 1 if field `f` of the structs *a and *b holds the same bytes (a restored state against a fresh build). */
+#define MODEL_SAME(a, b, f) (memcmp(&(a)->f, &(b)->f, sizeof (a)->f) == 0)
 
 /* ---- provided by the model file ---------------------------------------------------- */
 
@@ -59,6 +73,12 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h);
 /* After fmi2SetFMUstate: what the Python slave rebuilds on a restore is rebuilt here too
  * (an error is reported through model_fail()). */
 fmi2Status model_state_restored(ModelInstance *m);
+/* Before fmi2SetFMUstate restores a state: 0 if it may be restored, else 1 with the first field
+ * that breaks a rule of the parameters or an invariant of the model's state named in `error`.
+ * `candidate` is a scratch instance over a copy of the state's block (its model state may be
+ * overwritten, e.g. by a fresh build from its parameters, and model_fail() on it logs nothing;
+ * its runtime is the instance's, read only); `saved` is the state's model state as saved. */
+int model_state_problem(ModelInstance *candidate, const void *saved, char *error, size_t size);
 
 /* Model Exchange (MODEL_EXCHANGE_STATES > 0 in variables.h): the continuous states, their
  * derivatives at the current states, inputs and time, and the outputs of those states. */
@@ -85,5 +105,35 @@ fmi2Status model_fail(ModelInstance *m, fmi2Status status, const char *format, .
  * that is not, as the Python slaves do ("input tau1 = nan is not finite; ..."). */
 int model_require_finite(ModelInstance *m, const fmi2ValueReference *vrs, size_t n, const char *what,
                          fmi2Status status);
+/* 0 if every Real output is finite; otherwise fails the instance naming the first that is not
+ * (after a step, the initialisation, a Model Exchange update: no non-finite output with fmi2OK). */
+int model_require_finite_outputs(ModelInstance *m, fmi2Status status);
+/* 1 (with `what` and the bound named in `error`) if the time `value` [s] is beyond MODEL_TIME_BOUND. */
+int model_time_beyond_bound(const char *name, double value, char *error, size_t size);
+
+/* ---- shared by the glue's files (fmi2_glue.c, fmi2_sequence.c, fmi2_state.c, ...) ------ */
+
+/* The FMI functions the calling-sequence table knows (fmi2_sequence.c). */
+typedef enum {
+    CALL_SetDebugLogging, CALL_SetupExperiment, CALL_EnterInitializationMode, CALL_ExitInitializationMode,
+    CALL_Terminate, CALL_Reset, CALL_GetValue, CALL_SetReal, CALL_SetOther, CALL_FMUstate,
+    CALL_GetDirectionalDerivative, CALL_SetRealInputDerivatives, CALL_GetRealOutputDerivatives, CALL_DoStep,
+    CALL_CancelStep, CALL_GetStatus, CALL_EnterEventMode, CALL_NewDiscreteStates, CALL_EnterContinuousTimeMode,
+    CALL_CompletedIntegratorStep, CALL_SetTime, CALL_SetContinuousStates, CALL_GetContinuousStates,
+    CALL_GetDerivatives, CALL_GetNominalsOfContinuousStates
+} Fmi2Call;
+
+/* Tag `m` as a live instance of this library (`live` 1, at fmi2Instantiate) or clear the tag (0, at
+ * fmi2FreeInstance). The tag is the address of an object of this library: an instance of another
+ * FMU, or of another copy of this one, never carries it. */
+void model_mark_live(ModelInstance *m, int live);
+/* `c` as a live instance of this library, or NULL (no log: it may be no instance at all). */
+ModelInstance *model_instance(fmi2Component c);
+/* `c` as an instance if `call` (named `function`) is allowed in its state by the FMI 2.0
+ * calling-sequence table; else NULL, after failing a live instance with fmi2Error and a log
+ * line naming the function and the state. */
+ModelInstance *model_enter(fmi2Component c, Fmi2Call call, const char *function);
+/* The instance's state in the table's words ("step complete", "event mode", ...). */
+const char *model_state_name(const ModelInstance *m);
 
 #endif

@@ -235,3 +235,29 @@ int monitor_update(PlausibilityMonitor *mon, double t, const double *readings, c
     mon->has_time = 1, mon->time = t;
     return 1;
 }
+
+static int flag(int value) { return value == 0 || value == 1; }
+
+int monitor_state_problem(const PlausibilityMonitor *mon, const PlausibilityMonitor *fresh,
+                          char error[MONITOR_ERROR_SIZE])
+{
+    const char *field = NULL;
+    if (mon->half_resolution != fresh->half_resolution || mon->jerk_bound != fresh->jerk_bound ||
+        mon->enabled != fresh->enabled)
+        field = "settings (resolution, jerk bound, on/off) differ from its parameters'";
+    else if (mon->code < FAULT_NONE || mon->code > FAULT_LOST || mon->joint < 0 || mon->joint > 2)
+        field = "latched fault (code, joint) is not one of the monitor's";
+    else if (!isfinite(mon->fault_time) || !flag(mon->has_time) || !flag(mon->has_partial) ||
+             (mon->has_time && !isfinite(mon->time)))
+        field = "times or their flags are not finite, 0 or 1";
+    for (int i = 0; i < 2 && !field; i++) {
+        const JointTrack *track = &mon->joints[i];
+        if (!flag(track->has_interval) || !flag(track->has_rate) || !flag(track->has_reading) ||
+            !flag(track->degraded) || track->held_steps < 0 || track->held_steps > (1LL << 53))
+            field = i ? "joint 2's track (flags 0 or 1, a count >= 0) is not one of the monitor's"
+                      : "joint 1's track (flags 0 or 1, a count >= 0) is not one of the monitor's";
+    }
+    if (!field) return 0;
+    snprintf(error, MONITOR_ERROR_SIZE, "the plausibility monitor's %s", field);
+    return 1;
+}

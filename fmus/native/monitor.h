@@ -40,5 +40,10 @@ int monitor_update(PlausibilityMonitor *mon, double t, const double *readings, c
                    char error[MONITOR_ERROR_SIZE]);
 /* Bound of the error of the degraded angles [rad] (0 while none is degraded). */
 double monitor_angle_bound(const PlausibilityMonitor *mon);
+/* A restored monitor against `fresh` (monitor_init of the same parameters): 0 if its settings are
+ * fresh's and its state is one the monitor can be in (flags 0 or 1, a fault code and joint of the
+ * enum, finite times, counts >= 0); else 1 with the first field that is not in `error`. */
+int monitor_state_problem(const PlausibilityMonitor *mon, const PlausibilityMonitor *fresh,
+                          char error[MONITOR_ERROR_SIZE]);
 
 #endif

@@ -6,6 +6,7 @@
  * derivatives (vx, vy, ax, ay) for the importing tool's integrator.
  */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "model.h"
@@ -16,6 +17,7 @@ typedef struct {
     RobotParameters params;
     double x, y, vx, vy;
     int substeps;
+    int built;   /* 1 once build() succeeded: params and substeps are the parameters' */
 } Plant;
 
 const size_t MODEL_STATE_SIZE = sizeof(Plant);
@@ -48,31 +50,43 @@ static fmi2Status publish(ModelInstance *m)
     return fmi2OK;
 }
 
-/* RobotPlant(params, x0, y0, substeps) with check_pose: the plant at rest at (x0, y0). */
-static fmi2Status build(ModelInstance *m)
+/* RobotPlant(params, x0, y0, substeps) with check_pose into `fresh`: the plant at rest at (x0, y0). */
+static fmi2Status plant_from_parameters(ModelInstance *m, Plant *fresh)
 {
     static const fmi2ValueReference start[2] = {VR_x0, VR_y0};
-    Plant *p = plant_of(m);
+    Plant p = {.built = 1};
     double values[ROBOT_PARAMETER_COUNT];
     if (model_require_finite(m, start, 2, "parameter", fmi2Error)) return fmi2Error;
     for (int k = 0; k < ROBOT_PARAMETER_COUNT; k++) values[k] = m->r[PARAMETER_VRS[k]];
-    robot_parameters_from_array(&p->params, values);
+    robot_parameters_from_array(&p.params, values);
     char problem[256];
-    if (robot_parameters_problem(&p->params, problem, sizeof problem)) return model_fail(m, fmi2Error, "%s", problem);
+    if (robot_parameters_problem(&p.params, problem, sizeof problem)) return model_fail(m, fmi2Error, "%s", problem);
     if (m->i[VR_substeps] < 1)
         return model_fail(m, fmi2Error, "substeps must be at least 1, got %d", m->i[VR_substeps]);
+    if (m->i[VR_substeps] > ROBOT_PLANT_MAX_SUBSTEPS)
+        return model_fail(m, fmi2Error, "substeps = %d is more than %d (the RK4 sub-steps one communication step "
+                          "may take)", m->i[VR_substeps], ROBOT_PLANT_MAX_SUBSTEPS);
     double x0 = m->r[VR_x0], y0 = m->r[VR_y0], serial, parallel;
-    int rc = robot_check_pose(&p->params, x0, y0, &serial, &parallel);
+    int rc = robot_check_pose(&p.params, x0, y0, &serial, &parallel);
     if (rc == ROBOT_NEAR_SERIAL_SINGULARITY || rc == ROBOT_NEAR_PARALLEL_SINGULARITY)
         return model_fail(m, fmi2Error, "TCP (%.6g, %.6g) m is at a %s singularity (margin %.3g < %g)", x0, y0,
                           rc == ROBOT_NEAR_SERIAL_SINGULARITY ? "serial" : "parallel",
                           rc == ROBOT_NEAR_SERIAL_SINGULARITY ? serial : parallel, ROBOT_MIN_SINGULARITY_MARGIN);
     if (rc) return model_fail(m, fmi2Error, "TCP (%.6g, %.6g) m: %s", x0, y0, robot_error_text(rc));
-    p->substeps = m->i[VR_substeps];
-    p->x = x0;
-    p->y = y0;
-    p->vx = 0.0;
-    p->vy = 0.0;
+    p.substeps = m->i[VR_substeps];
+    p.x = x0;
+    p.y = y0;
+    p.vx = 0.0;
+    p.vy = 0.0;
+    *fresh = p;
+    return fmi2OK;
+}
+
+static fmi2Status build(ModelInstance *m)
+{
+    Plant fresh;
+    if (plant_from_parameters(m, &fresh) != fmi2OK) return fmi2Error;
+    *plant_of(m) = fresh;
     fmi2Status status = publish(m);
     return status == fmi2OK ? fmi2OK : fmi2Error;
 }
@@ -147,4 +161,27 @@ fmi2Status model_state_restored(ModelInstance *m)   /* the state is the whole in
 {
     (void)m;
     return fmi2OK;
+}
+
+/* After the initialisation the plant is built: its parameters' model and a finite state. */
+int model_state_problem(ModelInstance *candidate, const void *saved, char *error, size_t size)
+{
+    const Plant *p = saved;
+    Plant fresh;
+    if (candidate->status->phase < PHASE_RUNNING) return 0;   /* built afresh by the initialisation */
+    if (p->built != 1) {
+        snprintf(error, size, "the plant is not built (flag %d) in a state after the initialisation", p->built);
+        return 1;
+    }
+    if (plant_from_parameters(candidate, &fresh) != fmi2OK) {
+        snprintf(error, size, "%s", candidate->status->failure);
+        return 1;
+    }
+    if (!MODEL_SAME(p, &fresh, params) || !MODEL_SAME(p, &fresh, substeps))
+        snprintf(error, size, "the plant's robot model or its substeps (%d) differ from its parameters'", p->substeps);
+    else if (!(isfinite(p->x) && isfinite(p->y) && isfinite(p->vx) && isfinite(p->vy)))
+        snprintf(error, size, "the plant's state (%g, %g, %g, %g) is not finite", p->x, p->y, p->vx, p->vy);
+    else
+        return 0;
+    return 1;
 }

@@ -6,9 +6,12 @@
  * quantity (x, y, vx, vy, ax, ay), and preview_time = t + L (L = preview_lead). r is the
  * sinusoid of the parameters, or the table of the resource reference_table.csv when the FMU
  * has one (reference_table.c; read once per instance, at the first initialisation, kept
- * outside the FMU state); table_rows tells which (0: the sinusoid).
+ * outside the FMU state); table_rows tells which (0: the sinusoid). The parameters are bounded
+ * (REFERENCE_MAX_*) so that every preview value up to MODEL_TIME_BOUND is finite; a preview
+ * value that is not finite fails the step all the same (the glue's check of the outputs).
  */
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -25,6 +28,12 @@ _Static_assert(VR_ay_ref_3 == VR_x_ref_0 + QUANTITIES * PREVIEW_POINTS - 1,
 const size_t MODEL_STATE_SIZE = 1;   /* stateless between steps: the preview is a function of time */
 
 static const double TWO_PI = 2.0 * 3.141592653589793;
+
+/* The sinusoid's bounds (_BOUNDS of the slave): |centre|, |amplitude| <= 1 km, |frequency| <= 1 kHz
+ * and a ramp of 0 or at least 1 us keep r, r' and r'' finite (at most ~4e10 m/s2) at any time. */
+#define REFERENCE_MAX_LENGTH 1e3
+#define REFERENCE_MAX_FREQUENCY 1e3
+#define REFERENCE_MIN_RAMP 1e-6
 
 /* The quintic 0 -> 1 envelope and its first two time derivatives (_smoothstep). */
 static void smoothstep(double t, double duration, double out[3])
@@ -79,7 +88,7 @@ static fmi2Status fail_with(ModelInstance *m, const char *message)
     if (n >= sizeof m->status->failure) n = sizeof m->status->failure - 1;
     memcpy(m->status->failure, message, n);
     m->status->failure[n] = '\0';
-    m->status->failed = 1;
+    m->status->failed = FAILED_ERROR;
     model_log(m, fmi2Error, "%s '%s': %s", MODEL_NAME, m->instance_name, message);
     return fmi2Error;
 }
@@ -126,15 +135,9 @@ fmi2Status model_enter_initialization(ModelInstance *m)
     return fmi2OK;
 }
 
-/* The slave's _configure: the table's checks, or the sinusoid's, then the preview's. */
-static fmi2Status configure(ModelInstance *m)
+/* The sinusoid's checks (without a table: `rows` 0), then the preview's (the slave's _configure). */
+static fmi2Status check_parameters(ModelInstance *m, int rows)
 {
-    fmi2Status status = load_table(m);
-    if (status != fmi2OK) return status;
-    int rows = table_of(m)->rows;
-    if (m->i[VR_table_rows] != rows)
-        return model_fail(m, fmi2Error, "table_rows = %d (restored) but this FMU's trajectory has %d table rows: "
-                          "the FMU state is of another Reference", m->i[VR_table_rows], rows);
     static const fmi2ValueReference shape[] = {
         VR_center_x, VR_center_y, VR_amplitude_x, VR_amplitude_y, VR_frequency_x, VR_frequency_y,
         VR_phase_x, VR_phase_y, VR_ramp_time,
@@ -150,7 +153,46 @@ static fmi2Status configure(ModelInstance *m)
         return model_fail(m, fmi2Error, "preview_step must be positive, got %g", r[VR_preview_step]);
     if (!(isfinite(r[VR_preview_lead]) && r[VR_preview_lead] >= 0.0))
         return model_fail(m, fmi2Error, "preview_lead = %g must be a non-negative time [s]", r[VR_preview_lead]);
+    static const struct {
+        fmi2ValueReference vr;
+        double bound;
+        const char *unit;
+    } bounded[] = {{VR_center_x, REFERENCE_MAX_LENGTH, "m"}, {VR_center_y, REFERENCE_MAX_LENGTH, "m"},
+                   {VR_amplitude_x, REFERENCE_MAX_LENGTH, "m"}, {VR_amplitude_y, REFERENCE_MAX_LENGTH, "m"},
+                   {VR_frequency_x, REFERENCE_MAX_FREQUENCY, "Hz"}, {VR_frequency_y, REFERENCE_MAX_FREQUENCY, "Hz"}};
+    for (size_t k = 0; k < sizeof bounded / sizeof bounded[0] && !rows; k++)
+        if (fabs(r[bounded[k].vr]) > bounded[k].bound)
+            return model_fail(m, fmi2Error, "%s = %g %s is out of range: give |%s| <= %g %s",
+                              VARIABLE_NAMES[bounded[k].vr], r[bounded[k].vr], bounded[k].unit,
+                              VARIABLE_NAMES[bounded[k].vr], bounded[k].bound, bounded[k].unit);
+    if (!rows && r[VR_ramp_time] > 0.0 && r[VR_ramp_time] < REFERENCE_MIN_RAMP)
+        return model_fail(m, fmi2Error, "ramp_time = %g s is out of range: give 0 (no ramp) or at least %g s",
+                          r[VR_ramp_time], REFERENCE_MIN_RAMP);
+    char error[128];
+    if (model_time_beyond_bound("ramp_time", rows ? 0.0 : r[VR_ramp_time], error, sizeof error) ||
+        model_time_beyond_bound("preview_step", r[VR_preview_step], error, sizeof error) ||
+        model_time_beyond_bound("preview_lead", r[VR_preview_lead], error, sizeof error))
+        return model_fail(m, fmi2Error, "%s", error);
     return fmi2OK;
+}
+
+/* The restored table_rows against this FMU's trajectory (the table's rows; 0: the sinusoid). */
+static fmi2Status check_table_rows(ModelInstance *m, int rows)
+{
+    if (m->i[VR_table_rows] != rows)
+        return model_fail(m, fmi2Error, "table_rows = %d (restored) but this FMU's trajectory has %d table rows: "
+                          "the FMU state is of another Reference", m->i[VR_table_rows], rows);
+    return fmi2OK;
+}
+
+/* The slave's _configure: the table's checks, or the sinusoid's, then the preview's. */
+static fmi2Status configure(ModelInstance *m)
+{
+    fmi2Status status = load_table(m);
+    if (status != fmi2OK) return status;
+    int rows = table_of(m)->rows;
+    if (check_table_rows(m, rows) != fmi2OK) return fmi2Error;
+    return check_parameters(m, rows);
 }
 
 fmi2Status model_exit_initialization(ModelInstance *m)
@@ -174,4 +216,18 @@ fmi2Status model_state_restored(ModelInstance *m)
 {
     if (m->status->phase != PHASE_RUNNING && m->status->phase != PHASE_TERMINATED) return fmi2OK;
     return configure(m);
+}
+
+/* After the initialisation: the parameters' rules, and the table's rows if the table is read. */
+int model_state_problem(ModelInstance *candidate, const void *saved, char *error, size_t size)
+{
+    (void)saved;   /* no model state */
+    if (candidate->status->phase < PHASE_RUNNING) return 0;
+    const ReferenceTable *table = table_of(candidate);   /* the instance's, if it has read it */
+    int rows = table ? table->rows : candidate->i[VR_table_rows];
+    if ((table && check_table_rows(candidate, rows) != fmi2OK) || check_parameters(candidate, rows) != fmi2OK) {
+        snprintf(error, size, "%s", candidate->status->failure);
+        return 1;
+    }
+    return 0;
 }

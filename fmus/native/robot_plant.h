@@ -8,6 +8,8 @@
 
 /* Smallest |sin| singularity margin accepted for a pose (MIN_SINGULARITY_MARGIN). */
 #define ROBOT_MIN_SINGULARITY_MARGIN 1e-3
+/* Most RK4 sub-steps per step (MAX_SUBSTEPS): the work of a step grows with them. */
+#define ROBOT_PLANT_MAX_SUBSTEPS 1000
 
 /* Codes of robot_check_pose and robot_plant_step beyond robot5r.h's. */
 enum {

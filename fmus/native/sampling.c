@@ -4,10 +4,20 @@
 #include <math.h>
 #include <stdio.h>
 
+#include "model.h"
+
 SampleClock sample_clock(double period, double offset)
 {
     const SampleClock clock = {period, offset, SAMPLE_RELATIVE_TOLERANCE * period};
     return clock;
+}
+
+int sample_period_problem(double period, char error[SAMPLE_ERROR_SIZE])
+{
+    if (period >= SAMPLE_MIN_PERIOD && period <= MODEL_TIME_BOUND) return 0;
+    snprintf(error, SAMPLE_ERROR_SIZE, "sample_period = %g s is out of range: give a period in [%g, %g] s", period,
+             SAMPLE_MIN_PERIOD, MODEL_TIME_BOUND);
+    return 1;
 }
 
 int sample_offset_problem(double offset, double period, char error[SAMPLE_ERROR_SIZE])

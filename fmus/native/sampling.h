@@ -17,6 +17,14 @@ typedef struct {
 SampleClock sample_clock(double period, double offset);
 #define SAMPLE_ERROR_SIZE 256
 
+/* The shortest sample period (MIN_SAMPLE_PERIOD): with times within MODEL_TIME_BOUND the instant
+ * count (t - offset) / period stays far within a long long. */
+#define SAMPLE_MIN_PERIOD 1e-6
+
+/* SampleClock's period check: 0 if the period is in [SAMPLE_MIN_PERIOD, MODEL_TIME_BOUND] (model.h),
+ * else 1 with the problem in `error`. */
+int sample_period_problem(double period, char error[SAMPLE_ERROR_SIZE]);
+
 /* first_sample: 0 if 0 <= offset < period, else 1 with the problem in `error` (the sample_offset
  * parameter of the estimator and the controllers). */
 int sample_offset_problem(double offset, double period, char error[SAMPLE_ERROR_SIZE]);

@@ -5,6 +5,7 @@
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <string.h>
 
 #define PI 3.141592653589793
 
@@ -93,5 +94,26 @@ int faults_measure(MeasurementFaults *f, double t, double q[2])
         acted_at(f, t);
         q[j] = reading;
     }
+    return 1;
+}
+
+int faults_state_problem(const MeasurementFaults *f, const MeasurementFaults *fresh, char error[FAULTS_ERROR_SIZE])
+{
+    if (f->joint != fresh->joint) {   /* the index of the reading it acts on */
+        snprintf(error, FAULTS_ERROR_SIZE, "the fault injection's joint %d differs from its parameter fault_joint = %d",
+                 f->joint, fresh->joint);
+        return 1;
+    }
+    const char *field = NULL;
+    if (f->drop_every != fresh->drop_every || f->noise_seed != fresh->noise_seed ||
+        memcmp(&f->stuck_after, &fresh->stuck_after, 5 * sizeof(double)) != 0)   /* stuck_after .. noise_std */
+        field = "settings (times, sizes, seed, drop period) differ from its parameters'";
+    else if (f->steps < 0 || f->steps > (1LL << 53))
+        field = "step count is negative or beyond 2^53";
+    else if ((f->has_stuck != 0 && f->has_stuck != 1) || (f->has_first != 0 && f->has_first != 1) ||
+             (f->has_first && !isfinite(f->first_fault_time)))
+        field = "flags are not 0 or 1, or its first fault time is not finite";
+    if (!field) return 0;
+    snprintf(error, FAULTS_ERROR_SIZE, "the fault injection's %s", field);
     return 1;
 }

@@ -27,5 +27,9 @@ int faults_init(MeasurementFaults *f, double stuck_after, int drop_every, int jo
 int faults_measure(MeasurementFaults *f, double t, double q[2]);
 /* The k-th standard normal draw of the stream `seed`. */
 double faults_standard_normal(long long seed, long long k);
+/* A restored fault injection against `fresh` (faults_init of the same parameters): 0 if its
+ * settings are fresh's and its state one it can be in (a step count >= 0, flags 0 or 1, a finite
+ * first fault time); else 1 with the first field that is not in `error`. */
+int faults_state_problem(const MeasurementFaults *f, const MeasurementFaults *fresh, char error[FAULTS_ERROR_SIZE]);
 
 #endif

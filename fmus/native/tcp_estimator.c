@@ -11,6 +11,7 @@
  * this file is the estimator and the FMU.
  */
 #include <math.h>
+#include <stdio.h>
 
 #include "model.h"
 #include "monitor.h"
@@ -25,6 +26,7 @@ typedef struct {
     SampleClock clock;
     PlausibilityMonitor monitor;
     MeasurementFaults faults;
+    int built;   /* 1 once build() succeeded */
 } Estimator;
 
 const size_t MODEL_STATE_SIZE = sizeof(Estimator);
@@ -58,18 +60,18 @@ static int state_from_joints(const Estimator *e, const double joints[4], double 
 
 /* ---- the slave (fmu_tcp_estimator.py) --------------------------------------------------- */
 
-/* _build: the estimator, the fault injection and the monitor from the parameters. */
-static fmi2Status build(ModelInstance *m)
+/* _build: the estimator, the fault injection and the monitor from the parameters, into `out`. */
+static fmi2Status estimator_from_parameters(ModelInstance *m, Estimator *out)
 {
     static const fmi2ValueReference finite[] = {VR_a1x, VR_a1y, VR_a2x, VR_a2y, VR_L1, VR_L2, VR_l1, VR_l2,
                                                 VR_sample_period, VR_sample_offset};
-    Estimator *e = estimator_of(m);
     const double *r = m->r;
     const int *i = m->i;
     if (model_require_finite(m, finite, sizeof finite / sizeof finite[0], "parameter", fmi2Error)) return fmi2Error;
     if (!(r[VR_sample_period] > 0.0))
         return model_fail(m, fmi2Error, "sample_period = %g must be a positive time", r[VR_sample_period]);
     char error[FAULTS_ERROR_SIZE > MONITOR_ERROR_SIZE ? FAULTS_ERROR_SIZE : MONITOR_ERROR_SIZE];
+    if (sample_period_problem(r[VR_sample_period], error)) return model_fail(m, fmi2Error, "%s", error);
     if (sample_offset_problem(r[VR_sample_offset], r[VR_sample_period], error))
         return model_fail(m, fmi2Error, "%s", error);
     RobotParameters geometry = ROBOT_IDENTIFIED;   /* its geometry replaced by the parameters */
@@ -78,7 +80,8 @@ static fmi2Status build(ModelInstance *m)
     if (robot_parameters_problem(&geometry, error, sizeof error)) return model_fail(m, fmi2Error, "%s", error);
     if (i[VR_counts_per_revolution] < 0)
         return model_fail(m, fmi2Error, "counts_per_revolution must be >= 0, got %d", i[VR_counts_per_revolution]);
-    Estimator fresh = {.geometry = geometry, .clock = sample_clock(r[VR_sample_period], r[VR_sample_offset])};
+    Estimator fresh = {.geometry = geometry, .clock = sample_clock(r[VR_sample_period], r[VR_sample_offset]),
+                       .built = 1};
     if (faults_init(&fresh.faults, r[VR_fault_stuck_after], i[VR_fault_drop_every], i[VR_fault_joint],
                     r[VR_fault_jump_at], r[VR_fault_jump_size], r[VR_fault_noise_after], r[VR_fault_noise_std],
                     i[VR_fault_noise_seed], error))
@@ -87,8 +90,24 @@ static fmi2Status build(ModelInstance *m)
         return model_fail(m, fmi2Error, "monitor = %d must be 0 (off) or 1 (on)", i[VR_monitor]);
     if (monitor_init(&fresh.monitor, resolution(m), r[VR_monitor_jerk_bound], i[VR_monitor], error))
         return model_fail(m, fmi2Error, "%s", error);
-    *e = fresh;
+    *out = fresh;
     return fmi2OK;
+}
+
+static fmi2Status build(ModelInstance *m)
+{
+    Estimator fresh;
+    if (estimator_from_parameters(m, &fresh) != fmi2OK) return fmi2Error;
+    *estimator_of(m) = fresh;
+    return fmi2OK;
+}
+
+/* 0 if the estimate's four values are finite; else fails the step naming them (x_hat .. vy_hat). */
+static int require_finite_estimate(ModelInstance *m, double t, const char *what, const double v[4])
+{
+    if (isfinite(v[0]) && isfinite(v[1]) && isfinite(v[2]) && isfinite(v[3])) return 0;
+    model_fail(m, fmi2Discard, "t = %.6g s: the %s (%g, %g, %g, %g) is not finite", t, what, v[0], v[1], v[2], v[3]);
+    return 1;
 }
 
 fmi2Status model_enter_initialization(ModelInstance *m)
@@ -105,7 +124,8 @@ fmi2Status model_exit_initialization(ModelInstance *m)
     for (int k = 0; k < 4; k++)
         if (!isfinite(joints[k])) return fmi2OK;
     joints[0] = quantise(m, joints[0]), joints[1] = quantise(m, joints[1]);
-    if (state_from_joints(estimator_of(m), joints, out) == 0)
+    if (state_from_joints(estimator_of(m), joints, out) == 0 && isfinite(out[0]) && isfinite(out[1]) &&
+        isfinite(out[2]) && isfinite(out[3]))   /* a finite pose, or the outputs stay at 0 */
         r[VR_x_hat] = out[0], r[VR_y_hat] = out[1], r[VR_vx_hat] = out[2], r[VR_vy_hat] = out[3];
     return fmi2OK;
 }
@@ -129,10 +149,12 @@ fmi2Status model_do_step(ModelInstance *m, double t, double h)
     int got = monitor_update(mon, t, measured ? readings : NULL, rates, joints, error);
     if (got < 0) return model_fail(m, fmi2Discard, "t = %.6g s: %s", t, error);
     if (got) {
+        if (require_finite_estimate(m, t, "joint state to estimate from", joints)) return fmi2Discard;
         int rc = state_from_joints(e, joints, estimate);
         if (rc)
             return model_fail(m, fmi2Discard, "t = %.6g s: joint angles (%.6g, %.6g) rad: %s", t, joints[0],
                               joints[1], robot_error_text(rc));
+        if (require_finite_estimate(m, t, "estimate", estimate)) return fmi2Discard;
         r[VR_x_hat] = estimate[0], r[VR_y_hat] = estimate[1], r[VR_vx_hat] = estimate[2], r[VR_vy_hat] = estimate[3];
     }
     if (mon->code && !m->i[VR_fault_code])
@@ -147,4 +169,26 @@ fmi2Status model_state_restored(ModelInstance *m)   /* the state is the whole in
 {
     (void)m;
     return fmi2OK;
+}
+
+/* After the initialisation: the parameters' rules, the geometry and clock they give, the fault
+ * injection's and the monitor's settings and a state each can be in. */
+int model_state_problem(ModelInstance *candidate, const void *saved, char *error, size_t size)
+{
+    const Estimator *e = saved;
+    Estimator fresh;
+    char problem[FAULTS_ERROR_SIZE > MONITOR_ERROR_SIZE ? FAULTS_ERROR_SIZE : MONITOR_ERROR_SIZE];
+    if (candidate->status->phase < PHASE_RUNNING) return 0;   /* built by the initialisation */
+    if (e->built != 1)
+        snprintf(error, size, "the estimator is not built (flag %d) in a state after the initialisation", e->built);
+    else if (estimator_from_parameters(candidate, &fresh) != fmi2OK)
+        snprintf(error, size, "%s", candidate->status->failure);
+    else if (!MODEL_SAME(e, &fresh, geometry) || !MODEL_SAME(e, &fresh, clock))
+        snprintf(error, size, "the estimator's geometry or sample clock differ from its parameters'");
+    else if (faults_state_problem(&e->faults, &fresh.faults, problem) ||
+             monitor_state_problem(&e->monitor, &fresh.monitor, problem))
+        snprintf(error, size, "%s", problem);
+    else
+        return 0;
+    return 1;
 }

@@ -2,6 +2,7 @@
  * with DAQP called as its Python binding's Model does (setup, update, solve). */
 #include "tube_mpc.h"
 
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -51,10 +52,10 @@ static int model_setup(TubeMpcSolver *s, const unsigned char *active)
                           .f = s->f, .A = (double *)q->A_c, .bupper = s->b, .blower = s->blower, .sense = s->sense,
                           .break_points = NULL, .nh = 0, .problem_type = 0};
     double setup_time = 0.0;
+    DAQPSettings *own = s->work.settings;
     int flag = setup_daqp_main(&s->qp, &s->work, &setup_time, 0);
-    if (flag < 0) {
-        allocate_daqp_settings(&s->work);
-        if (restore && s->work.settings) *s->work.settings = settings;
+    if (flag < 0) {   /* DAQP freed its workspace and dropped the settings it did not allocate: ours, kept */
+        s->work.settings = own;
         s->has_model = 0;
         return -1;
     }
@@ -183,7 +184,7 @@ static void fallback(TubeMpcSolver *s, TubeMpcState *st, const double x_hat[QP_N
 {
     const QpDesign *q = s->design;
     int N = s->data.horizon;
-    st->fallback_count += 1;
+    if (st->fallback_count < INT_MAX) st->fallback_count += 1;
     st->has_last = 0;
     st->ready = 0;   /* set up afresh: the working set of a failed solve is no warm start */
     memset(st->active, 0, sizeof st->active);

@@ -1,6 +1,9 @@
-/* Reading tube_mpc_qp.bin (tube_mpc_data.h); every count is checked against the file's size. */
+/* Reading tube_mpc_qp.bin (tube_mpc_data.h); every count is checked against the file's size,
+ * every value is finite and each Hessian's diagonal positive (a necessary condition of the
+ * positive definite H the MPC's QP has). */
 #include "tube_mpc_data.h"
 
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -28,6 +31,52 @@ static const double *take(Cursor *cursor, size_t n)
 static int count(double value, int low, int high)
 {
     return value >= low && value <= high && value == (double)(int)value ? (int)value : -1;
+}
+
+/* 0 if the rows x columns values of the matrix `name` of design `k` are finite, else -1 naming one. */
+static int finite_matrix(const double *v, size_t rows, size_t columns, int k, const char *name, char *error,
+                         size_t size)
+{
+    for (size_t e = 0; e < rows * columns; e++)
+        if (!isfinite(v[e])) {
+            snprintf(error, size, "design %d: %s[%zu][%zu] = %g is not finite", k, name, e / columns, e % columns,
+                     v[e]);
+            return -1;
+        }
+    return 0;
+}
+
+/* The values of the designs: finite, and every H positive on its diagonal; 0 or -1 naming the first. */
+static int check_values(const QpData *d, char *error, size_t size)
+{
+    size_t nz = (size_t)d->nz, np = (size_t)d->n_preview;
+    for (int k = 0; k < d->designs; k++) {
+        const QpDesign *q = &d->design[k];
+        size_t m = (size_t)q->rows;
+        const struct {
+            const double *values;   /* NULL: not in this file (a second variant, the disturbance estimate) */
+            size_t rows, columns;
+            const char *name;
+        } matrices[] = {
+            {&q->loop_delay, 1, 1, "the loop delay"}, {q->H, nz, nz, "H"}, {q->A_c, m, nz, "A_c"},
+            {q->b_c, m, 1, "b_c"}, {q->E, (size_t)q->phi_rows, QP_NX, "E"}, {q->K, QP_NU, QP_NX, "K"},
+            {q->A, QP_NX, QP_NX, "A"}, {q->B, QP_NX, QP_NU, "B"}, {q->G[0], nz, np, "G"}, {q->C[0], np, np, "C"},
+            {q->G[1], nz, np, "G (without feedforward)"}, {q->C[1], np, np, "C (without feedforward)"},
+            {q->disturbance_map, QP_NU, QP_DISTURBANCE_COLUMNS, "the disturbance map"},
+            {q->disturbance_bound, QP_NU, 1, "the disturbance bound"},
+        };
+        for (size_t a = 0; a < sizeof matrices / sizeof matrices[0]; a++)
+            if (matrices[a].values && finite_matrix(matrices[a].values, matrices[a].rows, matrices[a].columns, k,
+                                                    matrices[a].name, error, size))
+                return -1;
+        for (size_t e = 0; e < nz; e++)
+            if (!(q->H[e * nz + e] > 0.0)) {
+                snprintf(error, size, "design %d: the Hessian's diagonal H[%zu][%zu] = %g is not positive (H must be "
+                         "positive definite)", k, e, e, q->H[e * nz + e]);
+                return -1;
+            }
+    }
+    return 0;
 }
 
 static int parse(QpData *d, Cursor *c, char *error, size_t size)
@@ -68,7 +117,7 @@ static int parse(QpData *d, Cursor *c, char *error, size_t size)
         snprintf(error, size, "its size does not match its counts");
         return -1;
     }
-    return 0;
+    return check_values(d, error, size);
 }
 
 int qp_data_read(const char *path, QpData *data, char *error, size_t size)

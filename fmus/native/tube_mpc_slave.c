@@ -84,7 +84,7 @@ static fmi2Status control_step(ModelInstance *m, Controller *c, double apply_tim
     r[VR_dhat_x] = step.disturbance[0], r[VR_dhat_y] = step.disturbance[1];
 #endif
     if (!solved) {
-        m->i[VR_infeasible_steps] += 1;
+        m->i[VR_infeasible_steps] = controller_count(m->i[VR_infeasible_steps], 1);
         model_log(m, fmi2OK, "t = %.6g s: QP failed (DAQP exit flag %d); fallback %d used", apply_time,
                   step.solver_exitflag, step.status);
     }
@@ -120,4 +120,30 @@ fmi2Status model_state_restored(ModelInstance *m)
     fmu->mpc.ready = 0;
     if (m->status->phase < PHASE_RUNNING) return fmi2OK;   /* a state from before initialisation */
     return prepare_solver(m, 0);
+}
+
+/* After the initialisation: the controller's checks, then the MPC's state (flags 0 or 1, a
+ * working set of 0s and 1s, counts >= 0). The QP data are checked against the restored
+ * parameters when they are prepared, after the restore. */
+int model_state_problem(ModelInstance *candidate, const void *saved, char *error, size_t size)
+{
+    const TubeMpcFmu *fmu = saved;
+    const TubeMpcState *st = &fmu->mpc;
+    const int *i = candidate->i;
+    Controller fresh;
+    if (candidate->status->phase < PHASE_RUNNING) return 0;   /* built by the initialisation */
+    if (controller_state_problem(candidate, &fmu->controller, &fresh, error, size)) return 1;
+    const char *field = NULL;
+    int binary = 1;
+    for (int r = 0; r < QP_MAX_ROWS; r++) binary &= st->active[r] <= 1;
+    if ((st->ready != 0 && st->ready != 1) || (st->has_previous != 0 && st->has_previous != 1) ||
+        (st->has_last != 0 && st->has_last != 1))
+        field = "flags are not 0 or 1";
+    else if (!binary)
+        field = "working set holds a value other than 0 or 1";
+    else if (st->fallback_count < 0 || i[VR_infeasible_steps] < 0 || i[VR_qp_iterations] < 0)
+        field = "counts (fallbacks, infeasible_steps, qp_iterations) are negative";
+    if (!field) return 0;
+    snprintf(error, size, "the MPC's %s", field);
+    return 1;
 }

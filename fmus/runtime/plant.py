@@ -28,6 +28,9 @@ from .robot import (
 
 #: Smallest |sin| singularity margin accepted for an initial pose.
 MIN_SINGULARITY_MARGIN = 1e-3
+#: Most RK4 sub-steps per step: the work of a step grows with them, and 16 already reach the
+#: limit of double precision on the 10 ms step (tests/native/test_native_fmi.py).
+MAX_SUBSTEPS = 1000
 
 
 class RobotPlant:
@@ -40,12 +43,14 @@ class RobotPlant:
     x0, y0 : float
         Initial TCP position [m]; the robot starts at rest.
     substeps : int
-        RK4 sub-steps per call of :meth:`step`.
+        RK4 sub-steps per call of :meth:`step` (1 to :data:`MAX_SUBSTEPS`).
     working_mode : (int, int)
         Working mode of the inverse kinematics.
 
     Raises
     ------
+    ValueError
+        If ``substeps`` is out of range.
     KinematicsError
         If the initial pose is out of reach or at a singularity.
     """
@@ -54,6 +59,9 @@ class RobotPlant:
                  working_mode: tuple[int, int] = ELBOWS_OUT) -> None:
         if int(substeps) < 1:
             raise ValueError(f"substeps must be at least 1, got {substeps}")
+        if int(substeps) > MAX_SUBSTEPS:
+            raise ValueError(f"substeps = {substeps} is more than {MAX_SUBSTEPS} (the RK4 sub-steps one "
+                             "communication step may take)")
         self.params = params
         self.substeps = int(substeps)
         self.working_mode = working_mode

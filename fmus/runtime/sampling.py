@@ -13,12 +13,39 @@ import math
 
 #: Times closer than this fraction of the sample period to an instant are on it.
 RELATIVE_TOLERANCE = 1e-7
+#: The longest time [s] the FMUs accept as a communication point, a delay or a period (about 32
+#: years; the native FMUs' ``MODEL_TIME_BOUND``): beyond it a step or a parameter is refused, so no
+#: time reaches a conversion to an integer it overflows in the C twins.
+TIME_BOUND = 1e9
+#: The shortest sample period [s] (the native ``SAMPLE_MIN_PERIOD``): with times within
+#: :data:`TIME_BOUND` the count of sample instants stays far within a C ``long long``.
+MIN_SAMPLE_PERIOD = 1e-6
 
 #: What the ``sample_offset`` parameter of the estimator and the controllers is.
 SAMPLE_OFFSET_TEXT = ("time of the loop's first sample, 0 <= sample_offset < sample_period (0 under our Gauss-Seidel "
                       "master; one communication step in the Jacobi-ready systems, so that every block samples only "
                       "values that crossed an exchange and a master that starts connected inputs at 0 runs as one "
                       "with an initial exchange)")
+
+
+def beyond_time_bound(name: str, value: float) -> str | None:
+    """The refusal of a time beyond :data:`TIME_BOUND` (the native FMUs' message), or ``None``.
+
+    Parameters
+    ----------
+    name : str
+        What the time is (a parameter's name, ``t``).
+    value : float
+        The time [s].
+
+    Returns
+    -------
+    str or None
+        ``"<name> = <value> s is beyond the FMUs' time bound of 1e+09 s"`` if ``|value|`` is beyond it.
+    """
+    if not abs(value) > TIME_BOUND:
+        return None
+    return f"{name} = {value:g} s is beyond the FMUs' time bound of {TIME_BOUND:g} s"
 
 
 def first_sample(offset: float, period: float) -> float:
@@ -59,12 +86,16 @@ class SampleClock:
     Raises
     ------
     ValueError
-        If the period is not positive or the offset negative (naming the value).
+        If the period is not positive or out of [:data:`MIN_SAMPLE_PERIOD`, :data:`TIME_BOUND`],
+        or the offset negative (naming the value).
     """
 
     def __init__(self, period: float, offset: float = 0.0) -> None:
         if not (math.isfinite(period) and period > 0.0):
             raise ValueError(f"sample_period = {period} must be a positive time")
+        if not MIN_SAMPLE_PERIOD <= period <= TIME_BOUND:
+            raise ValueError(f"sample_period = {period:g} s is out of range: give a period in "
+                             f"[{MIN_SAMPLE_PERIOD:g}, {TIME_BOUND:g}] s")
         if not (math.isfinite(offset) and offset >= 0.0):
             raise ValueError(f"the sample offset {offset} must be a non-negative time")
         self.period = float(period)

@@ -1,12 +1,12 @@
 """Common FMI plumbing of every slave: variables with units, input checks, error state, FMU state.
 
 See docs/architecture.md, section 'Errors and statuses' (how pythonfmu's error handling
-shapes the slaves) and section 'FMU interfaces' (the FMU state).
+shapes the slaves) and section 'FMU interfaces' (the FMU state); the calling sequence the
+slaves keep, as the native FMUs do, is :mod:`fmus.runtime.fmi_calls`.
 """
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 from abc import abstractmethod
@@ -15,6 +15,9 @@ from typing import Any
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
+
+from . import fmi_calls
+from .fmi_calls import ERROR, INSTANTIATED, STEP_COMPLETE, STEP_FAILED, CallSequence
 
 #: Identifies the layout of the FMU states written by :meth:`SlaveBase._get_fmu_state`.
 STATE_SCHEMA = "rmpct-5r.fmu-state/3"
@@ -26,25 +29,7 @@ _CAUSALITY = {
 }
 
 
-_GUARDED_CALLS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode",
-                  "terminate", "reset")
-
-
-def _guarded(method, name: str):
-    """``method`` with every exception turned into a logged error that fails the instance."""
-    @functools.wraps(method)
-    def call(self, *args, **kwargs):
-        if self.failure is not None:
-            return None
-        try:
-            return method(self, *args, **kwargs)
-        except Exception as exc:  # noqa: BLE001 - nothing may reach pythonfmu's C++ layer
-            self.fail(f"{name}: {exc}")
-            return None
-    return call
-
-
-class SlaveBase(Fmi2Slave):
+class SlaveBase(CallSequence, Fmi2Slave):
     """Base class of the project's slaves.
 
     Subclasses declare variables with :meth:`add_real` / :meth:`add_integer` (each with an
@@ -56,7 +41,10 @@ class SlaveBase(Fmi2Slave):
     :meth:`do_step` returns ``False`` (``fmi2Discard``); one of the life-cycle calls (setup,
     initialisation, terminate, reset) is logged likewise and the call returns. Either leaves
     the instance failed: its outputs keep their last valid values and every later step is
-    refused the same way.
+    refused the same way. The slave keeps the FMI 2.0 calling sequence as the native FMUs do
+    (:class:`~fmus.runtime.fmi_calls.CallSequence`: life cycle, settable variables by state and
+    causality, value references, step arguments), and a step that leaves a Real output
+    non-finite fails.
 
     Every FMU's slave class must define its own ``__init__`` (even one that only calls
     ``super().__init__``): pythonfmu 0.7's loader mishandles a class that inherits its
@@ -64,7 +52,7 @@ class SlaveBase(Fmi2Slave):
 
     An FMU state (``fmi2GetFMUstate`` and its kin) is the whole instance, a plain ``dict``
     of JSON types (schema :data:`STATE_SCHEMA`): every registered variable, the failure
-    flag and :meth:`get_internal_state`. Restoring sets the variables, then calls
+    flag, the state of the calling sequence and :meth:`get_internal_state`. Restoring sets the variables, then calls
     :meth:`set_internal_state`, which must rebuild the parameter-dependent objects from the
     restored parameters (so a state can be restored into a fresh instance of the same FMU).
     Serialised, a state is compact JSON with floats written by ``repr`` (an exact round trip).
@@ -75,20 +63,20 @@ class SlaveBase(Fmi2Slave):
         pythonfmu's slave arguments (``instance_name``, ``resources``, ...).
     """
 
-    def __init_subclass__(cls, **kwargs) -> None:
-        super().__init_subclass__(**kwargs)
-        for name in _GUARDED_CALLS:
-            if name in cls.__dict__:
-                setattr(cls, name, _guarded(cls.__dict__[name], name))
-
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
         self.variable_units: dict[str, str] = {}
         self.failure: str | None = None
         self._refusal_logged = False  # a step after the failure was refused and logged (once)
-        # value reference -> attribute name, per type: the fast paths of get/set below
+        #: The state in the FMI 2.0 calling sequence (:data:`~fmus.runtime.fmi_calls.STATES`).
+        self.fmi_state = INSTANTIATED
+        # value reference -> attribute name, per type: the fast paths of get/set below; the
+        # settable ones by causality (the state picks which: enter_state)
         self._real_attributes: dict[int, str] = {}
         self._integer_attributes: dict[int, str] = {}
+        self._causalities: dict[str, str] = {}
+        self._settable: dict[str, dict[int, str]] = {"r": {}, "i": {}}
+        self._outputs_checked: list[str] = []  # the Real outputs do_step checks (filled at the first step)
 
     def add_real(self, name: str, causality: str, unit: str, description: str,
                  start: float = 0.0) -> None:
@@ -154,10 +142,14 @@ class SlaveBase(Fmi2Slave):
                                     variability=variability))
         attributes[len(self.vars) - 1] = name
         self.variable_units[name] = unit
+        self._causalities[name] = causality
+        if causality != "output":  # settable in the instantiated state
+            self._settable["r" if kind is Real else "i"][len(self.vars) - 1] = name
 
     # pythonfmu's get/set go through a lambda and a type check per variable; these read and
-    # write the attributes directly (a value reference of another type falls back to
-    # pythonfmu, which raises its TypeError). Every call of the 10 ms loop passes here, so
+    # write the attributes directly (a value reference of no variable of the type, or a set the
+    # state or the causality does not allow, is refused by CallSequence, logged, instead of
+    # pythonfmu's exception, fmi2Fatal). Every call of the 10 ms loop passes here, so
     # get_real and get_integer are written out, alike but for the attribute map and the
     # fallback: a shared helper costs a call more, and one body made for both (a closure
     # holding the map's name) reads the map by a dict lookup, 2-3 % slower than the
@@ -179,7 +171,7 @@ class SlaveBase(Fmi2Slave):
         try:
             return [values[attributes[vr]] for vr in vrs]
         except KeyError:
-            return super().get_real(vrs)
+            return self._refused_get(list(vrs), attributes, "fmi2GetReal", math.nan)
 
     def set_real(self, vrs: Iterable[int], values: Iterable[float]) -> None:
         """Set Real variables.
@@ -191,12 +183,21 @@ class SlaveBase(Fmi2Slave):
         values : iterable of float
             Their new values.
         """
-        attributes, target = self._real_attributes, self.__dict__
+        attributes, target = self._settable["r"], self.__dict__
         try:
             for vr, value in zip(vrs, values):
                 target[attributes[vr]] = value
         except KeyError:
-            super().set_real(vrs, values)
+            self._refused_set(list(vrs), self._real_attributes, "fmi2SetReal")
+
+    def set_integer(self, vrs: Iterable[int], values: Iterable[int]) -> None:
+        """Set Integer variables (value references ``vrs``) to ``values``; see :meth:`set_real`."""
+        attributes, target = self._settable["i"], self.__dict__
+        try:
+            for vr, value in zip(vrs, values):
+                target[attributes[vr]] = value
+        except KeyError:
+            self._refused_set(list(vrs), self._integer_attributes, "fmi2SetInteger")
 
     def get_integer(self, vrs: Iterable[int]) -> list[int]:
         """Values (a list of int) of the Integer variables of value references ``vrs``; see :meth:`get_real`."""
@@ -204,7 +205,7 @@ class SlaveBase(Fmi2Slave):
         try:
             return [values[attributes[vr]] for vr in vrs]
         except KeyError:
-            return super().get_integer(vrs)
+            return self._refused_get(list(vrs), attributes, "fmi2GetInteger", 0)
 
     def require_finite(self, names: Iterable[str], what: str = "input") -> None:
         """Check that the variables ``names`` hold finite values.
@@ -227,13 +228,16 @@ class SlaveBase(Fmi2Slave):
                 raise ValueError(f"{what} {name} = {value} is not finite; the {self.modelName} "
                                  f"instance '{self.instance_name}' refuses to step")
 
-    def fail(self, message: str) -> bool:
+    def fail(self, message: str, state: str = ERROR) -> bool:
         """Log ``message`` with status error and mark the instance failed.
 
         Parameters
         ----------
         message : str
             What went wrong (the model and instance names are prefixed).
+        state : str
+            The state of the calling sequence it leaves the instance in: ``"error"``, or
+            ``"step failed"`` after a step that could not be made.
 
         Returns
         -------
@@ -241,6 +245,7 @@ class SlaveBase(Fmi2Slave):
             ``False``, the return value of a discarded step.
         """
         self.failure = message
+        self.enter_state(state)
         self.log(f"{self.modelName} '{self.instance_name}': {message}", Fmi2Status.error)
         return False
 
@@ -258,7 +263,9 @@ class SlaveBase(Fmi2Slave):
         -------
         bool
             ``True`` if the step was made, ``False`` (``fmi2Discard``) if it failed now or
-            the instance had failed before.
+            the instance had failed before; a call out of the calling sequence, or a step that
+            is not positive, finite and within the time bound, fails the instance too (the
+            native FMU's ``fmi2Error``, with the same log line). A non-finite output fails the step.
         """
         if self.failure is not None:  # logged once, as the native glue does
             if not self._refusal_logged:
@@ -266,10 +273,20 @@ class SlaveBase(Fmi2Slave):
                 self.log(f"{self.modelName} '{self.instance_name}': refusing to step after an earlier error "
                          f"({self.failure})", Fmi2Status.error)
             return False
+        if self.fmi_state != STEP_COMPLETE:
+            return self.fail(fmi_calls.not_allowed("fmi2DoStep", self.fmi_state))
+        problem = fmi_calls.step_problem(current_time, step_size)
+        if problem is not None:
+            return self.fail(problem)
         try:
             self.step(current_time, step_size)
+            values = self.__dict__
+            outputs = self._outputs_checked = self._outputs_checked or self.real_outputs()
+            total = sum(values[name] for name in outputs)
+            if total - total != 0.0:  # NaN or inf somewhere (or an overflowing sum: then checked one by one)
+                self.require_finite(outputs, what="output")
         except Exception as exc:  # noqa: BLE001 - every failure becomes an FMI status
-            return self.fail(f"t = {current_time:.6g} s: {exc}")
+            return self.fail(f"t = {current_time:.6g} s: {exc}", STEP_FAILED)
         return True
 
     @abstractmethod
@@ -306,7 +323,7 @@ class SlaveBase(Fmi2Slave):
     def _get_fmu_state(self) -> dict[str, Any]:
         variables = {var.name: var.getter() for var in self.vars.values()}
         return {"schema": STATE_SCHEMA, "model": self.modelName, "variables": variables,
-                "failure": self.failure, "internal": self.get_internal_state()}
+                "failure": self.failure, "fmi_state": self.fmi_state, "internal": self.get_internal_state()}
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         if not isinstance(state, dict) or state.get("schema") != STATE_SCHEMA:
@@ -326,8 +343,13 @@ class SlaveBase(Fmi2Slave):
             elif isinstance(var, Integer):
                 value = int(value)
             setattr(self, name, value)
+        fmi_state = state.get("fmi_state", STEP_COMPLETE if state["failure"] is None else STEP_FAILED)
+        if fmi_state not in fmi_calls.STATES:
+            raise ValueError(f"{self.modelName}: the FMU state's state {fmi_state!r} is not one of the calling "
+                             "sequence's")
         self.failure = state["failure"]
         self._refusal_logged = False
+        self.enter_state(fmi_state)
         self.set_internal_state(state["internal"])
 
     @staticmethod

@@ -177,7 +177,8 @@ class Archive:
         Raises
         ------
         SspError
-            If it is not a file in the archive.
+            If it is not a file in the archive: another scheme, missing, or (symbolic links
+            followed) outside the archive's folder.
         """
         parsed = urlparse(source)
         if parsed.scheme in ("", "file") and not parsed.netloc:
@@ -188,6 +189,12 @@ class Archive:
             raise self.error(f"{where}: source '{source}' is not a file in the archive "
                              f"(only relative paths and file: URIs are supported)")
         path = Path(rel) if Path(rel).is_absolute() else self.root_dir / rel
+        try:
+            inside = path.resolve().is_relative_to(self.root_dir.resolve())
+        except (OSError, RuntimeError):  # a symbolic link loop
+            inside = False
+        if not inside:
+            raise self.error(f"{where}: source '{source}' is outside the archive's folder")
         if not path.is_file():
             raise self.error(f"{where}: source '{source}' not found in the archive")
         return path

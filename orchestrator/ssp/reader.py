@@ -2,10 +2,11 @@
 
 The reader turns the archive (ours, another tool's, or one edited by hand) into the data
 of a scenario and lets :mod:`orchestrator.scenario` validate it, on its own and against the
-FMUs; it checks only what is SSP's: the archive, the XML structure, the connectors and
-SSV value types declared, and the SSP features it does not support (nested systems,
-system-level connectors, connection mappings, parameter mappings and prefixes, non-FMU
-components, Enumeration/Binary parameter values).
+FMUs; it checks only what is SSP's: the archive (no file outside it), the XML structure,
+the connectors' kinds, the connector and SSV value types declared, and the SSP features it
+does not support (nested systems, system-level connectors, connection mappings, parameter
+mappings and prefixes, non-FMU components, Enumeration/Binary parameter values). It is
+over 400 lines because every one of those checks names the element it refuses.
 
 Master semantics: with the orchestrator's annotation, its master, order, step and
 per-component ``output_time`` are used. A foreign SSP runs with
@@ -51,6 +52,9 @@ from .model import (
 from .model import qualified as _q
 
 __all__ = ["open_ssp", "read_ssp"]
+
+#: The values SSP 1.0 allows for an ``ssd:Connector``'s required ``kind``.
+_CONNECTOR_KINDS = ("input", "output", "parameter", "calculatedParameter", "inout")
 
 
 def read_ssp(path: str | os.PathLike, workdir: str | os.PathLike, *, stop_time: float | None = None,
@@ -239,6 +243,10 @@ class _SspReader(Archive):
         for conns in children(elem, "ssd", "Connectors"):
             for conn in children(conns, "ssd", "Connector"):
                 name = self.attr(conn, "name", f"{where}: ssd:Connector")
+                kind = self.attr(conn, "kind", f"{where}: ssd:Connector '{name}'")
+                if kind not in _CONNECTOR_KINDS:
+                    raise self.error(f"{where}: ssd:Connector '{name}': kind '{kind}' is not one of "
+                                     f"SSP's {', '.join(_CONNECTOR_KINDS)}")
                 typed = [local_name(c.tag)[1] for c in conn
                          if local_name(c.tag)[0] == NS["ssc"] and local_name(c.tag)[1] in CONNECTOR_TYPES]
                 component.connectors[name] = typed[0] if typed else ""

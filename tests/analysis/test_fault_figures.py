@@ -1,10 +1,16 @@
-"""The campaign's sensor-fault figures from rows (strings, as read back from campaign.csv)."""
+"""The campaign's sensor-fault figures and tables from rows (strings, as read back from campaign.csv)."""
 
 from __future__ import annotations
 
 import pytest
 
-from analysis.campaign import fault_figures, format_fault_table, summarise_campaign
+from analysis.campaign import (
+    CAMPAIGN_TABLE_NOTES,
+    fault_figures,
+    format_campaign_table,
+    format_fault_table,
+    summarise_campaign,
+)
 
 
 def _row(sid, injected, detected, delay="", rest="", outside="0"):
@@ -35,3 +41,25 @@ def test_a_detection_before_the_injected_fault_acted_is_a_false_alarm():
     rows = [_row(0, "stuck", "True", "-0.5", "0.2"), _row(1, "stuck", "True", "0.02", "0.2")]
     f = fault_figures(rows)
     assert f["false_alarms"] == 1 and f["detection_delay_s"]["p0"] == pytest.approx(0.02)
+
+
+def test_no_fault_table_when_no_fault_was_injected_or_detected():
+    rows = [{**_row(k, "none", "False"), "variant": v, "mse": "1e-5", "within_design": "True"}
+            for v in ("rmpct", "ctc") for k in range(3)]
+    summary = summarise_campaign(rows)
+    assert summary["controllers"]["rmpct"]["faults"]["injected"] == 0  # the rows have the fault columns
+    assert format_fault_table(summary) == ""
+    table = format_campaign_table(summary)
+    assert "false alarms" not in table and "RMPC-T" in table
+    rows[0] = {**rows[0], "fault.detected": "True"}  # a false alarm is worth a table
+    assert "false alarms" in format_campaign_table(summarise_campaign(rows))
+
+
+def test_every_percentage_of_the_campaign_table_is_explained_under_it():
+    rows = [{"sample_id": "0", "variant": "rmpct", "status": "ok", "mse": "1e-5", "mpc": "True"}]
+    table = format_campaign_table(summarise_campaign(rows))
+    head = table.splitlines()[0]
+    for column in ("violations", "feasible", "shift step in tube", "in design"):
+        assert column in head
+        assert any(line.startswith(f"{column}: % of the samples") for line in CAMPAIGN_TABLE_NOTES), column
+    assert "\n".join(CAMPAIGN_TABLE_NOTES) in table

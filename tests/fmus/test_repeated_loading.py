@@ -1,6 +1,6 @@
 """Every FMU can be loaded, run and freed many times in one process (as campaigns do).
 
-The process then ends without the interpreter's teardown, as the application's do (README,
+The process then ends without the interpreter's teardown, as the application's do (docs/limits.md,
 "Known limits": pythonfmu 0.7 can leave a heap that glibc rejects at teardown).
 """
 

@@ -258,7 +258,7 @@ _EXACT_SIGNALS = ("stopping", "qp_status", "qp_iterations", "infeasible_steps", 
 def test_with_the_native_fmus_every_fault_run_is_the_same(project_fmus, design, variant):
     """The fault runs with ``fmu_kind="native"`` (every block native) give the pythonfmu runs' detections, stops
     and limits: for the CTCs every signal but the wall time bit for bit; for the MPCs (whose QP data products
-    round otherwise, README 'Without Python') the same events, counts and QP statuses at every step, the other
+    round otherwise, docs/results.md 'Without Python') the same events, counts and QP statuses at every step, the other
     signals and figures within 1e-9 of their magnitude."""
     native = read_scenario(SCENARIO_DIR / "paper.toml", project_fmus, fmu_kind="native")
     assert str(native.components["controller"].fmu).endswith("native/RmpcT.fmu")

@@ -21,6 +21,7 @@ from typing import Any
 
 from ..plant import RobotPlant
 from ..robot import RobotParameters
+from ..sampling import beyond_time_bound
 
 
 def delay_samples(delay: float, period: float) -> int:
@@ -45,7 +46,7 @@ class DelayPrediction:
     Raises
     ------
     ValueError
-        Naming a delay that is negative or not finite.
+        Naming a delay that is negative, not finite or beyond the FMUs' time bound.
     """
 
     def __init__(self, model: RobotParameters, period: float, measurement_delay: float,
@@ -53,6 +54,8 @@ class DelayPrediction:
         for name, value in (("measurement_delay", measurement_delay), ("actuation_delay", actuation_delay)):
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} = {value} must be a non-negative time [s]")
+            if beyond_time_bound(name, value):
+                raise ValueError(beyond_time_bound(name, value))
         self.model = model
         self.period = float(period)
         self.delay = float(measurement_delay) + float(actuation_delay)

@@ -213,7 +213,8 @@ class ControllerDesign:
                 f"design.json is made for {made}; add {delay:.9g} to [delay] loop_delays of a design "
                 f"configuration (delays up to Ts) and rebuild (python -m fmus build --design-config FILE)")
         try:
-            sets = {**root.sets, **{name: _half_spaces(entry["sets"][name]) for name in DELAY_SETS}}
+            sets = {**root.sets, **{name: _half_spaces(entry["sets"][name], f"delay_designs.sets.{name}")
+                                    for name in DELAY_SETS}}
             raw = {**root.raw, "loop_delay": float(entry["loop_delay"]), "compensated": entry["compensated"],
                    "info": {**root.raw["info"], **entry["info"]},
                    "sets": {**root.raw["sets"], **entry["sets"]}}
@@ -282,22 +283,28 @@ def design_from_dict(data: Mapping[str, Any]) -> ControllerDesign:
     Raises
     ------
     DesignFileError
-        If the schema is another or a key is missing.
+        If the schema is another, a key is missing, or a number is not a finite number (or
+        ``Ts``, ``tau_max`` not positive, ``horizon`` not a positive integer), naming it.
     """
     if data.get("schema") != SCHEMA:
         raise DesignFileError(f"design file schema is {data.get('schema')!r}, expected {SCHEMA!r}; re-run "
                               f"'python -m fmus design' (or 'python -m fmus build')")
     try:
-        mats = {name: np.array(data[name], dtype=float) for name in MATRIX_NAMES}
-        sets = {name: _half_spaces(data["sets"][name]) for name in SET_NAMES}
+        mats = {name: _finite_array(data[name], name) for name in MATRIX_NAMES}
+        sets = {name: _half_spaces(data["sets"][name], f"sets.{name}") for name in SET_NAMES}
         monitor = data["monitor"]
-        design = ControllerDesign(Ts=float(data["Ts"]), horizon=int(data["horizon"]), lam=float(data["lambda"]),
-                                tau_max=float(data["tau_max"]), sets=sets,
+        horizon = _finite(data["horizon"], "horizon")
+        if horizon != int(horizon) or horizon < 1:
+            raise DesignFileError(f"design file's 'horizon' is {data['horizon']!r}, not a positive integer")
+        design = ControllerDesign(Ts=_finite(data["Ts"], "Ts", positive=True), horizon=int(horizon),
+                                lam=_finite(data["lambda"], "lambda"),
+                                tau_max=_finite(data["tau_max"], "tau_max", positive=True), sets=sets,
                                 identified=dict(data["identified"]), raw=data,
-                                monitor_jerk_bound=float(monitor["joint_jerk_bound"]),
-                                stop_deceleration=float(monitor["stop_deceleration"]),
-                                hold_kp=float(monitor["hold_kp"]), hold_after=float(monitor["hold_after"]),
-                                loop_delay=float(data["loop_delay"]),
+                                monitor_jerk_bound=_finite(monitor["joint_jerk_bound"], "monitor.joint_jerk_bound"),
+                                stop_deceleration=_finite(monitor["stop_deceleration"], "monitor.stop_deceleration"),
+                                hold_kp=_finite(monitor["hold_kp"], "monitor.hold_kp"),
+                                hold_after=_finite(monitor["hold_after"], "monitor.hold_after"),
+                                loop_delay=_finite(data["loop_delay"], "loop_delay"),
                                 config_sha256=str(data["config_sha256"]), config_source=str(data["config_source"]),
                                 **mats)
     except KeyError as exc:
@@ -312,10 +319,36 @@ def is_sha256(text: Any) -> bool:
     return isinstance(text, str) and len(text) == 64 and all(c in "0123456789abcdef" for c in text)
 
 
-def _half_spaces(entry: Mapping[str, Any]) -> HalfSpaces:
-    """The set of a design file's ``{"H": [[...]], "h": [...]}`` entry."""
-    H = np.array(entry["H"], dtype=float).reshape(len(entry["h"]), -1)
-    return HalfSpaces(H, np.array(entry["h"], dtype=float))
+def _finite(value: Any, what: str, positive: bool = False) -> float:
+    """The design file's number ``what`` as a float; a :class:`DesignFileError` unless finite (and > 0)."""
+    try:
+        number = float(value) if not isinstance(value, bool) else math.nan
+    except (TypeError, ValueError):
+        number = math.nan
+    if not math.isfinite(number) or (positive and number <= 0.0):
+        wanted = "a positive finite number" if positive else "a finite number"
+        raise DesignFileError(f"design file's {what!r} is {value!r}, not {wanted}")
+    return number
+
+
+def _finite_array(value: Any, what: str) -> np.ndarray:
+    """The design file's matrix or vector ``what``; a :class:`DesignFileError` unless all finite numbers."""
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise DesignFileError(f"design file's {what!r} is not an array of numbers") from None
+    if not np.all(np.isfinite(array)):
+        raise DesignFileError(f"design file's {what!r} has a value that is not a finite number")
+    return array
+
+
+def _half_spaces(entry: Mapping[str, Any], what: str) -> HalfSpaces:
+    """The set ``what`` of a design file's ``{"H": [[...]], "h": [...]}`` entry (finite numbers)."""
+    h = _finite_array(entry["h"], f"{what}.h")
+    H = _finite_array(entry["H"], f"{what}.H")
+    if h.ndim != 1 or not len(h) or H.size % len(h):
+        raise DesignFileError(f"design file's {what!r}: H has {H.size} values, not a row per entry of h ({h.size})")
+    return HalfSpaces(H.reshape(len(h), -1), h)
 
 
 
@@ -354,8 +387,9 @@ def compensated(design: ControllerDesign) -> ControllerDesign:
         raise DesignFileError("the design file has no 'compensated' entry (the disturbance-compensated "
                               "RMPC-T's sets): rebuild the FMUs with 'python -m fmus build'")
     try:
-        mats = {name: np.array(entry[name], dtype=float) for name in ("K", "Q", "R", "P", "T")}
-        sets = {**design.sets, **{name: _half_spaces(entry["sets"][name]) for name in COMPENSATED_SETS}}
+        mats = {name: _finite_array(entry[name], f"compensated.{name}") for name in ("K", "Q", "R", "P", "T")}
+        sets = {**design.sets, **{name: _half_spaces(entry["sets"][name], f"compensated.sets.{name}")
+                                  for name in COMPENSATED_SETS}}
         bound = tuple(float(v) for v in entry["disturbance_bound"])
         if len(bound) != 2 or not all(math.isfinite(b) and b > 0.0 for b in bound):
             raise DesignFileError(f"the design file's compensated.disturbance_bound must be two positive "

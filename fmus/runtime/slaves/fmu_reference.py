@@ -10,6 +10,7 @@ from typing import Any
 
 from fmus.runtime.reference import PREVIEW_STEPS, SinusoidalReference, preview_names
 from fmus.runtime.reference_table import REFERENCE_TABLE_RESOURCE, TableReference, read_reference_table
+from fmus.runtime.sampling import beyond_time_bound
 from fmus.runtime.slave_base import SlaveBase
 from fmus.runtime.start_values import DEFAULT_PREVIEW_STEP
 
@@ -24,6 +25,12 @@ _PARAMETERS = (
     ("ramp_time", "s", "duration of the smooth start-up envelope (0: none)"),
 )
 _IGNORED = f" (ignored with a table: the resource {REFERENCE_TABLE_RESOURCE})"
+#: The sinusoid's bounds (name, largest magnitude, unit): with them and a ramp of 0 or at least
+#: :data:`MIN_RAMP` r, r' and r'' stay finite (at most ~4e10 m/s2) at any time within the time bound.
+_BOUNDS = (("center_x", 1e3, "m"), ("center_y", 1e3, "m"), ("amplitude_x", 1e3, "m"), ("amplitude_y", 1e3, "m"),
+           ("frequency_x", 1e3, "Hz"), ("frequency_y", 1e3, "Hz"))
+#: The shortest start-up ramp [s] (a shorter one's r'' overflows).
+MIN_RAMP = 1e-6
 
 
 class Reference(SlaveBase):
@@ -94,6 +101,18 @@ class Reference(SlaveBase):
             raise ValueError(f"preview_step must be positive, got {self.preview_step}")
         if not (math.isfinite(self.preview_lead) and self.preview_lead >= 0.0):
             raise ValueError(f"preview_lead = {self.preview_lead} must be a non-negative time [s]")
+        sinusoid = self._table is None
+        for name, bound, unit in _BOUNDS if sinusoid else ():
+            if abs(getattr(self, name)) > bound:
+                raise ValueError(f"{name} = {getattr(self, name):g} {unit} is out of range: give |{name}| <= "
+                                 f"{bound:g} {unit}")
+        if sinusoid and 0.0 < self.ramp_time < MIN_RAMP:
+            raise ValueError(f"ramp_time = {self.ramp_time:g} s is out of range: give 0 (no ramp) or at least "
+                             f"{MIN_RAMP:g} s")
+        for name, value in (("ramp_time", self.ramp_time if sinusoid else 0.0), ("preview_step", self.preview_step),
+                            ("preview_lead", self.preview_lead)):
+            if beyond_time_bound(name, value):
+                raise ValueError(beyond_time_bound(name, value))
 
     def get_internal_state(self) -> dict[str, Any]:
         """Stateless between steps (the preview is a function of time): only whether it was built.

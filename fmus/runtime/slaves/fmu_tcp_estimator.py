@@ -48,6 +48,12 @@ _STATUS_OUTPUTS = (
 )
 
 
+def _require_finite_estimate(what: str, values) -> None:
+    """Refuse a joint state or an estimate that is not finite (the native twin's message)."""
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"the {what} ({', '.join(f'{v:g}' for v in values)}) is not finite")
+
+
 class TcpEstimator(SlaveBase):
     """Forward kinematics with the identified geometry, quantisation, monitor and fault injection.
 
@@ -132,7 +138,8 @@ class TcpEstimator(SlaveBase):
             estimate = self.estimator.estimate(self.q1, self.q2, self.dq1, self.dq2)
         except (ValueError, ArithmeticError):
             return
-        self.x_hat, self.y_hat, self.vx_hat, self.vy_hat = estimate
+        if all(math.isfinite(v) for v in estimate):  # a finite pose, or the outputs stay at 0
+            self.x_hat, self.y_hat, self.vx_hat, self.vy_hat = estimate
 
     def _build(self) -> None:
         if self.design_problem is not None:
@@ -197,7 +204,9 @@ class TcpEstimator(SlaveBase):
             readings = (quantise(readings[0]), quantise(readings[1]))
         joints = self.plausibility.update(current_time, readings, (self.dq1, self.dq2))
         if joints is not None:
+            _require_finite_estimate("joint state to estimate from", joints)
             estimate = self.estimator.state_from_joints(*joints)
+            _require_finite_estimate("estimate", estimate)
             self.x_hat, self.y_hat, self.vx_hat, self.vy_hat = estimate
         status = self.plausibility.status
         if status.code and not self.fault_code:
