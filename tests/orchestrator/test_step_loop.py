@@ -4,7 +4,8 @@ Each case runs one co-simulation with ``RMPCT_STEP_LOOP=python`` (the Python loo
 with the compiled loop, on the paper's scenario (every controller, the native FMUs, under
 Gauss-Seidel at 10 ms and in the Jacobi-ready configuration at 1 ms; and one pythonfmu run),
 recording the inputs too, and compares the rows byte for byte, the progress calls and the
-:class:`SimulationError` of an FMU that fails and of an output that turns infinite. The
+:class:`SimulationError` of an FMU that fails and of an output that turns infinite (a foreign
+FMU's, ``overflow_fmu.c``: the project's own never publish one). The
 controllers' wall-clock diagnostics (``compute_time``, ``solve_time``) differ between any two
 runs and are left out. Without a C compiler the master falls back to the Python loop and
 says so once.
@@ -12,13 +13,18 @@ says so once.
 
 from __future__ import annotations
 
+import subprocess
 import warnings
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from fmus.builder.native_fmu import compiler, fmi_headers_dir, platform_folder
 from orchestrator import step_loop_build
 from orchestrator.master import CoSimulation, SimulationError
+from orchestrator.scenario import scenario_from_dict
 from orchestrator.step_loop import fmi_calls_only
 from robot_cosim.system import default_scenario, read_scenario
 
@@ -27,9 +33,27 @@ MASTERS = (None, "jacobi")  # the scenario's Gauss-Seidel 10 ms, the Jacobi-read
 WALL_TIME = ("compute_time", "solve_time")
 #: A plant driven out of its workspace: fmi2DoStep returns fmi2Discard mid-run.
 FMU_FAILURE = ("ctc", "controller", {"kp": 1e12})
-#: A reference whose acceleration overflows to inf mid-ramp (finite at t = 0): the NaN guard.
-INFINITE_OUTPUT = ("ctc", "reference", {"amplitude_x": 9.5e305, "frequency_x": 2.0, "ramp_time": 0.2,
-                                        "phase_x": -1.2566})
+#: A foreign FMU (``overflow_fmu.c``) whose output turns infinite at 0.05 s, driving the plant's torque.
+OVERFLOW_SOURCE = Path(__file__).with_name("overflow_fmu.c")
+OVERFLOW_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Overflow" guid="{overflow-test-fmu}" variableNamingConvention="flat"
+                     numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="Overflow" canHandleVariableCommunicationStepSize="true"/>
+  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="0.01"/>
+  <ModelVariables>
+    <ScalarVariable name="y" valueReference="0" causality="output" variability="continuous" initial="calculated">
+      <Real/>
+    </ScalarVariable>
+    <ScalarVariable name="at" valueReference="1" causality="parameter" variability="fixed" initial="exact">
+      <Real start="0.05"/>
+    </ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs><Unknown index="1" dependencies=""/></Outputs>
+    <InitialUnknowns><Unknown index="1"/></InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
 
 
 @pytest.fixture
@@ -114,14 +138,34 @@ def test_failing_fmu_raises_the_same_error(project_fmus, compiled_available, mon
     assert 0.0 < compiled.time < 1.0 and "discard" in str(compiled) and "out of reach" in str(compiled)
 
 
-@pytest.mark.parametrize("master", MASTERS)
-def test_infinite_output_raises_the_same_nan_guard_error(project_fmus, compiled_available, monkeypatch, master):
-    variant, component, values = INFINITE_OUTPUT
-    scenario = read_scenario(default_scenario(), project_fmus, 1.0, master, fmu_kind="native").with_variant(variant)
-    compiled, python = _both_loops(scenario, monkeypatch, {component: values})
+@pytest.fixture(scope="module")
+def overflow_fmu(tmp_path_factory) -> Path:
+    """``Overflow.fmu``: ``overflow_fmu.c`` compiled for this machine, with its model description."""
+    folder = tmp_path_factory.mktemp("overflow")
+    binary = folder / "Overflow.so"
+    subprocess.run([compiler(), "-std=c11", "-O2", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared", "-I",
+                    str(fmi_headers_dir()), str(OVERFLOW_SOURCE), "-o", str(binary), "-lm"], check=True)
+    fmu = folder / "Overflow.fmu"
+    with zipfile.ZipFile(fmu, "w") as archive:
+        archive.writestr("modelDescription.xml", OVERFLOW_DESCRIPTION)
+        archive.write(binary, f"binaries/{platform_folder()}/Overflow.so")
+    return fmu
+
+
+@pytest.mark.parametrize("master", ["gauss-seidel", "jacobi"])
+def test_infinite_output_raises_the_same_nan_guard_error(project_fmus, overflow_fmu, compiled_available, monkeypatch,
+                                                         master):
+    from fmus.builder import native_dir
+
+    scenario = scenario_from_dict({
+        "simulation": {"step_size": 0.01, "stop_time": 1.0, "master": master, "order": ["source", "plant"]},
+        "components": {"source": {"fmu": str(overflow_fmu)}, "plant": {"fmu": str(native_dir(project_fmus) /
+                                                                                   "Plant5R.fmu")}},
+        "connections": [{"from": "source.y", "to": "plant.tau1"}]})
+    compiled, python = _both_loops(scenario, monkeypatch)
     _assert_same_error(compiled, python)
-    assert compiled.component == "reference" and compiled.function is None
-    assert compiled.variable.startswith("reference.a") and "after fmi2DoStep" in str(compiled)
+    assert compiled.component == "source" and compiled.function is None
+    assert compiled.variable == "source.y" and "after fmi2DoStep" in str(compiled)
     assert 0.0 < compiled.time < 0.1 and "inf is not finite" in str(compiled)
 
 
