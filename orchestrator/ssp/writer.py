@@ -71,7 +71,7 @@ def connected_input_starts(scenario: Scenario) -> dict[str, dict[str, float]]:
     SimulationError
         If the system cannot be initialised.
     """
-    from ..master import CoSimulation  # the master imports the scenario layer this module sits beside
+    from ..master import CoSimulation  # here: the rest of the SSP code runs no co-simulation
 
     with CoSimulation(scenario) as sim:
         sim.initialise()

@@ -27,13 +27,14 @@ from fmpy import read_model_description, simulate_fmu
 
 from analysis.metrics import tracking_error
 from fmus.builder import native_dir
-from fmus.builder.native_fmu import compiler, fmi_headers_dir, platform_folder
+from fmus.builder.native_fmu import compiler, fmi_headers_dir
 from orchestrator.master import CoSimulation, simulate
 from orchestrator.results import SimulationResult
 from orchestrator.scenario import expand_connections
 from orchestrator.ssp import read_ssp
 from orchestrator.ssp.connections import connection_table
 from robot_cosim.system import default_scenario, read_scenario
+from tests.native.test_c_host import Unpacked, run_host
 
 MODELS = ("Plant5R", "Reference", "TcpEstimator", "RmpcT", "RmpcTDC", "Rmpc", "Ctc")
 CONTROLLERS = ("RmpcT", "RmpcTDC", "Rmpc", "Ctc")
@@ -97,16 +98,13 @@ def importer_host(tmp_path_factory) -> Path:
 
 def _run_host(host: Path, fmu: Path, folder: Path, reals: dict[str, float] | None = None
               ) -> tuple[subprocess.CompletedProcess, dict[str, str]]:
-    md = read_model_description(str(fmu))
-    with zipfile.ZipFile(fmu) as archive:
-        archive.extractall(folder)
-    refs = {v.name: v.valueReference for v in md.modelVariables}
-    experiment = md.defaultExperiment
-    args = [str(host), str(folder / "binaries" / platform_folder() / f"{md.coSimulation.modelIdentifier}.so"),
-            md.guid, (folder / "resources").as_uri(), experiment.startTime, experiment.stopTime, experiment.stepSize]
+    unpacked = Unpacked(fmu, folder)
+    experiment = read_model_description(str(fmu)).defaultExperiment
+    args = [str(host), str(unpacked.binary), unpacked.guid, unpacked.resources, experiment.startTime,
+            experiment.stopTime, experiment.stepSize]
     for name, value in (reals or {}).items():
-        args += ["--real", f"{refs[name]}={value!r}"]
-    proc = subprocess.run(args, capture_output=True, text=True, timeout=120, env={})
+        args += ["--real", f"{unpacked.vr[name]}={value!r}"]
+    proc = run_host(args, None)
     fields = dict(item.split("=", 1) for item in proc.stdout.split())
     return proc, fields
 

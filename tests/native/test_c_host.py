@@ -163,17 +163,22 @@ def test_the_host_sees_an_interpreter_when_one_is_loaded(native_fmus, host, tmp_
     assert proc.returncode == 3 and "a Python interpreter is in the process" in proc.stderr, proc.stderr
 
 
-@pytest.fixture(scope="module")
-def sanitized(native_fmus, tmp_path_factory):
-    """``sanitized(model)``: the native FMU rebuilt from its own ``sources/`` under the sanitizers."""
+def rebuilt_under(native_fmus: Path, tmp_path_factory, flags: tuple[str, ...], prefix: str):
+    """``build(model)``: the native FMU rebuilt from its own ``sources/`` with ``flags``, once per model."""
     built = {}
 
     def build(model: str) -> Unpacked:
         if model not in built:
-            built[model] = Unpacked(native_fmus / f"{model}.fmu", tmp_path_factory.mktemp(f"asan_{model}"))
-            built[model].rebuild_from_sources(SANITIZERS)
+            built[model] = Unpacked(native_fmus / f"{model}.fmu", tmp_path_factory.mktemp(f"{prefix}_{model}"))
+            built[model].rebuild_from_sources(flags)
         return built[model]
     return build
+
+
+@pytest.fixture(scope="module")
+def sanitized(native_fmus, tmp_path_factory):
+    """``sanitized(model)``: the native FMU rebuilt from its own ``sources/`` under the sanitizers."""
+    return rebuilt_under(native_fmus, tmp_path_factory, SANITIZERS, "asan")
 
 
 def assert_clean(proc: subprocess.CompletedProcess, status: int = 0) -> None:

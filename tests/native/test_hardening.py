@@ -30,7 +30,15 @@ from orchestrator.fmu import FMUError
 from tests.conftest import fmu_instance
 from tests.export.test_fmu_state import consistent_estimator_inputs, controller_inputs, plant_inputs
 from tests.fmus.test_slave_hardening import ERROR, OK, TS, logged_instance
-from tests.native.test_c_host import SANITIZER_ENV, SANITIZERS, Unpacked, assert_clean, compile_host, run_host
+from tests.native.test_c_host import (
+    SANITIZER_ENV,
+    SANITIZERS,
+    Unpacked,
+    assert_clean,
+    compile_host,
+    rebuilt_under,
+    run_host,
+)
 from tests.native.test_native_fmi import qp_data_of, with_qp_data
 
 #: Bytes of a serialised state's header (magic, GUID, size) before the instance's block.
@@ -289,14 +297,7 @@ def all_sanitizers_host(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def sanitized_fmu(native_fmus, tmp_path_factory):
     """``sanitized_fmu(model)``: the native FMU rebuilt from its ``sources/`` under every sanitizer."""
-    built = {}
-
-    def build(model: str) -> Unpacked:
-        if model not in built:
-            built[model] = Unpacked(native_fmus / f"{model}.fmu", tmp_path_factory.mktemp(f"hardening_{model}"))
-            built[model].rebuild_from_sources(ALL_SANITIZERS)
-        return built[model]
-    return build
+    return rebuilt_under(native_fmus, tmp_path_factory, ALL_SANITIZERS, "hardening")
 
 
 @pytest.mark.parametrize("model, parameters, words", [
