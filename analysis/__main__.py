@@ -2,7 +2,7 @@
 
 ``report`` regenerates the figures and ``report.md`` of a run directory from its files
 alone, then prints the path of the report and the comparison table. ``animate`` draws the
-arm in motion of one or more variants side by side (:mod:`analysis.animation`; a GIF, or an
+arm in motion of one or more variants side by side (:mod:`analysis.figures.animation`; a GIF, or an
 MP4 when the file name ends in ``.mp4`` and ``ffmpeg`` is on ``PATH``) and prints its path,
 frames, size and playing time. Any error is one line ``error: ...`` on stderr with exit
 status 1 (no traceback; nothing half-written).
@@ -39,7 +39,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _animate(args: argparse.Namespace) -> str:
     """``animate``: write the animation; the line printed."""
-    from .animation import ANIMATION_FILE, animate_arm
+    from .figures.animation import ANIMATION_FILE, animate_arm
     from .report import load_run
 
     design, results, summaries = load_run(args.run_dir)

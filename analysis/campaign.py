@@ -3,8 +3,8 @@
 :func:`summarise_campaign` (the campaign's ``summary.json``), :func:`format_campaign_table`
 (what ``sweep`` prints), :func:`plot_mse_distribution` and :func:`worst_sample`. A row is a
 mapping of the campaign file's columns (strings as read, or the values as evaluated): the
-fixed columns of :mod:`orchestrator.campaign_file` and the metrics of
-:class:`robot_cosim.campaign.SampleMetrics`.
+fixed columns of :mod:`orchestrator.campaigns.result_file` and the metrics of
+:class:`robot_cosim.campaigns.samples.SampleMetrics`.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from . import signals as sig
-from .styles import variant_style
+from .figures.styles import variant_style
 
 __all__ = ["CAMPAIGN_TABLE_NOTES", "QUANTILES", "fault_figures", "format_campaign_table", "format_fault_table",
            "plot_mse_distribution", "summarise_campaign", "worst_sample"]
@@ -334,7 +334,7 @@ def format_fault_table(summary: Mapping[str, Any]) -> str:
 def plot_mse_distribution(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike) -> Path:
     """Histogram (log-spaced bins) of the true-TCP MSE of the completed samples per controller.
 
-    Each controller's histogram in its style (:mod:`analysis.styles`), a dotted line at its
+    Each controller's histogram in its style (:mod:`analysis.figures.styles`), a dotted line at its
     median; the legend right of the axes.
 
     Parameters
@@ -349,7 +349,7 @@ def plot_mse_distribution(rows: Sequence[Mapping[str, Any]], path: str | os.Path
     Path
         The figure's path.
     """
-    from . import plots
+    from .figures import plots
     plt = plots.plt
 
     controllers = list(dict.fromkeys(r.get("variant") for r in rows))

@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from fmus.design.polytope import Polytope
-from fmus.runtime.control.design_data import COMPENSATED, ControllerDesign, HalfSpaces, compensated
+from fmus.design.sets.polytope import Polytope
 from fmus.runtime.control.stop import STOP_HOLDING
 from fmus.runtime.control.tube_mpc import STATUS_FALLBACK_LQR
+from fmus.runtime.design_data import COMPENSATED, ControllerDesign, HalfSpaces, compensated
 from orchestrator.results import SimulationResult
 
 from . import signals as sig
@@ -76,8 +76,8 @@ def design_for_run(design: ControllerDesign, names: Any) -> ControllerDesign:
     Returns
     -------
     ControllerDesign
-        :meth:`~fmus.runtime.control.design_data.ControllerDesign.for_delay` of the run's
-        loop delay, and of that :func:`fmus.runtime.control.design_data.compensated` for a
+        :meth:`~fmus.runtime.design_data.ControllerDesign.for_delay` of the run's
+        loop delay, and of that :func:`fmus.runtime.design_data.compensated` for a
         run of the disturbance-compensated RMPC-T (:func:`analysis.signals.is_compensated`).
 
     Raises
@@ -167,7 +167,7 @@ def phi_plus_v(design: ControllerDesign) -> HalfSpaces:
 
     ``h_V`` is V's support function (one LP per row), computed once per process for each
     content of the two sets (the variants of one design share it), as
-    :func:`analysis.set_views.projection_2d` caches its projections. Φ_K's rows are its
+    :func:`analysis.figures.set_views.projection_2d` caches its projections. Φ_K's rows are its
     facets, so this is the tightest bound with those normals.
     """
     Phi, V = design.sets["Phi"], design.sets["V"]

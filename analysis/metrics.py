@@ -80,7 +80,7 @@ from typing import Any
 
 import numpy as np
 
-from fmus.runtime.control.design_data import ControllerDesign, HalfSpaces
+from fmus.runtime.design_data import ControllerDesign, HalfSpaces
 from orchestrator.files import write_atomic
 from orchestrator.results import SimulationResult
 

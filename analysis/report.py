@@ -10,11 +10,11 @@ Layout of a run directory::
 
 :func:`write_report` writes ``paths.png``, ``sets.png``, ``errors.png``, ``torques.png``,
 ``speed.png``, the animation of the arm ``arm.gif`` (when the runs recorded the joint angles
-and the design has the real robot: :mod:`analysis.animation`) and ``report.md`` into
+and the design has the real robot: :mod:`analysis.figures.animation`) and ``report.md`` into
 ``RUN/``. Everything is read and checked first, the figures are drawn into a staging folder
 inside ``RUN/`` and only then moved into place
 (:func:`orchestrator.files.staged_output`), ``report.md`` last: on any error nothing is left
-half-written. The figures are drawn by up to two processes at once (:mod:`analysis.figures`).
+half-written. The figures are drawn by up to two processes at once (:mod:`analysis.figures.render`).
 """
 
 from __future__ import annotations
@@ -25,14 +25,14 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, load_design
+from fmus.runtime.design_data import ControllerDesign, DesignFileError, load_design
 from orchestrator.files import staged_output
 from orchestrator.results import SimulationResult, read_csv
 
 from . import guarantees, metrics
 from . import signals as sig
 from .errors import AnalysisError
-from .figures import ANIMATION_FILE, FIGURE_FILES, STOP_FIGURE, animated_variants, render_figures
+from .figures.render import ANIMATION_FILE, FIGURE_FILES, STOP_FIGURE, animated_variants, render_figures
 from .run_warnings import run_warnings
 
 __all__ = ["ReportError", "FIGURES", "load_run", "write_report", "render_report", "format_comparison_table",
@@ -42,7 +42,7 @@ SIGNALS_FILE = "signals.csv"
 SUMMARY_FILE = "summary.json"
 DESIGN_FILE = "design.json"
 REPORT_FILE = "report.md"
-#: Figure files and their captions, in report order (:data:`analysis.figures.FIGURE_FILES`).
+#: Figure files and their captions, in report order (:data:`analysis.figures.render.FIGURE_FILES`).
 FIGURES = dict(zip(FIGURE_FILES, (
     "TCP paths, workspace X, tightened X̄ and the tube x̄*(t) ⊕ Φ_K (paper Fig. 2a); right, a zoom where "
     "the paths lie on top of each other (the red square).",

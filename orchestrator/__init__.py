@@ -12,10 +12,12 @@ The package knows FMI and block diagrams, nothing of the models it runs:
   names the FMI statuses.
 - :mod:`orchestrator.master`: the Gauss-Seidel and Jacobi masters, :class:`CoSimulation`
   (open / initialise / step / reset / close) and :func:`simulate`; the bus and the
-  stepping loop are in :mod:`orchestrator.layout` and :mod:`orchestrator.stepping`.
+  stepping loop are in :mod:`orchestrator.stepping` (:mod:`~orchestrator.stepping.layout`,
+  :mod:`~orchestrator.stepping.stepper`).
 - :mod:`orchestrator.results`: :class:`SimulationResult` and atomic CSV files.
-- :mod:`orchestrator.ssp`: SSP 1.0 export and import; :mod:`orchestrator.sweep`:
-  Monte-Carlo campaigns on Dask.
+- :mod:`orchestrator.ssp`: SSP 1.0 export and import; :mod:`orchestrator.campaigns`
+  (:mod:`~orchestrator.campaigns.sweep`): Monte-Carlo campaigns on Dask, built on the rest of
+  the package, which never imports it.
 
 Typical use, with a scenario file of your own whose FMU paths resolve (relative to the file,
 or to its ``[simulation] fmu_dir``)::

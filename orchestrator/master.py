@@ -5,8 +5,8 @@ initialization mode), steps them on the grid ``t_k = start + k * step`` Gauss-Se
 ``order``, each component seeing the latest outputs) or Jacobi (the outputs of the
 previous step), records one row per point ``t_0 … t_{N-1}`` and can be reset and run
 again; :func:`simulate` runs a scenario to the end. Failures raise :class:`SimulationError`
-with the rows so far. The bus is laid out by :mod:`orchestrator.layout` and driven by
-:mod:`orchestrator.stepping`. The module stays over 400 lines because :class:`CoSimulation`,
+with the rows so far. The bus is laid out by :mod:`orchestrator.stepping.layout` and driven by
+:mod:`orchestrator.stepping.stepper`. The module stays over 400 lines because :class:`CoSimulation`,
 the one class callers drive, documents the life cycle they rely on.
 
 See docs/architecture.md, section 'The master: step and output-time semantics'.
@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 
 from .fmu import FMUError, FMUInstance
-from .layout import build_layout
 from .results import SimulationResult
 from .scenario import (
     Scenario,
@@ -34,7 +33,8 @@ from .scenario import (
     load_scenario,
     parameters_problems,
 )
-from .stepping import SimulationError, Stepper
+from .stepping.layout import build_layout
+from .stepping.stepper import SimulationError, Stepper
 
 __all__ = ["SimulationError", "CoSimulation", "simulate"]
 

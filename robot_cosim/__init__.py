@@ -12,9 +12,9 @@ The Python API (:mod:`.api`, docs/api.md) is re-exported here: :func:`run`, :fun
 Here too: :mod:`.cli` (``python -m orchestrator``), :mod:`.system` (the robot system's
 scenarios, build step and design), :mod:`.designs` (which design a command runs with),
 :mod:`.tables` (a scenario's own trajectory), :mod:`.commands` (run, export, sweep, bench,
-tune-ctc), :mod:`.preflight` (is a reference admissible for the design?), :mod:`.campaign`
-(the robot's perturbations and per-sample metrics), :mod:`.benchmark` (with
-:mod:`.bench_report` and :mod:`.bench_sweep`), :mod:`.ctc_tuning`, :mod:`.progress`, and
+tune-ctc), :mod:`.preflight` (is a reference admissible for the design?), :mod:`.campaigns`
+(the robot side of ``sweep``: perturbations, per-sample metrics, sensor faults, outputs),
+:mod:`.bench` (the benchmark), :mod:`.ctc_tuning`, :mod:`.progress`, and
 the shipped scenarios in ``scenarios/``. Every error derives from
 :class:`.errors.RobotCosimError`.
 """

@@ -10,7 +10,8 @@ comparison table. ``run --ssp FILE`` runs the system of an SSP archive instead.
 ``export`` writes the FMUs and two SSP 1.0 archives per variant (default ``build/ssp``: the
 Jacobi-ready system for any master, and the Gauss-Seidel one for ours);
 ``sweep`` runs a Monte-Carlo campaign on Dask; ``bench`` measures the step costs;
-``tune-ctc`` searches the CTC gains. The handlers are in :mod:`.commands`.
+``tune-ctc`` searches the CTC gains; ``calibrate`` simulates a kinematic calibration and
+writes the design configuration of the calibrated robot. The handlers are in :mod:`.commands`.
 
 Errors are one line ``error: ...`` on stderr and exit code 1; every package's base error
 is caught here, once. The arguments every command shares are checked here before the
@@ -24,6 +25,7 @@ import argparse
 import importlib.metadata
 import math
 import os
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -122,6 +124,10 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--faults", default=None, metavar="KINDS",
                        help="inject one sensor fault per sample at a random time and joint: 'all', or some of "
                             "stuck, drop, noise, jump, comma-separated (docs/faults.md)")
+    sweep.add_argument("--calibration", default=None, metavar="RANGES",
+                       help="set each sample's estimator geometry to a simulated calibration of its plant: 'default' "
+                            "(poses=10:100,sigma=5e-6:1e-4,counts=0/16384/65536/262144) or some of those KEY=VALUE "
+                            "pairs, comma-separated (docs/campaign.md)")
     sweep.set_defaults(handler=commands.command_sweep)
 
     bench = sub.add_parser("bench", help="benchmark: per-block step cost through FMI and in-process, whole runs")
@@ -138,6 +144,27 @@ def build_parser() -> argparse.ArgumentParser:
     _common(tune, controller=False)
     tune.add_argument("--omega", type=float, nargs="+", help="natural frequencies to try [1/s]")
     tune.set_defaults(handler=commands.command_tune_ctc)
+
+    calibrate = sub.add_parser("calibrate", help="simulate a laser-tracker calibration of the robot's geometry and "
+                                                 "write the design configuration of the calibrated robot")
+    calibrate.add_argument("--out", "-o", required=True, metavar="FILE", help="design configuration TOML to write")
+    calibrate.add_argument("--design-config", metavar="BASE", default=None,
+                           help="the design configuration of the robot calibrated (its [robot.real] is measured, "
+                                "its [robot.identified] the start; default: the default design)")
+    calibrate.add_argument("--poses", type=int, default=None, metavar="N",
+                           help="poses measured, drawn over the workspace polygon X (default: 50)")
+    calibrate.add_argument("--poses-file", metavar="CSV", default=None,
+                           help="measure these poses instead: a CSV with the header x,y [m], every pose in X, "
+                                "at least 8 (not with --poses)")
+    calibrate.add_argument("--sigma", type=float, default=2e-5,
+                           help="tracker noise per axis [m] (default: %(default)s)")
+    calibrate.add_argument("--encoder-counts", type=int, default=0, metavar="C",
+                           help="encoder counts per revolution (0: ideal, the estimator FMU's default; "
+                                "default: %(default)s)")
+    calibrate.add_argument("--seed", type=int, default=0, help="seed of the poses and the noise (default: %(default)s)")
+    calibrate.add_argument("--k-sigma", type=float, default=3.0,
+                           help="standard deviations V is widened by (default: %(default)s)")
+    calibrate.set_defaults(handler=commands.command_calibrate)
     return parser
 
 
@@ -195,9 +222,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except REPORTED_ERRORS as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
+    except Terminated:
+        print("error: terminated (SIGTERM); the run's working folders were removed", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived: raised where the process is, so every ``finally`` cleans up as for Ctrl-C."""
+
+
+def _terminated(signum: int, frame: object) -> None:
+    raise Terminated(signum)
 
 
 def run_and_exit() -> None:
@@ -205,8 +243,10 @@ def run_and_exit() -> None:
 
     pythonfmu 0.7's native layer can leave the heap in a state that glibc rejects during the
     interpreter's teardown (an abort *after* all results are written), which would turn a
-    successful command into a crash (see docs/limits.md).
+    successful command into a crash (see docs/limits.md). SIGTERM ends a command as Ctrl-C
+    does: its working folders and half-written outputs are removed (exit code 143).
     """
+    signal.signal(signal.SIGTERM, _terminated)
     code = main()
     sys.stdout.flush()
     sys.stderr.flush()

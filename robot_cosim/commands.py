@@ -1,4 +1,4 @@
-"""The commands of ``python -m orchestrator``: run, export, sweep, bench, tune-ctc.
+"""The commands of ``python -m orchestrator``: run, export, sweep, bench, tune-ctc, calibrate.
 
 Each ``command_*`` takes the parsed arguments and a ``log`` callable, returns the exit code,
 and raises the packages' errors (caught once, in :func:`robot_cosim.cli.main`). Results are
@@ -19,7 +19,7 @@ from typing import Any
 
 from fmus.builder import BuildError, native_dir
 from fmus.builder.native_fmu import compiler
-from fmus.runtime.control.design_data import load_design
+from fmus.runtime.design_data import load_design
 from orchestrator.files import staged_output
 from orchestrator.master import simulate
 from orchestrator.results import write_csv
@@ -205,9 +205,9 @@ def command_export(args: argparse.Namespace, log: Log = print) -> int:
 
 def command_bench(args: argparse.Namespace, log: Log = print) -> int:
     """``bench``: per-block step cost through FMI and in-process, whole co-simulations, sweeps."""
-    from .bench_report import format_benchmark, write_benchmark
-    from .bench_sweep import add_sweep_throughput
-    from .benchmark import run_benchmark
+    from .bench.benchmark import run_benchmark
+    from .bench.report import format_benchmark, write_benchmark
+    from .bench.sweep import add_sweep_throughput
 
     if args.repeats < 1:
         raise CommandError(f"--repeats must be at least 1, got {args.repeats}")
@@ -255,20 +255,22 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
     Writes ``DIR/campaign.csv`` (a row per sample and variant, appended as samples finish),
     ``DIR/campaign.json`` (what the rows depend on), and at the end ``DIR/summary.json``,
     ``DIR/mse_distribution.png`` and ``DIR/worst_<controller>.png`` (the worst sample of
-    each controller, re-run here: :mod:`.campaign_outputs`). Re-running the same command
+    each controller, re-run here: :mod:`.campaigns.outputs`). Re-running the same command
     skips the samples done. Everything the arguments decide is checked before anything is
     written. The FMUs and ``design.json`` go to the workers by content (no shared folder
     needed); the summary reads back only the columns it needs, so the client's memory stays
     nearly flat in the number of samples (its peak is ``settings.timing.client_peak_rss_mib``).
-    A local cluster's workers are forks of one server (:func:`orchestrator.cluster.start_worker_server`):
-    forked from this process once the campaign is checked, with its imports and the designs'
-    Φ⊕V bounds (:func:`.campaign.prepare_metrics`), or spawned while the scenario is checked;
+    A local cluster's workers are forks of one server
+    (:func:`orchestrator.campaigns.worker_server.start_worker_server`): forked from this process
+    once the campaign is checked, with its imports and the designs' Φ⊕V bounds
+    (:func:`.campaigns.samples.prepare_metrics`), or spawned while the scenario is checked;
     the cluster starts while the figures' modules are imported and stops while the figures are made.
     """
-    from orchestrator import sweep
+    from orchestrator.campaigns import sweep
 
-    from .campaign import SampleMetrics, perturbation_for, prepare_metrics
-    from .fault_campaign import FaultModel
+    from .campaigns.calibration import parse_calibration
+    from .campaigns.faults import FaultModel
+    from .campaigns.samples import SampleMetrics, perturbation_for, prepare_metrics
 
     if args.samples < 1:
         raise CommandError(f"--samples must be at least 1, got {args.samples}")
@@ -284,26 +286,29 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
             faults = FaultModel() if kinds == ("all",) else FaultModel(kinds=kinds)
         except ValueError as exc:
             raise CommandError(f"--faults: {exc}") from None
+    calibration_model = None if args.calibration is None else parse_calibration(args.calibration)  # before the build
     worker_modules = sweep.worker_modules(perturbation_for, SampleMetrics)
     local = args.scheduler is None
     if local and not sweep.can_fork_here():  # a spawned server imports while the scenario is checked
         sweep.start_worker_server(worker_modules)
     system = _system(args, log, master=args.master)
-    campaign = _sweep_campaign(args, system, perturbation_for(system.scenario, args.perturbation, faults))
+    calibration = None if calibration_model is None else calibration_model.bind(system.design)
+    campaign = _sweep_campaign(args, system, perturbation_for(system.scenario, args.perturbation, faults, calibration))
     sweep.check_resume(out, campaign.identity)
     where = f"the Dask scheduler at {args.scheduler}" if args.scheduler else \
         f"a local Dask cluster of {args.workers or os.cpu_count() or 1} worker process(es)"
     log(f"Campaign: {args.samples} sample(s) x {len(system.variants)} controller(s) "
         f"({', '.join(v or 'run' for v in system.variants)}), "
         f"{system.scenario.stop_time - system.scenario.start_time:g} s each, perturbation "
-        f"'{campaign.perturb.model.name}'{' with sensor faults' if faults else ''}, seed {args.seed}, on {where}")
+        f"'{campaign.perturb.model.name}'{' with sensor faults' if faults else ''}"
+        f"{' and a calibrated estimator' if calibration else ''}, seed {args.seed}, on {where}")
     if local:  # forked from here: the workers start with this process's imports and the designs' bounds
         sweep.start_worker_server(worker_modules, prepare=functools.partial(
             prepare_metrics, system.scenario, system.variants, system.design))
     started = time.perf_counter()
     progress = Progress("sweep")
     with sweep.in_background(sweep.open_client(args.workers, args.scheduler, preload=worker_modules)) as cluster:
-        from .campaign_outputs import write_campaign_outputs  # its imports (matplotlib) while the cluster starts
+        from .campaigns.outputs import write_campaign_outputs  # its imports (matplotlib) while the cluster starts
 
         client = cluster.value()
         connected = time.perf_counter()
@@ -321,9 +326,9 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
 
 def _sweep_campaign(args: argparse.Namespace, system: RobotSystem, perturb: Any) -> Any:
     """The campaign of ``sweep``: the system's variants, the perturbation, the metrics and the identity."""
-    from orchestrator import sweep
+    from orchestrator.campaigns import sweep
 
-    from .campaign import SampleMetrics
+    from .campaigns.samples import SampleMetrics
 
     scenario = system.scenario
     fmu_files = sorted({c.fmu for v in (scenario.variants or [None])
@@ -337,8 +342,7 @@ def _sweep_campaign(args: argparse.Namespace, system: RobotSystem, perturb: Any)
         "start_time": scenario.start_time, "stop_time": scenario.stop_time,
         "step_size": scenario.step_size, "master": scenario.master,
         "seed": args.seed,
-        "perturbation": perturb.model.bounds(),
-        **({"faults": perturb.faults.bounds()} if perturb.faults is not None else {}),
+        **perturb.identity(),
         "fmus_sha256": sweep.file_digest(fmu_files),
         "design_sha256": sweep.file_digest([system.design_path]),
     }
@@ -365,4 +369,30 @@ def command_tune_ctc(args: argparse.Namespace, log: Log = print) -> int:
         else:
             log(f"{variant}: kp = {best.kp:g}, kd = {best.kd:g} (omega_n = {best.omega_n:g} 1/s), "
                 f"mse = {best.mse:.4e} m²")
+    return 0
+
+
+def command_calibrate(args: argparse.Namespace, log: Log = print) -> int:
+    """``calibrate``: a simulated laser-tracker calibration; writes the calibrated robot's design configuration.
+
+    The options and the ``--out`` folder are checked first, the file is written (atomically)
+    only once everything is computed, then the summary is printed (:mod:`fmus.calibration`,
+    docs/calibration.md).
+    """
+    from fmus.calibration import DEFAULT_POSES, calibrate, check_options, check_target
+
+    if not 0.0 < args.sigma < float("inf"):
+        raise CommandError(f"--sigma must be a positive number of metres (the tracker noise), got {args.sigma}")
+    if args.poses is not None and args.poses_file is not None:
+        raise CommandError("give either --poses N (drawn over X) or --poses-file CSV (the poses), not both")
+    check_options(DEFAULT_POSES if args.poses is None else args.poses, args.sigma, args.encoder_counts, args.seed,
+                  args.k_sigma, names={"n_poses": "--poses", "sigma": "--sigma", "counts_per_revolution":
+                                       "--encoder-counts", "seed": "--seed", "k_sigma": "--k-sigma"})
+    out = check_target(args.out, "--out")
+    run = calibrate(args.design_config, n_poses=args.poses, sigma=args.sigma, counts_per_revolution=args.encoder_counts,
+                    seed=args.seed, k_sigma=args.k_sigma, poses_file=args.poses_file)
+    written = run.write(out)
+    for line in run.summary():
+        log(line)
+    log(f"wrote {written} (python -m orchestrator run --design-config {written})")
     return 0

@@ -18,7 +18,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from analysis.metrics import summarise_run
-from fmus.runtime.control.design_data import ControllerDesign
+from fmus.runtime.design_data import ControllerDesign
 
 DEFAULT_OMEGAS: tuple[float, ...] = (10, 15, 20, 25, 30, 35, 40, 50, 60, 70, 80, 90, 100, 110, 120, 150)
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from fmus.builder import design_build_dir
 from fmus.builder.design_identity import DesignIdentity, fmu_design_identity, folder_design_identity
 from fmus.builder.design_step import config_identity
-from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, load_design
+from fmus.runtime.design_data import ControllerDesign, DesignFileError, load_design
 from orchestrator.scenario import Scenario
 
 from .errors import CommandError

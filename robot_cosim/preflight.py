@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from fmus.runtime.control.design_data import COMPENSATED, ControllerDesign, HalfSpaces
+from fmus.runtime.design_data import COMPENSATED, ControllerDesign, HalfSpaces
 from orchestrator.scenario import Scenario
 
 from .errors import RobotCosimError

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from fmus.runtime.control.design_data import ControllerDesign
+from fmus.runtime.design_data import ControllerDesign
 from fmus.runtime.reference import PREVIEW_QUANTITIES, PREVIEW_STEPS, preview_names
 from orchestrator.errors import OrchestratorError
 from orchestrator.results import SimulationResult

@@ -15,7 +15,7 @@ from typing import Any
 
 from analysis.guarantees import design_for_run
 from fmus.builder import DEFAULT_BUILD_DIR, build_fmus, native_dir
-from fmus.runtime.control.design_data import ControllerDesign, DesignFileError, load_design
+from fmus.runtime.design_data import ControllerDesign, DesignFileError, load_design
 from orchestrator.scenario import Scenario, model_description, read_scenario_file, scenario_from_dict
 
 from .designs import check_fmu_designs, design_of_folder, fmu_dir_for, identity_of, requested_design
@@ -204,8 +204,8 @@ def design_for_scenario(scenario: Scenario, design: ControllerDesign) -> Control
     -------
     ControllerDesign
         The design for the controller's loop delay
-        (:meth:`~fmus.runtime.control.design_data.ControllerDesign.for_delay`), and of that
-        :func:`fmus.runtime.control.design_data.compensated` when a component's FMU
+        (:meth:`~fmus.runtime.design_data.ControllerDesign.for_delay`), and of that
+        :func:`fmus.runtime.design_data.compensated` when a component's FMU
         publishes the disturbance estimate (the columns :func:`analysis.signals.is_compensated`
         reads).
 

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from fmus.runtime.control.design_data import ControllerDesign
+from fmus.runtime.design_data import ControllerDesign
 from fmus.runtime.reference import SinusoidalReference
 from fmus.runtime.reference_table import REFERENCE_TABLE_RESOURCE, ReferenceTable, read_reference_table
 from orchestrator.fmu_resources import with_resource_files

@@ -4,7 +4,7 @@ The FMUs are built by the project's own command (``python -m fmus build``) in a 
 exactly as a user builds them, into a build cache that outlives the session
 (:data:`TEST_BUILD`): the builder rebuilds only what changed (by content hash), so a
 second session starts in seconds. The default design is run once per cache state and
-serves both the design tests (the :class:`~fmus.design.pipeline.Design` object) and the
+serves both the design tests (the :class:`~fmus.design.pipeline.run.Design` object) and the
 build (its ``design.json``). Under pytest-xdist the workers share the cache: a file lock
 lets one of them build while the others wait, then find it up to date.
 
@@ -81,7 +81,7 @@ def cached_design(config_path: Path | None = None):
     """
     from fmus.builder.design_step import design_inputs_hash
     from fmus.design.config import design_config_sha256, load_design_config
-    from fmus.design.pipeline import run_design
+    from fmus.design.pipeline.run import run_design
 
     config = load_design_config(config_path)
     digest = design_inputs_hash(design_config_sha256(config))
@@ -104,7 +104,7 @@ def cached_design(config_path: Path | None = None):
 
 @pytest.fixture(scope="session")
 def default_design():
-    """:func:`~fmus.design.pipeline.run_design` of the default configuration (once: :func:`cached_design`)."""
+    """:func:`~fmus.design.pipeline.run.run_design` of the default configuration (once: :func:`cached_design`)."""
     return cached_design()
 
 

@@ -11,6 +11,12 @@ Every import statement of every module is read (lazy imports inside functions in
   application;
 - ``robot_cosim`` is on top and may import everything.
 
+Inside the packages: the core of ``orchestrator`` never imports ``orchestrator.campaigns``
+(which builds on the core), and ``fmus.design.sets``, the set mathematics, imports nothing
+of ``fmus.runtime.robot`` nor of the rest of ``fmus.design``. No package folder holds more
+than 12 modules at one level (``__init__`` and ``__main__`` not counted): more make a
+subpackage. Each of these checks is also run on a small tree that breaks it.
+
 No module outside tests/ is over 600 lines, and one over 400 says why in its docstring
 (a sentence with "400 lines"); the same for the C sources of the native FMUs, in their
 opening comment. Those include no Python header: a native FMU needs no interpreter.
@@ -27,16 +33,16 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("fmus", "orchestrator", "analysis", "robot_cosim")
 
 
-def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+def _module_name(path: Path, root: Path = ROOT) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
 
 
-def _imports(path: Path) -> list[tuple[int, str, int]]:
+def _imports(path: Path, root: Path = ROOT) -> list[tuple[int, str, int]]:
     """``(line, absolute module, level)`` of every import in ``path`` (relative ones resolved)."""
-    module = _module_name(path)
+    module = _module_name(path, root)
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     found = []
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
@@ -53,17 +59,71 @@ def _imports(path: Path) -> list[tuple[int, str, int]]:
     return found
 
 
-def _project_imports(package: str):
-    for path in sorted((ROOT / package).rglob("*.py")):
-        for line, name, level in _imports(path):
+def _imported_names(path: Path, root: Path = ROOT) -> list[tuple[int, str]]:
+    """``(line, name)`` of every module an import in ``path`` may name: ``from X import y`` gives ``X`` and ``X.y``."""
+    tree = ast.parse(path.read_text(), str(path))
+    aliases = {node.lineno: [alias.name for alias in node.names]
+               for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    found = []
+    for line, name, _ in sorted(_imports(path, root)):
+        found += [(line, name)] + [(line, f"{name}.{alias}") for alias in aliases.get(line, [])]
+    return found
+
+
+def _project_imports(package: str, root: Path = ROOT):
+    for path in sorted((root / package).rglob("*.py")):
+        for line, name, level in _imports(path, root):
             top = name.split(".")[0]
             if top in PACKAGES:
-                yield path.relative_to(ROOT), line, name, level
+                yield path.relative_to(root), line, name, level
 
 
-def _offending(package: str, allowed) -> list[str]:
-    return [f"{path}:{line} imports {name}" for path, line, name, level in _project_imports(package)
+def _offending(package: str, allowed, root: Path = ROOT) -> list[str]:
+    return [f"{path}:{line} imports {name}" for path, line, name, level in _project_imports(package, root)
             if not allowed(path, name, level)]
+
+
+def _within(name: str, package: str) -> bool:
+    return name == package or name.startswith(package + ".")
+
+
+def _core_importing_the_campaigns(root: Path = ROOT) -> list[str]:
+    """Modules of ``orchestrator`` outside ``orchestrator/campaigns/`` that import ``orchestrator.campaigns``."""
+    found = []
+    for path in sorted((root / "orchestrator").rglob("*.py")):
+        relative = path.relative_to(root)
+        if relative.parts[1] == "campaigns" or relative == Path("orchestrator", "__main__.py"):
+            continue
+        found += [f"{relative}:{line} imports {name}" for line, name in _imported_names(path, root)
+                  if _within(name, "orchestrator.campaigns")]
+    return found
+
+
+def _set_mathematics_leaving_itself(root: Path = ROOT) -> list[str]:
+    """Imports of ``fmus.design.sets`` that reach the robot model or the rest of ``fmus.design``."""
+    found = []
+    for path in sorted((root / "fmus" / "design" / "sets").rglob("*.py")):
+        found += [f"{path.relative_to(root)}:{line} imports {name}" for line, name in _imported_names(path, root)
+                  if _within(name, "fmus.runtime.robot")
+                  or (_within(name, "fmus.design") and not _within(name, "fmus.design.sets")
+                      and name != "fmus.design")]
+    return found
+
+
+MAX_MODULES_PER_FOLDER = 12
+
+
+def _crowded_folders(root: Path = ROOT) -> list[str]:
+    """Package folders with more than :data:`MAX_MODULES_PER_FOLDER` modules at one level."""
+    crowded = []
+    for package in PACKAGES:
+        for folder in sorted({path.parent for path in (root / package).rglob("*.py")}):
+            if "__pycache__" in folder.parts:
+                continue
+            modules = [p.name for p in folder.glob("*.py") if p.name not in ("__init__.py", "__main__.py")]
+            if len(modules) > MAX_MODULES_PER_FOLDER:
+                crowded.append(f"{folder.relative_to(root)}: {len(modules)} modules")
+    return crowded
 
 
 def test_the_import_reader_sees_every_kind_of_import():
@@ -122,3 +182,62 @@ def test_native_sources_are_short_with_a_reason_and_need_no_python():
         if "Python.h" in text or "Py_" in text:
             problems.append(f"{path.relative_to(ROOT)}: uses Python's C API")
     assert not problems, problems
+
+
+def test_the_orchestrator_core_never_imports_the_campaigns():
+    offending = _core_importing_the_campaigns()
+    assert not offending, offending
+
+
+def test_the_set_mathematics_knows_no_robot_and_no_design():
+    assert (ROOT / "fmus" / "design" / "sets" / "polytope.py").exists()
+    offending = _set_mathematics_leaving_itself()
+    assert not offending, offending
+
+
+def test_no_package_folder_has_more_than_12_modules_at_one_level():
+    crowded = _crowded_folders()
+    assert not crowded, crowded
+
+
+def _tree(root: Path, files: dict[str, str]) -> Path:
+    for name, text in files.items():
+        path = root / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return root
+
+
+def test_the_layering_checks_catch_a_tree_that_breaks_them(tmp_path):
+    root = _tree(tmp_path, {
+        "orchestrator/__init__.py": "",
+        "orchestrator/campaigns/__init__.py": "",
+        "orchestrator/campaigns/sweep.py": "from ..master import simulate\n",  # allowed: the campaigns on the core
+        "orchestrator/master.py": "def f():\n    from .campaigns import sweep\n",  # lazy, relative, by name
+        "orchestrator/stepping/loop.py": "import orchestrator.campaigns.sweep\n",
+        "fmus/design/sets/lp.py": ("from ..robot_sets import W\nfrom ...runtime.robot import REAL\n"
+                                   "from .polytope import P\n"),
+        "fmus/design/sets/polytope.py": "from fmus.design import config\nimport numpy\n",
+    })
+    assert _core_importing_the_campaigns(root) == [
+        "orchestrator/master.py:2 imports orchestrator.campaigns",
+        "orchestrator/master.py:2 imports orchestrator.campaigns.sweep",
+        "orchestrator/stepping/loop.py:1 imports orchestrator.campaigns.sweep",
+    ]
+    assert _set_mathematics_leaving_itself(root) == [
+        "fmus/design/sets/lp.py:1 imports fmus.design.robot_sets",
+        "fmus/design/sets/lp.py:1 imports fmus.design.robot_sets.W",
+        "fmus/design/sets/lp.py:2 imports fmus.runtime.robot",
+        "fmus/design/sets/lp.py:2 imports fmus.runtime.robot.REAL",
+        "fmus/design/sets/polytope.py:1 imports fmus.design.config",
+    ]
+
+
+def test_the_folder_check_counts_modules_not_packages_nor_entry_points(tmp_path):
+    modules = {f"analysis/m{i:02d}.py": "" for i in range(12)}
+    root = _tree(tmp_path, {**modules, "analysis/__init__.py": "", "analysis/__main__.py": "",
+                            "analysis/figures/__init__.py": "", "analysis/figures/plots.py": ""})
+    assert _crowded_folders(root) == []
+    (root / "analysis" / "figures" / "__pycache__").mkdir()
+    _tree(root, {"analysis/m12.py": ""})
+    assert _crowded_folders(root) == ["analysis: 13 modules"]

@@ -273,3 +273,26 @@ def test_a_design_with_a_nan_tau_max_is_one_line_from_an_ssp_and_from_a_folder(p
                    "--out", tmp_path / "from-folder")
     assert_one_error_line(proc, words)
     assert not (tmp_path / "from-folder").exists()
+
+
+def test_sigterm_ends_a_run_like_ctrl_c_leaving_nothing_behind(project_fmus, tmp_path):
+    """A run killed by SIGTERM left its orchestrator_* working folder in TMPDIR."""
+    import signal
+    import time
+
+    temporary, out = tmp_path / "tmp", tmp_path / "results"
+    temporary.mkdir()
+    args = [sys.executable, "-m", "orchestrator", "run", "--controller", "rmpct", "--out", str(out), "--fmu-dir",
+            str(project_fmus), "--no-build"]
+    proc = subprocess.Popen(args, cwd=ROOT, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={**os.environ, "TMPDIR": str(temporary)})
+    deadline = time.monotonic() + 120
+    while not list(temporary.glob("orchestrator_*")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert list(temporary.glob("orchestrator_*")), "the run ended before its working folder appeared"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines()[-1].startswith("error: terminated (SIGTERM)"), err
+    assert not list(temporary.iterdir()), list(temporary.iterdir())
+    assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["tmp"]

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 from xml.etree.ElementTree import Element, ParseError, SubElement, fromstring
 
-from ..runtime.control.design_data import is_sha256
+from ..runtime.design_data import is_sha256
 from .specs import BuildError
 
 #: The ``Tool`` name of the project's vendor annotation.

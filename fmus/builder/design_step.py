@@ -28,13 +28,13 @@ from .pythonfmu_fmu import hash_files, python_files, run_python_module
 from .specs import RUNTIME_DIR, BuildError
 
 if TYPE_CHECKING:  # the design code is imported only where it runs (it pulls in python-control)
-    from ..design.pipeline import Design
+    from ..design.pipeline.run import Design
 
 FMUS_DIR = RUNTIME_DIR.parent
 #: Everything the offline design depends on (besides a user configuration file).
 DESIGN_INPUTS: tuple[Path, ...] = (
     FMUS_DIR / "design", RUNTIME_DIR / "robot", RUNTIME_DIR / "plant.py", RUNTIME_DIR / "estimator.py",
-    RUNTIME_DIR / "errors.py", RUNTIME_DIR / "control" / "design_data.py", RUNTIME_DIR / "control" / "delay.py",
+    RUNTIME_DIR / "errors.py", RUNTIME_DIR / "design_data.py", RUNTIME_DIR / "control" / "delay.py",
     Path(__file__),
 )
 DEFAULT_DESIGN_FILE = Path("build") / "design.json"
@@ -120,6 +120,9 @@ def folder_design(out_dir: Path) -> tuple[str, str] | None:
 def check_folder_design(out_dir: Path, config_sha256: str, source: str) -> None:
     """Refuse a build folder that holds another design than the one asked for.
 
+    The one exception is the project's default design changed by an update of the project
+    (both sources ``"default"``): the folder is remade for it, as for a change of the design code.
+
     Parameters
     ----------
     out_dir : Path
@@ -136,7 +139,11 @@ def check_folder_design(out_dir: Path, config_sha256: str, source: str) -> None:
     if held is None or held[0] == config_sha256:
         return
     sha, held_source = held
-    if held_source == "default":
+    if held_source == source == "default":
+        return   # the project's default design changed with the project: remade, as for a change of the design code
+    if held_source == source:
+        hint = f"remove {out_dir} to rebuild it: {source} changed since the folder was built"
+    elif held_source == "default":
         hint = "leave out --design-config"
     elif held_source.startswith("unknown"):
         hint = "pass --design-config with the configuration it was built for"
@@ -148,12 +155,12 @@ def check_folder_design(out_dir: Path, config_sha256: str, source: str) -> None:
 
 
 def write_design_json(design: Design, path: str | Path, source: str = "default") -> Path:
-    """Write ``design.json`` (schema of :func:`fmus.design.pipeline.design_document`) atomically.
+    """Write ``design.json`` (schema of :func:`fmus.design.pipeline.run.design_document`) atomically.
 
     Parameters
     ----------
     design : Design
-        The result of :func:`fmus.design.pipeline.run_design`.
+        The result of :func:`fmus.design.pipeline.run.run_design`.
     path : str or Path
         The file; its folder is created if missing.
     source : str
@@ -164,7 +171,7 @@ def write_design_json(design: Design, path: str | Path, source: str = "default")
     Path
         The written file.
     """
-    from ..design.pipeline import design_document
+    from ..design.pipeline.run import design_document
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -177,7 +184,9 @@ def ensure_design(out_dir: Path, config: Path | None = None, force: bool = False
 
     The folder keeps its design: if it holds a ``design.json`` of another configuration
     (another ``config_sha256``), nothing is run or written and a :class:`BuildError` says
-    so. For the same configuration, changed design code runs the design again.
+    so (but for the default design changed by an update of the project,
+    :func:`check_folder_design`). For the same configuration, changed design code runs the
+    design again.
 
     Parameters
     ----------
@@ -240,7 +249,7 @@ def adopt_design(out_dir: Path, design: Design, source: str = "default") -> Path
     out_dir : Path
         The build folder (created if missing).
     design : Design
-        A result of :func:`fmus.design.pipeline.run_design` made by the current design code.
+        A result of :func:`fmus.design.pipeline.run.run_design` made by the current design code.
     source : str
         Where the configuration came from (``config_source``): the file's name, or ``"default"``.
 
@@ -277,7 +286,7 @@ def main_design(argv: list[str] | None = None) -> int:
     stderr, exit code 1, and no output file written.
     """
     from ..design.config import DesignError, load_design_config
-    from ..design.pipeline import format_summary, run_design
+    from ..design.pipeline.run import format_summary, run_design
 
     parser = argparse.ArgumentParser(prog="python -m fmus design",
                                      description="run the offline robust design and write design.json")

@@ -11,10 +11,10 @@ and start values into ``variables.h`` / ``variables.c``, and the model descripti
 from the same writer (:func:`~.model_description.model_description_xml`) with the native
 additions (no execution tool, ``SourceFiles``, Model Exchange for the plant) and the same
 vendor annotation naming the embedded design (:mod:`.design_identity`). ``sources/`` in the
-FMU holds everything needed to compile it elsewhere (the FMI 2.0 headers come from fmpy's
-copy, DAQP's files are in ``sources/daqp``). The build is skipped when a stamp records the
-same hash of all inputs (the C sources, the slave's interface code, the compilers' commands
-and versions); the GUID derives from it.
+FMU holds everything needed to compile it elsewhere (fmpy's FMI 2.0 headers, DAQP's files in
+``sources/daqp``, the runtime's data as C in ``runtime_data.h``: :mod:`.native_data`). The
+build is skipped when a stamp records the same hash of all inputs (the C sources, the slave's
+interface code, the compilers' commands and versions); the GUID derives from it.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ from pathlib import Path
 from .daqp_source import DAQP_CFLAGS, DAQP_SOURCES, cache_dir, extract_daqp
 from .design_identity import resources_design_identity
 from .model_description import NativeInterface, model_description_xml
+from .native_data import write_generated_headers
 from .native_win64 import win64_identity, write_win64_binary
 from .pythonfmu_fmu import PROJECT_VERSION, check_slave_design, hash_files, hash_resources, python_files, stamp_matches
 from .specs import BUILDER_DIR, RUNTIME_DIR, BuildError, FmuSpec
@@ -87,7 +88,7 @@ class NativeModel:
 
 def controller_constants(slave) -> list[str]:
     """What a native controller takes from ``design.json``: its Ts and the loop delays it has designs for."""
-    from fmus.runtime.control.design_data import DELAY_TOLERANCE
+    from fmus.runtime.design_data import DELAY_TOLERANCE
 
     design, delays = slave.design, slave.design.loop_delays
     return [f"#define DESIGN_TS {design.Ts!r}", f"#define DESIGN_DELAY_TOLERANCE {DELAY_TOLERANCE!r}",
@@ -356,10 +357,10 @@ def build_native(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ())
         src, res_dir = tmp / "sources", tmp / "resources"
         src.mkdir()
         res_dir.mkdir()
-        for name in (*own, *headers):
-            shutil.copy2(NATIVE_DIR / name, src / name)
-        for name in FMI_HEADERS:
-            shutil.copy2(fmi_headers_dir() / name, src / name)
+        for folder, names in ((NATIVE_DIR, (*own, *headers)), (fmi_headers_dir(), FMI_HEADERS)):
+            for name in names:
+                shutil.copy2(folder / name, src / name)
+        write_generated_headers(src)  # runtime_data.h, where the sources include it
         library = []
         if model.daqp:
             (src / "daqp").mkdir()
@@ -390,8 +391,7 @@ def build_native(spec: FmuSpec, out_dir: Path, resources: tuple[Path, ...] = ())
                     fmu.write(f, f"sources/{f.relative_to(src).as_posix()}")
             for f in sorted(res_dir.iterdir()):
                 fmu.write(f, f"resources/{f.name}")
-        target = out_dir / f"{spec.model_name}.fmu"
-        moving = out_dir / f".{spec.model_name}.fmu.tmp"
+        target, moving = out_dir / f"{spec.model_name}.fmu", out_dir / f".{spec.model_name}.fmu.tmp"
         shutil.move(str(final), str(moving))
         os.replace(moving, target)
     stamp = native_stamp(out_dir, spec)

@@ -23,8 +23,8 @@ from __future__ import annotations
 import numpy as np
 
 from fmus.runtime.control.condensed_qp import CondensedTubeMpc
-from fmus.runtime.control.design_data import ControllerDesign, compensated
 from fmus.runtime.control.disturbance import DisturbanceEstimate
+from fmus.runtime.design_data import ControllerDesign, compensated
 
 #: The file's first bytes (zero-padded to 32).
 MAGIC = b"rmpct-5r.tube-mpc-qp/1"
@@ -38,7 +38,7 @@ def tube_mpc_qp_data(design: ControllerDesign, preview: bool, compensate: bool) 
     Parameters
     ----------
     design : ControllerDesign
-        ``design.json`` as :func:`~fmus.runtime.control.design_data.load_design` reads it.
+        ``design.json`` as :func:`~fmus.runtime.design_data.load_design` reads it.
     preview : bool
         RMPC-T and RMPC-T+DC (True) or RMPC (False).
     compensate : bool

@@ -31,6 +31,9 @@ DEFAULT_CONFIG_PATH = Path(__file__).with_name("default_design.toml")
 WORKING_MODES: dict[str, tuple[int, int]] = {"elbows_out": (1, -1), "elbows_in": (-1, 1)}
 #: Assembly modes by name: +1 puts the TCP above the elbows (docs/architecture.md, 'Conventions').
 ASSEMBLY_MODES: dict[str, int] = {"tcp_up": 1, "tcp_down": -1}
+#: ``[sets] guarantee``: the state the tube's guarantee holds on, and what X̄ is tightened by.
+GUARANTEES: dict[str, str] = {"true_state": "X - (Phi + V): the true state stays in X",
+                              "estimate": "X - Phi (the paper's): the estimate stays in X"}
 
 
 class DesignError(FmusError, ValueError):
@@ -147,7 +150,9 @@ class DesignConfig:
 
     Attributes mirror the TOML keys; ``Q_K``/``R_K`` are already resolved (an empty list
     in the file means "same as Q/R"), ``real``/``identified`` are the parameter sets with
-    the overrides applied.
+    the overrides applied; ``V_widening`` is ``[sets] V_widening`` ([x, y, vx, vy], added to
+    V's sampled half-widths); ``guarantee`` is ``[sets] guarantee`` (:data:`GUARANTEES`: X̄ =
+    X ⊖ (Φ ⊕ V) for the true state, X ⊖ Φ for the estimate).
     """
 
     Ts: float
@@ -172,6 +177,8 @@ class DesignConfig:
     compensated: CompensatedConfig
     monitor: MonitorConfig
     delay: DelayConfig
+    V_widening: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+    guarantee: str = "true_state"
 
     @property
     def working_mode_signs(self) -> tuple[int, int]:
@@ -192,6 +199,9 @@ class DesignConfig:
             Sections and keys as in ``default_design.toml``.
         """
         s = self.sampling
+        sets = {"lambda": self.lam, "epsilon": self.epsilon, "w_margin": self.w_margin, "guarantee": self.guarantee}
+        if any(self.V_widening):  # no widening: the resolved data (and the hash) of the designs made before the key
+            sets["V_widening"] = list(self.V_widening)
         return {
             "model": {"Ts": self.Ts, "working_mode": self.working_mode, "assembly_mode": self.assembly_mode},
             "robot": {"real": self.real.as_dict(), "identified": self.identified.as_dict()},
@@ -200,7 +210,7 @@ class DesignConfig:
             "limits": {"tau_max": self.tau_max},
             "cost": {"Q": list(self.Q), "R": list(self.R), "T": list(self.T), "horizon": self.horizon},
             "ancillary": {"Q_K": list(self.Q_K), "R_K": list(self.R_K)},
-            "sets": {"lambda": self.lam, "epsilon": self.epsilon, "w_margin": self.w_margin},
+            "sets": sets,
             "sampling": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(s).items()},
             "compensated": {k: [] if v is None else list(v) for k, v in asdict(self.compensated).items()},
             "monitor": asdict(self.monitor),
@@ -345,6 +355,17 @@ def _compensated(data: dict) -> CompensatedConfig:
                              disturbance_bound=tuple(float(v) for v in value), **weights)
 
 
+def _widening(data: dict) -> tuple[float, ...]:
+    """``[sets] V_widening``, validated: four finite non-negative numbers."""
+    value = data["sets"]["V_widening"]
+    if (not isinstance(value, list) or len(value) != 4
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0
+                   for v in value)):
+        raise DesignError("configuration key 'sets.V_widening' must be a list of 4 finite non-negative numbers "
+                          f"[x, y, vx, vy] (m, m, m/s, m/s, added to V's sampled half-widths), got {value!r}")
+    return tuple(float(v) for v in value)
+
+
 def _delay(data: dict, Ts: float) -> DelayConfig:
     """The ``[delay]`` section, validated against the sampling time."""
     value = data["delay"]["loop_delays"]
@@ -408,10 +429,10 @@ def _polygon(value: Any) -> tuple[tuple[float, float], ...]:
     return vertices
 
 
-def _choice(data: dict, key: str, choices: Mapping[str, Any]) -> str:
-    value = data["model"][key]
-    if value not in choices:
-        raise DesignError(f"configuration key 'model.{key}' must be one of {', '.join(choices)}, got {value!r}")
+def _choice(data: dict, key: str, choices: Mapping[str, Any], section: str = "model") -> str:
+    value = data[section][key]
+    if not isinstance(value, str) or value not in choices:
+        raise DesignError(f"configuration key '{section}.{key}' must be one of {', '.join(choices)}, got {value!r}")
     return str(value)
 
 
@@ -490,4 +511,6 @@ def load_design_config(path: str | Path | None = None,
             hold_after=_number(data, "monitor", "hold_after", 0.0, 10.0),
             seed=_integer(data, "monitor", "seed", 0)),
         delay=_delay(data, Ts),
+        V_widening=_widening(data),
+        guarantee=_choice(data, "guarantee", GUARANTEES, "sets"),
     )

@@ -31,7 +31,6 @@ from ..runtime.plant import RobotPlant
 from ..runtime.robot import dynamics_matrices, inverse_kinematics
 from .config import DesignConfig
 from .planar import vertex_samples
-from .polytope import Polytope
 from .robot_sets import (
     SAMPLE_FAILURES,
     DisturbanceSetResult,
@@ -42,6 +41,7 @@ from .robot_sets import (
     double_integrator_matrices,
     true_state,
 )
+from .sets.polytope import Polytope
 
 
 @dataclass(frozen=True, eq=False)

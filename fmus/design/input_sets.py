@@ -1,7 +1,7 @@
 """The input set U of the offline design: what the torque limit leaves of the accelerations.
 
 U = ∩ over sampled admissible estimated states x̂ of {u : |D̂(x̂) u + Ĥ(x̂)| ≤ τ_max}
-(identified model), a :class:`~fmus.design.polytope.Polytope` over u = [ax, ay]; one of
+(identified model), a :class:`~fmus.design.sets.polytope.Polytope` over u = [ax, ay]; one of
 the robot-specific sets of :mod:`.robot_sets` (which also exports it).
 """
 
@@ -15,9 +15,9 @@ import numpy as np
 
 from ..runtime.robot import KinematicsError, RobotParameters, dynamics_matrices, inverse_kinematics
 from .config import DesignConfig, DesignError
-from .lp import maximize_linear
 from .planar import prune_2d, quadratic_extremes, sample_positions, speed_grid
-from .polytope import Polytope
+from .sets.lp import maximize_linear
+from .sets.polytope import Polytope
 
 
 def _velocity_terms(p: RobotParameters, x: float, y: float, q1: float, q2: float,

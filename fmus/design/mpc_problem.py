@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
-from ..runtime.control.design_data import ControllerDesign
+from ..runtime.design_data import ControllerDesign
 
 
 def _sqrt_psd(W: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial import HalfspaceIntersection
 
-from .polytope import Polytope
+from .sets.polytope import Polytope
 
 
 def polygon_polytope(polygon: Sequence[Sequence[float]] | np.ndarray) -> Polytope:

@@ -1,10 +1,11 @@
 """The constraint and disturbance sets that need the 5R robot model.
 
-All sets are :class:`~fmus.design.polytope.Polytope` objects in the state order
+All sets are :class:`~fmus.design.sets.polytope.Polytope` objects in the state order
 x = [x, y, vx, vy] and the input order u = [ax, ay] (X, the workspace polygon × the
 speed box, is :func:`fmus.design.workspace.state_set`):
 
-- :func:`estimation_error_set`: V, the box bound of v = x − x̂ (real IK, identified FK);
+- :func:`estimation_error_set`: V, the box bound of v = x − x̂ (real IK, identified FK), widened by
+  ``[sets] V_widening``;
 - :func:`input_set`: U = ∩ {u : |D̂(x̂) u + Ĥ(x̂)| ≤ τ_max} over sampled admissible x̂
   (:mod:`.input_sets`);
 - :func:`disturbance_set`: W, the box bound of the one-step residual of the estimated
@@ -36,7 +37,7 @@ from ..runtime.robot import (
 from .config import DesignConfig, DesignError
 from .input_sets import InputSetResult, input_set
 from .planar import clip_polygon, polygon_polytope, pull_inside, sample_positions, speed_grid, vertex_samples
-from .polytope import Polytope
+from .sets.polytope import Polytope
 
 __all__ = ["SAMPLE_FAILURES", "DisturbanceSetResult", "EstimationErrorResult", "InputSetResult", "ResidualSamples",
            "applied_torque", "disturbance_result", "disturbance_samples", "disturbance_set",
@@ -74,7 +75,7 @@ class EstimationErrorResult:
     V : Polytope
         The box.
     half_widths : np.ndarray
-        Its half-widths, max |v_i| over the samples.
+        Its half-widths, max |v_i| over the samples plus ``V_widening``.
     lower, upper : np.ndarray
         The smallest and largest sampled v_i.
     n_samples : int
@@ -95,7 +96,9 @@ def estimation_error_set(config: DesignConfig) -> EstimationErrorResult:
     ``sampling.estimation_grid`` and velocities on an n × n grid of the speed box
     (n = ``sampling.estimation_velocity_grid``, corners included: v is linear in the
     velocity at a fixed position, so the corners give the exact bound); x̂ from
-    :class:`~fmus.runtime.estimator.TcpStateEstimator` with the IDENTIFIED geometry.
+    :class:`~fmus.runtime.estimator.TcpStateEstimator` with the IDENTIFIED geometry. The
+    half-widths are the sampled max |v_i| plus ``V_widening`` (for an identified geometry
+    known up to its uncertainty; docs/calibration.md).
 
     Raises
     ------
@@ -115,7 +118,7 @@ def estimation_error_set(config: DesignConfig) -> EstimationErrorResult:
                 raise DesignError(f"the estimator fails at (x, y) = ({x:.4g}, {y:.4g}) m: {exc}") from None
             errors.append((x - xe, y - ye, vx - vxe, vy - vye))
     errors = np.array(errors)
-    half = np.max(np.abs(errors), axis=0)
+    half = np.max(np.abs(errors), axis=0) + np.array(config.V_widening)
     return EstimationErrorResult(_box(half), half, errors.min(axis=0), errors.max(axis=0), len(errors))
 
 

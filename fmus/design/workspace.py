@@ -10,7 +10,7 @@ import numpy as np
 from ..runtime.robot import KinematicsError, forward_kinematics, inverse_kinematics, singularity_margins
 from .config import DesignConfig, DesignError
 from .planar import polygon_polytope, sample_positions
-from .polytope import Polytope
+from .sets.polytope import Polytope
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,6 +1,6 @@
 /* What every native controller shares (controller.h); a mirror of
- * fmus/runtime/controller_slave.py, control/delay.py, control/stop.py and
- * control/linearisation.py, operation for operation. */
+ * fmus/runtime/fmi/controller_slave.py and fmus/runtime/control/ (delay.py, stop.py,
+ * linearisation.py), operation for operation. */
 #include "controller.h"
 
 #include <limits.h>

@@ -1,6 +1,6 @@
-/* What every native controller shares: a mirror of fmus/runtime/controller_slave.py with the
- * delay prediction (control/delay.py), the controlled stop (control/stop.py) and the feedback
- * linearisation (control/linearisation.py).
+/* What every native controller shares: a mirror of fmus/runtime/fmi/controller_slave.py with the
+ * delay prediction (fmus/runtime/control/delay.py), the controlled stop (control/stop.py) and the
+ * feedback linearisation (control/linearisation.py).
  *
  * A controller computes at measurement_delay + k sample_period and holds its outputs in
  * between; at a sample instant it carries the estimate over the loop delay with the torques

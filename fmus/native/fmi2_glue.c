@@ -55,7 +55,8 @@ fmi2Status model_fail(ModelInstance *m, fmi2Status status, const char *format, .
     vsnprintf(text, sizeof text, format, args);
     va_end(args);
     memcpy(m->status->failure, text, sizeof text);
-    m->status->failed = status == fmi2Discard ? FAILED_STEP : FAILED_ERROR;
+    if (m->status->failed != FAILED_ERROR)   /* an error stays an error: a later failed step does not lift it */
+        m->status->failed = status == fmi2Discard ? FAILED_STEP : FAILED_ERROR;
     model_log(m, fmi2Error, "%s '%s': %s", MODEL_NAME, m->instance_name, text);
     return status;
 }
@@ -80,6 +81,13 @@ int model_require_finite_outputs(ModelInstance *m, fmi2Status status)
         if (VARIABLE_CAUSALITY[vr] == 'o' && VARIABLE_KIND[vr] == 'r' && !isfinite(m->r[vr]))
             return model_require_finite(m, &vr, 1, "output", status);
     return 0;
+}
+
+/* After a failed call the outputs are those before it: a non-finite value is never read with fmi2OK. */
+static void restore_outputs(ModelInstance *m, const double *before)
+{
+    for (fmi2ValueReference vr = 0; vr < N_VARIABLES; vr++)
+        if (VARIABLE_CAUSALITY[vr] == 'o' && VARIABLE_KIND[vr] == 'r') m->r[vr] = before[vr];
 }
 
 int model_time_beyond_bound(const char *name, double value, char *error, size_t size)
@@ -204,8 +212,11 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     ModelInstance *m = model_enter(c, CALL_ExitInitializationMode, "fmi2ExitInitializationMode");
     if (!m) return fmi2Error;
+    double before[N_VARIABLES];
+    memcpy(before, m->r, sizeof before);
     fmi2Status status = model_exit_initialization(m);
     if (status <= fmi2Warning && model_require_finite_outputs(m, fmi2Error)) status = fmi2Error;
+    if (status > fmi2Warning) restore_outputs(m, before);
     if (status <= fmi2Warning) m->status->phase = PHASE_RUNNING, m->status->continuous_time = 0;   /* ME: event mode */
     return status;
 }
@@ -262,9 +273,15 @@ static fmi2Status refresh_outputs(ModelInstance *m)
 {
 #if MODEL_EXCHANGE_STATES > 0
     if (m->status->outputs_stale) {
+        double before[N_VARIABLES];
+        memcpy(before, m->r, sizeof before);
         m->status->outputs_stale = 0;
         fmi2Status status = model_update_outputs(m);
-        if (status <= fmi2Warning && model_require_finite_outputs(m, fmi2Error)) return fmi2Error;
+        if (status <= fmi2Warning && model_require_finite_outputs(m, fmi2Error)) status = fmi2Error;
+        if (status > fmi2Warning) {   /* an fmi2Error: the error state, the outputs as they were */
+            m->status->failed = FAILED_ERROR;
+            restore_outputs(m, before);
+        }
         return status;
     }
 #else
@@ -370,8 +387,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         model_time_beyond_bound("t + step", currentCommunicationPoint + communicationStepSize, error, sizeof error))
         return model_fail(m, fmi2Error, "fmi2DoStep: %s", error);
     m->status->time = currentCommunicationPoint;
+    double before[N_VARIABLES];
+    memcpy(before, m->r, sizeof before);
     fmi2Status status = model_do_step(m, currentCommunicationPoint, communicationStepSize);
     if (status <= fmi2Warning && model_require_finite_outputs(m, fmi2Discard)) status = fmi2Discard;
+    if (status > fmi2Warning) restore_outputs(m, before);   /* the outputs of the last completed step */
     if (status <= fmi2Warning) m->status->time = currentCommunicationPoint + communicationStepSize;
     return status;
 }

@@ -1,5 +1,6 @@
 /* The plausibility monitor of the joint encoders (monitor.h); a mirror of
- * fmus/runtime/monitor.py, operation for operation. */
+ * fmus/runtime/monitor.py, operation for operation (its fault codes and messages are the
+ * Python's: runtime_data.h). */
 #include "monitor.h"
 
 #include <math.h>
@@ -9,11 +10,11 @@ int monitor_init(PlausibilityMonitor *mon, double resolution, double jerk_bound,
                  char error[MONITOR_ERROR_SIZE])
 {
     if (!(isfinite(resolution) && resolution >= 0.0)) {
-        snprintf(error, MONITOR_ERROR_SIZE, "encoder resolution %g rad must be >= 0", resolution);
+        snprintf(error, MONITOR_ERROR_SIZE, MONITOR_MESSAGE_RESOLUTION, resolution);
         return -1;
     }
     if (!(isfinite(jerk_bound) && jerk_bound > 0.0)) {
-        snprintf(error, MONITOR_ERROR_SIZE, "monitor_jerk_bound = %g rad/s3 must be a finite value > 0", jerk_bound);
+        snprintf(error, MONITOR_ERROR_SIZE, MONITOR_MESSAGE_JERK_BOUND, jerk_bound);
         return -1;
     }
     const PlausibilityMonitor fresh = {.half_resolution = 0.5 * resolution, .jerk_bound = jerk_bound,
@@ -76,7 +77,7 @@ static int degrade(const PlausibilityMonitor *mon, JointTrack *track, int joint,
                    char error[MONITOR_ERROR_SIZE])
 {
     if (!track->has_reading || !isfinite(track->reading)) {
-        snprintf(error, MONITOR_ERROR_SIZE, "joint %d: no finite reading yet to carry its angle on from", joint);
+        snprintf(error, MONITOR_ERROR_SIZE, MONITOR_MESSAGE_NO_READING, joint);
         return -1;
     }
     track->degraded = 1;
@@ -104,20 +105,17 @@ static int check_joint(PlausibilityMonitor *mon, JointTrack *track, int joint, d
     if (!(reading_ok && rate_ok)) {
         detect(mon, FAULT_NON_FINITE, joint, t);
         if (!(reading_ok || rate_ok)) {
-            snprintf(error, MONITOR_ERROR_SIZE, "joint %d: neither its angle (%g) nor its rate (%g) is finite; the "
-                     "estimate cannot be carried on", joint, reading, rate);
+            snprintf(error, MONITOR_ERROR_SIZE, MONITOR_MESSAGE_NOTHING_FINITE, joint, reading, rate);
             return -1;
         }
         if (!rate_ok) {   /* the reading stays, the rate from its backward difference */
             if (track->degraded) {
-                snprintf(error, MONITOR_ERROR_SIZE, "joint %d: its rate (%g) failed after its reading; the estimate "
-                         "cannot be carried on", joint, rate);
+                snprintf(error, MONITOR_ERROR_SIZE, MONITOR_MESSAGE_RATE_AFTER_READING, joint, rate);
                 return -1;
             }
             rate = !track->has_reading || h <= 0.0 ? 0.0 : (reading - track->reading) / h;
             if (!isfinite(rate)) {
-                snprintf(error, MONITOR_ERROR_SIZE, "joint %d: its rate is not finite and no finite earlier reading "
-                         "is left to difference; the estimate cannot be carried on", joint);
+                snprintf(error, MONITOR_ERROR_SIZE, MONITOR_MESSAGE_NO_DIFFERENCE, joint);
                 return -1;
             }
             track->has_interval = 0;   /* no consistency to check without a rate */
@@ -192,7 +190,7 @@ int monitor_update(PlausibilityMonitor *mon, double t, const double *readings, c
 {
     double h = !mon->has_time ? 0.0 : t - mon->time;
     if (h < 0.0) {
-        snprintf(error, MONITOR_ERROR_SIZE, "measurement time %g s is before the previous one (%g s)", t, mon->time);
+        snprintf(error, MONITOR_ERROR_SIZE, MONITOR_MESSAGE_TIME_ORDER, t, mon->time);
         return -1;
     }
     int had_partial = mon->has_partial;
@@ -210,8 +208,8 @@ int monitor_update(PlausibilityMonitor *mon, double t, const double *readings, c
         const double values[4] = {readings[0], readings[1], rates[0], rates[1]};
         for (int i = 0; i < 4; i++)
             if (!isfinite(values[i])) {
-                snprintf(error, MONITOR_ERROR_SIZE, "joint measurement (%g, %g, %g, %g) is not finite", values[0],
-                         values[1], values[2], values[3]);
+                snprintf(error, MONITOR_ERROR_SIZE, MONITOR_MESSAGE_NOT_FINITE, values[0], values[1], values[2],
+                         values[3]);
                 return -1;
             }
         for (int i = 0; i < 4; i++) out[i] = values[i];

@@ -4,12 +4,14 @@
  * Each joint's reading is checked against the trapezoid of its rates: the true angle lies in
  * (the previous interval + the trapezoid +- eps) and within the reading +- delta/2; an empty
  * intersection is a fault. A faulty joint's angle is then carried on by its rate. The first
- * fault is latched (code, joint, time).
+ * fault is latched (code, joint, time). The fault codes (FAULT_*) and the messages
+ * (MONITOR_MESSAGE_*) are monitor.py's, in runtime_data.h: the builder writes it from the
+ * Python (fmus/builder/native_data.py) into the FMU's sources.
  */
 #ifndef MONITOR_H
 #define MONITOR_H
 
-enum { FAULT_NONE, FAULT_INCONSISTENT, FAULT_NON_FINITE, FAULT_LOST };
+#include "runtime_data.h"
 
 #define MONITOR_ERROR_SIZE 256
 

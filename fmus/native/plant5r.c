@@ -142,6 +142,9 @@ fmi2Status model_get_derivatives(ModelInstance *m, double *dx)
     if (rc)
         return model_fail(m, fmi2Error, "t = %.6g s: TCP (%.6g, %.6g) m: %s", m->status->time, p->x, p->y,
                           robot_error_text(rc));
+    if (!(isfinite(ax) && isfinite(ay)))   /* a finite state far out of range (set, or restored) */
+        return model_fail(m, fmi2Error, "t = %.6g s: the TCP acceleration (%g, %g) m/s2 is not finite at the state "
+                          "(%g, %g, %g, %g)", m->status->time, ax, ay, p->x, p->y, p->vx, p->vy);
     dx[0] = m->r[VR_der_x] = p->vx;
     dx[1] = m->r[VR_der_y] = p->vy;
     dx[2] = m->r[VR_der_vx] = ax;

@@ -1,5 +1,6 @@
 /* Fault injection on the estimator's encoders (sensor_faults.h); a mirror of
- * fmus/runtime/sensor_faults.py, operation for operation. */
+ * fmus/runtime/sensor_faults.py, operation for operation (its messages and FAULTS_OFF are the
+ * Python's: runtime_data.h). */
 #include "sensor_faults.h"
 
 #include <math.h>
@@ -29,8 +30,7 @@ double faults_standard_normal(long long seed, long long k)
 static int check_time(const char *name, double value, char error[FAULTS_ERROR_SIZE])
 {
     if (!isfinite(value) || (value < 0.0 && value != FAULTS_OFF)) {
-        snprintf(error, FAULTS_ERROR_SIZE, "fault_%s = %g is not a time: give a time >= 0 s, or -1 for off", name,
-                 value);
+        snprintf(error, FAULTS_ERROR_SIZE, FAULTS_MESSAGE_TIME, name, value);
         return -1;
     }
     return 0;
@@ -44,20 +44,19 @@ int faults_init(MeasurementFaults *f, double stuck_after, int drop_every, int jo
         check_time("noise_after", noise_after, error))
         return -1;
     if (drop_every < 0 || drop_every == 1) {
-        snprintf(error, FAULTS_ERROR_SIZE, "fault_drop_every = %d is not a drop period: give 0 (off) or N >= 2 "
-                 "(every N-th measurement lost)", drop_every);
+        snprintf(error, FAULTS_ERROR_SIZE, FAULTS_MESSAGE_DROP_EVERY, drop_every);
         return -1;
     }
     if (joint != 1 && joint != 2) {
-        snprintf(error, FAULTS_ERROR_SIZE, "fault_joint = %d is not a joint of the 5R robot: give 1 or 2", joint);
+        snprintf(error, FAULTS_ERROR_SIZE, FAULTS_MESSAGE_JOINT, joint);
         return -1;
     }
     if (!(isfinite(jump_size) && jump_size != 0.0)) {
-        snprintf(error, FAULTS_ERROR_SIZE, "fault_jump_size = %g must be a finite, non-zero angle [rad]", jump_size);
+        snprintf(error, FAULTS_ERROR_SIZE, FAULTS_MESSAGE_JUMP_SIZE, jump_size);
         return -1;
     }
     if (!(isfinite(noise_std) && noise_std > 0.0)) {
-        snprintf(error, FAULTS_ERROR_SIZE, "fault_noise_std = %g must be a finite value > 0 rad", noise_std);
+        snprintf(error, FAULTS_ERROR_SIZE, FAULTS_MESSAGE_NOISE_STD, noise_std);
         return -1;
     }
     const MeasurementFaults fresh = {

@@ -2,12 +2,14 @@
  *
  * Four faults, each from a time on: stuck, jump and noise on one joint's reading, and every
  * N-th measurement lost; OFF (-1) switches a fault off. The noise is a counter-based draw
- * (splitmix64 + Box-Muller) of the seed and the step index, the same in any host.
+ * (splitmix64 + Box-Muller) of the seed and the step index, the same in any host. FAULTS_OFF
+ * and the messages (FAULTS_MESSAGE_*) are sensor_faults.py's, in runtime_data.h: the builder
+ * writes it from the Python (fmus/builder/native_data.py) into the FMU's sources.
  */
 #ifndef SENSOR_FAULTS_H
 #define SENSOR_FAULTS_H
 
-#define FAULTS_OFF (-1.0)
+#include "runtime_data.h"
 #define FAULTS_ERROR_SIZE 256
 
 typedef struct {

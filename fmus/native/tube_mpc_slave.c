@@ -1,4 +1,4 @@
-/* Native RmpcT, Rmpc and RmpcTDC: a mirror of fmus/runtime/tube_mpc_slave.py over the
+/* Native RmpcT, Rmpc and RmpcTDC: a mirror of fmus/runtime/fmi/tube_mpc_slave.py over the
  * controllers' shared part (controller.c) and the MPC's on-line step (tube_mpc.c).
  *
  * The three FMUs compile this one model file, as the three Python slaves share one class:

@@ -7,9 +7,9 @@
   blocks;
 - :mod:`.control`: the controllers (condensed tube MPC on DAQP, CTC, feedback
   linearisation, the controlled stop, the delay prediction) and
-  :mod:`.control.design_data`, the one reader of ``design.json``;
-- :mod:`.slave_base`, :mod:`.controller_slave`, :mod:`.tube_mpc_slave`: the FMI plumbing
-  shared by the slaves;
+  :mod:`.design_data`, the one reader of ``design.json``;
+- :mod:`.fmi` (:mod:`.fmi.slave_base`, :mod:`.fmi.fmi_calls`, :mod:`.fmi.controller_slave`,
+  :mod:`.fmi.tube_mpc_slave`): the FMI plumbing shared by the slaves;
 - ``slaves/``: one thin slave script per FMU (the FMUs' entry modules).
 
 The code imports only relative to this package (and numpy, daqp, pythonfmu), because the

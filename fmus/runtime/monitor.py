@@ -50,6 +50,21 @@ FAULT_NON_FINITE = 2
 FAULT_LOST = 3
 FAULT_NAMES = {FAULT_NONE: "none", FAULT_INCONSISTENT: "inconsistent", FAULT_NON_FINITE: "non-finite",
                FAULT_LOST: "lost"}
+_CANNOT = "; the estimate cannot be carried on"
+#: The monitor's error messages by name, as ``str.format`` templates: the one text of both kinds
+#: of FMU (the native monitor's ``MONITOR_MESSAGE_<NAME>`` are generated from them, as are its
+#: fault codes: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "resolution": "encoder resolution {resolution} rad must be >= 0",
+    "jerk_bound": "monitor_jerk_bound = {jerk_bound} rad/s3 must be a finite value > 0",
+    "time_order": "measurement time {t} s is before the previous one ({previous} s)",
+    "not_finite": "joint measurement ({q1}, {q2}, {dq1}, {dq2}) is not finite",
+    "nothing_finite": "joint {joint}: neither its angle ({reading}) nor its rate ({rate}) is finite" + _CANNOT,
+    "rate_after_reading": "joint {joint}: its rate ({rate}) failed after its reading" + _CANNOT,
+    "no_difference": "joint {joint}: its rate is not finite and no finite earlier reading is left to difference"
+                     + _CANNOT,
+    "no_reading": "joint {joint}: no finite reading yet to carry its angle on from",
+}
 
 
 @dataclass
@@ -119,9 +134,9 @@ class PlausibilityMonitor:
 
     def __init__(self, resolution: float, jerk_bound: float, enabled: bool = True) -> None:
         if not (math.isfinite(resolution) and resolution >= 0.0):
-            raise ValueError(f"encoder resolution {resolution} rad must be >= 0")
+            raise ValueError(MESSAGES["resolution"].format(resolution=resolution))
         if not (math.isfinite(jerk_bound) and jerk_bound > 0.0):
-            raise ValueError(f"monitor_jerk_bound = {jerk_bound} rad/s3 must be a finite value > 0")
+            raise ValueError(MESSAGES["jerk_bound"].format(jerk_bound=jerk_bound))
         self.half_resolution = 0.5 * float(resolution)
         self.jerk_bound = float(jerk_bound)
         self.enabled = bool(enabled)
@@ -204,7 +219,7 @@ class PlausibilityMonitor:
         """
         h = 0.0 if self.time is None else t - self.time
         if h < 0.0:
-            raise ValueError(f"measurement time {t} s is before the previous one ({self.time} s)")
+            raise ValueError(MESSAGES["time_order"].format(t=t, previous=self.time))
         partial, self.partial = self.partial, None
         if readings is None:
             if not self.enabled or self.time is None:
@@ -215,7 +230,7 @@ class PlausibilityMonitor:
         if not self.enabled:
             values = (*readings, *rates)
             if not all(math.isfinite(v) for v in values):
-                raise ValueError(f"joint measurement {values} is not finite")
+                raise ValueError(MESSAGES["not_finite"].format(**dict(zip(("q1", "q2", "dq1", "dq2"), values))))
             return values
         if partial is None:
             eps = self.allowance(h)
@@ -243,16 +258,13 @@ class PlausibilityMonitor:
         if not (reading_ok and rate_ok):
             self._detect(FAULT_NON_FINITE, joint, t)
             if not (reading_ok or rate_ok):
-                raise ValueError(f"joint {joint}: neither its angle ({reading}) nor its rate ({rate}) is "
-                                 f"finite; the estimate cannot be carried on")
+                raise ValueError(MESSAGES["nothing_finite"].format(joint=joint, reading=reading, rate=rate))
             if not rate_ok:  # the reading stays, the rate from its backward difference
                 if track.degraded:  # the reading was judged faulty before: neither channel is left
-                    raise ValueError(f"joint {joint}: its rate ({rate}) failed after its reading; the estimate "
-                                     f"cannot be carried on")
+                    raise ValueError(MESSAGES["rate_after_reading"].format(joint=joint, rate=rate))
                 rate = 0.0 if track.reading is None or h <= 0.0 else (reading - track.reading) / h
                 if not math.isfinite(rate):
-                    raise ValueError(f"joint {joint}: its rate is not finite and no finite earlier reading is "
-                                     f"left to difference; the estimate cannot be carried on")
+                    raise ValueError(MESSAGES["no_difference"].format(joint=joint))
                 if not track.degraded:
                     track.lo = track.hi = None  # no consistency to check without a rate
                     track.reading, track.rate = reading, rate
@@ -296,7 +308,7 @@ class PlausibilityMonitor:
     def _degrade(self, track: _JointTrack, joint: int, rate: float) -> None:
         """Start carrying the angle on from the last consistent interval (the reading is not finite)."""
         if track.reading is None or not math.isfinite(track.reading):
-            raise ValueError(f"joint {joint}: no finite reading yet to carry its angle on from")
+            raise ValueError(MESSAGES["no_reading"].format(joint=joint))
         track.degraded = True
         if track.lo is None:  # no interval (after a lost step or a failed rate): from the last reading
             track.angle, track.bound = track.reading, self.half_resolution

@@ -23,13 +23,24 @@ import math
 
 #: The value of a fault time that switches the fault off.
 OFF = -1.0
+#: The fault injection's error messages by name, as ``str.format`` templates: the one text of
+#: both kinds of FMU (the native ``FAULTS_MESSAGE_<NAME>`` and ``FAULTS_OFF`` are generated from
+#: them: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "time": "fault_{name} = {value} is not a time: give a time >= 0 s, or -1 for off",
+    "drop_every": "fault_drop_every = {drop_every} is not a drop period: give 0 (off) or N >= 2 (every N-th "
+                  "measurement lost)",
+    "joint": "fault_joint = {joint} is not a joint of the 5R robot: give 1 or 2",
+    "jump_size": "fault_jump_size = {jump_size} must be a finite, non-zero angle [rad]",
+    "noise_std": "fault_noise_std = {noise_std} must be a finite value > 0 rad",
+}
 _MASK = (1 << 64) - 1
 
 
 def _check_time(name: str, value: float) -> float:
     value = float(value)
     if not math.isfinite(value) or (value < 0.0 and value != OFF):
-        raise ValueError(f"fault_{name} = {value} is not a time: give a time >= 0 s, or -1 for off")
+        raise ValueError(MESSAGES["time"].format(name=name, value=value))
     return value
 
 
@@ -93,14 +104,13 @@ class MeasurementFaults:
         self.jump_at = _check_time("jump_at", jump_at)
         self.noise_after = _check_time("noise_after", noise_after)
         if int(drop_every) < 0 or int(drop_every) == 1:
-            raise ValueError(f"fault_drop_every = {drop_every} is not a drop period: give 0 (off) or "
-                             f"N >= 2 (every N-th measurement lost)")
+            raise ValueError(MESSAGES["drop_every"].format(drop_every=drop_every))
         if int(joint) not in (1, 2):
-            raise ValueError(f"fault_joint = {joint} is not a joint of the 5R robot: give 1 or 2")
+            raise ValueError(MESSAGES["joint"].format(joint=joint))
         if not (math.isfinite(jump_size) and jump_size != 0.0):
-            raise ValueError(f"fault_jump_size = {jump_size} must be a finite, non-zero angle [rad]")
+            raise ValueError(MESSAGES["jump_size"].format(jump_size=jump_size))
         if not (math.isfinite(noise_std) and noise_std > 0.0):
-            raise ValueError(f"fault_noise_std = {noise_std} must be a finite value > 0 rad")
+            raise ValueError(MESSAGES["noise_std"].format(noise_std=noise_std))
         self.drop_every = int(drop_every)
         self.joint = int(joint)
         self.jump_size = float(jump_size)

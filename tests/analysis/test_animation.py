@@ -17,12 +17,12 @@ import pytest
 from matplotlib.colors import to_rgb
 from PIL import Image
 
-from analysis import animation, arm_scene
 from analysis import signals as sig
+from analysis.figures import animation, arm_scene
+from analysis.figures.styles import variant_style
 from analysis.metrics import summarise_run, write_summary_json
 from analysis.report import load_run, write_report
-from analysis.styles import variant_style
-from fmus.runtime.control.design_data import design_from_dict
+from fmus.runtime.design_data import design_from_dict
 from fmus.runtime.robot.kinematics import inverse_kinematics
 from fmus.runtime.robot.parameters import REAL
 from orchestrator.results import write_csv

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from analysis import animation
 from analysis import signals as sig
+from analysis.figures import animation
 from analysis.report import load_run
 from fmus.runtime.robot.kinematics import forward_kinematics
 

@@ -12,12 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis import figure_cache, figures, plots
 from analysis.errors import AnalysisError
+from analysis.figures import cache as figure_cache
+from analysis.figures import plots
+from analysis.figures import render as figures
+from analysis.figures.set_views import projection_2d
 from analysis.guarantees import design_for_delay_of
 from analysis.report import FIGURES, load_run
-from analysis.set_views import projection_2d
-from fmus.runtime.control.design_data import HalfSpaces
+from fmus.runtime.design_data import HalfSpaces
 
 from .test_report import make_run_dir
 
@@ -122,7 +124,7 @@ def test_the_variable_caps_the_processes(monkeypatch):
 
 
 def test_a_projection_is_solved_once_and_handed_out_as_a_new_array(monkeypatch):
-    from analysis import set_views
+    from analysis.figures import set_views
 
     calls = []
     solve = set_views.maximize_linear

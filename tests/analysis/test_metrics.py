@@ -10,7 +10,7 @@ import pytest
 
 from analysis import signals as sig
 from analysis.metrics import SCHEMA, SummaryError, compare, read_summary_json, summarise_run, write_summary_json
-from fmus.runtime.control.design_data import design_from_dict
+from fmus.runtime.design_data import design_from_dict
 
 from . import SPEED_MAX, TAU_MAX, replace_column, synthetic_design_dict, synthetic_result
 

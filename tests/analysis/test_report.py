@@ -10,7 +10,7 @@ import pytest
 
 from analysis.metrics import summarise_run, write_summary_json
 from analysis.report import FIGURES, ReportError, format_comparison_table, load_run, write_report
-from fmus.runtime.control.design_data import design_from_dict
+from fmus.runtime.design_data import design_from_dict
 from orchestrator.results import write_csv
 
 from . import synthetic_design_dict, synthetic_result, write_synthetic_design
@@ -132,8 +132,8 @@ def test_other_controller_folders_are_found(tmp_path):
 def test_section_of_a_set_with_non_unit_rows():
     import numpy as np
 
-    from analysis.set_views import projection_2d, section_2d
-    from fmus.runtime.control.design_data import HalfSpaces
+    from analysis.figures.set_views import projection_2d, section_2d
+    from fmus.runtime.design_data import HalfSpaces
 
     # 3-D box |z_i| <= 1 written with rows scaled by 5 and a row that does not involve dims (0, 1).
     H = 5.0 * np.vstack([np.eye(3), -np.eye(3)])

@@ -1,4 +1,4 @@
-"""One look per variant: every figure draws each variant's lines in the style of analysis.styles, legends outside.
+"""One look per variant: every figure draws each variant's lines in the style of analysis.figures.styles, legends out.
 
 The figures are captured before they are saved (``save_figure`` patched in the modules that
 save them); each line or patch labelled with a variant must have that variant's colour and
@@ -15,10 +15,11 @@ import pytest
 from matplotlib.colors import to_rgba
 from matplotlib.lines import Line2D
 
-from analysis import arm_scene, campaign, fault_plots, plots, styles, time_plots, worst_plot
+from analysis import campaign
 from analysis import signals as sig
+from analysis.figures import arm_scene, fault_plots, plots, styles, time_plots, worst_plot
 from analysis.metrics import summarise_run
-from fmus.runtime.control.design_data import design_from_dict
+from fmus.runtime.design_data import design_from_dict
 from fmus.runtime.robot.parameters import REAL
 
 from . import synthetic_design_dict, synthetic_result

@@ -6,7 +6,6 @@ import pytest
 import quadprog
 
 from fmus.design.mpc_problem import tube_mpc_problem
-from fmus.runtime.control.design_data import compensated, load_design
 from fmus.runtime.control.disturbance import DisturbanceEstimate
 from fmus.runtime.control.tube_mpc import (
     STATUS_FALLBACK_LQR,
@@ -14,6 +13,7 @@ from fmus.runtime.control.tube_mpc import (
     STATUS_OPTIMAL,
     TubeMpcController,
 )
+from fmus.runtime.design_data import compensated, load_design
 from fmus.runtime.reference import SinusoidalReference
 
 # the QP is ill-conditioned (cond(H) ~ 1e8) and Phi has nearly parallel facets: Clarabel needs

@@ -10,11 +10,11 @@ import control
 import numpy as np
 import pytest
 
-from fmus.design.compensated import compensated_design, terminal_and_tube_gains
 from fmus.design.config import DesignError, load_design_config
-from fmus.design.invariant_sets import is_robust_positively_invariant
-from fmus.design.lp import maximize_linear
-from fmus.design.tracking_set import augmented_dynamics, is_invariant_for_tracking
+from fmus.design.pipeline.compensated import compensated_design, terminal_and_tube_gains
+from fmus.design.sets.invariant_sets import is_robust_positively_invariant
+from fmus.design.sets.lp import maximize_linear
+from fmus.design.sets.tracking_set import augmented_dynamics, is_invariant_for_tracking
 from fmus.runtime.reference import SinusoidalReference
 
 

@@ -1,4 +1,4 @@
-"""Tests of fmus.design.invariant_sets and tracking_set on known examples (4-D double integrators)."""
+"""Tests of fmus.design.sets.invariant_sets and tracking_set on known examples (4-D double integrators)."""
 
 import itertools
 
@@ -6,15 +6,15 @@ import control
 import numpy as np
 import pytest
 
-from fmus.design.invariant_sets import (
+from fmus.design.sets.invariant_sets import (
     decoupled_zonotope_halfspaces,
     is_robust_positively_invariant,
     minimal_rpi_outer_approximation,
 )
-from fmus.design.lp import maximize_linear
-from fmus.design.polytope import Polytope
-from fmus.design.tracking_set import augmented_dynamics, invariant_set_for_tracking, is_invariant_for_tracking
-from fmus.design.zonotope import Zonotope
+from fmus.design.sets.lp import maximize_linear
+from fmus.design.sets.polytope import Polytope
+from fmus.design.sets.tracking_set import augmented_dynamics, invariant_set_for_tracking, is_invariant_for_tracking
+from fmus.design.sets.zonotope import Zonotope
 
 TS = 0.01
 EPSILON = 1e-5

@@ -9,11 +9,11 @@ import pytest
 from scipy.optimize import linprog
 
 from fmus.design.config import DesignError, load_design_config
-from fmus.design.lp import WarmMaximizer, maximize_linear
 from fmus.design.monitor_bounds import JerkCandidates
-from fmus.design.parallel import StepRunner
-from fmus.design.pipeline import design_document, run_design
+from fmus.design.pipeline.parallel import StepRunner
+from fmus.design.pipeline.run import design_document, run_design
 from fmus.design.planar import polygon_polytope
+from fmus.design.sets.lp import WarmMaximizer, maximize_linear
 
 COARSE = {"sampling.disturbance_grid": [3, 3], "sampling.disturbance_velocity_grid": 3,
           "sampling.input_grid": [11, 9], "monitor.jerk_samples": 400}

@@ -1,4 +1,4 @@
-"""Tests of the robot-specific offline design (fmus.design.pipeline, robot_sets, config).
+"""Tests of the robot-specific offline design (fmus.design.pipeline.run, robot_sets, config).
 
 The default design runs once per session (~55 s); the error cases stop early or use coarse
 sampling.
@@ -13,12 +13,12 @@ import pytest
 
 from fmus.builder.design_step import main_design, write_design_json
 from fmus.design.config import DesignError, design_config_sha256, load_design_config
-from fmus.design.invariant_sets import is_robust_positively_invariant
-from fmus.design.lp import maximize_linear
-from fmus.design.pipeline import format_summary, run_design
-from fmus.design.polytope import Polytope
-from fmus.design.tracking_set import augmented_dynamics, is_invariant_for_tracking
-from fmus.runtime.control.design_data import (
+from fmus.design.pipeline.run import format_summary, run_design
+from fmus.design.sets.invariant_sets import is_robust_positively_invariant
+from fmus.design.sets.lp import maximize_linear
+from fmus.design.sets.polytope import Polytope
+from fmus.design.sets.tracking_set import augmented_dynamics, is_invariant_for_tracking
+from fmus.runtime.design_data import (
     MATRIX_NAMES,
     SCHEMA,
     SET_NAMES,
@@ -203,8 +203,31 @@ def test_polygon_reaching_a_singularity_is_rejected():
 
 def test_too_large_w_does_not_fit():
     config = load_design_config(overrides={"sets.w_margin": 100.0, **COARSE})
-    with pytest.raises(DesignError, match=r"Phi_K does not fit in X.*speed_max"):
+    with pytest.raises(DesignError, match=r"Phi_K \+ V does not fit in X.*speed_max"):
         run_design(config)
+    paper = load_design_config(overrides={"sets.w_margin": 100.0, "sets.guarantee": "estimate", **COARSE})
+    with pytest.raises(DesignError, match=r"Phi_K does not fit in X.*speed_max"):
+        run_design(paper)
+
+
+def test_the_true_state_guarantee_tightens_x_by_phi_and_v():
+    """X̄ = X ⊖ (Φ ⊕ V) by default and X ⊖ Φ for the paper's tightening: the support of each row of X̄
+    is X's less that of Φ ⊕ V (or Φ), and the speed bounds follow."""
+    from fmus.design.pipeline.stages import tightened_state_set, tightening_zonotope
+    from fmus.design.sets.zonotope import Zonotope
+
+    X = Polytope.box(np.array([-0.3, 0.7, -3.0, -3.0]), np.array([0.3, 1.2, 3.0, 3.0]))
+    phi = Zonotope(np.zeros(4), np.diag([0.01, 0.01, 0.5, 0.5]))
+    v = np.array([0.002, 0.01, 0.03, 0.09])
+    true_state, estimate = tightened_state_set(X, phi, v), tightened_state_set(X, phi)
+    for j, bound in enumerate([0.3, 1.2, 3.0, 3.0]):
+        e = np.eye(4)[j]
+        assert true_state.support(e) == pytest.approx(bound - phi.support(e) - v[j], abs=1e-12)
+        assert estimate.support(e) == pytest.approx(bound - phi.support(e), abs=1e-12)
+    assert tightening_zonotope(phi, v).support(np.ones(4)) == pytest.approx(phi.support(np.ones(4)) + v.sum())
+    assert load_design_config().guarantee == "true_state"
+    with pytest.raises(DesignError, match="'sets.guarantee' must be one of true_state, estimate"):
+        load_design_config(overrides={"sets.guarantee": "true"})
 
 
 def test_config_errors_name_the_key(tmp_path):

@@ -1,4 +1,4 @@
-"""Tests of fmus.design.polytope and fmus.design.zonotope: H-polytopes and zonotopes."""
+"""Tests of fmus.design.sets.polytope and fmus.design.sets.zonotope: H-polytopes and zonotopes."""
 
 import itertools
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from fmus.design.lp import maximize_linear
-from fmus.design.polytope import Polytope
-from fmus.design.zonotope import Zonotope
+from fmus.design.sets.lp import maximize_linear
+from fmus.design.sets.polytope import Polytope
+from fmus.design.sets.zonotope import Zonotope
 
 
 def random_directions(rng: np.random.Generator, count: int, dim: int) -> np.ndarray:

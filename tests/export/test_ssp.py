@@ -19,7 +19,7 @@ from analysis.metrics import summarise_run
 from fmus.builder import FMU_SPECS
 from fmus.builder.model_description import UNIT_EXPONENTS
 from fmus.builder.native_fmu import NATIVE_MODELS
-from fmus.runtime.control.design_data import load_design
+from fmus.runtime.design_data import load_design
 from orchestrator.master import simulate
 from orchestrator.results import read_csv
 from orchestrator.scenario import expand_connections, read_model_descriptions, scenario_from_dict

@@ -30,7 +30,7 @@ from fmus.builder.design_identity import (
 from fmus.builder.design_step import config_identity, ensure_design
 from fmus.builder.specs import BuildError
 from fmus.design.config import design_config_sha256, load_design_config
-from fmus.runtime.control.design_data import DesignFileError, load_design
+from fmus.runtime.design_data import DesignFileError, load_design
 from fmus.runtime.robot import GEOMETRY_NAMES, IDENTIFIED, REAL
 from orchestrator.fmu import FMUError
 from tests.conftest import PAYLOAD_CONFIG, fmu_instance

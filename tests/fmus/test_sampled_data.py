@@ -13,7 +13,7 @@ import pytest
 from fmpy import read_model_description
 
 from fmus.runtime.control.delay import DelayPrediction
-from fmus.runtime.control.design_data import load_design
+from fmus.runtime.design_data import load_design
 from fmus.runtime.reference import SinusoidalReference
 from fmus.runtime.robot import IDENTIFIED, REAL, inverse_kinematics, joint_rates
 from orchestrator.fmu import FMUError

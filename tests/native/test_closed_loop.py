@@ -48,7 +48,7 @@ def paper_runs(project_fmus):
 def test_the_paper_table_with_native_fmus_is_the_pythonfmu_one(project_fmus, paper_runs):
     """Every printed cell but the wall-time ones (the QP solve times)."""
     from analysis.report import _HEADER, _table_cells
-    from fmus.runtime.control.design_data import load_design
+    from fmus.runtime.design_data import load_design
 
     design = load_design(project_fmus / "design.json")
     tables = {kind: _table_cells({v: summarise_run(run, design, controller=v, settings={}) for v, run in runs.items()})
@@ -82,7 +82,7 @@ def test_the_mpc_loops_agree_within_rounding(paper_runs, variant):
 @pytest.mark.parametrize("variant", ["rmpct", "ctc"])
 def test_a_stuck_encoder_with_the_native_blocks_ends_in_a_controlled_stop(project_fmus, variant):
     from analysis.faults import REST_SPEED
-    from fmus.runtime.control.design_data import load_design
+    from fmus.runtime.design_data import load_design
 
     scenario = native_scenario(project_fmus)
     assert scenario.n_steps == paper_scenario(project_fmus).n_steps

@@ -308,7 +308,7 @@ def cost_scale(project_fmus, model: str, parameters: dict, inputs: dict[str, np.
     weights are 1e6 and more), so it is compared to the size of those terms.
     """
     from fmus.runtime.control.condensed_qp import CondensedTubeMpc
-    from fmus.runtime.control.design_data import compensated, load_design
+    from fmus.runtime.design_data import compensated, load_design
 
     design = load_design(project_fmus / "design.json").for_delay(
         parameters.get("measurement_delay", 0.0) + parameters.get("actuation_delay", 0.0))

@@ -11,7 +11,7 @@ import zipfile
 import numpy as np
 from fmpy import read_model_description
 
-from fmus.runtime.control.design_data import load_design
+from fmus.runtime.design_data import load_design
 from orchestrator.master import simulate
 from orchestrator.ssp import read_ssp
 from tests.export.conftest import run_cli

@@ -237,7 +237,7 @@ def qp_data_of(native_fmus: Path, model: str) -> bytes:
 @pytest.mark.parametrize("model", ["RmpcT", "Rmpc", "RmpcTDC"])
 def test_the_mpcs_embed_the_qp_the_python_code_builds_from_their_design(native_fmus, model):
     from fmus.builder.native_mpc_data import tube_mpc_qp_data
-    from fmus.runtime.control.design_data import load_design
+    from fmus.runtime.design_data import load_design
 
     with zipfile.ZipFile(native_fmus / f"{model}.fmu") as archive:
         embedded = archive.read("resources/design.json")

@@ -20,7 +20,7 @@ import pytest
 from fmpy import read_model_description
 
 from fmus.builder.native_fmu import compiler
-from fmus.runtime.control.design_data import load_design
+from fmus.runtime.design_data import load_design
 from orchestrator.ssp import read_ssp
 from tests.export.conftest import STOP_TIME, WALL_TIME, run_cli
 from tests.export.test_ssp import _libcosim

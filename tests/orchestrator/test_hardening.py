@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from fmus.runtime.control.design_data import DesignFileError, load_design
+from fmus.runtime.design_data import DesignFileError, load_design
 from orchestrator.fmu import FMUError, FMUInstance
 from orchestrator.fmu_resources import (
     is_pythonfmu,
@@ -256,7 +256,7 @@ def test_a_design_file_with_a_number_that_is_not_finite_is_refused_naming_it(pro
 
 
 def test_non_finite_numbers_of_the_compensated_and_delay_designs_are_refused(project_fmus, tmp_path):
-    from fmus.runtime.control.design_data import compensated
+    from fmus.runtime.design_data import compensated
 
     design = load_design(_design_with(project_fmus, tmp_path, lambda d: d["compensated"]["P"][0].__setitem__(
         0, float("nan"))))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import ast
 import inspect
 
-from orchestrator import stepping
-from orchestrator.layout import ExtraOutputs, StepPlan
+from orchestrator.stepping import stepper as stepping
+from orchestrator.stepping.layout import ExtraOutputs, StepPlan
 
 
 def _loop_targets() -> dict[str, list[str]]:

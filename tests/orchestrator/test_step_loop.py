@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 
 from fmus.builder.native_fmu import compiler, fmi_headers_dir, platform_folder
-from orchestrator import step_loop_build
 from orchestrator.master import CoSimulation, SimulationError
 from orchestrator.scenario import scenario_from_dict
-from orchestrator.step_loop import fmi_calls_only
+from orchestrator.stepping import step_loop_build
+from orchestrator.stepping.step_loop import fmi_calls_only
 from robot_cosim.system import default_scenario, read_scenario
 
 VARIANTS = ("rmpct", "rmpc", "ctc", "ctc-nff", "rmpct-dc")
@@ -61,7 +61,7 @@ def compiled_available():
     """Skips where the machine has no C compiler; fails where it has one and the loop does not build."""
     if step_loop_build.find_compiler() is None:
         pytest.skip("no C compiler: the compiled loop cannot be built here")
-    from orchestrator.step_loop import compiled_loop_library
+    from orchestrator.stepping.step_loop import compiled_loop_library
 
     assert compiled_loop_library() is not None, "a C compiler is there but the compiled loop is not available"
 

@@ -1,4 +1,4 @@
-"""The server a local cluster's workers are forked from (orchestrator.worker_server), in a process of its own.
+"""The server a local cluster's workers are forked from (orchestrator.campaigns.worker_server), in a process of its own.
 
 The script runs in a fresh interpreter (one thread: the server is forked from it): a process
 started with the fork server is a child of the server, not of the script, and starts with
@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = '''
 import multiprocessing, os, signal, sys, time, types
 
-from orchestrator import worker_server
+from orchestrator.campaigns import worker_server
 
 
 def prepare():

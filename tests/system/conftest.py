@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from fmus.runtime.control.design_data import load_design
+from fmus.runtime.design_data import load_design
 from robot_cosim.system import default_scenario, read_scenario
 from tests.conftest import cache_lock
 

@@ -16,9 +16,10 @@ import pytest
 
 from analysis.campaign import summarise_campaign
 from fmus.runtime.robot import REAL
-from orchestrator import sweep
-from orchestrator.campaign_file import lock_folder
-from robot_cosim.campaign import (
+from orchestrator.campaigns import sweep
+from orchestrator.campaigns.result_file import lock_folder
+from robot_cosim.campaigns.faults import FaultModel, injected_fault
+from robot_cosim.campaigns.samples import (
     INERTIA_NAMES,
     LENGTH_NAMES,
     MASS_NAMES,
@@ -28,7 +29,6 @@ from robot_cosim.campaign import (
     perturbation_for,
 )
 from robot_cosim.cli import main as orchestrator_main
-from robot_cosim.fault_campaign import FaultModel, injected_fault
 
 from .conftest import paper_scenario
 

@@ -8,11 +8,11 @@ from dataclasses import dataclass
 import pytest
 
 from analysis.campaign import summarise_campaign, worst_sample
-from orchestrator import sweep
-from orchestrator.campaign_cache import WorkerCache
-from orchestrator.campaign_content import ShippedFile, WithFiles, file_sha256
-from orchestrator.campaign_file import RowWriter
-from orchestrator.campaign_rows import ColumnNotReadError, SampleSet
+from orchestrator.campaigns import sweep
+from orchestrator.campaigns.cache import WorkerCache
+from orchestrator.campaigns.content import ShippedFile, WithFiles, file_sha256
+from orchestrator.campaigns.result_file import RowWriter
+from orchestrator.campaigns.rows import ColumnNotReadError, SampleSet
 
 CELLS = ["0", "1", "-3", "42", "9007199254740993", "007", "-0", "", "ok", "failed", "1e-05", "4.321239072363366e-05",
          "0.1", "nan", "inf", "-inf", "1.0", "2.5e+20", "a, quoted \"text\"", "rmpct-dc", "True"]

@@ -22,11 +22,11 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import cluster as orchestrator_cluster
-from orchestrator import sweep
-from orchestrator.campaign_cache import cache_listing
-from orchestrator.campaign_content import file_sha256
-from robot_cosim.campaign import SampleMetrics, perturbation_for
+from orchestrator.campaigns import cluster as orchestrator_cluster
+from orchestrator.campaigns import sweep
+from orchestrator.campaigns.cache import cache_listing
+from orchestrator.campaigns.content import file_sha256
+from robot_cosim.campaigns.samples import SampleMetrics, perturbation_for
 from robot_cosim.cli import main as orchestrator_main
 
 from .conftest import paper_scenario

@@ -41,3 +41,13 @@ def test_campaign_and_export(project_fmus, tmp_path, name, made):
     run_example(name, "--out", tmp_path, "--fmu-dir", project_fmus)
     for path in made:
         assert (tmp_path / path).is_file(), path
+
+
+def test_calibration_study():
+    proc = run_example("calibration_study", "--seeds", "1")  # 9 calibrations, no FMUs
+    rows = [line for line in proc.stdout.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert [tuple(row.split(" | ")[:2]) for row in rows] == [(f"| {s}", str(n)) for s in (5, 20, 100)
+                                                             for n in (10, 30, 100)]
+    error_max = [float(row.split(" | ")[2]) for row in rows]  # µm: grows with σ, shrinks with N
+    assert error_max[0] < error_max[3] < error_max[6] and error_max[6] > error_max[8]
+    assert error_max[8] < 1e3 and float(proc.stdout.split("max ")[1].split(" mm")[0]) > 10  # from ~10 mm before

@@ -22,7 +22,7 @@ from analysis.faults import REST_SPEED
 from analysis.metrics import summarise_run
 from fmus.runtime.robot import REAL, inverse_kinematics, joint_rates
 from orchestrator.master import CoSimulation, SimulationError
-from robot_cosim.campaign import INERTIA_NAMES, MASS_NAMES, guarantee_checks
+from robot_cosim.campaigns.samples import INERTIA_NAMES, MASS_NAMES, guarantee_checks
 from robot_cosim.system import SCENARIO_DIR, read_scenario
 from tests.conftest import fmu_instance
 

@@ -20,7 +20,7 @@ from analysis import signals as sig
 from analysis.guarantees import design_for_run, gauge, guarantee_checks, phi_plus_v, shift_step_gauges
 from analysis.metrics import summarise_run
 from orchestrator.master import simulate
-from robot_cosim.campaign import SampleMetrics
+from robot_cosim.campaigns.samples import SampleMetrics
 from robot_cosim.cli import main as orchestrator_main
 
 from .conftest import paper_scenario

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .design_data import ControllerDesign
+from ..design_data import ControllerDesign
 
 NX, NU, NTHETA = 4, 2, 2
 PREVIEW_ROWS = 6  # x, y, vx, vy, ax, ay

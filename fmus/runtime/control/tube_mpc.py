@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..design_data import ControllerDesign
 from .condensed_qp import NTHETA, NU, NX, CondensedTubeMpc
-from .design_data import ControllerDesign
 from .disturbance import DisturbanceEstimate
 
 #: :attr:`MpcStep.status` (and the controller FMUs' ``qp_status``) of a solved QP.
@@ -89,7 +89,7 @@ class TubeMpcController:
     restored controller continues bit for bit as the saved one would have.
 
     With a design of the compensated variant (``design.disturbance_bound`` set,
-    :func:`~fmus.runtime.control.design_data.compensated`) the control is
+    :func:`~fmus.runtime.design_data.compensated`) the control is
     ``u = u(0) + K (x_hat - x(0)) - d`` with the bounded disturbance estimate ``d``
     (:mod:`.disturbance`); a fallback step applies no estimate.
 

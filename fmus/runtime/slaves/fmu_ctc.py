@@ -3,7 +3,7 @@
 from typing import Any
 
 from fmus.runtime.control.ctc import ComputedTorqueController
-from fmus.runtime.controller_slave import ControllerSlave
+from fmus.runtime.fmi.controller_slave import ControllerSlave
 
 
 class Ctc(ControllerSlave):

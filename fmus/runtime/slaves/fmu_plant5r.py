@@ -8,10 +8,10 @@ otherwise); a scenario may still set each of them.
 import os
 from typing import Any
 
-from fmus.runtime.control.design_data import DesignFileError, load_design
+from fmus.runtime.design_data import DesignFileError, load_design
+from fmus.runtime.fmi.slave_base import SlaveBase
 from fmus.runtime.plant import RobotPlant
 from fmus.runtime.robot import PARAMETER_INFO, REAL, RobotParameters
-from fmus.runtime.slave_base import SlaveBase
 from fmus.runtime.start_values import REST_POSE
 
 _OUTPUTS = (

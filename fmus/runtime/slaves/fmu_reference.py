@@ -8,10 +8,10 @@ import math
 import os
 from typing import Any
 
+from fmus.runtime.fmi.slave_base import SlaveBase
 from fmus.runtime.reference import PREVIEW_STEPS, SinusoidalReference, preview_names
 from fmus.runtime.reference_table import REFERENCE_TABLE_RESOURCE, TableReference, read_reference_table
 from fmus.runtime.sampling import beyond_time_bound
-from fmus.runtime.slave_base import SlaveBase
 from fmus.runtime.start_values import DEFAULT_PREVIEW_STEP
 
 _UNITS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s2", "ay": "m/s2"}

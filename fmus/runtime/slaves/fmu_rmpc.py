@@ -1,6 +1,6 @@
 """FMI slave ``Rmpc``: the baseline robust MPC for tracking (reference constant over the horizon)."""
 
-from fmus.runtime.tube_mpc_slave import TubeMpcSlave
+from fmus.runtime.fmi.tube_mpc_slave import TubeMpcSlave
 
 
 class Rmpc(TubeMpcSlave):

@@ -1,6 +1,6 @@
 """FMI slave ``RmpcT``: the paper's robust MPC for trajectory tracking."""
 
-from fmus.runtime.tube_mpc_slave import TubeMpcSlave
+from fmus.runtime.fmi.tube_mpc_slave import TubeMpcSlave
 
 
 class RmpcT(TubeMpcSlave):

@@ -1,13 +1,13 @@
 """FMI slave ``RmpcTDC``: the disturbance-compensated RMPC-T (beyond the paper)."""
 
-from fmus.runtime.tube_mpc_slave import TubeMpcSlave
+from fmus.runtime.fmi.tube_mpc_slave import TubeMpcSlave
 
 
 class RmpcTDC(TubeMpcSlave):
     """RMPC-T with a terminal gain of its own and a bounded disturbance estimate.
 
     Its tube, tightened sets and terminal set are the design's ``compensated`` entry
-    (:mod:`fmus.design.compensated`): u = ū + K(x̂ − x̄) − d̂ with d̂ the previous step's
+    (:mod:`fmus.design.pipeline.compensated`): u = ū + K(x̂ − x̄) − d̂ with d̂ the previous step's
     realised disturbance as an input, clipped to the bound D̄ the tube was built for.
 
     Parameters

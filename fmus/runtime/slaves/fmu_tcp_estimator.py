@@ -10,13 +10,13 @@ import math
 import os
 from typing import Any
 
-from fmus.runtime.control.design_data import DesignFileError, load_design
+from fmus.runtime.design_data import DesignFileError, load_design
 from fmus.runtime.estimator import TcpStateEstimator
+from fmus.runtime.fmi.slave_base import SlaveBase
 from fmus.runtime.monitor import PlausibilityMonitor
 from fmus.runtime.robot import GEOMETRY_NAMES, IDENTIFIED, PARAMETER_INFO, REAL
 from fmus.runtime.sampling import SAMPLE_OFFSET_TEXT, SampleClock, first_sample
 from fmus.runtime.sensor_faults import OFF, MeasurementFaults
-from fmus.runtime.slave_base import SlaveBase
 from fmus.runtime.start_values import system_start
 
 _INPUTS = (("q1", "rad", "measured angle of joint 1"), ("q2", "rad", "measured angle of joint 2"),

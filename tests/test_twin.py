@@ -1,0 +1,189 @@
+"""The twin made explicit: docs/architecture.md's mirror table, and the data generated for the C.
+
+The table of 'The twin: Python and C' has a row for every runtime module (``fmus/runtime/**``
+but ``__init__.py``) and every C file of ``fmus/native/``, and names no file that does not
+exist; the check is also run on copies of the table and of the tree that break it. The
+runtime's data the C shares (:mod:`fmus.builder.native_data`) reaches the C as the Python
+has it: the generated ``runtime_data.h`` compiled and run prints the Python's codes, off value
+and messages, the C keeps no copy of them, and the sources compile with the written header
+(and not without it).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from fmus.builder.native_data import (
+    C_CONVERSIONS,
+    HEADER_NAME,
+    c_format,
+    fault_codes,
+    runtime_data_header,
+    write_generated_headers,
+)
+from fmus.builder.native_fmu import CFLAGS, NATIVE_DIR, compiler
+from fmus.builder.specs import BuildError
+from fmus.runtime import monitor, sensor_faults
+
+ROOT = Path(__file__).resolve().parents[1]
+SECTION = "## The twin: Python and C"
+
+
+def _table(text: str) -> list[tuple[str, str, str]]:
+    """The (Python, C, reason) cells of the rows of the section's first table."""
+    section = text.split(SECTION, 1)[1].split("\n## ", 1)[0]
+    table = next(block for block in section.split("\n\n") if block.lstrip().startswith("|"))
+    rows = []
+    for line in table.strip().splitlines()[2:]:  # after the header and its rule
+        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
+        assert len(cells) == 3, f"a row of the twin table has {len(cells)} cells: {line}"
+        rows.append((cells[0], cells[1], cells[2]))
+    return rows
+
+
+def twin_problems(text: str, root: Path = ROOT) -> list[str]:
+    """What the twin table of ``text`` gets wrong about the tree at ``root`` (empty: nothing)."""
+    runtime, native = root / "fmus" / "runtime", root / "fmus" / "native"
+    problems, named = [], {"python": set(), "c": set()}
+    for python, c, reason in _table(text):
+        # a side without files says so: "C only" in the Python column, "Python only" in the C one
+        for side, cell, none_here, folder, suffixes in (("python", python, "C only", runtime, (".py",)),
+                                                        ("c", c, "Python only", native, (".c", ".h"))):
+            if cell in ("C only", "Python only"):
+                if cell != none_here:
+                    problems.append(f"a row says {cell!r} in the wrong column: {python} | {c}")
+                continue
+            names = re.findall(r"`([^`]+)`", cell)
+            if not names:
+                problems.append(f"a row names no file: {python} | {c}")
+            for name in names:
+                if not name.endswith(suffixes) or not (folder / name).is_file():
+                    problems.append(f"the row of {name} names a file that does not exist in "
+                                    f"{folder.relative_to(root)}")
+                named[side].add(name)
+        if not reason:
+            problems.append(f"a row gives no reason: {python} | {c}")
+    modules = sorted(p.relative_to(runtime).as_posix() for p in runtime.rglob("*.py")
+                     if p.name != "__init__.py" and "__pycache__" not in p.parts)
+    problems += [f"fmus/runtime/{name} has no row" for name in modules if name not in named["python"]]
+    problems += [f"fmus/native/{p.name} has no row" for p in sorted(native.glob("*.[ch]"))
+                 if p.name not in named["c"]]
+    return problems
+
+
+def _architecture() -> str:
+    return (ROOT / "docs" / "architecture.md").read_text()
+
+
+def test_every_runtime_module_and_c_file_has_its_row_and_every_row_its_files():
+    assert SECTION in _architecture()
+    assert twin_problems(_architecture()) == []
+
+
+def test_the_check_catches_a_missing_row_a_missing_file_and_a_new_module(tmp_path):
+    text = _architecture()
+
+    def edited(start: str, old: str, new: str) -> str:  # the text with one row of the table edited
+        row = next(line for line in text.split(SECTION, 1)[1].splitlines() if line.startswith(start))
+        return text.replace(row, row.replace(old, new, 1), 1)
+
+    assert twin_problems(edited("| `monitor.py` |", "| `monitor.py` |", "| `monitor_old.py` |")) == [
+        "the row of monitor_old.py names a file that does not exist in fmus/runtime",
+        "fmus/runtime/monitor.py has no row"]
+    monitor_row = next(line for line in text.splitlines() if line.startswith("| `monitor.py` |"))
+    assert twin_problems(text.replace(monitor_row + "\n", "", 1)) == ["fmus/runtime/monitor.py has no row",
+                                                                      "fmus/native/monitor.c has no row",
+                                                                      "fmus/native/monitor.h has no row"]
+    assert twin_problems(edited("| `sampling.py` |", "`sampling.h`", "`sampling.h`, `sampler.c`")) == [
+        "the row of sampler.c names a file that does not exist in fmus/native"]
+    assert twin_problems(edited("| `errors.py` |", "Python only", "")) == ["a row names no file: `errors.py` | "]
+    assert twin_problems(edited("| `errors.py` |", "Python only", "C only")) == [
+        "a row says 'C only' in the wrong column: `errors.py` | C only"]
+    for folder in ("runtime", "native"):  # a copy of the tree with one module and one C file more
+        shutil.copytree(ROOT / "fmus" / folder, tmp_path / "fmus" / folder,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    (tmp_path / "fmus" / "runtime" / "control" / "new_law.py").write_text("")
+    (tmp_path / "fmus" / "native" / "new_law.c").write_text("")
+    assert twin_problems(text, tmp_path) == ["fmus/runtime/control/new_law.py has no row",
+                                             "fmus/native/new_law.c has no row"]
+
+
+SAMPLES = {"%g": ("0.25", 0.25), "%d": ("3", 3), "%s": ('"jump_at"', "jump_at")}
+
+
+def _sample_messages():
+    """Per message: its C macro, the C call's arguments and the Python's text of the same values."""
+    for prefix, messages in (("MONITOR", monitor.MESSAGES), ("FAULTS", sensor_faults.MESSAGES)):
+        for key, template in messages.items():
+            _, fields = c_format(template)
+            c_args = [SAMPLES[C_CONVERSIONS[f]][0] for f in fields]
+            python = template.format(**{f: SAMPLES[C_CONVERSIONS[f]][1] for f in fields})
+            yield f"{prefix}_MESSAGE_{key.upper()}", c_args, python
+
+
+def test_the_generated_header_gives_the_c_the_pythons_codes_off_value_and_messages(tmp_path):
+    (tmp_path / HEADER_NAME).write_text(runtime_data_header())
+    samples = list(_sample_messages())
+    assert len(samples) == len(monitor.MESSAGES) + len(sensor_faults.MESSAGES) >= 13
+    body = [f'    printf("%s=%d\\n", "{name}", {name});' for name, _ in fault_codes()]
+    body += ['    printf("OFF=%.17g\\n", FAULTS_OFF);']
+    body += [f'    printf({macro}); printf("\\n");' if not args else
+             f'    printf({macro}, {", ".join(args)}); printf("\\n");' for macro, args, _ in samples]
+    (tmp_path / "driver.c").write_text(f'#include <stdio.h>\n#include "{HEADER_NAME}"\n\nint main(void)\n{{\n'
+                                       + "\n".join(body) + "\n    return 0;\n}\n")
+    binary = tmp_path / "driver"
+    subprocess.run([compiler(), "-std=c11", "-Wall", "-Wextra", "-Wformat=2", "-Werror", "-I", str(tmp_path),
+                    "-o", str(binary), str(tmp_path / "driver.c")], check=True)
+    lines = subprocess.run([str(binary)], capture_output=True, text=True, check=True).stdout.splitlines()
+    codes = {name: value for name, value in vars(monitor).items() if name.startswith("FAULT_") and type(value) is int}
+    assert codes == {"FAULT_NONE": 0, "FAULT_INCONSISTENT": 1, "FAULT_NON_FINITE": 2, "FAULT_LOST": 3}
+    assert lines[:len(codes)] == [f"{name}={value}" for name, value in sorted(codes.items(), key=lambda kv: kv[1])]
+    assert float(lines[len(codes)].split("=")[1]) == sensor_faults.OFF
+    assert lines[len(codes) + 1:] == [python for *_, python in samples]
+
+
+def test_the_c_keeps_no_copy_of_the_generated_data():
+    formats = [c_format(t)[0] for t in (*monitor.MESSAGES.values(), *sensor_faults.MESSAGES.values())]
+    copies = []
+    for path in sorted(NATIVE_DIR.glob("*.[ch]")):
+        text = path.read_text()
+        literal = "".join(re.findall(r'"((?:[^"\\\n]|\\.)*)"', text))  # adjacent literals joined
+        copies += [f"{path.name}: {fmt!r}" for fmt in formats if fmt[:40] in literal]
+        if re.search(r"\bFAULT_(NONE|INCONSISTENT|NON_FINITE|LOST)\b\s*(=|,\s*FAULT_)", text) or \
+                re.search(r"#define\s+(FAULTS_OFF|FAULT_\w+)\b", text):
+            copies.append(f"{path.name}: defines a fault code or FAULTS_OFF")
+    assert copies == []
+    for header in ("monitor.h", "sensor_faults.h"):
+        assert f'#include "{HEADER_NAME}"' in (NATIVE_DIR / header).read_text()
+
+
+def test_the_sources_compile_with_the_header_the_builder_writes_and_not_without(tmp_path):
+    for name in ("monitor.c", "monitor.h", "sensor_faults.c", "sensor_faults.h"):
+        shutil.copy2(NATIVE_DIR / name, tmp_path / name)
+    flags = [f for f in CFLAGS if f != "-shared"]
+
+    def compiles() -> subprocess.CompletedProcess:
+        return subprocess.run([compiler(), *flags, "-fsyntax-only", "-I", str(tmp_path), str(tmp_path / "monitor.c"),
+                               str(tmp_path / "sensor_faults.c")], capture_output=True, text=True)
+
+    assert compiles().returncode != 0
+    assert write_generated_headers(tmp_path) == [HEADER_NAME]
+    assert (tmp_path / HEADER_NAME).read_text() == runtime_data_header()
+    proc = compiles()
+    assert proc.returncode == 0, proc.stderr
+    other = tmp_path / "other"
+    other.mkdir()
+    shutil.copy2(NATIVE_DIR / "sampling.h", other / "sampling.h")
+    assert write_generated_headers(other) == [] and not (other / HEADER_NAME).exists()
+
+
+def test_a_message_field_without_a_c_conversion_is_refused_and_percent_is_escaped():
+    assert c_format("{joint} at 100% of {value}") == ("%d at 100%% of %g", ["joint", "value"])
+    for bad in ("{value:.3f} rad", "{value!r} rad", "{unknown} rad", "{} rad"):
+        with pytest.raises(BuildError, match="has no C conversion"):
+            c_format(bad)
