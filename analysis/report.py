@@ -214,7 +214,11 @@ def _design_section(design: ControllerDesign) -> list[str]:
     lines = ["## Design", "", f"- Ts = {design.Ts:g} s, horizon h = {design.horizon}, "
              f"λ = {design.lam:g}, tau_max = {design.tau_max:g} N·m"
              + (f", speed bound {workspace['speed_max']:g} m/s" if "speed_max" in workspace else ""),
-             "- rows per set: " + ", ".join(f"{n} {len(hs.h)}" for n, hs in design.sets.items())]
+             "- rows per set: " + ", ".join(f"{n} {len(hs.h)}" for n, hs in design.sets.items()),
+             "- the guarantee holds on " + ("the true state: X̄ = X ⊖ (Φ ⊕ V) keeps x in X"
+                                            if design.guarantee == "true_state" else
+                                            "the estimate: X̄ = X ⊖ Φ (the paper's) keeps x̂ in X, the true "
+                                            "state in X ⊕ V")]
     info = design.raw.get("info")
     if isinstance(info, Mapping):
         scalars = {k: v for k, v in info.items() if isinstance(v, (str, int, float, bool))}

@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from fmus.calibration import calibrate, position_errors
-from fmus.design.config import load_design_config
+from fmus.design.config import DesignError, load_design_config
 
 SIGMAS_UM = (5, 20, 100)
 POSES = (10, 30, 100)
@@ -51,7 +51,10 @@ def main() -> None:
     if args.seeds < 1:
         parser.error(f"--seeds must be at least 1, got {args.seeds}")
     started = time.perf_counter()
-    before = position_errors(load_design_config(args.design_config))
+    try:
+        before = position_errors(load_design_config(args.design_config))
+    except DesignError as exc:   # the base configuration: one line
+        parser.error(str(exc))
     distance = np.hypot(before[:, 0], before[:, 1])
     print(f"Before calibration (the identified geometry): TCP error over X max {distance.max() * 1e3:.3g} mm, "
           f"RMS {np.sqrt(np.mean(distance ** 2)) * 1e3:.3g} mm; V x / y {pair(np.abs(before).max(axis=0) / 1e3)} mm.\n")

@@ -223,7 +223,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
     except Terminated:
-        print("error: terminated (SIGTERM); the run's working folders were removed", file=sys.stderr)
+        print("error: terminated (SIGTERM); what the command had begun to write was removed", file=sys.stderr)
         return 143
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
@@ -234,7 +234,18 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM arrived: raised where the process is, so every ``finally`` cleans up as for Ctrl-C."""
 
 
+_MAIN_PROCESS = os.getpid()
+
+
 def _terminated(signum: int, frame: object) -> None:
+    """SIGTERM in the command's process: :class:`Terminated` once (a second SIGTERM waits for the cleanup).
+
+    A process forked from it (the campaign's fork server and its Dask workers) ends as by default.
+    """
+    signal.signal(signal.SIGTERM, signal.SIG_DFL if os.getpid() != _MAIN_PROCESS else signal.SIG_IGN)
+    if os.getpid() != _MAIN_PROCESS:
+        os.kill(os.getpid(), signal.SIGTERM)
+        return
     raise Terminated(signum)
 
 
@@ -246,6 +257,8 @@ def run_and_exit() -> None:
     successful command into a crash (see docs/limits.md). SIGTERM ends a command as Ctrl-C
     does: its working folders and half-written outputs are removed (exit code 143).
     """
+    global _MAIN_PROCESS
+    _MAIN_PROCESS = os.getpid()
     signal.signal(signal.SIGTERM, _terminated)
     code = main()
     sys.stdout.flush()

@@ -72,6 +72,14 @@ def _fresh() -> bool:
     return os.environ.get("RMPCT_TEST_FRESH", "") not in ("", "0")
 
 
+def cache_folder(name: str, config_path: Path) -> Path:
+    """The test build cache's folder for the FMUs of ``config_path``'s design: one per configuration (its
+    hash), so a changed configuration gets a folder of its own instead of one that holds another design."""
+    from fmus.design.config import design_config_sha256, load_design_config
+
+    return TEST_BUILD / f"{name}-{design_config_sha256(load_design_config(config_path))[:12]}"
+
+
 def cached_design(config_path: Path | None = None):
     """The offline design of ``config_path`` (default: the defaults), run once per design code and configuration.
 
@@ -143,7 +151,7 @@ def payload_fmus(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from fmus.builder import build_fmus
     from fmus.builder.design_step import adopt_design
 
-    out = (tmp_path_factory.mktemp("payload") if _fresh() else TEST_BUILD / "payload") / "fmus"
+    out = (tmp_path_factory.mktemp("payload") if _fresh() else cache_folder("payload", PAYLOAD_CONFIG)) / "fmus"
     with cache_lock("payload"):
         adopt_design(out, cached_design(PAYLOAD_CONFIG), PAYLOAD_CONFIG.name)
         build_fmus(out, names=["Plant5R"], design_config=PAYLOAD_CONFIG, log=lambda _: None, kind="all")

@@ -293,6 +293,7 @@ def test_sigterm_ends_a_run_like_ctrl_c_leaving_nothing_behind(project_fmus, tmp
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err
-    assert err.strip().splitlines()[-1].startswith("error: terminated (SIGTERM)"), err
+    assert err.strip().splitlines()[-1] == ("error: terminated (SIGTERM); what the command had begun to write was "
+                                            "removed"), err
     assert not list(temporary.iterdir()), list(temporary.iterdir())
     assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["tmp"]

@@ -4,15 +4,16 @@ The table of 'The twin: Python and C' has a row for every runtime module (``fmus
 but ``__init__.py``) and every C file of ``fmus/native/``, and names no file that does not
 exist; the check is also run on copies of the table and of the tree that break it. The
 runtime's data the C shares (:mod:`fmus.builder.native_data`) reaches the C as the Python
-has it: the generated ``runtime_data.h`` compiled and run prints the Python's codes, off value
-and messages, the C keeps no copy of them, and the sources compile with the written header
-(and not without it).
+has it: the generated ``runtime_data.h`` compiled and run prints the Python's codes, off value,
+the sample clock's and the plant's constants (bit for bit) and the messages, the C keeps no copy
+of them, and the sources compile with the written header (and not without it).
 """
 
 from __future__ import annotations
 
 import re
 import shutil
+import string
 import subprocess
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from fmus.builder.native_data import (
 )
 from fmus.builder.native_fmu import CFLAGS, NATIVE_DIR, compiler
 from fmus.builder.specs import BuildError
-from fmus.runtime import monitor, sensor_faults
+from fmus.runtime import monitor, plant, reference, sampling, sensor_faults
 
 ROOT = Path(__file__).resolve().parents[1]
 SECTION = "## The twin: Python and C"
@@ -114,24 +115,36 @@ def test_the_check_catches_a_missing_row_a_missing_file_and_a_new_module(tmp_pat
 
 
 SAMPLES = {"%g": ("0.25", 0.25), "%d": ("3", 3), "%s": ('"jump_at"', "jump_at")}
+#: The value of a field with a spec: one whose g and .9g texts differ from its repr.
+SPECIFIED = ("1.0 / 3.0", 1.0 / 3.0)
+MODULE_MESSAGES = (("MONITOR", monitor.MESSAGES), ("FAULTS", sensor_faults.MESSAGES), ("SAMPLE", sampling.MESSAGES),
+                   ("PLANT", plant.MESSAGES), ("REFERENCE", reference.MESSAGES))
+#: The constants generated for the C: macro, the Python's value, the literal the C held before.
+CONSTANTS = (("MODEL_TIME_BOUND", sampling.TIME_BOUND, 1e9),
+             ("SAMPLE_RELATIVE_TOLERANCE", sampling.RELATIVE_TOLERANCE, 1e-7),
+             ("SAMPLE_MIN_PERIOD", sampling.MIN_SAMPLE_PERIOD, 1e-6),
+             ("ROBOT_MIN_SINGULARITY_MARGIN", plant.MIN_SINGULARITY_MARGIN, 1e-3))
 
 
 def _sample_messages():
     """Per message: its C macro, the C call's arguments and the Python's text of the same values."""
-    for prefix, messages in (("MONITOR", monitor.MESSAGES), ("FAULTS", sensor_faults.MESSAGES)):
+    for prefix, messages in MODULE_MESSAGES:
         for key, template in messages.items():
             _, fields = c_format(template)
-            c_args = [SAMPLES[C_CONVERSIONS[f]][0] for f in fields]
-            python = template.format(**{f: SAMPLES[C_CONVERSIONS[f]][1] for f in fields})
-            yield f"{prefix}_MESSAGE_{key.upper()}", c_args, python
+            specs = {field: spec for _, field, spec, _ in string.Formatter().parse(template) if field}
+            values = {f: SPECIFIED if specs[f] else SAMPLES[C_CONVERSIONS[f]] for f in fields}
+            python = template.format(**{f: value for f, (_, value) in values.items()})
+            yield f"{prefix}_MESSAGE_{key.upper()}", [values[f][0] for f in fields], python
 
 
-def test_the_generated_header_gives_the_c_the_pythons_codes_off_value_and_messages(tmp_path):
+def test_the_generated_header_gives_the_c_the_pythons_codes_constants_and_messages(tmp_path):
     (tmp_path / HEADER_NAME).write_text(runtime_data_header())
     samples = list(_sample_messages())
-    assert len(samples) == len(monitor.MESSAGES) + len(sensor_faults.MESSAGES) >= 13
+    assert len(samples) == sum(len(messages) for _, messages in MODULE_MESSAGES) >= 21
     body = [f'    printf("%s=%d\\n", "{name}", {name});' for name, _ in fault_codes()]
     body += ['    printf("OFF=%.17g\\n", FAULTS_OFF);']
+    body += [f'    printf("%a\\n", {name});' for name, *_ in CONSTANTS]
+    body += ['    printf("%d\\n", ROBOT_PLANT_MAX_SUBSTEPS);']
     body += [f'    printf({macro}); printf("\\n");' if not args else
              f'    printf({macro}, {", ".join(args)}); printf("\\n");' for macro, args, _ in samples]
     (tmp_path / "driver.c").write_text(f'#include <stdio.h>\n#include "{HEADER_NAME}"\n\nint main(void)\n{{\n'
@@ -144,11 +157,16 @@ def test_the_generated_header_gives_the_c_the_pythons_codes_off_value_and_messag
     assert codes == {"FAULT_NONE": 0, "FAULT_INCONSISTENT": 1, "FAULT_NON_FINITE": 2, "FAULT_LOST": 3}
     assert lines[:len(codes)] == [f"{name}={value}" for name, value in sorted(codes.items(), key=lambda kv: kv[1])]
     assert float(lines[len(codes)].split("=")[1]) == sensor_faults.OFF
-    assert lines[len(codes) + 1:] == [python for *_, python in samples]
+    constants = lines[len(codes) + 1:len(codes) + 1 + len(CONSTANTS)]
+    for (name, python, old), c_hex in zip(CONSTANTS, constants, strict=True):  # the same double, bit for bit
+        assert float.fromhex(c_hex) == python == old and float(python).hex() == old.hex(), name
+    assert lines[len(codes) + 1 + len(CONSTANTS)] == str(plant.MAX_SUBSTEPS) == "1000"
+    assert lines[len(codes) + 2 + len(CONSTANTS):] == [python for *_, python in samples]
 
 
 def test_the_c_keeps_no_copy_of_the_generated_data():
-    formats = [c_format(t)[0] for t in (*monitor.MESSAGES.values(), *sensor_faults.MESSAGES.values())]
+    formats = [c_format(t)[0] for _, messages in MODULE_MESSAGES for t in messages.values()]
+    constants = "|".join(name for name, *_ in CONSTANTS) + "|ROBOT_PLANT_MAX_SUBSTEPS"
     copies = []
     for path in sorted(NATIVE_DIR.glob("*.[ch]")):
         text = path.read_text()
@@ -157,19 +175,22 @@ def test_the_c_keeps_no_copy_of_the_generated_data():
         if re.search(r"\bFAULT_(NONE|INCONSISTENT|NON_FINITE|LOST)\b\s*(=|,\s*FAULT_)", text) or \
                 re.search(r"#define\s+(FAULTS_OFF|FAULT_\w+)\b", text):
             copies.append(f"{path.name}: defines a fault code or FAULTS_OFF")
+        if re.search(rf"#define\s+({constants})\b", text):
+            copies.append(f"{path.name}: defines a constant of sampling.py or plant.py")
     assert copies == []
-    for header in ("monitor.h", "sensor_faults.h"):
+    for header in ("monitor.h", "sensor_faults.h", "model.h", "sampling.h", "robot_plant.h"):
         assert f'#include "{HEADER_NAME}"' in (NATIVE_DIR / header).read_text()
 
 
 def test_the_sources_compile_with_the_header_the_builder_writes_and_not_without(tmp_path):
-    for name in ("monitor.c", "monitor.h", "sensor_faults.c", "sensor_faults.h"):
+    own = ("monitor.c", "sensor_faults.c", "robot_plant.c", "robot5r.c")
+    for name in (*own, "monitor.h", "sensor_faults.h", "robot_plant.h", "robot5r.h"):
         shutil.copy2(NATIVE_DIR / name, tmp_path / name)
     flags = [f for f in CFLAGS if f != "-shared"]
 
     def compiles() -> subprocess.CompletedProcess:
-        return subprocess.run([compiler(), *flags, "-fsyntax-only", "-I", str(tmp_path), str(tmp_path / "monitor.c"),
-                               str(tmp_path / "sensor_faults.c")], capture_output=True, text=True)
+        return subprocess.run([compiler(), *flags, "-fsyntax-only", "-I", str(tmp_path),
+                               *(str(tmp_path / name) for name in own)], capture_output=True, text=True)
 
     assert compiles().returncode != 0
     assert write_generated_headers(tmp_path) == [HEADER_NAME]
@@ -178,12 +199,13 @@ def test_the_sources_compile_with_the_header_the_builder_writes_and_not_without(
     assert proc.returncode == 0, proc.stderr
     other = tmp_path / "other"
     other.mkdir()
-    shutil.copy2(NATIVE_DIR / "sampling.h", other / "sampling.h")
+    shutil.copy2(NATIVE_DIR / "robot5r.h", other / "robot5r.h")
     assert write_generated_headers(other) == [] and not (other / HEADER_NAME).exists()
 
 
 def test_a_message_field_without_a_c_conversion_is_refused_and_percent_is_escaped():
     assert c_format("{joint} at 100% of {value}") == ("%d at 100%% of %g", ["joint", "value"])
-    for bad in ("{value:.3f} rad", "{value!r} rad", "{unknown} rad", "{} rad"):
+    assert c_format("{t:.9g} s, {value:g}") == ("%.9g s, %g", ["t", "value"])
+    for bad in ("{value:.3f} rad", "{value!r} rad", "{unknown} rad", "{} rad", "{joint:g}", "{value:>9g}"):
         with pytest.raises(BuildError, match="has no C conversion"):
             c_format(bad)

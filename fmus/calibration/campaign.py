@@ -118,6 +118,23 @@ def _direction(vector: np.ndarray) -> str:
     return " ".join(f"{x:+.2f} {n}" for n, x in zip(GEOMETRY_NAMES, v) if abs(x) >= 0.05)
 
 
+def require_full_rank(calibration: Calibration) -> Calibration:
+    """``calibration`` if it identifies every geometric parameter.
+
+    Raises
+    ------
+    CalibrationError
+        If the Jacobian's rank is below 8: the hidden directions have no variance, so V could
+        not be widened for them, and no design file is made.
+    """
+    if calibration.rank < len(GEOMETRY_NAMES):
+        raise CalibrationError(
+            f"the measurements determine {calibration.rank} of the {len(GEOMETRY_NAMES)} geometric parameters "
+            f"(unobservable: {'; '.join(_direction(d) for d in calibration.unobservable)}): measure poses spread "
+            "over the workspace")
+    return calibration
+
+
 def calibrate(base: str | Path | None = None, n_poses: int | None = None, sigma: float = 2e-5,
               counts_per_revolution: int = 0, seed: int = 0, k_sigma: float = 3.0, poses=None,
               poses_file: str | Path | None = None) -> CalibrationRun:
@@ -165,7 +182,7 @@ def calibrate(base: str | Path | None = None, n_poses: int | None = None, sigma:
             raise CalibrationError("give either the poses or a poses file, not both")
         poses = read_poses_file(poses_file, config.polygon)
     measurements = simulate_measurements(config, n_poses, sigma, counts_per_revolution, seed, poses=poses)
-    calibration = identify(measurements, config.identified, config.assembly_mode_sign)
+    calibration = require_full_rank(identify(measurements, config.identified, config.assembly_mode_sign))
     calibrated = load_design_config(base_path, overrides={
         "robot": {"identified": {n: getattr(calibration.geometry, n) for n in GEOMETRY_NAMES}}})
     widening = v_widening(calibrated, calibration.covariance, k_sigma)

@@ -193,6 +193,8 @@ def identify(data: Measurements, start: RobotParameters, assembly_mode: int = TC
             evaluations += n
             weights_at = _with_geometry(start, theta)
         raw, whitened, J = problem.evaluate(theta)
+    except CalibrationError:
+        raise
     except ValueError as exc:  # a pose whose loop does not close for the start geometry
         raise CalibrationError(f"the model cannot reproduce the measurements: {exc}") from None
     _, s, Vt = np.linalg.svd(J, full_matrices=True)

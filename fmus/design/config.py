@@ -199,9 +199,8 @@ class DesignConfig:
             Sections and keys as in ``default_design.toml``.
         """
         s = self.sampling
-        sets = {"lambda": self.lam, "epsilon": self.epsilon, "w_margin": self.w_margin, "guarantee": self.guarantee}
-        if any(self.V_widening):  # no widening: the resolved data (and the hash) of the designs made before the key
-            sets["V_widening"] = list(self.V_widening)
+        sets = {"lambda": self.lam, "epsilon": self.epsilon, "w_margin": self.w_margin,
+                "V_widening": list(self.V_widening), "guarantee": self.guarantee}
         return {
             "model": {"Ts": self.Ts, "working_mode": self.working_mode, "assembly_mode": self.assembly_mode},
             "robot": {"real": self.real.as_dict(), "identified": self.identified.as_dict()},

@@ -93,7 +93,7 @@ static void restore_outputs(ModelInstance *m, const double *before)
 int model_time_beyond_bound(const char *name, double value, char *error, size_t size)
 {
     if (!(fabs(value) > MODEL_TIME_BOUND)) return 0;
-    snprintf(error, size, "%s = %g s is beyond the FMUs' time bound of %g s", name, value, MODEL_TIME_BOUND);
+    snprintf(error, size, SAMPLE_MESSAGE_TIME_BOUND, name, value, MODEL_TIME_BOUND);
     return 1;
 }
 

@@ -18,6 +18,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "runtime_data.h"
 #include "variables.h"
 
 typedef struct {
@@ -53,9 +54,10 @@ enum { PHASE_INSTANTIATED, PHASE_INITIALIZATION, PHASE_RUNNING, PHASE_TERMINATED
 /* A failed step (fmi2Discard: FMI's stepFailed state) or an error (fmi2Error: its error state). */
 enum { FAILED_NONE, FAILED_STEP, FAILED_ERROR };
 
-/* The longest time [s] the FMUs accept as a communication point, a delay or a period (about 32
- * years): beyond it a step is refused, so no time reaches a conversion to an integer it overflows. */
-#define MODEL_TIME_BOUND 1e9
+/* MODEL_TIME_BOUND, the longest time [s] the FMUs accept as a communication point, a delay or a
+ * period (about 32 years; sampling.py's TIME_BOUND, in runtime_data.h: the builder writes it from
+ * the Python, fmus/builder/native_data.py): beyond it a step is refused, so no time reaches a
+ * conversion to an integer it overflows. */
 
 /* 1 if field `f` of the structs *a and *b holds the same bytes (a restored state against a fresh build). */
 #define MODEL_SAME(a, b, f) (memcmp(&(a)->f, &(b)->f, sizeof (a)->f) == 0)

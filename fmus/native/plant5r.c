@@ -62,10 +62,9 @@ static fmi2Status plant_from_parameters(ModelInstance *m, Plant *fresh)
     char problem[256];
     if (robot_parameters_problem(&p.params, problem, sizeof problem)) return model_fail(m, fmi2Error, "%s", problem);
     if (m->i[VR_substeps] < 1)
-        return model_fail(m, fmi2Error, "substeps must be at least 1, got %d", m->i[VR_substeps]);
+        return model_fail(m, fmi2Error, PLANT_MESSAGE_SUBSTEPS_LOW, m->i[VR_substeps]);
     if (m->i[VR_substeps] > ROBOT_PLANT_MAX_SUBSTEPS)
-        return model_fail(m, fmi2Error, "substeps = %d is more than %d (the RK4 sub-steps one communication step "
-                          "may take)", m->i[VR_substeps], ROBOT_PLANT_MAX_SUBSTEPS);
+        return model_fail(m, fmi2Error, PLANT_MESSAGE_SUBSTEPS_HIGH, m->i[VR_substeps], ROBOT_PLANT_MAX_SUBSTEPS);
     double x0 = m->r[VR_x0], y0 = m->r[VR_y0], serial, parallel;
     int rc = robot_check_pose(&p.params, x0, y0, &serial, &parallel);
     if (rc == ROBOT_NEAR_SERIAL_SINGULARITY || rc == ROBOT_NEAR_PARALLEL_SINGULARITY)

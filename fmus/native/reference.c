@@ -145,10 +145,9 @@ static fmi2Status check_parameters(ModelInstance *m, int rows)
     const double *r = m->r;
     for (size_t k = 0; k < sizeof shape / sizeof shape[0] && !rows; k++)
         if (!isfinite(r[shape[k]]))
-            return model_fail(m, fmi2Error, "reference parameter %s = %g is not finite", VARIABLE_NAMES[shape[k]],
-                              r[shape[k]]);
+            return model_fail(m, fmi2Error, REFERENCE_MESSAGE_NOT_FINITE, VARIABLE_NAMES[shape[k]], r[shape[k]]);
     if (!rows && r[VR_ramp_time] < 0.0)
-        return model_fail(m, fmi2Error, "ramp_time must be >= 0, got %g", r[VR_ramp_time]);
+        return model_fail(m, fmi2Error, REFERENCE_MESSAGE_RAMP_TIME, r[VR_ramp_time]);
     if (!(r[VR_preview_step] > 0.0))
         return model_fail(m, fmi2Error, "preview_step must be positive, got %g", r[VR_preview_step]);
     if (!(isfinite(r[VR_preview_lead]) && r[VR_preview_lead] >= 0.0))

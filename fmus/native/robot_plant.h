@@ -6,10 +6,11 @@
 
 #include "robot5r.h"
 
-/* Smallest |sin| singularity margin accepted for a pose (MIN_SINGULARITY_MARGIN). */
-#define ROBOT_MIN_SINGULARITY_MARGIN 1e-3
-/* Most RK4 sub-steps per step (MAX_SUBSTEPS): the work of a step grows with them. */
-#define ROBOT_PLANT_MAX_SUBSTEPS 1000
+/* ROBOT_MIN_SINGULARITY_MARGIN, the smallest |sin| singularity margin accepted for a pose
+ * (MIN_SINGULARITY_MARGIN), ROBOT_PLANT_MAX_SUBSTEPS, the most RK4 sub-steps per step (MAX_SUBSTEPS:
+ * the work of a step grows with them), and the substeps messages (PLANT_MESSAGE_*) are plant.py's,
+ * in runtime_data.h: the builder writes it from the Python (fmus/builder/native_data.py). */
+#include "runtime_data.h"
 
 /* Codes of robot_check_pose and robot_plant_step beyond robot5r.h's. */
 enum {

@@ -15,15 +15,14 @@ SampleClock sample_clock(double period, double offset)
 int sample_period_problem(double period, char error[SAMPLE_ERROR_SIZE])
 {
     if (period >= SAMPLE_MIN_PERIOD && period <= MODEL_TIME_BOUND) return 0;
-    snprintf(error, SAMPLE_ERROR_SIZE, "sample_period = %g s is out of range: give a period in [%g, %g] s", period,
-             SAMPLE_MIN_PERIOD, MODEL_TIME_BOUND);
+    snprintf(error, SAMPLE_ERROR_SIZE, SAMPLE_MESSAGE_PERIOD_RANGE, period, SAMPLE_MIN_PERIOD, MODEL_TIME_BOUND);
     return 1;
 }
 
 int sample_offset_problem(double offset, double period, char error[SAMPLE_ERROR_SIZE])
 {
     if (offset >= 0.0 && offset < period) return 0;
-    snprintf(error, SAMPLE_ERROR_SIZE, "sample_offset = %.9g s must be in [0, sample_period = %.9g s)", offset, period);
+    snprintf(error, SAMPLE_ERROR_SIZE, SAMPLE_MESSAGE_OFFSET, offset, period);
     return 1;
 }
 
@@ -38,9 +37,8 @@ int sample_clock_is_instant(const SampleClock *clock, double t, double step, cha
     }
     double instant = clock->offset + (double)k_next * clock->period;
     if (instant < t + step - clock->tolerance) {
-        snprintf(error, SAMPLE_ERROR_SIZE, "the communication step %.9g s from t = %.9g s passes the sample instant "
-                 "%.9g s: use a step that divides sample_period = %.9g s (and the offset %.9g s)", step, t, instant,
-                 clock->period, clock->offset);
+        snprintf(error, SAMPLE_ERROR_SIZE, SAMPLE_MESSAGE_PASSED_INSTANT, step, t, instant, clock->period,
+                 clock->offset);
         return -1;
     }
     return on_instant;

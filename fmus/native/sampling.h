@@ -6,8 +6,10 @@
 #ifndef SAMPLING_H
 #define SAMPLING_H
 
-/* Times closer than this fraction of the period to an instant are on it. */
-#define SAMPLE_RELATIVE_TOLERANCE 1e-7
+/* SAMPLE_RELATIVE_TOLERANCE (times closer than this fraction of the period to an instant are on
+ * it), SAMPLE_MIN_PERIOD and the messages (SAMPLE_MESSAGE_*) are sampling.py's, in runtime_data.h:
+ * the builder writes it from the Python (fmus/builder/native_data.py) into the FMU's sources. */
+#include "runtime_data.h"
 
 typedef struct {
     double period, offset, tolerance;
@@ -17,9 +19,8 @@ typedef struct {
 SampleClock sample_clock(double period, double offset);
 #define SAMPLE_ERROR_SIZE 256
 
-/* The shortest sample period (MIN_SAMPLE_PERIOD): with times within MODEL_TIME_BOUND the instant
- * count (t - offset) / period stays far within a long long. */
-#define SAMPLE_MIN_PERIOD 1e-6
+/* The shortest sample period is SAMPLE_MIN_PERIOD (MIN_SAMPLE_PERIOD): with times within
+ * MODEL_TIME_BOUND the instant count (t - offset) / period stays far within a long long. */
 
 /* SampleClock's period check: 0 if the period is in [SAMPLE_MIN_PERIOD, MODEL_TIME_BOUND] (model.h),
  * else 1 with the problem in `error`. */

@@ -31,6 +31,14 @@ MIN_SINGULARITY_MARGIN = 1e-3
 #: Most RK4 sub-steps per step: the work of a step grows with them, and 16 already reach the
 #: limit of double precision on the 10 ms step (tests/native/test_native_fmi.py).
 MAX_SUBSTEPS = 1000
+#: The plant's ``substeps`` check's messages, ``str.format`` templates shared by every kind of FMU
+#: (the native ``PLANT_MESSAGE_<NAME>`` are generated from them, as are the two constants above:
+#: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "substeps_low": "substeps must be at least 1, got {substeps}",
+    "substeps_high": "substeps = {substeps} is more than {max_substeps} (the RK4 sub-steps one communication step "
+                     "may take)",
+}
 
 
 class RobotPlant:
@@ -58,10 +66,9 @@ class RobotPlant:
     def __init__(self, params: RobotParameters, x0: float, y0: float, substeps: int = 1,
                  working_mode: tuple[int, int] = ELBOWS_OUT) -> None:
         if int(substeps) < 1:
-            raise ValueError(f"substeps must be at least 1, got {substeps}")
+            raise ValueError(MESSAGES["substeps_low"].format(substeps=substeps))
         if int(substeps) > MAX_SUBSTEPS:
-            raise ValueError(f"substeps = {substeps} is more than {MAX_SUBSTEPS} (the RK4 sub-steps one "
-                             "communication step may take)")
+            raise ValueError(MESSAGES["substeps_high"].format(substeps=substeps, max_substeps=MAX_SUBSTEPS))
         self.params = params
         self.substeps = int(substeps)
         self.working_mode = working_mode

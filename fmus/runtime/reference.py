@@ -19,6 +19,12 @@ _TWO_PI = 2.0 * math.pi
 PREVIEW_STEPS = 3
 #: Names of the preview signals, per quantity: ``{q}_ref_{j}``.
 PREVIEW_QUANTITIES = ("x", "y", "vx", "vy", "ax", "ay")
+#: The sinusoid's parameter checks' messages, ``str.format`` templates shared by every kind of FMU
+#: (the native ``REFERENCE_MESSAGE_<NAME>`` are generated from them: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "not_finite": "reference parameter {name} = {value} is not finite",
+    "ramp_time": "ramp_time must be >= 0, got {ramp_time}",
+}
 
 
 def preview_names(steps: int = PREVIEW_STEPS) -> list[str]:
@@ -112,9 +118,9 @@ class SinusoidalReference:
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
             if not math.isfinite(value):
-                raise ValueError(f"reference parameter {name} = {value} is not finite")
+                raise ValueError(MESSAGES["not_finite"].format(name=name, value=value))
         if self.ramp_time < 0:
-            raise ValueError(f"ramp_time must be >= 0, got {self.ramp_time}")
+            raise ValueError(MESSAGES["ramp_time"].format(ramp_time=self.ramp_time))
 
     def sample(self, t: float) -> tuple[float, float, float, float, float, float]:
         """The reference at time ``t``.

@@ -21,6 +21,18 @@ TIME_BOUND = 1e9
 #: :data:`TIME_BOUND` the count of sample instants stays far within a C ``long long``.
 MIN_SAMPLE_PERIOD = 1e-6
 
+#: The sample clock's and the time bound's error messages, ``str.format`` templates shared by every
+#: kind of FMU (the native ``SAMPLE_MESSAGE_<NAME>`` are generated from them, as are the constants
+#: above: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "time_bound": "{name} = {value:g} s is beyond the FMUs' time bound of {bound:g} s",
+    "offset": "sample_offset = {offset:.9g} s must be in [0, sample_period = {period:.9g} s)",
+    "period_range": "sample_period = {period:g} s is out of range: give a period in [{min_period:g}, {bound:g}] s",
+    "passed_instant": "the communication step {step:.9g} s from t = {t:.9g} s passes the sample instant "
+                      "{instant:.9g} s: use a step that divides sample_period = {period:.9g} s "
+                      "(and the offset {offset:.9g} s)",
+}
+
 #: What the ``sample_offset`` parameter of the estimator and the controllers is.
 SAMPLE_OFFSET_TEXT = ("time of the loop's first sample, 0 <= sample_offset < sample_period (0 under our Gauss-Seidel "
                       "master; one communication step in the Jacobi-ready systems, so that every block samples only "
@@ -45,7 +57,7 @@ def beyond_time_bound(name: str, value: float) -> str | None:
     """
     if not abs(value) > TIME_BOUND:
         return None
-    return f"{name} = {value:g} s is beyond the FMUs' time bound of {TIME_BOUND:g} s"
+    return MESSAGES["time_bound"].format(name=name, value=value, bound=TIME_BOUND)
 
 
 def first_sample(offset: float, period: float) -> float:
@@ -69,7 +81,7 @@ def first_sample(offset: float, period: float) -> float:
         If ``offset`` is negative or not below ``period`` (naming both).
     """
     if not 0.0 <= offset < period:
-        raise ValueError(f"sample_offset = {offset:.9g} s must be in [0, sample_period = {period:.9g} s)")
+        raise ValueError(MESSAGES["offset"].format(offset=offset, period=period))
     return offset
 
 
@@ -94,8 +106,8 @@ class SampleClock:
         if not (math.isfinite(period) and period > 0.0):
             raise ValueError(f"sample_period = {period} must be a positive time")
         if not MIN_SAMPLE_PERIOD <= period <= TIME_BOUND:
-            raise ValueError(f"sample_period = {period:g} s is out of range: give a period in "
-                             f"[{MIN_SAMPLE_PERIOD:g}, {TIME_BOUND:g}] s")
+            raise ValueError(MESSAGES["period_range"].format(period=period, min_period=MIN_SAMPLE_PERIOD,
+                                                             bound=TIME_BOUND))
         if not (math.isfinite(offset) and offset >= 0.0):
             raise ValueError(f"the sample offset {offset} must be a non-negative time")
         self.period = float(period)
@@ -132,7 +144,6 @@ class SampleClock:
             k_next = k + 1 if on_instant else math.floor((t - self.offset) / self.period) + 1
         instant = self.offset + k_next * self.period
         if instant < t + step_size - self.tolerance:
-            raise ValueError(f"the communication step {step_size:.9g} s from t = {t:.9g} s passes the sample instant "
-                             f"{instant:.9g} s: use a step that divides sample_period = {self.period:.9g} s "
-                             f"(and the offset {self.offset:.9g} s)")
+            raise ValueError(MESSAGES["passed_instant"].format(step=step_size, t=t, instant=instant,
+                                                               period=self.period, offset=self.offset))
         return on_instant

@@ -64,6 +64,8 @@ def test_write_report_end_to_end(run_dir):
     for name in FIGURES:
         assert f"]({name})" in text
     assert "circle" in text and "gain" in text
+    # a design file without the choice is the paper's tightening
+    assert "- the guarantee holds on the estimate: X̄ = X ⊖ Φ (the paper's) keeps x̂ in X" in text
 
 
 def test_format_comparison_table(run_dir):

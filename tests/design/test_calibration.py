@@ -106,6 +106,19 @@ def test_a_campaign_that_cannot_see_every_parameter_reports_the_rank_and_the_hid
     assert np.all(np.isfinite(calibration.standard_errors))
 
 
+def test_calibrate_refuses_a_campaign_that_cannot_see_every_parameter(config):
+    """Its hidden directions have no variance, so V could not be widened for them: no design file is made."""
+    from fmus.calibration.campaign import require_full_rank
+
+    data = simulate_measurements(config, 10, sigma=2e-5, seed=0)
+    two_poses = dataclasses.replace(data, **{name: np.repeat(getattr(data, name)[:2], 5, axis=0)
+                                             for name in ("poses", "tcp", "joints")})
+    with pytest.raises(CalibrationError, match=r"determine 4 of the 8 geometric parameters \(unobservable: "):
+        require_full_rank(identify(two_poses, config.identified))
+    full = identify(data, config.identified)
+    assert require_full_rank(full) is full
+
+
 def test_the_widening_is_k_standard_deviations_of_the_estimate_over_x(config):
     calibration = identify(simulate_measurements(config, 30, sigma=2e-5, seed=1), config.identified)
     calibrated = load_design_config(overrides={"robot.identified": {n: getattr(calibration.geometry, n)
@@ -145,8 +158,8 @@ def test_the_widening_alone_covers_the_true_estimation_error_left_after_calibrat
         assert np.all(true_error < estimation_error_set(config).half_widths / 20)
 
 
-def test_v_widening_defaults_to_zero_and_keeps_the_default_design_and_its_hash(config):
-    assert config.V_widening == (0.0, 0.0, 0.0, 0.0) and "V_widening" not in config.to_dict()["sets"]
+def test_v_widening_defaults_to_zero_and_adds_to_v(config):
+    assert config.V_widening == (0.0, 0.0, 0.0, 0.0) and config.to_dict()["sets"]["V_widening"] == [0.0] * 4
     widened = load_design_config(overrides={"sets.V_widening": [1e-4, 2e-4, 3e-3, 0]})
     assert design_config_sha256(widened) != design_config_sha256(config)
     assert widened.to_dict()["sets"]["V_widening"] == [1e-4, 2e-4, 3e-3, 0.0]

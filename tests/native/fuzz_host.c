@@ -68,7 +68,12 @@ static const unsigned CS_TABLE[N_FN] = {
     [SET_STRING] = INST | INIT | STEP_COMPLETE, [GET_STATE] = ALL, [SET_STATE] = ALL, [FREE_STATE] = ALL,
     [SERIALIZE] = ALL, [DESERIALIZE] = ALL, [DIRECTIONAL] = GETTERS,
     [SET_INPUT_DERIVATIVES] = INST | INIT | STEP_COMPLETE,
-    [GET_OUTPUT_DERIVATIVES] = STEP_COMPLETE | STEP_FAILED | TERMINATED | ERROR, [DO_STEP] = STEP_COMPLETE,
+    [GET_OUTPUT_DERIVATIVES] = STEP_COMPLETE | STEP_FAILED | TERMINATED | ERROR,
+#ifdef FUZZ_DROP_DO_STEP   /* the tests' check that a call accepted against the table is found */
+    [DO_STEP] = 0,
+#else
+    [DO_STEP] = STEP_COMPLETE,
+#endif
     [CANCEL_STEP] = 0, [GET_STATUS] = STEP_COMPLETE | STEP_FAILED | TERMINATED};
 #define ME_GETTERS (INIT | EVENT | CONTINUOUS | TERMINATED | ERROR)
 /* FMI 2.0, section 3.2.3: the same for Model Exchange (the Co-Simulation calls in none). */
@@ -81,7 +86,7 @@ static const unsigned ME_TABLE[N_FN] = {
     [DIRECTIONAL] = ME_GETTERS, [ENTER_EVENT] = EVENT | CONTINUOUS, [NEW_DISCRETE] = EVENT,
     [ENTER_CONTINUOUS] = EVENT, [COMPLETED_STEP] = CONTINUOUS, [SET_TIME] = EVENT | CONTINUOUS,
     [SET_STATES] = CONTINUOUS, [GET_INDICATORS] = ME_GETTERS, [GET_STATES] = ME_GETTERS,
-    [GET_DERIVATIVES] = ME_GETTERS, [GET_NOMINALS] = INST | EVENT | CONTINUOUS | TERMINATED | ERROR};
+    [GET_DERIVATIVES] = EVENT | CONTINUOUS | TERMINATED | ERROR, [GET_NOMINALS] = INST | EVENT | CONTINUOUS | TERMINATED | ERROR};
 
 typedef struct { unsigned vr; char kind, causality, variability, initial; double start; } Variable;
 static Variable vars[MAX_VARS];
@@ -211,7 +216,7 @@ static size_t pick_refs(char kind, char want, fmi2ValueReference refs[MAX_REFS],
  * real inputs). */
 static int settable(const Variable *v, char kind, unsigned state)
 {
-    if (!v || v->kind != kind) return 0;
+    if (!v || v->kind != kind || v->variability == 'k') return 0;
     switch (state) {
     case INST: return v->causality == 'i' || v->initial == 'e' || v->initial == 'a';
     case INIT: return v->causality == 'i' || v->initial == 'e';
@@ -294,7 +299,8 @@ static int call(Instance *in, enum Fn fn, int plausible)
     size_t n = 0;
     int status = -1, mutated = 0, slot = below(MAX_SAVED);
     unsigned fsm_after = in->fsm;
-    char kind = (fn == SET_REAL || fn == GET_REAL) ? 'r' : 'i';
+    char kind = (fn == SET_REAL || fn == GET_REAL) ? 'r' : (fn == SET_BOOLEAN || fn == GET_BOOLEAN) ? 'b'
+              : (fn == SET_STRING || fn == GET_STRING) ? 's' : 'i';
     int setter = fn == SET_REAL || fn == SET_INTEGER || fn == SET_BOOLEAN || fn == SET_STRING;
     if (setter || fn == GET_REAL || fn == GET_INTEGER || fn == GET_BOOLEAN || fn == GET_STRING)
         n = pick_refs(kind, setter && plausible ? (in->fsm == INST ? 'p' : 'i') : 0, refs, index);
@@ -331,7 +337,7 @@ static int call(Instance *in, enum Fn fn, int plausible)
                : fn == SET_BOOLEAN ? F.SetBoolean(in->c, refs, n, ints) : F.SetString(in->c, refs, n, strings);
         if (status <= fmi2Warning && in->known && ((in->type == fmi2CoSimulation ? CS_TABLE : ME_TABLE)[fn] & in->fsm))
             for (size_t k = 0; k < n; k++)
-                if (!settable(index[k] >= 0 ? &vars[index[k]] : NULL, fn == SET_REAL ? 'r' : 'i', in->fsm))
+                if (!settable(index[k] >= 0 ? &vars[index[k]] : NULL, kind, in->fsm))
                     finding("%s of vr %u accepted in state %s", FN_NAMES[fn], refs[k],
                             STATE_NAMES[__builtin_ctz(in->fsm)]);
         break;
@@ -446,6 +452,10 @@ static int call(Instance *in, enum Fn fn, int plausible)
     }
     }
     if (status < 0) return status;
+    if (status <= fmi2Warning && (fn == GET_REAL || fn == GET_INTEGER || fn == GET_BOOLEAN || fn == GET_STRING))
+        for (size_t k = 0; k < n; k++)
+            if (index[k] < 0 || vars[index[k]].kind != kind)
+                finding("%s of vr %u (%s) accepted", FN_NAMES[fn], refs[k], index[k] < 0 ? "no variable" : "another type");
     calls++;
     statuses[status <= fmi2Fatal && status >= 0 ? status : fmi2Fatal]++;
     if (trace) printf("  %d %s -> %d\n", (int)current_call, FN_NAMES[fn], status);

@@ -118,6 +118,13 @@ def test_the_fuzzer_finds_a_call_accepted_against_the_table(fuzzer, unpacked, tm
     assert proc.returncode == 5 and "FINDING" in proc.stdout and "accepted in state instantiated" in proc.stdout
 
 
+def test_the_fuzzer_finds_a_call_the_table_does_not_allow(unpacked, tmp_path):
+    """The fuzzer's table check can fail: built with doStep allowed in no state, every accepted step is found."""
+    fmu, spec = unpacked("Ctc")
+    proc = fuzz(compile_fuzzer(tmp_path / "fuzz_host", ("-DFUZZ_DROP_DO_STEP",)), fmu, spec, 20)
+    assert proc.returncode == 5 and "DoStep accepted in state step complete" in proc.stdout, proc.stdout[-2000:]
+
+
 @pytest.fixture(scope="module")
 def sanitized_fuzzer(tmp_path_factory) -> Path:
     return compile_fuzzer(tmp_path_factory.mktemp("fuzz_asan") / "fuzz_host", ALL_SANITIZERS)

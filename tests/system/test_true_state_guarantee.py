@@ -29,7 +29,7 @@ from fmus.runtime.design_data import load_design
 from orchestrator.master import simulate
 from robot_cosim.preflight import InadmissibleReferenceError
 from robot_cosim.system import check_references, default_scenario, read_scenario
-from tests.conftest import TEST_BUILD, _fresh, cache_lock, cached_design
+from tests.conftest import _fresh, cache_folder, cache_lock, cached_design
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER_TIGHTENING = ROOT / "fmus" / "design" / "paper_tightening.toml"
@@ -93,7 +93,8 @@ def paper_tightening_fmus(tmp_path_factory) -> Path:
     from fmus.builder import build_fmus
     from fmus.builder.design_step import adopt_design
 
-    out = (tmp_path_factory.mktemp("paper_tightening") if _fresh() else TEST_BUILD / "paper_tightening") / "fmus"
+    out = (tmp_path_factory.mktemp("paper_tightening") if _fresh() else
+           cache_folder("paper_tightening", PAPER_TIGHTENING)) / "fmus"
     with cache_lock("paper_tightening"):
         adopt_design(out, cached_design(PAPER_TIGHTENING), PAPER_TIGHTENING.name)
         build_fmus(out, design_config=PAPER_TIGHTENING, log=lambda _: None, kind="native")
@@ -135,3 +136,27 @@ def test_the_papers_tightening_lets_the_true_state_leave_X_at_its_edge(paper_tig
     assert excess.max() > 1e-4, f"{variant}: the true state stays in X at the paper tightening's edge"
     print(f"{variant} (paper's tightening): edge shift y = {shift[1]:.4f} m; the true state leaves X by up to "
           f"{excess.max() * 1e3:.2f} mm on {int(np.sum(excess > 1e-9))} rows")
+
+
+@pytest.mark.parametrize("which", ["paper", "compensated"])
+def test_every_design_tightens_x_by_its_own_tube_and_estimation_error(project_fmus, which):
+    """Along X's axis-aligned facets, h_X − h_X̄ = h_Φ + h_V for each loop delay's design (its own Φ and V_d),
+    the paper's RMPC-T and the compensated one (its Φ, the same V): the wiring of the true-state tightening."""
+    from fmus.design.sets.polytope import Polytope
+    from fmus.runtime.design_data import compensated
+
+    root = load_design(project_fmus / "design.json")
+    assert root.guarantee == "true_state" and len(root.loop_delays) >= 2
+    vs = []
+    for delay in root.loop_delays:
+        design = root.for_delay(delay)
+        design = compensated(design) if which == "compensated" else design
+        sets = {name: Polytope(design.sets[name].H, design.sets[name].h) for name in ("X", "Xbar", "Phi", "V")}
+        for j in range(4):
+            for sign in (1.0, -1.0):
+                e = sign * np.eye(4)[j]
+                tightening = sets["X"].support(e) - sets["Xbar"].support(e)
+                assert tightening == pytest.approx(sets["Phi"].support(e) + sets["V"].support(e), abs=1e-9), \
+                    (which, delay, j, sign)
+        vs.append(np.array([sets["V"].support(np.eye(4)[j]) for j in range(4)]))
+    assert not np.allclose(vs[0], vs[1])   # each delay's design by its own V_d

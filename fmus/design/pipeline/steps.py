@@ -296,11 +296,16 @@ class _DelaySteps:
     def sampled(self, parts: list[ResidualSamples]) -> None:
         """W and V_d are sampled: the delay's two tubes."""
         steps = self.steps
-        self.result = delayed_result(steps.c, ResidualSamples.joined(parts), steps.n_unplaced * len(self.previous),
-                                     steps.n_inputs, steps.r["V"].half_widths, self.delay)
-        steps.runner.say(f"W and V for the loop delay {self.delay * 1000:g} ms sampled; computing its sets")
-        steps.with_gains(functools.partial(steps.tubes, self.result.disturbance.half_widths,
-                                           self.result.V_half_widths, self.order + 1, (self.name,) * 3, self.store))
+
+        def tubes() -> None:   # V_d's floor is the design's V: once the gains and V are in
+            self.result = delayed_result(steps.c, ResidualSamples.joined(parts),
+                                         steps.n_unplaced * len(self.previous), steps.n_inputs,
+                                         steps.r["V"].half_widths, self.delay)
+            steps.runner.say(f"W and V for the loop delay {self.delay * 1000:g} ms sampled; computing its sets")
+            steps.tubes(self.result.disturbance.half_widths, self.result.V_half_widths, self.order + 1,
+                        (self.name,) * 3, self.store)
+
+        steps.with_gains(tubes)
 
     def store(self, part: str, value: Any) -> None:
         """A part of the delay's tube; the delay's design once both are in."""

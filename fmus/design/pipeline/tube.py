@@ -1,8 +1,9 @@
-"""The tube for one disturbance bound: Φ_K, X̄, Ū, Ω and the compensated variant's sets.
+"""The tube for one disturbance bound: Φ_K, X̄, Ū (:func:`phi_sets`) and the design of a loop delay.
 
-:func:`tube_sets` is the part of the design that follows from W: the paper design runs it
-for the one-step disturbance without delay, and once more for each configured loop delay
-(:class:`DelayDesign`, with W and V sampled by :mod:`fmus.design.delay_sets`).
+:func:`phi_sets` is the part of the design that follows from W (and V, for the true-state
+tightening): :mod:`.steps` runs it for the one-step disturbance without delay, and once more
+for each configured loop delay (:class:`DelayDesign`, with W and V sampled by
+:mod:`fmus.design.delay_sets`), then Ω and the compensated variant's sets beside it.
 """
 
 from __future__ import annotations
@@ -17,14 +18,13 @@ from ..delay_sets import DelayedSetsResult
 from ..robot_sets import InputSetResult
 from ..sets.invariant_sets import decoupled_zonotope_halfspaces, minimal_rpi_outer_approximation
 from ..sets.polytope import Polytope
-from .compensated import compensated_design, compensated_document
+from .compensated import compensated_document
 from .stages import (
     AXIS_GROUPS,
     tightened_input_set,
     tightened_speed_bounds,
     tightened_state_set,
     tightening_zonotope,
-    tracking_set,
     verify_rpi,
 )
 
@@ -89,19 +89,17 @@ def tightening_error_box(c: DesignConfig, V_half_widths: np.ndarray | None) -> n
     return np.asarray(V_half_widths, dtype=float)
 
 
-def tube_sets(c: DesignConfig, A: np.ndarray, B: np.ndarray, K: np.ndarray, X: Polytope,
-               U_res: InputSetResult, W_half_widths: np.ndarray, M_x: np.ndarray, M_u: np.ndarray,
-               centre: np.ndarray, compensated_gains: tuple | None = None,
-               V_half_widths: np.ndarray | None = None) -> dict[str, Any]:
-    """Φ_K, X̄, Ū, Ω and the compensated variant's sets for the disturbance box ``W_half_widths``.
+def phi_sets(c: DesignConfig, A: np.ndarray, B: np.ndarray, K: np.ndarray, X: Polytope,
+             U_res: InputSetResult, W_half_widths: np.ndarray,
+             V_half_widths: np.ndarray | None = None) -> dict[str, Any]:
+    """Φ_K, K Φ_K, X̄, Ū = U ⊖ K Φ_K and Φ_K's RPI check, for the disturbance box ``W_half_widths``.
 
-    :func:`paper_tube`, then :func:`~fmus.design.pipeline.compensated.compensated_design` (the two
-    do not depend on each other; :func:`fmus.design.pipeline.run.run_design` runs them apart).
+    X̄ = X ⊖ (Φ_K ⊕ V) for ``c.guarantee == "true_state"`` (``V_half_widths`` needed), else X ⊖ Φ_K.
 
     Parameters
     ----------
     c : DesignConfig
-        The configuration (ε, λ, the compensated variant's settings).
+        The configuration (ε, the guarantee).
     A, B, K : np.ndarray
         The double integrators and the tube gain (u = K x).
     X : Polytope
@@ -110,61 +108,8 @@ def tube_sets(c: DesignConfig, A: np.ndarray, B: np.ndarray, K: np.ndarray, X: P
         The input set and its inner box.
     W_half_widths : np.ndarray
         The disturbance box.
-    M_x, M_u : np.ndarray
-        Steady-state parametrisation.
-    centre : np.ndarray
-        Centre of Ω's λ-contraction.
-    compensated_gains : tuple, optional
-        The compensated variant's K, K_Ω, P (default: computed here).
     V_half_widths : np.ndarray, optional
-        V's half-widths, the tightening's when ``c.guarantee`` is ``"true_state"``: X̄ = X ⊖ (Φ ⊕ V).
-
-    Returns
-    -------
-    dict
-        ``rpi, Phi, KPhi, Xbar, Ubar, rpi_margins, omega, compensated``.
-
-    Raises
-    ------
-    DesignError
-        If a set is empty or the RPI computation fails.
-    """
-    tube = paper_tube(c, A, B, K, X, U_res, W_half_widths, M_x, M_u, centre, V_half_widths)
-    tube["compensated"] = compensated_design(A, B, c.compensated, X, U_res.U, W_half_widths,
-                                             U_res.inner_box_half_widths, M_x, M_u, c.lam, c.epsilon, centre,
-                                             compensated_gains, tightening_error_box(c, V_half_widths))
-    return tube
-
-
-def paper_tube(c: DesignConfig, A: np.ndarray, B: np.ndarray, K: np.ndarray, X: Polytope,
-               U_res: InputSetResult, W_half_widths: np.ndarray, M_x: np.ndarray, M_u: np.ndarray,
-               centre: np.ndarray, V_half_widths: np.ndarray | None = None) -> dict[str, Any]:
-    """Φ_K, X̄, Ū (:func:`phi_sets`) and Ω of the paper's RMPC-T for the disturbance box ``W_half_widths``.
-
-    The parameters are those of :func:`tube_sets`.
-
-    Returns
-    -------
-    dict
-        ``rpi, Phi, KPhi, Xbar, Ubar, rpi_margins, omega``.
-
-    Raises
-    ------
-    DesignError
-        If a set is empty or the RPI computation fails.
-    """
-    sets = phi_sets(c, A, B, K, X, U_res, W_half_widths, V_half_widths)
-    return {**sets, "omega": tracking_set(A, B, K, M_x, M_u, sets["Xbar"], sets["Ubar"], c.lam, centre)}
-
-
-def phi_sets(c: DesignConfig, A: np.ndarray, B: np.ndarray, K: np.ndarray, X: Polytope,
-             U_res: InputSetResult, W_half_widths: np.ndarray,
-             V_half_widths: np.ndarray | None = None) -> dict[str, Any]:
-    """Φ_K, K Φ_K, X̄, Ū = U ⊖ K Φ_K and Φ_K's RPI check, for the disturbance box ``W_half_widths``.
-
-    X̄ = X ⊖ (Φ_K ⊕ V) for ``c.guarantee == "true_state"`` (``V_half_widths`` needed), else X ⊖ Φ_K.
-
-    The parameters are those of :func:`tube_sets`.
+        The estimation error's box (needed for ``c.guarantee == "true_state"``).
 
     Returns
     -------
