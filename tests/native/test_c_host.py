@@ -11,8 +11,10 @@ QPs), NaN and infinite inputs and bad parameters without a report. Without a C c
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
+import shutil
 import subprocess
 import tempfile
 import zipfile
@@ -28,6 +30,8 @@ from tests.native.test_differential import outputs_of, paper_parameters, replay
 
 HOST_SOURCE = Path(__file__).with_name("fmi2_host.c")
 SANITIZERS = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g")
+#: Every sanitizer the native FMUs are rebuilt under: GCC's -fsanitize=undefined leaves float-cast-overflow out.
+ALL_SANITIZERS = (*SANITIZERS, "-fsanitize=float-cast-overflow")
 #: Only the sanitizers' own settings: no PATH, no PYTHONHOME, no LD_PRELOAD.
 SANITIZER_ENV = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0", "UBSAN_OPTIONS": "print_stacktrace=1"}
 
@@ -53,9 +57,10 @@ def sanitized_host(tmp_path_factory) -> Path:
 class Unpacked:
     """An FMU extracted into a folder: its binary, GUID, resources URI and value references."""
 
-    def __init__(self, fmu: Path, folder: Path):
-        with zipfile.ZipFile(fmu) as archive:
-            archive.extractall(folder)
+    def __init__(self, fmu: Path, folder: Path, extract: bool = True):
+        if extract:   # else: extracted (and maybe rebuilt) before
+            with zipfile.ZipFile(fmu) as archive:
+                archive.extractall(folder)
         md = read_model_description(str(fmu))
         self.folder, self.guid = folder, md.guid
         self.binary = folder / "binaries" / platform_folder() / f"{md.coSimulation.modelIdentifier}.so"
@@ -163,22 +168,35 @@ def test_the_host_sees_an_interpreter_when_one_is_loaded(native_fmus, host, tmp_
     assert proc.returncode == 3 and "a Python interpreter is in the process" in proc.stderr, proc.stderr
 
 
-def rebuilt_under(native_fmus: Path, tmp_path_factory, flags: tuple[str, ...], prefix: str):
-    """``build(model)``: the native FMU rebuilt from its own ``sources/`` with ``flags``, once per model."""
-    built = {}
+def rebuilt_under(native_fmus: Path, tmp_path_factory, flags: tuple[str, ...]):
+    """``build(model)``: the native FMU rebuilt from its own ``sources/`` with ``flags``.
+
+    Once per FMU content and flags: kept in the test build cache (a folder per model, its FMU's
+    sha256 and the flags), so the test modules, xdist's workers and later runs share a build
+    (a fresh folder per session with ``RMPCT_TEST_FRESH=1``). Tests only read it.
+    """
+    from tests.conftest import TEST_BUILD, _fresh, cache_lock
 
     def build(model: str) -> Unpacked:
-        if model not in built:
-            built[model] = Unpacked(native_fmus / f"{model}.fmu", tmp_path_factory.mktemp(f"{prefix}_{model}"))
-            built[model].rebuild_from_sources(flags)
-        return built[model]
+        fmu = native_fmus / f"{model}.fmu"
+        key = hashlib.sha256(fmu.read_bytes() + repr(flags).encode()).hexdigest()[:16]
+        if _fresh():
+            folder = tmp_path_factory.getbasetemp() / "sanitized" / f"{model}-{key}"
+        else:
+            folder = TEST_BUILD / "sanitized" / f"{model}-{key}"
+        with cache_lock(f"sanitized-{model}"):
+            if not (folder / "built").is_file():
+                shutil.rmtree(folder, ignore_errors=True)
+                Unpacked(fmu, folder).rebuild_from_sources(flags)
+                (folder / "built").write_text(" ".join(flags) + "\n")
+        return Unpacked(fmu, folder, extract=False)
     return build
 
 
 @pytest.fixture(scope="module")
 def sanitized(native_fmus, tmp_path_factory):
-    """``sanitized(model)``: the native FMU rebuilt from its own ``sources/`` under the sanitizers."""
-    return rebuilt_under(native_fmus, tmp_path_factory, SANITIZERS, "asan")
+    """``sanitized(model)``: the native FMU rebuilt from its own ``sources/`` under every sanitizer."""
+    return rebuilt_under(native_fmus, tmp_path_factory, ALL_SANITIZERS)
 
 
 def assert_clean(proc: subprocess.CompletedProcess, status: int = 0) -> None:

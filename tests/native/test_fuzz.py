@@ -25,8 +25,7 @@ from fmpy import read_model_description
 
 from fmus.builder.native_fmu import NATIVE_MODELS, compiler, fmi_headers_dir
 from tests.fmus.test_slave_hardening import DISCARD, ERROR, OK, TS, logged_instance
-from tests.native.test_c_host import SANITIZER_ENV, Unpacked, rebuilt_under
-from tests.native.test_hardening import ALL_SANITIZERS
+from tests.native.test_c_host import ALL_SANITIZERS, SANITIZER_ENV, Unpacked, rebuilt_under
 
 FUZZ_SOURCE = Path(__file__).with_name("fuzz_host.c")
 SEED = 28
@@ -133,7 +132,7 @@ def sanitized_fuzzer(tmp_path_factory) -> Path:
 @pytest.mark.slow
 @pytest.mark.parametrize("model", NATIVE_MODELS)
 def test_random_call_sequences_under_the_sanitizers(model, native_fmus, tmp_path_factory, sanitized_fuzzer):
-    built = rebuilt_under(native_fmus, tmp_path_factory, ALL_SANITIZERS, "fuzz_asan")(model)
+    built = rebuilt_under(native_fmus, tmp_path_factory, ALL_SANITIZERS)(model)
     spec = write_spec(native_fmus / f"{model}.fmu", tmp_path_factory.mktemp(f"fuzz_spec_{model}") / "spec.txt")
     assert_no_findings(model, fuzz(sanitized_fuzzer, built, spec, SLOW_SEQUENCES), SLOW_SEQUENCES)
 

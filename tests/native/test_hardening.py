@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import json
 import math
+import shutil
 import struct
 import subprocess
 import sys
@@ -31,8 +32,8 @@ from tests.conftest import fmu_instance
 from tests.export.test_fmu_state import consistent_estimator_inputs, controller_inputs, plant_inputs
 from tests.fmus.test_slave_hardening import ERROR, OK, TS, logged_instance
 from tests.native.test_c_host import (
+    ALL_SANITIZERS,
     SANITIZER_ENV,
-    SANITIZERS,
     Unpacked,
     assert_clean,
     compile_host,
@@ -43,8 +44,6 @@ from tests.native.test_native_fmi import qp_data_of, with_qp_data
 
 #: Bytes of a serialised state's header (magic, GUID, size) before the instance's block.
 HEADER = 32 + 64 + 8
-#: Every sanitizer the fuzzing campaign ran: GCC's -fsanitize=undefined leaves float-cast-overflow out.
-ALL_SANITIZERS = (*SANITIZERS, "-fsanitize=float-cast-overflow")
 PROBE = r"""
 #include <stdio.h>
 #include MODEL_FILE
@@ -297,7 +296,7 @@ def all_sanitizers_host(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def sanitized_fmu(native_fmus, tmp_path_factory):
     """``sanitized_fmu(model)``: the native FMU rebuilt from its ``sources/`` under every sanitizer."""
-    return rebuilt_under(native_fmus, tmp_path_factory, ALL_SANITIZERS, "hardening")
+    return rebuilt_under(native_fmus, tmp_path_factory, ALL_SANITIZERS)
 
 
 @pytest.mark.parametrize("model, parameters, words", [
@@ -317,12 +316,14 @@ def test_times_and_counts_beyond_their_bounds_are_refused_under_sanitizers(sanit
     assert "InitializationMode returned status 3" in proc.stderr and words in proc.stderr, proc.stderr[-3000:]
 
 
-def test_a_failed_qp_setup_leaks_nothing_under_sanitizers(sanitized_fmu, all_sanitizers_host):
+def test_a_failed_qp_setup_leaks_nothing_under_sanitizers(native_fmus, sanitized_fmu, all_sanitizers_host,
+                                                          tmp_path):
     """An indefinite H (its diagonal positive) passes the resource's checks; DAQP's setup fails at the first step.
 
     DAQP drops settings it did not allocate without freeing them: 136 bytes lost per failed setup.
     """
-    mpc = sanitized_fmu("RmpcT")
+    shutil.copytree(sanitized_fmu("RmpcT").folder, tmp_path / "rmpct")   # the shared build stays as built
+    mpc = Unpacked(native_fmus / "RmpcT.fmu", tmp_path / "rmpct", extract=False)
     resource = mpc.folder / "resources" / "tube_mpc_qp.bin"
     data = bytearray(resource.read_bytes())
     start, nz = hessian_offset(data)
