@@ -89,7 +89,7 @@ def true_excess(result, design) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def paper_tightening_fmus(tmp_path_factory) -> Path:
-    """A build folder of the paper's tightening (X̄ = X ⊖ Φ) with its native FMUs."""
+    """A build folder of the paper's tightening (X̄ = X ⊖ Φ) with the native FMUs of RMPC-T+DC's loop."""
     from fmus.builder import build_fmus
     from fmus.builder.design_step import adopt_design
 
@@ -97,7 +97,8 @@ def paper_tightening_fmus(tmp_path_factory) -> Path:
            cache_folder("paper_tightening", PAPER_TIGHTENING)) / "fmus"
     with cache_lock("paper_tightening"):
         adopt_design(out, cached_design(PAPER_TIGHTENING), PAPER_TIGHTENING.name)
-        build_fmus(out, design_config=PAPER_TIGHTENING, log=lambda _: None, kind="native")
+        build_fmus(out, names=["Reference", "TcpEstimator", "Plant5R", "RmpcTDC"], design_config=PAPER_TIGHTENING,
+                   log=lambda _: None, kind="native")   # what the contrast's loop needs
     return out
 
 
