@@ -4,9 +4,9 @@ The default design tightens X for the true state (X̄ = X ⊖ (Φ ⊕ V), ``[set
 "true_state"``): x̂ ∈ x̄* ⊕ Φ and x − x̂ ∈ V give x ∈ X. The test moves the paper's Lissajous
 towards X's edges, up (the top edge y = 1.2 m and its cut corners), sideways (x = 0.3 m) and
 diagonally (the corner), to the farthest shift the preflight admits for each MPC variant
-(bisection to 0.5 mm), runs the loop there, native under both masters and pythonfmu under
-ours, and holds the TRUE state to X at every communication point (every row: the controller's
-samples and, under the Jacobi-ready configuration, the nine 1 ms points between two of them).
+(bisection to 0.5 mm), runs the loop there, native and pythonfmu under both masters, and
+holds the TRUE state to X at every communication point (every row: the controller's samples
+and, under the Jacobi-ready configuration, the nine 1 ms points between two of them).
 The run must come within a few centimetres of X's boundary: an edge test.
 
 The contrast is the paper's tightening (``fmus/design/paper_tightening.toml``, X̄ = X ⊖ Φ, the
@@ -104,7 +104,7 @@ def paper_tightening_fmus(tmp_path_factory) -> Path:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("master, kind", [("gauss-seidel", "native"), ("jacobi", "native"),
-                                          ("gauss-seidel", "python")])
+                                          ("gauss-seidel", "python"), ("jacobi", "python")])
 @pytest.mark.parametrize("direction", DIRECTIONS)
 @pytest.mark.parametrize("variant", MPC)
 def test_the_true_state_stays_in_X_at_the_edge_the_preflight_admits(project_fmus, variant, direction, master, kind,
