@@ -163,7 +163,8 @@ def tracking_error(result: SimulationResult, *, estimated: bool = False) -> np.n
 
 
 def summarise_run(result: SimulationResult, design: ControllerDesign, *, controller: str,
-                  settings: Mapping[str, Any], skip_time: float = 0.0) -> dict[str, Any]:
+                  settings: Mapping[str, Any], skip_time: float = 0.0,
+                  checks: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Summary of one run (schema in the module docstring).
 
     Parameters
@@ -180,6 +181,9 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
     skip_time : float
         Rows with ``t < skip_time`` are left out of the error figures (not out of the
         constraint, timing and count figures).
+    checks : mapping, optional
+        :func:`analysis.guarantees.guarantee_checks` of this run and design, when the caller
+        has them already (a campaign's row holds them too); computed here otherwise.
 
     Returns
     -------
@@ -278,7 +282,7 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
         "tube_violations": tube_violations,
         "shift_step_failures": shift_failures,
         "shift_step_gauge_max": shift_gauge_max,
-        "hypotheses": _hypotheses(result, design) if mpc and has_est else None,
+        "hypotheses": _hypotheses(result, design, checks) if mpc and has_est else None,
         "design_variant": design.variant,
         "solve_time_median_s": _stat(times, "median"),
         "solve_time_p99_s": _stat(times, "p99"),
@@ -293,8 +297,8 @@ def summarise_run(result: SimulationResult, design: ControllerDesign, *, control
     }
 
 
-def _hypotheses(result: SimulationResult, design: ControllerDesign) -> dict[str, Any]:
-    checks = guarantee_checks(result, design)
+def _hypotheses(result: SimulationResult, design: ControllerDesign, checks: Mapping[str, Any] | None) -> dict[str, Any]:
+    checks = guarantee_checks(result, design) if checks is None else checks
     return {k: checks[k] for k in ("w_outside_W", "w_gauge_max", "v_outside_V", "v_gauge_max", "control_samples",
                                    "within_design")}
 

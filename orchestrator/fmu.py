@@ -179,13 +179,15 @@ class FMUInstance:
     def close(self) -> None:
         """Terminate (when initialised and not failed), free, remove the extracted folder.
 
+        An instance still in initialization mode (another FMU failed to initialise) is freed
+        without fmi2Terminate, which FMI 2.0 allows only after the initialisation (the calling-sequence table).
         Idempotent; never raises (problems are logged at debug level).
         """
         if self._closed:
             return
         self._closed = True
         fmu = self._fmu
-        if fmu is not None and self.state in ("initialization", "initialised"):
+        if fmu is not None and self.state == "initialised":
             try:
                 fmu.terminate()
             except Exception as exc:  # noqa: BLE001

@@ -6,7 +6,8 @@ Every import statement of every module is read (lazy imports inside functions in
   ``__main__`` alone hands over to the application;
 - ``fmus.runtime`` (embedded in the FMUs) imports nothing outside itself, and only by
   relative imports, the slave scripts by ``from fmus.runtime.X import Y``;
-- the rest of ``fmus`` imports ``fmus`` and, for atomic writes, ``orchestrator.files``;
+- the rest of ``fmus`` imports ``fmus`` and, for atomic writes and host libraries compiled
+  from C, ``orchestrator.files`` and ``orchestrator.native_library``;
 - ``analysis`` reads result files: it may import ``fmus`` and ``orchestrator``, never the
   application;
 - ``robot_cosim`` is on top and may import everything.
@@ -150,9 +151,11 @@ def test_fmu_runtime_is_self_contained():
     assert not offending, offending
 
 
-def test_fmus_uses_only_itself_and_the_generic_file_writer():
-    offending = _offending("fmus", lambda path, name, level:
-                           name.split(".")[0] == "fmus" or name == "orchestrator.files")
+GENERIC_HELPERS = ("orchestrator.files", "orchestrator.native_library")  # what fmus may use of the orchestrator
+
+
+def test_fmus_uses_only_itself_the_generic_file_writer_and_library_builder():
+    offending = _offending("fmus", lambda path, name, level: name.split(".")[0] == "fmus" or name in GENERIC_HELPERS)
     assert not offending, offending
 
 

@@ -49,7 +49,7 @@ from .styles import SET_STYLES, variant_style  # noqa: E402
 from .zoom import ZOOM_LARGEST, draw_zoom, zoom_window  # noqa: E402
 
 __all__ = ["DPI", "PathTube", "controller_order", "draw_path_view", "draw_set", "legend_outside", "plot_paths",
-           "plot_sets", "projection_2d", "save_figure", "section_2d", "workspace_polygon"]
+           "plot_sets", "projection_2d", "save_figure", "section_2d", "workspace_polygon", "xbar_label"]
 
 DPI = 120
 
@@ -193,6 +193,13 @@ class PathTube:
         self.label = rf"tube $\bar{{x}}^*(t) \oplus \Phi_K$ ({sig.label(tube_of)})"
 
 
+def xbar_label(design: ControllerDesign) -> str:
+    """X̄'s legend entry: the tightening of the design (``design.guarantee``), for the true state or the estimate."""
+    if design.guarantee == "true_state":
+        return r"$\bar{X} = X \ominus (\Phi_K \oplus V)$"
+    return r"$\bar{X} = X \ominus \Phi_K$"
+
+
 def draw_path_view(ax: Any, results: Mapping[str, SimulationResult], names: Sequence[str],
                    design: ControllerDesign, tube: PathTube | None, lw: float = 1.0,
                    labels: Mapping[str, str] | None = None) -> None:
@@ -216,7 +223,7 @@ def draw_path_view(ax: Any, results: Mapping[str, SimulationResult], names: Sequ
         A run's legend entry (default: its label and "(true TCP)").
     """
     draw_set(ax, workspace_polygon(design), "X (workspace)", "X")
-    draw_set(ax, section_2d(design.sets["Xbar"], (0, 1), np.zeros(4)), r"$\bar{X} = X \ominus \Phi_K$", "Xbar")
+    draw_set(ax, section_2d(design.sets["Xbar"], (0, 1), np.zeros(4)), xbar_label(design), "Xbar")
     for k, centre in enumerate(tube.centres if tube is not None else ()):
         ax.add_patch(PolygonPatch(tube.shape + centre, closed=True, facecolor="tab:purple", edgecolor="none",
                                   alpha=0.25, label=tube.label if k == 0 else None))

@@ -36,6 +36,9 @@ DESIGN_INPUTS: tuple[Path, ...] = (
     FMUS_DIR / "design", RUNTIME_DIR / "robot", RUNTIME_DIR / "plant.py", RUNTIME_DIR / "estimator.py",
     RUNTIME_DIR / "errors.py", RUNTIME_DIR / "design_data.py", RUNTIME_DIR / "control" / "delay.py",
     Path(__file__),
+    # the plant step the design's samples run in C (fmus.design.compiled_plant) and the header it is built with
+    *(FMUS_DIR / "native" / name for name in ("robot5r.c", "robot5r.h", "robot_plant.c", "robot_plant.h")),
+    Path(__file__).with_name("native_data.py"),
 )
 DEFAULT_DESIGN_FILE = Path("build") / "design.json"
 

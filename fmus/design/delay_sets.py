@@ -20,15 +20,14 @@ state's error x(t_k + d) − ẑ_k over the samples (and the estimation error V 
 
 from __future__ import annotations
 
-import contextlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..runtime.control.delay import DelayPrediction
 from ..runtime.estimator import TcpStateEstimator
-from ..runtime.plant import RobotPlant
 from ..runtime.robot import dynamics_matrices, inverse_kinematics
+from .compiled_plant import design_plant
 from .config import DesignConfig
 from .planar import vertex_samples
 from .robot_sets import (
@@ -131,13 +130,15 @@ def sample_delayed(config: DesignConfig, previous: np.ndarray, pairs: list[tuple
     A, B = double_integrator_matrices(Ts)
     estimator = TcpStateEstimator(ident, assembly_mode=config.assembly_mode_sign)
     centre = np.mean(np.asarray(config.polygon), axis=0)
-    plant = RobotPlant(real, float(centre[0]), float(centre[1]), substeps=config.sampling.plant_substeps,
-                       working_mode=mode)
+    plant = design_plant(real, float(centre[0]), float(centre[1]), substeps=config.sampling.plant_substeps,
+                         working_mode=mode)
     # over the short delay one RK4 step is as exact as the plant's sub-steps over Ts (error ~ h^5)
-    short = RobotPlant(real, float(centre[0]), float(centre[1]), substeps=1, working_mode=mode)
-    prediction = DelayPrediction(ident, Ts, delay, 0.0)
-    with contextlib.suppress(*SAMPLE_FAILURES):  # its model plant made at a valid pose, not at a sample's
-        prediction.predict((float(centre[0]), float(centre[1]), 0.0, 0.0))
+    short = design_plant(real, float(centre[0]), float(centre[1]), substeps=1, working_mode=mode)
+    try:  # the prediction's model plant (RobotPlant's default working mode, as the controller's own)
+        model_plant = design_plant(ident, float(centre[0]), float(centre[1]))
+    except SAMPLE_FAILURES:  # not at the centre: the prediction makes its own at the first sample's pose
+        model_plant = None
+    prediction = DelayPrediction(ident, Ts, delay, 0.0, plant=model_plant)
 
     def held(state: tuple, x_true: tuple, dynamics: tuple, u_prev: np.ndarray) -> tuple:
         """τ(u_prev) at x̂, ẑ_k = the prediction with it, D̂, Ĥ at ẑ_k and x(t_k + d) = the real plant with it."""

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..runtime.plant import RobotPlant
 from ..runtime.robot import KinematicsError, inverse_kinematics, joint_rates
+from .compiled_plant import design_plant
 from .config import DesignConfig, DesignError
 from .planar import polygon_polytope
 
@@ -270,7 +271,7 @@ def sample_joint_jerk(config: DesignConfig,
         None where a stencil point is out of reach or singular.
     """
     centre = np.asarray(config.polygon, dtype=float).mean(axis=0)
-    plant = RobotPlant(config.real, float(centre[0]), float(centre[1]), working_mode=config.working_mode_signs)
+    plant = design_plant(config.real, float(centre[0]), float(centre[1]), working_mode=config.working_mode_signs)
     jerks = []
     for state, tau in candidates:
         try:

@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..runtime.estimator import TcpStateEstimator
-from ..runtime.plant import RobotPlant
 from ..runtime.robot import (
     KinematicsError,
     dynamics_matrices,
@@ -34,6 +33,7 @@ from ..runtime.robot import (
     joint_rates,
     tcp_velocity,
 )
+from .compiled_plant import design_plant
 from .config import DesignConfig, DesignError
 from .input_sets import InputSetResult, input_set
 from .planar import clip_polygon, polygon_polytope, pull_inside, sample_positions, speed_grid, vertex_samples
@@ -278,8 +278,8 @@ def sample_disturbances(config: DesignConfig, pairs: list[tuple[np.ndarray, np.n
     A, B = double_integrator_matrices(Ts)
     estimator = TcpStateEstimator(ident, assembly_mode=config.assembly_mode_sign)
     centre = np.mean(np.asarray(config.polygon), axis=0)
-    plant = RobotPlant(config.real, float(centre[0]), float(centre[1]), substeps=config.sampling.plant_substeps,
-                       working_mode=config.working_mode_signs)
+    plant = design_plant(config.real, float(centre[0]), float(centre[1]), substeps=config.sampling.plant_substeps,
+                         working_mode=config.working_mode_signs)
     residuals, true_residuals, samples, max_torque, n_skipped = [], [], [], 0.0, 0
     state, start = None, None
     for x_hat, u in pairs:

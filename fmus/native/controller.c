@@ -1,6 +1,10 @@
 /* What every native controller shares (controller.h); a mirror of
  * fmus/runtime/fmi/controller_slave.py and fmus/runtime/control/ (delay.py, stop.py,
- * linearisation.py), operation for operation. */
+ * linearisation.py), operation for operation. The parameter checks' messages (CONTROLLER_MESSAGE_*)
+ * are those modules' and design_data.py's, and the tolerances of the sample period's check, of
+ * delay_samples and of the hold (SAMPLE_PERIOD_TOLERANCE, DELAY_SAMPLES_TOLERANCE, STOP_HOLD_TOLERANCE)
+ * sampling.py's, delay.py's and stop.py's, in runtime_data.h (through model.h): the builder writes it
+ * from the Python (fmus/builder/native_data.py). */
 #include "controller.h"
 
 #include <limits.h>
@@ -36,7 +40,7 @@ static fmi2Status identified_model(ModelInstance *m, RobotParameters *model)
 static double delay_samples(double delay, double period)
 {
     if (delay <= 0.0) return 0.0;
-    double n = ceil(delay / period - 1e-9);
+    double n = ceil(delay / period - DELAY_SAMPLES_TOLERANCE);
     return n > 1.0 ? n : 1.0;
 }
 
@@ -49,16 +53,14 @@ static fmi2Status build_timing(ModelInstance *m, Controller *c)
     const double *r = m->r;
     if (model_require_finite(m, timing, 4, "parameter", fmi2Error)) return fmi2Error;
     double period = r[VR_sample_period], d_m = r[VR_measurement_delay], d_a = r[VR_actuation_delay];
-    if (fabs(period - DESIGN_TS) > 1e-9 * DESIGN_TS)
-        return model_fail(m, fmi2Error, "sample_period = %.9g s differs from the design's Ts = %.9g s (the MPC's "
-                          "model and sets are made for Ts)", period, DESIGN_TS);
+    if (fabs(period - DESIGN_TS) > SAMPLE_PERIOD_TOLERANCE * DESIGN_TS)
+        return model_fail(m, fmi2Error, CONTROLLER_MESSAGE_SAMPLE_PERIOD, period, DESIGN_TS);
     if (identified_model(m, &c->model) != fmi2OK) return fmi2Error;
     char error[SAMPLE_ERROR_SIZE];
-    if (!(d_m >= 0.0))
-        return model_fail(m, fmi2Error, "measurement_delay = %g must be a non-negative time [s]", d_m);
+    if (!(d_m >= 0.0)) return model_fail(m, fmi2Error, CONTROLLER_MESSAGE_NEGATIVE_DELAY, "measurement_delay", d_m);
     if (model_time_beyond_bound("measurement_delay", d_m, error, sizeof error))
         return model_fail(m, fmi2Error, "%s", error);
-    if (!(d_a >= 0.0)) return model_fail(m, fmi2Error, "actuation_delay = %g must be a non-negative time [s]", d_a);
+    if (!(d_a >= 0.0)) return model_fail(m, fmi2Error, CONTROLLER_MESSAGE_NEGATIVE_DELAY, "actuation_delay", d_a);
     if (model_time_beyond_bound("actuation_delay", d_a, error, sizeof error))
         return model_fail(m, fmi2Error, "%s", error);
     double delay = d_m + d_a, samples = delay_samples(delay, period);
@@ -70,11 +72,9 @@ static fmi2Status build_timing(ModelInstance *m, Controller *c)
     if (!found) {
         char made[256] = "";
         for (int k = 0, used = 0; k < DESIGNED_LOOP_DELAY_COUNT && used < (int)sizeof made; k++)
-            used += snprintf(made + used, sizeof made - (size_t)used, "%s%g ms", k ? ", " : "", designed[k] * 1000.0);
-        return model_fail(m, fmi2Error, "the loop delay %.6g ms (measurement_delay + actuation_delay) has no "
-                          "design: design.json is made for %s; add %.9g to [delay] loop_delays of a design "
-                          "configuration (delays up to Ts) and rebuild (python -m fmus build --design-config FILE)",
-                          delay * 1000.0, made, delay);
+            used += snprintf(made + used, sizeof made - (size_t)used, "%s" CONTROLLER_MESSAGE_DESIGNED_DELAY,
+                             k ? ", " : "", designed[k] * 1000.0);
+        return model_fail(m, fmi2Error, CONTROLLER_MESSAGE_NO_DESIGN, delay * 1000.0, made, delay);
     }
     if (samples > MAX_DELAY_SAMPLES)   /* a design for it exists, yet it spans more samples than this build has */
         return model_fail(m, fmi2Error, "a loop delay of %g s spans %.0f samples; at most %d are provided", delay,
@@ -98,8 +98,8 @@ static fmi2Status build_stop(ModelInstance *m, Controller *c)
     for (int k = 0; k < 4; k++) {
         double value = m->r[vrs[k]];
         if (!(isfinite(value) && (open_below[k] ? value > 0.0 : value >= 0.0)))
-            return model_fail(m, fmi2Error, "%s = %g must be a finite value %s 0", VARIABLE_NAMES[vrs[k]], value,
-                              open_below[k] ? ">" : ">=");
+            return model_fail(m, fmi2Error, open_below[k] ? CONTROLLER_MESSAGE_STOP_POSITIVE :
+                              CONTROLLER_MESSAGE_STOP_NON_NEGATIVE, VARIABLE_NAMES[vrs[k]], value);
     }
     c->deceleration = m->r[VR_stop_deceleration], c->hold_kp = m->r[VR_hold_kp];
     c->hold_kd = m->r[VR_hold_kd], c->hold_after = m->r[VR_hold_after];
@@ -112,8 +112,7 @@ fmi2Status controller_build(ModelInstance *m, Controller *c)
     static const fmi2ValueReference tau_max[] = {VR_tau_max};
     if (build_timing(m, c) != fmi2OK) return fmi2Error;
     if (model_require_finite(m, tau_max, 1, "parameter", fmi2Error)) return fmi2Error;
-    if (!(m->r[VR_tau_max] > 0.0))
-        return model_fail(m, fmi2Error, "tau_max must be positive, got %g", m->r[VR_tau_max]);
+    if (!(m->r[VR_tau_max] > 0.0)) return model_fail(m, fmi2Error, CONTROLLER_MESSAGE_TAU_MAX, m->r[VR_tau_max]);
     c->tau_max = m->r[VR_tau_max];
     if (build_stop(m, c) != fmi2OK) return fmi2Error;
     c->built = 1;
@@ -302,7 +301,7 @@ fmi2Status controller_step(ModelInstance *m, Controller *c, double t, double h, 
     double apply_time = m->r[VR_application_time] = t + m->r[VR_actuation_delay];
     fmi2Status status;
     /* hold_still: the standstill hold once the stop has reached it */
-    if (c->stop_active && apply_time - c->stop_start_time >= braking_time(c) + c->hold_after - 1e-9) {
+    if (c->stop_active && apply_time - c->stop_start_time >= braking_time(c) + c->hold_after - STOP_HOLD_TOLERANCE) {
         if (!c->has_hold_point) c->has_hold_point = 1, c->hold_point[0] = x[0], c->hold_point[1] = x[1];
         double ux = c->hold_kp * (c->hold_point[0] - x[0]) - c->hold_kd * x[2];
         double uy = c->hold_kp * (c->hold_point[1] - x[1]) - c->hold_kd * x[3];

@@ -3,7 +3,8 @@
  *
  * u = a_ff + Kd (v_r - v) + Kp (r - p) per axis on the state predicted at the application
  * instant and the first point of the reference (the braking reference after a sensor fault,
- * then with the stop's gains and the feedforward on), feedback-linearised into torques.
+ * then with the stop's gains and the feedforward on), feedback-linearised into torques. The
+ * gains' messages (CTC_MESSAGE_*) are ctc.py's and fmu_ctc.py's, in runtime_data.h.
  */
 #include <math.h>
 #include <stdio.h>
@@ -55,12 +56,9 @@ fmi2Status model_exit_initialization(ModelInstance *m)
     const double *r = m->r;
     if (controller_build(m, &ctc->controller) != fmi2OK) return fmi2Error;
     if (model_require_finite(m, gains, 4, "parameter", fmi2Error)) return fmi2Error;
-    if (!(r[VR_stop_kp] > 0.0))
-        return model_fail(m, fmi2Error, "stop_kp = %g must be > 0 (the stop's gains)", r[VR_stop_kp]);
-    if (!(r[VR_stop_kd] > 0.0))
-        return model_fail(m, fmi2Error, "stop_kd = %g must be > 0 (the stop's gains)", r[VR_stop_kd]);
-    if (!(r[VR_kp] > 0.0 && r[VR_kd] > 0.0))
-        return model_fail(m, fmi2Error, "CTC gains must be positive, got kp = %g, kd = %g", r[VR_kp], r[VR_kd]);
+    if (!(r[VR_stop_kp] > 0.0)) return model_fail(m, fmi2Error, CTC_MESSAGE_STOP_GAIN, "stop_kp", r[VR_stop_kp]);
+    if (!(r[VR_stop_kd] > 0.0)) return model_fail(m, fmi2Error, CTC_MESSAGE_STOP_GAIN, "stop_kd", r[VR_stop_kd]);
+    if (!(r[VR_kp] > 0.0 && r[VR_kd] > 0.0)) return model_fail(m, fmi2Error, CTC_MESSAGE_GAINS, r[VR_kp], r[VR_kd]);
     ctc->kp = r[VR_kp], ctc->kd = r[VR_kd], ctc->stop_kp = r[VR_stop_kp], ctc->stop_kd = r[VR_stop_kd];
     ctc->feedforward = m->i[VR_feedforward] != 0;
     return fmi2OK;

@@ -3,7 +3,8 @@
  * Co-Simulation: the TCP state (x, y, vx, vy) integrated over each communication step by the
  * classical RK4 on `substeps` sub-intervals with the torques held (robot_plant.c, a mirror
  * of RobotPlant.step). Model Exchange: the same state as continuous states, the
- * derivatives (vx, vy, ax, ay) for the importing tool's integrator.
+ * derivatives (vx, vy, ax, ay) for the importing tool's integrator. The substeps' and the
+ * singularity's messages (PLANT_MESSAGE_*) are plant.py's, in runtime_data.h (through model.h).
  */
 #include <math.h>
 #include <stdio.h>
@@ -68,7 +69,7 @@ static fmi2Status plant_from_parameters(ModelInstance *m, Plant *fresh)
     double x0 = m->r[VR_x0], y0 = m->r[VR_y0], serial, parallel;
     int rc = robot_check_pose(&p.params, x0, y0, &serial, &parallel);
     if (rc == ROBOT_NEAR_SERIAL_SINGULARITY || rc == ROBOT_NEAR_PARALLEL_SINGULARITY)
-        return model_fail(m, fmi2Error, "TCP (%.6g, %.6g) m is at a %s singularity (margin %.3g < %g)", x0, y0,
+        return model_fail(m, fmi2Error, PLANT_MESSAGE_SINGULARITY, x0, y0,
                           rc == ROBOT_NEAR_SERIAL_SINGULARITY ? "serial" : "parallel",
                           rc == ROBOT_NEAR_SERIAL_SINGULARITY ? serial : parallel, ROBOT_MIN_SINGULARITY_MARGIN);
     if (rc) return model_fail(m, fmi2Error, "TCP (%.6g, %.6g) m: %s", x0, y0, robot_error_text(rc));

@@ -9,6 +9,9 @@
  * outside the FMU state); table_rows tells which (0: the sinusoid). The parameters are bounded
  * (REFERENCE_MAX_*) so that every preview value up to MODEL_TIME_BOUND is finite; a preview
  * value that is not finite fails the step all the same (the glue's check of the outputs).
+ * The bounds (REFERENCE_MAX_*, REFERENCE_MIN_RAMP) are reference.py's and the checks' messages
+ * (REFERENCE_MESSAGE_*) reference.py's and fmu_reference.py's, in runtime_data.h (through model.h):
+ * the builder writes it from the Python (fmus/builder/native_data.py).
  */
 #include <math.h>
 #include <stdio.h>
@@ -28,12 +31,6 @@ _Static_assert(VR_ay_ref_3 == VR_x_ref_0 + QUANTITIES * PREVIEW_POINTS - 1,
 const size_t MODEL_STATE_SIZE = 1;   /* stateless between steps: the preview is a function of time */
 
 static const double TWO_PI = 2.0 * 3.141592653589793;
-
-/* The sinusoid's bounds (_BOUNDS of the slave): |centre|, |amplitude| <= 1 km, |frequency| <= 1 kHz
- * and a ramp of 0 or at least 1 us keep r, r' and r'' finite (at most ~4e10 m/s2) at any time. */
-#define REFERENCE_MAX_LENGTH 1e3
-#define REFERENCE_MAX_FREQUENCY 1e3
-#define REFERENCE_MIN_RAMP 1e-6
 
 /* The quintic 0 -> 1 envelope and its first two time derivatives (_smoothstep). */
 static void smoothstep(double t, double duration, double out[3])
@@ -149,9 +146,10 @@ static fmi2Status check_parameters(ModelInstance *m, int rows)
     if (!rows && r[VR_ramp_time] < 0.0)
         return model_fail(m, fmi2Error, REFERENCE_MESSAGE_RAMP_TIME, r[VR_ramp_time]);
     if (!(r[VR_preview_step] > 0.0))
-        return model_fail(m, fmi2Error, "preview_step must be positive, got %g", r[VR_preview_step]);
+        return model_fail(m, fmi2Error, REFERENCE_MESSAGE_PREVIEW_STEP, r[VR_preview_step]);
     if (!(isfinite(r[VR_preview_lead]) && r[VR_preview_lead] >= 0.0))
-        return model_fail(m, fmi2Error, "preview_lead = %g must be a non-negative time [s]", r[VR_preview_lead]);
+        return model_fail(m, fmi2Error, REFERENCE_MESSAGE_PREVIEW_LEAD, r[VR_preview_lead]);
+    /* the sinusoid's bounds (_BOUNDS of the slave): they keep r, r' and r'' finite at any time */
     static const struct {
         fmi2ValueReference vr;
         double bound;
@@ -161,12 +159,11 @@ static fmi2Status check_parameters(ModelInstance *m, int rows)
                    {VR_frequency_x, REFERENCE_MAX_FREQUENCY, "Hz"}, {VR_frequency_y, REFERENCE_MAX_FREQUENCY, "Hz"}};
     for (size_t k = 0; k < sizeof bounded / sizeof bounded[0] && !rows; k++)
         if (fabs(r[bounded[k].vr]) > bounded[k].bound)
-            return model_fail(m, fmi2Error, "%s = %g %s is out of range: give |%s| <= %g %s",
-                              VARIABLE_NAMES[bounded[k].vr], r[bounded[k].vr], bounded[k].unit,
-                              VARIABLE_NAMES[bounded[k].vr], bounded[k].bound, bounded[k].unit);
+            return model_fail(m, fmi2Error, REFERENCE_MESSAGE_OUT_OF_RANGE, VARIABLE_NAMES[bounded[k].vr],
+                              r[bounded[k].vr], bounded[k].unit, VARIABLE_NAMES[bounded[k].vr], bounded[k].bound,
+                              bounded[k].unit);
     if (!rows && r[VR_ramp_time] > 0.0 && r[VR_ramp_time] < REFERENCE_MIN_RAMP)
-        return model_fail(m, fmi2Error, "ramp_time = %g s is out of range: give 0 (no ramp) or at least %g s",
-                          r[VR_ramp_time], REFERENCE_MIN_RAMP);
+        return model_fail(m, fmi2Error, REFERENCE_MESSAGE_RAMP_RANGE, r[VR_ramp_time], REFERENCE_MIN_RAMP);
     char error[128];
     if (model_time_beyond_bound("ramp_time", rows ? 0.0 : r[VR_ramp_time], error, sizeof error) ||
         model_time_beyond_bound("preview_step", r[VR_preview_step], error, sizeof error) ||
@@ -179,8 +176,7 @@ static fmi2Status check_parameters(ModelInstance *m, int rows)
 static fmi2Status check_table_rows(ModelInstance *m, int rows)
 {
     if (m->i[VR_table_rows] != rows)
-        return model_fail(m, fmi2Error, "table_rows = %d (restored) but this FMU's trajectory has %d table rows: "
-                          "the FMU state is of another Reference", m->i[VR_table_rows], rows);
+        return model_fail(m, fmi2Error, REFERENCE_MESSAGE_TABLE_ROWS, m->i[VR_table_rows], rows);
     return fmi2OK;
 }
 

@@ -19,15 +19,19 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define MAX_ROWS 100000
-#define MAX_BYTES (64L * 1024 * 1024)
-#define MIN_ROWS 3
-#define SHOWN 32  /* characters of a field quoted in a message */
-#define COLUMNS_TEXT "the columns are t, x, y and optionally vx, vy, ax, ay"
-#define N_COLUMNS 7
+#include "runtime_data.h"
 
-/* REQUIRED_COLUMNS then DERIVATIVE_COLUMNS */
-static const char *const COLUMN_NAMES[N_COLUMNS] = {"t", "x", "y", "vx", "vy", "ax", "ay"};
+/* The most and fewest data rows, the most bytes (TABLE_MAX_ROWS, TABLE_MIN_ROWS, TABLE_MAX_BYTES),
+ * the columns (TABLE_COLUMN_NAMES_VALUES: the TABLE_REQUIRED_COLUMN_COUNT required ones, then the
+ * derivatives), the characters of a field a message quotes (TABLE_SHOWN) and the messages
+ * (TABLE_MESSAGE_*) are reference_table.py's, in runtime_data.h: the builder writes it from the
+ * Python (fmus/builder/native_data.py). */
+#define N_COLUMNS TABLE_COLUMN_COUNT
+#define N_REQUIRED TABLE_REQUIRED_COLUMN_COUNT
+
+/* REQUIRED_COLUMNS then DERIVATIVE_COLUMNS: t, x, y, vx, vy, ax, ay (the order the parser's indices take) */
+static const char *const COLUMN_NAMES[N_COLUMNS] = TABLE_COLUMN_NAMES_VALUES;
+_Static_assert(N_COLUMNS == 7 && N_REQUIRED == 3, "the columns t, x, y, vx, vy, ax, ay");
 
 typedef struct {
     const char *start;
@@ -40,8 +44,8 @@ static int fail(char *error, size_t size, const char *name, long line, const cha
 static int fail(char *error, size_t size, const char *name, long line, const char *format, ...)
 {
     if (error && size) {
-        int used = line > 0 ? snprintf(error, size, "reference table %s: row %ld: ", name, line)
-                            : snprintf(error, size, "reference table %s: ", name);
+        int used = line > 0 ? snprintf(error, size, TABLE_MESSAGE_ROW, name, line)
+                            : snprintf(error, size, TABLE_MESSAGE_TABLE, name);
         if (used >= 0 && (size_t)used < size) {
             va_list args;
             va_start(args, format);
@@ -96,13 +100,13 @@ static size_t utf8_unit(const unsigned char *s, size_t n, int *valid)
     return k;
 }
 
-/* _shown: the field in quotes, its first SHOWN characters and "..." if it has more. */
+/* _shown: the field in quotes, its first TABLE_SHOWN characters and "..." if it has more. */
 static const char *quote(Field f, char *out, size_t size)
 {
     size_t used = 0, characters = 0, k = 0;
     const unsigned char *s = (const unsigned char *)f.start;
     out[used++] = '"';
-    while (k < f.length && characters < SHOWN) {
+    while (k < f.length && characters < TABLE_SHOWN) {
         int valid;
         size_t unit = utf8_unit(s + k, f.length - k, &valid);
         const unsigned char *bytes = valid ? s + k : (const unsigned char *)"\xEF\xBF\xBD";
@@ -238,37 +242,36 @@ void reference_table_free(ReferenceTable *table)
 static int header(const Field *fields, int n, int columns[N_COLUMNS], const char *name, long line, char *error,
                   size_t size)
 {
-    char shown[4 * SHOWN + 8];
+    char shown[4 * TABLE_SHOWN + 8];
     int seen[N_COLUMNS] = {0};
     for (int k = 0; k < n; k++) {
         int column = -1;
         for (int c = 0; c < N_COLUMNS; c++)
             if (equals(fields[k], COLUMN_NAMES[c])) column = c;
         if (column < 0)
-            return fail(error, size, name, line, "unknown column %s (" COLUMNS_TEXT ")",
+            return fail(error, size, name, line, TABLE_MESSAGE_UNKNOWN_COLUMN,
                         quote(fields[k], shown, sizeof shown));
         if (seen[column])
-            return fail(error, size, name, line, "column %s appears twice", quote(fields[k], shown, sizeof shown));
+            return fail(error, size, name, line, TABLE_MESSAGE_TWICE, quote(fields[k], shown, sizeof shown));
         seen[column] = 1;
         columns[k] = column;
     }
     char list[64] = "";
     int missing = 0, absent = 0;
-    for (int c = 0; c < 3; c++)
+    for (int c = 0; c < N_REQUIRED; c++)
         if (!seen[c]) {
             strcat(list, missing++ ? ", " : "");
             strcat(list, COLUMN_NAMES[c]);
         }
     if (missing)
-        return fail(error, size, name, line, "missing the column%s %s", missing > 1 ? "s" : "", list);
-    for (int c = 3; c < N_COLUMNS; c++)
+        return fail(error, size, name, line, TABLE_MESSAGE_MISSING, missing > 1 ? "s" : "", list);
+    for (int c = N_REQUIRED; c < N_COLUMNS; c++)
         if (!seen[c]) {
             strcat(list, absent++ ? ", " : "");
             strcat(list, COLUMN_NAMES[c]);
         }
-    if (absent && absent < N_COLUMNS - 3)
-        return fail(error, size, name, line, "the derivative columns vx, vy, ax, ay come all four or none: missing %s",
-                    list);
+    if (absent && absent < N_COLUMNS - N_REQUIRED)
+        return fail(error, size, name, line, TABLE_MESSAGE_DERIVATIVES, list);
     return n;
 }
 
@@ -290,12 +293,12 @@ static int split(const char *line, size_t length, Field *fields, int max)
 
 static int parse(const char *text, size_t length, const char *name, ReferenceTable *table, char *error, size_t size)
 {
-    char shown[4 * SHOWN + 8], before[4 * SHOWN + 8];
-    if (memchr(text, '\0', length)) return fail(error, size, name, 0, "contains a NUL character");
+    char shown[4 * TABLE_SHOWN + 8], before[4 * TABLE_SHOWN + 8];
+    if (memchr(text, '\0', length)) return fail(error, size, name, 0, TABLE_MESSAGE_NUL);
     if (length >= 3 && !memcmp(text, "\xEF\xBB\xBF", 3)) text += 3, length -= 3;
     size_t lines = 1;
     for (size_t k = 0; k < length; k++) lines += text[k] == '\n';
-    size_t capacity = lines < MAX_ROWS ? lines : MAX_ROWS;
+    size_t capacity = lines < TABLE_MAX_ROWS ? lines : TABLE_MAX_ROWS;
     double *block = malloc(N_COLUMNS * capacity * sizeof *block);
     if (!block) return fail(error, size, name, 0, "out of memory for %zu rows", capacity);
     double *values[N_COLUMNS];
@@ -318,18 +321,18 @@ static int parse(const char *text, size_t length, const char *name, ReferenceTab
             continue;
         }
         if (n != n_columns) {
-            status = fail(error, size, name, number + 1, "has %d fields; the header has %d", n, n_columns);
+            status = fail(error, size, name, number + 1, TABLE_MESSAGE_FIELDS, n, n_columns);
             break;
         }
-        if (rows == MAX_ROWS) {
-            status = fail(error, size, name, number + 1, "more than %d data rows", MAX_ROWS);
+        if (rows == TABLE_MAX_ROWS) {
+            status = fail(error, size, name, number + 1, TABLE_MESSAGE_TOO_MANY_ROWS, TABLE_MAX_ROWS);
             break;
         }
         int time_field = 0;
         for (int k = 0; k < n_columns && status == REFERENCE_TABLE_READ; k++) {
             double value = is_number(fields[k]) ? decimal(fields[k]) : NAN;
             if (!isfinite(value))
-                status = fail(error, size, name, number + 1, "column %s: %s is not a finite decimal number",
+                status = fail(error, size, name, number + 1, TABLE_MESSAGE_NOT_NUMBER,
                               COLUMN_NAMES[columns[k]], quote(fields[k], shown, sizeof shown));
             values[columns[k]][rows] = value;
             if (columns[k] == 0) time_field = k;
@@ -337,16 +340,22 @@ static int parse(const char *text, size_t length, const char *name, ReferenceTab
         if (status != REFERENCE_TABLE_READ) break;
         rows++;
         if (rows > 1 && !(values[0][rows - 1] > values[0][rows - 2])) {
-            status = fail(error, size, name, number + 1, "time %s is not after the previous row's %s",
+            status = fail(error, size, name, number + 1, TABLE_MESSAGE_TIME_ORDER,
                           quote(fields[time_field], shown, sizeof shown), quote(previous, before, sizeof before));
+            break;
+        }
+        if (rows > 1 && values[0][rows - 1] - values[0][rows - 2] < TABLE_MIN_SPACING) {
+            status = fail(error, size, name, number + 1, TABLE_MESSAGE_TIME_SPACING,
+                          quote(fields[time_field], shown, sizeof shown), TABLE_MIN_SPACING,
+                          quote(previous, before, sizeof before));
             break;
         }
         previous = fields[time_field];
     }
     if (status == REFERENCE_TABLE_READ && n_columns < 0)
-        status = fail(error, size, name, 0, "has no header row (" COLUMNS_TEXT ")");
-    if (status == REFERENCE_TABLE_READ && rows < MIN_ROWS)
-        status = fail(error, size, name, 0, "has %d data rows; at least %d are needed", rows, MIN_ROWS);
+        status = fail(error, size, name, 0, TABLE_MESSAGE_NO_HEADER);
+    if (status == REFERENCE_TABLE_READ && rows < TABLE_MIN_ROWS)
+        status = fail(error, size, name, 0, TABLE_MESSAGE_TOO_FEW_ROWS, rows, TABLE_MIN_ROWS);
     if (status != REFERENCE_TABLE_READ) {
         free(block);
         return status;
@@ -391,15 +400,15 @@ int reference_table_read(const char *path, ReferenceTable *table, char *error, s
     FILE *file = fopen(path, "rb");
     if (!file) {
         if (errno == ENOENT || errno == ENOTDIR) return REFERENCE_TABLE_ABSENT;
-        return fail(error, size, path, 0, "cannot be read");
+        return fail(error, size, path, 0, TABLE_MESSAGE_UNREADABLE);
     }
     size_t used = 0, capacity = 0;
     char *data = NULL;
     int unreadable = 0;
-    while (used <= (size_t)MAX_BYTES) {  /* file.read(MAX_BYTES + 1) */
+    while (used <= (size_t)TABLE_MAX_BYTES) {  /* file.read(MAX_BYTES + 1) */
         if (used == capacity) {
             size_t more = capacity ? 2 * capacity : 65536;
-            if (more > (size_t)MAX_BYTES + 1) more = (size_t)MAX_BYTES + 1;
+            if (more > (size_t)TABLE_MAX_BYTES + 1) more = (size_t)TABLE_MAX_BYTES + 1;
             char *grown = realloc(data, more);
             if (!grown) {
                 unreadable = 1;
@@ -415,11 +424,11 @@ int reference_table_read(const char *path, ReferenceTable *table, char *error, s
     fclose(file);
     if (unreadable) {
         free(data);
-        return fail(error, size, path, 0, "cannot be read");
+        return fail(error, size, path, 0, TABLE_MESSAGE_UNREADABLE);
     }
-    if (used > (size_t)MAX_BYTES) {
+    if (used > (size_t)TABLE_MAX_BYTES) {
         free(data);
-        return fail(error, size, path, 0, "is larger than %ld bytes", MAX_BYTES);
+        return fail(error, size, path, 0, TABLE_MESSAGE_TOO_LARGE, TABLE_MAX_BYTES);
     }
     int status = reference_table_parse(data ? data : (char *)"", used, path, table, error, size);
     free(data);

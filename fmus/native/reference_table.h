@@ -7,8 +7,10 @@
 
 #include <stddef.h>
 
-/* The resource file that switches the Reference to the table (REFERENCE_TABLE_RESOURCE). */
-#define REFERENCE_TABLE_RESOURCE "reference_table.csv"
+/* The resource file that switches the Reference to the table (REFERENCE_TABLE_RESOURCE), like the
+ * table's limits, columns and messages, is reference_table.py's, in runtime_data.h: the builder
+ * writes it from the Python (fmus/builder/native_data.py). */
+#include "runtime_data.h"
 
 typedef struct {
     int rows;

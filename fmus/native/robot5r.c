@@ -7,28 +7,20 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "runtime_data.h"
+
 const int ROBOT_ELBOWS_OUT[2] = {1, -1};
 
-const RobotParameters ROBOT_REAL = {
-    -0.5, 0.0, 0.5, 0.0,
-    0.5, 0.5, 1.0, 1.0,
-    0.5, 0.4239, 0.4239, 0.8477, 0.8477,
-    8.800e-3, 8.800e-3, 7.070e-2, 7.070e-2, 8.3333e-4,
-    0.0,
-};
+/* The real robot, the identified model and the parameters' names, in the order of RobotParameters'
+ * fields: parameters.py's REAL, IDENTIFIED and field names, in runtime_data.h (the builder writes
+ * it from the Python, each value by repr: bit for bit). */
+_Static_assert(ROBOT_PARAMETER_FIELDS == ROBOT_PARAMETER_COUNT, "a RobotParameters field for each parameter");
 
-const RobotParameters ROBOT_IDENTIFIED = {
-    -0.4950, -0.005, 0.4950, -0.005,
-    0.495, 0.495, 0.995, 0.995,
-    0.6, 0.3239, 0.4239, 0.7477, 0.7477,
-    8.800e-3, 8.800e-3, 7.770e-2, 7.770e-2, 8.3333e-4,
-    0.0,
-};
+const RobotParameters ROBOT_REAL = ROBOT_REAL_VALUES;
 
-const char *const ROBOT_PARAMETER_NAMES[ROBOT_PARAMETER_COUNT] = {
-    "a1x", "a1y", "a2x", "a2y", "L1", "L2", "l1", "l2",
-    "m_c", "m_L1", "m_L2", "m_l1", "m_l2", "I_L1", "I_L2", "I_l1", "I_l2", "I_c", "g",
-};
+const RobotParameters ROBOT_IDENTIFIED = ROBOT_IDENTIFIED_VALUES;
+
+const char *const ROBOT_PARAMETER_NAMES[ROBOT_PARAMETER_COUNT] = ROBOT_PARAMETER_NAMES_VALUES;
 
 /* Where each field is, in field order (the parameters as an array without assuming a layout). */
 static const size_t FIELD_OFFSETS[ROBOT_PARAMETER_COUNT] = {
@@ -54,20 +46,26 @@ void robot_parameters_from_array(RobotParameters *p, const double values[ROBOT_P
         memcpy((unsigned char *)p + FIELD_OFFSETS[i], &values[i], sizeof values[i]);
 }
 
-/* RobotParameters.__post_init__'s order: every field finite, then the lengths, then the inertias. */
+/* RobotParameters.__post_init__'s order: every field finite, then the lengths, then the inertias
+ * (its messages, ROBOT_MESSAGE_*, are parameters.py's, in runtime_data.h). */
 int robot_parameters_problem(const RobotParameters *p, char *text, size_t size)
 {
-    const char *rule = NULL;
-    int bad = -1;
-    for (int i = 0; i < ROBOT_PARAMETER_COUNT && bad < 0; i++)
-        if (!isfinite(field(p, i))) bad = i, rule = "a finite number";
-    for (int i = 4; i < 8 && bad < 0; i++)   /* link lengths */
-        if (field(p, i) <= 0.0) bad = i, rule = "positive";
-    for (int i = 8; i < 18 && bad < 0; i++)   /* masses and inertias */
-        if (field(p, i) < 0.0) bad = i, rule = "non-negative";
-    if (bad < 0) return 0;
-    snprintf(text, size, "robot parameter %s must be %s, got %g", ROBOT_PARAMETER_NAMES[bad], rule, field(p, bad));
-    return 1;
+    for (int i = 0; i < ROBOT_PARAMETER_COUNT; i++)
+        if (!isfinite(field(p, i))) {
+            snprintf(text, size, ROBOT_MESSAGE_NOT_FINITE, ROBOT_PARAMETER_NAMES[i], field(p, i));
+            return 1;
+        }
+    for (int i = 4; i < 8; i++)   /* link lengths */
+        if (field(p, i) <= 0.0) {
+            snprintf(text, size, ROBOT_MESSAGE_NOT_POSITIVE, ROBOT_PARAMETER_NAMES[i], field(p, i));
+            return 1;
+        }
+    for (int i = 8; i < 18; i++)   /* masses and inertias */
+        if (field(p, i) < 0.0) {
+            snprintf(text, size, ROBOT_MESSAGE_NEGATIVE, ROBOT_PARAMETER_NAMES[i], field(p, i));
+            return 1;
+        }
+    return 0;
 }
 
 /* An exact product x y = hi + lo (the error of the rounded product, by a fused multiply-add). */

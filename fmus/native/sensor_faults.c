@@ -1,6 +1,6 @@
 /* Fault injection on the estimator's encoders (sensor_faults.h); a mirror of
- * fmus/runtime/sensor_faults.py, operation for operation (its messages and FAULTS_OFF are the
- * Python's: runtime_data.h). */
+ * fmus/runtime/sensor_faults.py, operation for operation (its messages, FAULTS_OFF and
+ * FAULTS_ON_TOLERANCE are the Python's: runtime_data.h). */
 #include "sensor_faults.h"
 
 #include <math.h>
@@ -66,7 +66,10 @@ int faults_init(MeasurementFaults *f, double stuck_after, int drop_every, int jo
     return 0;
 }
 
-static int fault_on(double start, double t) { return start >= 0.0 && t >= start - 1e-9 * (start > 1.0 ? start : 1.0); }
+static int fault_on(double start, double t)
+{
+    return start >= 0.0 && t >= start - FAULTS_ON_TOLERANCE * (start > 1.0 ? start : 1.0);
+}
 
 static void acted_at(MeasurementFaults *f, double t)
 {

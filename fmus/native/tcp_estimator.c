@@ -8,7 +8,8 @@
  * observer) and carries a faulty joint on by its rate, and the identified geometry's forward
  * kinematics gives (x, y, vx, vy). Between instants the monitor takes the rates. The
  * monitor is monitor.c, the fault injection sensor_faults.c, the sample clock sampling.c;
- * this file is the estimator and the FMU.
+ * this file is the estimator and the FMU. Its parameter checks' messages (ESTIMATOR_MESSAGE_*) are
+ * estimator.py's and fmu_tcp_estimator.py's, in runtime_data.h (through model.h).
  */
 #include <math.h>
 #include <stdio.h>
@@ -69,7 +70,7 @@ static fmi2Status estimator_from_parameters(ModelInstance *m, Estimator *out)
     const int *i = m->i;
     if (model_require_finite(m, finite, sizeof finite / sizeof finite[0], "parameter", fmi2Error)) return fmi2Error;
     if (!(r[VR_sample_period] > 0.0))
-        return model_fail(m, fmi2Error, "sample_period = %g must be a positive time", r[VR_sample_period]);
+        return model_fail(m, fmi2Error, SAMPLE_MESSAGE_PERIOD_POSITIVE, r[VR_sample_period]);
     char error[FAULTS_ERROR_SIZE > MONITOR_ERROR_SIZE ? FAULTS_ERROR_SIZE : MONITOR_ERROR_SIZE];
     if (sample_period_problem(r[VR_sample_period], error)) return model_fail(m, fmi2Error, "%s", error);
     if (sample_offset_problem(r[VR_sample_offset], r[VR_sample_period], error))
@@ -79,7 +80,7 @@ static fmi2Status estimator_from_parameters(ModelInstance *m, Estimator *out)
     geometry.L1 = r[VR_L1], geometry.L2 = r[VR_L2], geometry.l1 = r[VR_l1], geometry.l2 = r[VR_l2];
     if (robot_parameters_problem(&geometry, error, sizeof error)) return model_fail(m, fmi2Error, "%s", error);
     if (i[VR_counts_per_revolution] < 0)
-        return model_fail(m, fmi2Error, "counts_per_revolution must be >= 0, got %d", i[VR_counts_per_revolution]);
+        return model_fail(m, fmi2Error, ESTIMATOR_MESSAGE_COUNTS, i[VR_counts_per_revolution]);
     Estimator fresh = {.geometry = geometry, .clock = sample_clock(r[VR_sample_period], r[VR_sample_offset]),
                        .built = 1};
     if (faults_init(&fresh.faults, r[VR_fault_stuck_after], i[VR_fault_drop_every], i[VR_fault_joint],
@@ -87,7 +88,7 @@ static fmi2Status estimator_from_parameters(ModelInstance *m, Estimator *out)
                     i[VR_fault_noise_seed], error))
         return model_fail(m, fmi2Error, "%s", error);
     if (i[VR_monitor] != 0 && i[VR_monitor] != 1)
-        return model_fail(m, fmi2Error, "monitor = %d must be 0 (off) or 1 (on)", i[VR_monitor]);
+        return model_fail(m, fmi2Error, ESTIMATOR_MESSAGE_MONITOR_SWITCH, i[VR_monitor]);
     if (monitor_init(&fresh.monitor, resolution(m), r[VR_monitor_jerk_bound], i[VR_monitor], error))
         return model_fail(m, fmi2Error, "%s", error);
     *out = fresh;

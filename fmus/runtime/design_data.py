@@ -36,6 +36,15 @@ DELAY_SETS = ("V", "W", "Phi", "Xbar", "Ubar", "Omega")
 #: Loop delays closer than this [s] are the same.
 DELAY_TOLERANCE = 1e-9
 MATRIX_NAMES = ("A", "B", "K", "Q", "R", "P", "T", "M_x", "M_u")
+#: The refusal of a loop delay without a design and an item of its list of the designed delays,
+#: ``str.format`` templates shared by every kind of FMU (the native ``CONTROLLER_MESSAGE_<NAME>``,
+#: with the other controller modules' ``MESSAGES``: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "no_design": "the loop delay {delay_ms:.6g} ms (measurement_delay + actuation_delay) has no design: design.json "
+                 "is made for {made}; add {delay:.9g} to [delay] loop_delays of a design configuration (delays up "
+                 "to Ts) and rebuild (python -m fmus build --design-config FILE)",
+    "designed_delay": "{delay_ms:g} ms",
+}
 
 
 @dataclass(frozen=True)
@@ -215,11 +224,8 @@ class ControllerDesign:
             if abs(float(entry["loop_delay"]) - delay) <= DELAY_TOLERANCE:
                 break
         else:
-            made = ", ".join(f"{d * 1000:g} ms" for d in root.loop_delays)
-            raise DesignFileError(
-                f"the loop delay {delay * 1000:.6g} ms (measurement_delay + actuation_delay) has no design: "
-                f"design.json is made for {made}; add {delay:.9g} to [delay] loop_delays of a design "
-                f"configuration (delays up to Ts) and rebuild (python -m fmus build --design-config FILE)")
+            made = ", ".join(MESSAGES["designed_delay"].format(delay_ms=d * 1000) for d in root.loop_delays)
+            raise DesignFileError(MESSAGES["no_design"].format(delay_ms=delay * 1000, made=made, delay=delay))
         try:
             sets = {**root.sets, **{name: _half_spaces(entry["sets"][name], f"delay_designs.sets.{name}")
                                     for name in DELAY_SETS}}

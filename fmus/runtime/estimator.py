@@ -14,6 +14,13 @@ import math
 
 from .robot import TCP_UP, RobotParameters, forward_kinematics, tcp_velocity
 
+#: The encoder resolution's check's message, ``str.format`` template shared by every kind of FMU
+#: (the native ``ESTIMATOR_MESSAGE_<NAME>`` are generated from it and from the slave's
+#: :data:`fmus.runtime.slaves.fmu_tcp_estimator.MESSAGES`: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "counts": "counts_per_revolution must be >= 0, got {counts}",
+}
+
 
 class TcpStateEstimator:
     """Estimate ``(x, y, vx, vy)`` of the TCP from ``(q1, q2, dq1, dq2)``.
@@ -31,7 +38,7 @@ class TcpStateEstimator:
     def __init__(self, geometry: RobotParameters, counts_per_revolution: int = 0,
                  assembly_mode: int = TCP_UP) -> None:
         if int(counts_per_revolution) < 0:
-            raise ValueError(f"counts_per_revolution must be >= 0, got {counts_per_revolution}")
+            raise ValueError(MESSAGES["counts"].format(counts=counts_per_revolution))
         self.geometry = geometry
         self.counts_per_revolution = int(counts_per_revolution)
         self.assembly_mode = assembly_mode

@@ -31,13 +31,14 @@ MIN_SINGULARITY_MARGIN = 1e-3
 #: Most RK4 sub-steps per step: the work of a step grows with them, and 16 already reach the
 #: limit of double precision on the 10 ms step (tests/native/test_native_fmi.py).
 MAX_SUBSTEPS = 1000
-#: The plant's ``substeps`` check's messages, ``str.format`` templates shared by every kind of FMU
-#: (the native ``PLANT_MESSAGE_<NAME>`` are generated from them, as are the two constants above:
-#: :mod:`fmus.builder.native_data`).
+#: The plant's ``substeps`` check's and :func:`check_pose`'s singularity messages, ``str.format``
+#: templates shared by every kind of FMU (the native ``PLANT_MESSAGE_<NAME>`` are generated from
+#: them, as are the two constants above: :mod:`fmus.builder.native_data`).
 MESSAGES = {
     "substeps_low": "substeps must be at least 1, got {substeps}",
     "substeps_high": "substeps = {substeps} is more than {max_substeps} (the RK4 sub-steps one communication step "
                      "may take)",
+    "singularity": "TCP ({x:.6g}, {y:.6g}) m is at a {kind} singularity (margin {margin:.3g} < {min_margin})",
 }
 
 
@@ -183,10 +184,8 @@ def check_pose(params: RobotParameters, x: float, y: float,
         raise KinematicsError(f"TCP position ({x}, {y}) is not finite")
     q1, q2 = inverse_kinematics(params, x, y, working_mode)
     serial, parallel = singularity_margins(params, x, y, q1, q2)
-    if serial < min_margin:
-        raise KinematicsError(
-            f"TCP ({x:.6g}, {y:.6g}) m is at a serial singularity (margin {serial:.3g} < {min_margin})")
-    if parallel < min_margin:
-        raise KinematicsError(
-            f"TCP ({x:.6g}, {y:.6g}) m is at a parallel singularity (margin {parallel:.3g} < {min_margin})")
+    for kind, margin in (("serial", serial), ("parallel", parallel)):
+        if margin < min_margin:
+            raise KinematicsError(MESSAGES["singularity"].format(x=x, y=y, kind=kind, margin=margin,
+                                                                 min_margin=min_margin))
     return serial, parallel

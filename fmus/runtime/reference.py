@@ -19,6 +19,16 @@ _TWO_PI = 2.0 * math.pi
 PREVIEW_STEPS = 3
 #: Names of the preview signals, per quantity: ``{q}_ref_{j}``.
 PREVIEW_QUANTITIES = ("x", "y", "vx", "vy", "ax", "ay")
+#: The largest |centre| and |amplitude| [m] the Reference FMUs accept. With it,
+#: :data:`MAX_FREQUENCY` and a ramp of 0 or at least :data:`MIN_RAMP`, r, r' and r'' stay finite
+#: (at most ~4e10 m/s2) at any time within the FMUs' time bound (the native
+#: ``REFERENCE_MAX_LENGTH``, ``REFERENCE_MAX_FREQUENCY`` and ``REFERENCE_MIN_RAMP`` are generated
+#: from the three: :mod:`fmus.builder.native_data`).
+MAX_LENGTH = 1e3
+#: The largest |frequency| [Hz] the Reference FMUs accept.
+MAX_FREQUENCY = 1e3
+#: The shortest start-up ramp [s] but none the Reference FMUs accept (a shorter one's r'' overflows).
+MIN_RAMP = 1e-6
 #: The sinusoid's parameter checks' messages, ``str.format`` templates shared by every kind of FMU
 #: (the native ``REFERENCE_MESSAGE_<NAME>`` are generated from them: :mod:`fmus.builder.native_data`).
 MESSAGES = {

@@ -30,20 +30,48 @@ from dataclasses import dataclass
 from .errors import FmusError
 from .reference import PREVIEW_STEPS, sample_preview
 
-#: The resource file (in the FMU's ``resources/``) that switches the Reference to the table.
+#: The resource file (in the FMU's ``resources/``) that switches the Reference to the table (the
+#: native ``REFERENCE_TABLE_RESOURCE`` is generated from it, as are the limits, the columns, the
+#: quoted length and the messages below: :mod:`fmus.builder.native_data`).
 REFERENCE_TABLE_RESOURCE = "reference_table.csv"
 #: The most data rows and bytes a table may have.
 MAX_ROWS = 100_000
 MAX_BYTES = 64 * 1024 * 1024
 #: At least this many data rows (the end slopes need three).
 MIN_ROWS = 3
+#: The least time [s] between two rows: closer knots make the segments' powers of their length underflow.
+MIN_SPACING = 1e-9
+#: The columns a table must have, and those it has all four or none of.
 REQUIRED_COLUMNS = ("t", "x", "y")
 DERIVATIVE_COLUMNS = ("vx", "vy", "ax", "ay")
+#: The characters of a field a message quotes (a longer one ends in "...").
+SHOWN = 32
 
 _BLANKS = " \t\r"
 _NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-_SHOWN = 32  # characters of a field quoted in a message
 _COLUMNS_TEXT = "the columns are t, x, y and optionally vx, vy, ax, ay"
+#: The table's checks' messages, ``str.format`` templates shared by every kind of FMU (the native
+#: ``TABLE_MESSAGE_<NAME>`` are generated from them, as are the limits above:
+#: :mod:`fmus.builder.native_data`). A message is ``row`` (or ``table``, when no row applies)
+#: followed by one of the problems.
+MESSAGES = {
+    "row": "reference table {name}: row {row}: ",
+    "table": "reference table {name}: ",
+    "nul": "contains a NUL character",
+    "unknown_column": f"unknown column {{column}} ({_COLUMNS_TEXT})",
+    "twice": "column {column} appears twice",
+    "missing": "missing the column{plural} {columns}",
+    "derivatives": "the derivative columns vx, vy, ax, ay come all four or none: missing {columns}",
+    "fields": "has {n_fields} fields; the header has {n_columns}",
+    "too_many_rows": "more than {max_rows} data rows",
+    "not_number": "column {column}: {field} is not a finite decimal number",
+    "time_order": "time {field} is not after the previous row's {earlier}",
+    "time_spacing": "time {field} is less than {min_spacing:g} s after the previous row's {earlier}",
+    "no_header": f"has no header row ({_COLUMNS_TEXT})",
+    "too_few_rows": "has {rows} data rows; at least {min_rows} are needed",
+    "unreadable": "cannot be read",
+    "too_large": "is larger than {max_bytes} bytes",
+}
 
 
 class ReferenceTableError(FmusError, ValueError):
@@ -89,7 +117,7 @@ class ReferenceTable:
 
 def _shown(field: str) -> str:
     """A field as quoted in a message (shortened)."""
-    return f'"{field}"' if len(field) <= _SHOWN else f'"{field[:_SHOWN]}..."'
+    return f'"{field}"' if len(field) <= SHOWN else f'"{field[:SHOWN]}..."'
 
 
 def _header(fields: list[str], fail) -> list[str]:
@@ -97,16 +125,16 @@ def _header(fields: list[str], fail) -> list[str]:
     seen: list[str] = []
     for name in fields:
         if name not in REQUIRED_COLUMNS and name not in DERIVATIVE_COLUMNS:
-            fail(f"unknown column {_shown(name)} ({_COLUMNS_TEXT})")
+            fail(MESSAGES["unknown_column"].format(column=_shown(name)))
         if name in seen:
-            fail(f"column {_shown(name)} appears twice")
+            fail(MESSAGES["twice"].format(column=_shown(name)))
         seen.append(name)
     missing = [name for name in REQUIRED_COLUMNS if name not in seen]
     if missing:
-        fail(f"missing the column{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
+        fail(MESSAGES["missing"].format(plural="s" if len(missing) > 1 else "", columns=", ".join(missing)))
     absent = [name for name in DERIVATIVE_COLUMNS if name not in seen]
     if absent and len(absent) < len(DERIVATIVE_COLUMNS):
-        fail(f"the derivative columns vx, vy, ax, ay come all four or none: missing {', '.join(absent)}")
+        fail(MESSAGES["derivatives"].format(columns=", ".join(absent)))
     return seen
 
 
@@ -140,11 +168,11 @@ def parse_reference_table(text: str, name: str) -> ReferenceTable:
         the line number in the text (1-based), or without the row part when none applies.
     """
     def fail(problem: str, line: int | None = None) -> None:
-        where = f"row {line}: " if line is not None else ""
-        raise ReferenceTableError(f"reference table {name}: {where}{problem}")
+        where = MESSAGES["row"].format(name=name, row=line) if line is not None else MESSAGES["table"].format(name=name)
+        raise ReferenceTableError(where + problem)
 
     if "\x00" in text:
-        fail("contains a NUL character")
+        fail(MESSAGES["nul"])
     if text.startswith("\ufeff"):
         text = text[1:]
     columns: list[str] | None = None
@@ -162,23 +190,26 @@ def parse_reference_table(text: str, name: str) -> ReferenceTable:
             time = values[columns.index("t")]
             continue
         if len(fields) != len(columns):
-            fail(f"has {len(fields)} fields; the header has {len(columns)}", number)
+            fail(MESSAGES["fields"].format(n_fields=len(fields), n_columns=len(columns)), number)
         if len(time) == MAX_ROWS:
-            fail(f"more than {MAX_ROWS} data rows", number)
+            fail(MESSAGES["too_many_rows"].format(max_rows=MAX_ROWS), number)
         for column, field, target in zip(columns, fields, values):
             value = float(field) if _NUMBER.fullmatch(field) else math.nan
             if not math.isfinite(value):
-                fail(f"column {column}: {_shown(field)} is not a finite decimal number", number)
+                fail(MESSAGES["not_number"].format(column=column, field=_shown(field)), number)
             target.append(value)
         lines.append(number)
         if len(time) > 1 and not time[-1] > time[-2]:
-            fail(f"time {_shown(fields[columns.index('t')])} is not after the previous row's "
-                 f"{_shown(previous)}", number)
+            fail(MESSAGES["time_order"].format(field=_shown(fields[columns.index("t")]), earlier=_shown(previous)),
+                 number)
+        if len(time) > 1 and time[-1] - time[-2] < MIN_SPACING:
+            fail(MESSAGES["time_spacing"].format(field=_shown(fields[columns.index("t")]), min_spacing=MIN_SPACING,
+                                                 earlier=_shown(previous)), number)
         previous = fields[columns.index("t")]
     if columns is None:
-        fail(f"has no header row ({_COLUMNS_TEXT})")
+        fail(MESSAGES["no_header"])
     if len(time) < MIN_ROWS:
-        fail(f"has {len(time)} data rows; at least {MIN_ROWS} are needed")
+        fail(MESSAGES["too_few_rows"].format(rows=len(time), min_rows=MIN_ROWS))
     by_name = {column: tuple(column_values) for column, column_values in zip(columns, values)}
     return ReferenceTable(name, by_name["t"], by_name["x"], by_name["y"],
                           *(by_name.get(column) for column in DERIVATIVE_COLUMNS), lines=tuple(lines))
@@ -207,9 +238,10 @@ def read_reference_table(path: str | os.PathLike) -> ReferenceTable:
         with open(name, "rb") as file:
             data = file.read(MAX_BYTES + 1)
     except OSError:
-        raise ReferenceTableError(f"reference table {name}: cannot be read") from None
+        raise ReferenceTableError(MESSAGES["table"].format(name=name) + MESSAGES["unreadable"]) from None
     if len(data) > MAX_BYTES:
-        raise ReferenceTableError(f"reference table {name}: is larger than {MAX_BYTES} bytes")
+        raise ReferenceTableError(MESSAGES["table"].format(name=name)
+                                  + MESSAGES["too_large"].format(max_bytes=MAX_BYTES))
     return parse_reference_table(data.decode("utf-8", errors="replace"), name)
 
 
@@ -346,8 +378,8 @@ class TableReference:
 
     def __init__(self, table: ReferenceTable) -> None:
         if table.rows < MIN_ROWS:
-            raise ReferenceTableError(f"reference table {table.name}: has {table.rows} data rows; "
-                                      f"at least {MIN_ROWS} are needed")
+            raise ReferenceTableError(MESSAGES["table"].format(name=table.name)
+                                      + MESSAGES["too_few_rows"].format(rows=table.rows, min_rows=MIN_ROWS))
         if any(not later > earlier for earlier, later in zip(table.t, table.t[1:])):
             raise ReferenceTableError(f"reference table {table.name}: time does not strictly increase")
         self.table = table

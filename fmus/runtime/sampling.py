@@ -20,11 +20,15 @@ TIME_BOUND = 1e9
 #: The shortest sample period [s] (the native ``SAMPLE_MIN_PERIOD``): with times within
 #: :data:`TIME_BOUND` the count of sample instants stays far within a C ``long long``.
 MIN_SAMPLE_PERIOD = 1e-6
+#: A controller's sample period within this fraction of its design's Ts is Ts (the native
+#: ``SAMPLE_PERIOD_TOLERANCE``).
+PERIOD_TOLERANCE = 1e-9
 
 #: The sample clock's and the time bound's error messages, ``str.format`` templates shared by every
 #: kind of FMU (the native ``SAMPLE_MESSAGE_<NAME>`` are generated from them, as are the constants
 #: above: :mod:`fmus.builder.native_data`).
 MESSAGES = {
+    "period_positive": "sample_period = {period} must be a positive time",
     "time_bound": "{name} = {value:g} s is beyond the FMUs' time bound of {bound:g} s",
     "offset": "sample_offset = {offset:.9g} s must be in [0, sample_period = {period:.9g} s)",
     "period_range": "sample_period = {period:g} s is out of range: give a period in [{min_period:g}, {bound:g}] s",
@@ -104,7 +108,7 @@ class SampleClock:
 
     def __init__(self, period: float, offset: float = 0.0) -> None:
         if not (math.isfinite(period) and period > 0.0):
-            raise ValueError(f"sample_period = {period} must be a positive time")
+            raise ValueError(MESSAGES["period_positive"].format(period=period))
         if not MIN_SAMPLE_PERIOD <= period <= TIME_BOUND:
             raise ValueError(MESSAGES["period_range"].format(period=period, min_period=MIN_SAMPLE_PERIOD,
                                                              bound=TIME_BOUND))

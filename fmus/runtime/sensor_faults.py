@@ -34,6 +34,9 @@ MESSAGES = {
     "jump_size": "fault_jump_size = {jump_size} must be a finite, non-zero angle [rad]",
     "noise_std": "fault_noise_std = {noise_std} must be a finite value > 0 rad",
 }
+#: A fault acts from its start time less this fraction of it (of 1 s for a start below 1 s) on
+#: (the native ``FAULTS_ON_TOLERANCE``).
+ON_TOLERANCE = 1e-9
 _MASK = (1 << 64) - 1
 
 
@@ -123,7 +126,7 @@ class MeasurementFaults:
 
     @staticmethod
     def _on(start: float, t: float) -> bool:
-        return start >= 0.0 and t >= start - 1e-9 * max(1.0, start)
+        return start >= 0.0 and t >= start - ON_TOLERANCE * max(1.0, start)
 
     def measure(self, t: float, q: tuple[float, float]) -> tuple[float, float] | None:
         """The readings the estimator gets at step time ``t``, or ``None`` if they are lost.

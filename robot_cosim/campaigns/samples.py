@@ -313,9 +313,10 @@ class SampleMetrics:
     def __call__(self, result: SimulationResult, context: Mapping[str, Any]) -> dict[str, Any]:
         """The metrics of one sample's run (``context``: variant, parameters, scenario)."""
         design = self.design()
-        summary = summarise_run(result, design, controller=str(context.get("variant")), settings={})
+        checks = guarantee_checks(result, design)
+        summary = summarise_run(result, design, controller=str(context.get("variant")), settings={}, checks=checks)
         row = _flatten({k: v for k, v in summary.items() if k not in _DROPPED_SUMMARY_KEYS})
-        row.update(guarantee_checks(result, design))
+        row.update(checks)
         parameters = context.get("parameters", {})
         scenario = context.get("scenario")
         row["fault_injected"], row["fault_injected_joint"] = "none", 0

@@ -183,3 +183,10 @@ def test_the_cache_keeps_the_most_recently_used_figures(own_cache, tmp_path):
     kept = sorted(p.name for p in own_cache.iterdir())
     assert len(kept) == figure_cache.KEPT_FIGURES
     assert "sets-000.png" in kept and "sets-new.png" in kept and "sets-004.png" not in kept
+
+
+@pytest.mark.parametrize(("guarantee", "label"), [("true_state", r"$\bar{X} = X \ominus (\Phi_K \oplus V)$"),
+                                                  ("estimate", r"$\bar{X} = X \ominus \Phi_K$")])
+def test_the_paths_legend_names_the_tightening_of_the_design(guarantee, label):
+    design = type("Design", (), {"guarantee": guarantee})()
+    assert plots.xbar_label(design) == label

@@ -1,6 +1,6 @@
 """Tests of the robot-specific offline design (fmus.design.pipeline.run, robot_sets, config).
 
-The default design runs once per session (~55 s); the error cases stop early or use coarse
+The default design runs once per session (~6 s); the error cases stop early or use coarse
 sampling.
 """
 

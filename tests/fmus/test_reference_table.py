@@ -63,6 +63,8 @@ BAD_TABLES = [
     ("time not increasing", "t,x,y\n0,0,0\n1,0,0\n1.0,0,0\n", 'row 4: time "1.0" is not after the previous row\'s "1"'),
     ("time decreasing", "t,x,y\n0,0,0\n# note\n\n2,0,0\n1,0,0\n",
      'row 6: time "1" is not after the previous row\'s "2"'),
+    ("knots too close", "t,x,y\n0,0,0.95\n1e-300,0.1,0.95\n1,0,0.95\n",  # a ZeroDivisionError, once
+     'row 3: time "1e-300" is less than 1e-09 s after the previous row\'s "0"'),
     ("nan", "t,x,y\n0,0,0\n1,nan,0\n2,0,0\n", 'row 3: column x: "nan" is not a finite decimal number'),
     ("overflow", "t,x,y\n0,0,0\n1,0,1e999\n2,0,0\n", 'row 3: column y: "1e999" is not a finite decimal number'),
     ("empty value", "t,x,y\n0,0,0\n1,,0\n2,0,0\n", 'row 3: column x: "" is not a finite decimal number'),

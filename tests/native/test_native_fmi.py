@@ -3,7 +3,8 @@
 fmpy's validation finds no problem; the plant's Model Exchange interface, integrated by
 fmpy's CVode, agrees with its Co-Simulation RK4; the FMU state round trips bit for bit
 (the failure flag in it: tests/export/test_fmu_state.py); bad parameters fail
-initialisation naming them; calls out of the life cycle are refused.
+initialisation naming them, messages of each block of the generated ``runtime_data.h`` in the
+Python's words (the FMU's sources carry the header); calls out of the life cycle are refused.
 """
 
 from __future__ import annotations
@@ -19,8 +20,14 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
+from fmus.builder.native_data import HEADER_NAME, block_messages, c_format, c_string
 from fmus.builder.native_fmu import NATIVE_MODELS
+from fmus.runtime.plant import MIN_SINGULARITY_MARGIN
+from fmus.runtime.reference import MAX_FREQUENCY, MIN_RAMP
+from fmus.runtime.reference_table import REFERENCE_TABLE_RESOURCE
+from fmus.runtime.robot import ELBOWS_OUT, REAL, inverse_kinematics, singularity_margins
 from orchestrator.fmu import FMUError
+from orchestrator.fmu_resources import with_resource_files
 from tests.conftest import fmu_instance
 from tests.export.test_fmu_state import CASES, round_trip, slave
 
@@ -151,6 +158,54 @@ def test_bad_parameters_fail_initialisation_naming_them(native_fmus, tmp_path, m
         with fmu_instance(native_fmus, model, tmp_path, parameters):
             pass
     assert info.value.status >= 3 and words in str(info.value), str(info.value)
+
+
+#: A start pose of the real robot just short of its serial singularity (both chains stretched out),
+#: and its serial margin.
+SINGULAR_POSE = {"x0": 0.0, "y0": 1.4142135}
+SINGULAR_MARGIN = singularity_margins(REAL, 0.0, 1.4142135, *inverse_kinematics(REAL, 0.0, 1.4142135, ELBOWS_OUT))[0]
+#: Per block of runtime_data.h the C's parameter checks use: a message, the FMU, one bad parameter (or
+#: a table too short) and the message's fields, values that print alike in Python and C.
+GENERATED_MESSAGES = [
+    ("ESTIMATOR", "counts", "TcpEstimator", {"counts_per_revolution": -4}, {"counts": -4}),
+    ("ESTIMATOR", "monitor_switch", "TcpEstimator", {"monitor": 2}, {"monitor": 2}),
+    ("SAMPLE", "period_positive", "TcpEstimator", {"sample_period": -0.5}, {"period": -0.5}),
+    ("CONTROLLER", "tau_max", "Ctc", {"tau_max": -2.5}, {"tau_max": -2.5}),
+    ("CONTROLLER", "stop_non_negative", "Ctc", {"hold_after": -0.5}, {"name": "hold_after", "value": -0.5}),
+    ("CTC", "stop_gain", "Ctc", {"stop_kd": -0.5}, {"name": "stop_kd", "value": -0.5}),
+    ("ROBOT", "not_positive", "Plant5R", {"L1": -0.5}, {"name": "L1", "value": -0.5}),
+    ("TABLE", "too_few_rows", "Reference", "t,x,y\n0,0,0\n1,0,0\n", {"rows": 2, "min_rows": 3}),
+    ("REFERENCE", "preview_step", "Reference", {"preview_step": -0.5}, {"step": -0.5}),
+    ("REFERENCE", "preview_lead", "Reference", {"preview_lead": -0.5}, {"lead": -0.5}),
+    ("REFERENCE", "out_of_range", "Reference", {"frequency_y": 2500.0},
+     {"name": "frequency_y", "value": 2500.0, "unit": "Hz", "bound": MAX_FREQUENCY}),
+    ("REFERENCE", "ramp_range", "Reference", {"ramp_time": 5e-7}, {"ramp_time": 5e-7, "min_ramp": MIN_RAMP}),
+    ("PLANT", "singularity", "Plant5R", SINGULAR_POSE,
+     {"x": 0.0, "y": 1.4142135, "kind": "serial", "margin": SINGULAR_MARGIN, "min_margin": MIN_SINGULARITY_MARGIN}),
+]
+
+
+@pytest.mark.parametrize("prefix, key, model, bad, fields", GENERATED_MESSAGES,
+                         ids=[f"{prefix}_{key}" for prefix, key, *_ in GENERATED_MESSAGES])
+def test_a_bad_parameter_logs_the_generated_message_in_both_kinds(project_fmus, native_fmus, tmp_path, prefix, key,
+                                                                  model, bad, fields):
+    template = block_messages(prefix)[key]
+    expected = template.format(**fields)
+    with zipfile.ZipFile(native_fmus / f"{model}.fmu") as fmu:  # the macro the C was built with
+        header = fmu.read(f"sources/{HEADER_NAME}").decode()
+    assert f"#define {prefix}_MESSAGE_{key.upper()} {c_string(c_format(template)[0])}\n" in header
+    for kind, folder in (("python", project_fmus), ("native", native_fmus)):
+        fmu, parameters = folder / f"{model}.fmu", bad
+        if isinstance(bad, str):  # a table: a copy of the FMU that carries it
+            (tmp_path / "table.csv").write_text(bad)
+            fmu = with_resource_files(fmu, {REFERENCE_TABLE_RESOURCE: tmp_path / "table.csv"}, tmp_path / kind)
+            parameters = {}
+        with pytest.raises(FMUError) as info:
+            with fmu_instance(fmu.parent, fmu.stem, tmp_path, parameters, name=kind):
+                pass
+        assert info.value.status == 3, str(info.value)
+        assert [line for line in info.value.messages if line.startswith("[ERROR]") and line.endswith(expected)], \
+            f"{kind}: {info.value}"
 
 
 def test_a_fixed_parameter_cannot_be_set_after_initialisation(native_fmus, tmp_path):

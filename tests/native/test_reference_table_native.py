@@ -1,9 +1,9 @@
 """The native Reference with a table: the same trajectory and the same messages as the Python.
 
-``reference_table.c`` is compiled with a small driver (with the builder's flags, and again
-under AddressSanitizer and UndefinedBehaviorSanitizer): on every bad table of
-tests/fmus/test_reference_table.py, and a few of bytes that are not UTF-8, it gives the
-Python's message, character for character; on good tables it samples the Python's values
+``reference_table.c`` is compiled with a small driver (with the builder's flags and the
+``runtime_data.h`` it writes, and again under AddressSanitizer and UndefinedBehaviorSanitizer):
+on every bad table of tests/fmus/test_reference_table.py, and a few of bytes that are not UTF-8,
+it gives the Python's message, character for character; on good tables it samples the Python's values
 bit for bit. The native Reference FMU that carries a table (with_resource_files) equals the
 pythonfmu one over a run, bit for bit, in fmpy and in a C host without Python (also built
 from its sources under the sanitizers), keeps its FMU state, and a bad table fails
@@ -13,12 +13,14 @@ fmi2EnterInitializationMode with fmi2Error and the Python's message.
 from __future__ import annotations
 
 import math
+import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from fmus.builder.native_data import write_generated_headers
 from fmus.builder.native_fmu import CFLAGS, NATIVE_DIR, compiler
 from fmus.runtime.reference import preview_names
 from fmus.runtime.reference_table import (
@@ -76,10 +78,12 @@ BYTE_TABLES = [
 def compile_driver(folder: Path, flags: tuple[str, ...] = ()) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "driver.c").write_text(DRIVER)
+    shutil.copy2(NATIVE_DIR / "reference_table.c", folder / "reference_table.c")
+    assert write_generated_headers(folder) == ["runtime_data.h"]  # its limits and messages, from the Python
     binary = folder / "driver"
     cflags = [f for f in CFLAGS if f not in ("-shared", "-fvisibility=hidden")]
-    subprocess.run([compiler(), *cflags, *flags, "-I", str(NATIVE_DIR), "-o", str(binary), str(folder / "driver.c"),
-                    str(NATIVE_DIR / "reference_table.c"), "-lm"], check=True)
+    subprocess.run([compiler(), *cflags, *flags, "-I", str(folder), "-I", str(NATIVE_DIR), "-o", str(binary),
+                    str(folder / "driver.c"), str(folder / "reference_table.c"), "-lm"], check=True)
     return binary
 
 

@@ -267,3 +267,12 @@ def test_non_finite_numbers_of_the_compensated_and_delay_designs_are_refused(pro
                                       ["h"].__setitem__(0, float("nan"))))
     with pytest.raises(DesignFileError, match="'delay_designs.sets.V.h' has a value that is not a finite number"):
         design.for_delay(design.loop_delays[1])
+
+
+def test_an_instance_closed_in_initialization_mode_is_freed_without_a_terminate(project_fmus, tmp_path):
+    """FMI 2.0 allows fmi2Terminate only after the initialisation: a master that stops there frees directly."""
+    inst = FMUInstance(project_fmus / "native" / "Reference.fmu", "reference", tmp_path / "unzip")
+    with inst:
+        inst.setup_experiment(0.0)
+        inst.enter_initialization_mode()  # another FMU fails here: the master closes every instance
+    assert inst.state == "closed" and not [m for m in inst.messages if m.startswith("[ERROR]")], inst.messages

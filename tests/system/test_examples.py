@@ -1,5 +1,6 @@
 """The examples run as a user runs them (``python examples/NAME.py``), each on the session's FMUs."""
 
+import json
 import subprocess
 import sys
 import time
@@ -51,3 +52,14 @@ def test_calibration_study():
     error_max = [float(row.split(" | ")[2]) for row in rows]  # µm: grows with σ, shrinks with N
     assert error_max[0] < error_max[3] < error_max[6] and error_max[6] > error_max[8]
     assert error_max[8] < 1e3 and float(proc.stdout.split("max ")[1].split(" mm")[0]) > 10  # from ~10 mm before
+
+
+def test_transient_floor(tmp_path):
+    proc = run_example("transient_floor", "--horizon", "0.3", "--step", "0.002")  # a coarser problem, ~3 s
+    floor = float(proc.stdout.split("true MSE: ")[1].split(" m²")[0])
+    assert 1e-7 < floor < 1e-5 and "error left 0.0" in proc.stdout  # caught up within the horizon
+    (tmp_path / "rmpct").mkdir()  # a result folder: each variant's summary.json, its true MSE printed beside
+    (tmp_path / "rmpct" / "summary.json").write_text(json.dumps({"mse": 1e-3}))
+    proc = run_example("transient_floor", "--horizon", "0.3", "--step", "0.002", "--results", tmp_path)
+    row = next(line for line in proc.stdout.splitlines() if line.startswith("| rmpct |")).strip("| ").split(" | ")
+    assert row[1] == "1.000e-03" and abs(float(row[2]) / (1e-3 / floor) - 1) < 1e-3

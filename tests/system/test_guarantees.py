@@ -220,3 +220,12 @@ def test_compensated_rmpct_beats_the_tuned_ctc_on_the_estimate_and_on_the_true_t
         assert dc["qp_failures"] == 0 and dc["shift_step_failures"] == 0, text
         assert dc["design_variant"] == "compensated" and ctc["design_variant"] == "paper"
         print(text)
+
+
+@pytest.mark.parametrize("controller", ["rmpct", "rmpct-dc"])
+def test_a_summary_from_given_checks_is_the_summary_that_computes_them(runs, design, controller):
+    """A campaign hands summarise_run the guarantee checks it computed for its row: the same summary."""
+    result, summary = runs[controller]
+    given = summarise_run(result, design, controller=controller, settings={},
+                          checks=guarantee_checks(result, design))
+    assert json.dumps(given, sort_keys=True) == json.dumps(summary, sort_keys=True)

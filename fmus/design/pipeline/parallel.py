@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from multiprocessing import forkserver
 from typing import Any
 
+from ..compiled_plant import plant_library
 from ..sets.lp import solver_has_run
 
 #: At most this many workers by default (the design has few long steps).
@@ -135,6 +136,7 @@ class StepRunner:
     def start(self) -> None:
         """Make the pool (see the module docstring); a forkserver starts now, to import while this process works."""
         if self.workers > 1 and self._pool is None:
+            plant_library()  # built (or found wanting, with its one warning) here: the workers inherit or reuse it
             try:
                 method = start_method()
                 context = multiprocessing.get_context(method)

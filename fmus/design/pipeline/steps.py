@@ -46,9 +46,11 @@ from .tube import DelayDesign, phi_sets, tightening_error_box
 
 #: Estimated cost of each kind of work [ms of processor time, measured on the default design]:
 #: per sample of W, per sample of a loop delay's W (per pair and held input), per joint-jerk
-#: sample, per tube, and of the single steps (``pairs``: placing W's samples).
-COST = {"W sample": 0.7, "delay sample": 0.87, "jerk sample": 0.3, "Phi": 900.0, "Omega": 400.0,
-        "compensated tube": 2700.0, "X": 170.0, "V": 190.0, "U": 1050.0, "pairs": 500.0, "gains": 1800.0}
+#: sample, per tube, and of the single steps (``pairs``: placing W's samples). The samples' costs are
+#: those of the compiled plant (:mod:`fmus.design.compiled_plant`); with the Python plant they are
+#: about 5 (W, jerk) and 16 (delay) times larger, and the share done runs ahead of the clock.
+COST = {"W sample": 0.14, "delay sample": 0.055, "jerk sample": 0.05, "Phi": 310.0, "Omega": 290.0,
+        "compensated tube": 1400.0, "X": 80.0, "V": 70.0, "U": 260.0, "pairs": 300.0, "gains": 1200.0}
 #: Steps per sampling stage (enough to keep every worker busy to the end).
 CHUNKS = {"W": 8, "delay": 24, "monitor": 12}
 #: Queue priorities: smaller first among the ready steps.

@@ -10,6 +10,13 @@ from __future__ import annotations
 
 from .linearisation import FeedbackLinearisation
 
+#: The gains' check's message, ``str.format`` template shared by every kind of FMU (the native
+#: ``CTC_MESSAGE_<NAME>``, with :data:`fmus.runtime.slaves.fmu_ctc.MESSAGES`:
+#: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "gains": "CTC gains must be positive, got kp = {kp}, kd = {kd}",
+}
+
 
 class ComputedTorqueController:
     """CTC in task space on the estimated TCP state.
@@ -27,7 +34,7 @@ class ComputedTorqueController:
     def __init__(self, linearisation: FeedbackLinearisation, kp: float, kd: float,
                  feedforward: bool = True) -> None:
         if not (kp > 0 and kd > 0):
-            raise ValueError(f"CTC gains must be positive, got kp = {kp}, kd = {kd}")
+            raise ValueError(MESSAGES["gains"].format(kp=kp, kd=kd))
         self.linearisation = linearisation
         self.kp, self.kd = float(kp), float(kd)
         self.feedforward = bool(feedforward)

@@ -23,12 +23,22 @@ from ..plant import RobotPlant
 from ..robot import RobotParameters
 from ..sampling import beyond_time_bound
 
+#: The delays' check's message, ``str.format`` template shared by every kind of FMU
+#: (the native ``CONTROLLER_MESSAGE_<NAME>``, with the other controller modules' ``MESSAGES``:
+#: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "negative_delay": "{name} = {value} must be a non-negative time [s]",
+}
+#: A delay within this fraction of a period above a whole number of periods spans that number
+#: (:func:`delay_samples`; the native ``DELAY_SAMPLES_TOLERANCE``: :mod:`fmus.builder.native_data`).
+DELAY_SAMPLES_TOLERANCE = 1e-9
+
 
 def delay_samples(delay: float, period: float) -> int:
     """How many past torques act within a delay: ``ceil(delay / period)`` (0 without delay)."""
     if delay <= 0.0:
         return 0
-    return max(1, math.ceil(delay / period - 1e-9))
+    return max(1, math.ceil(delay / period - DELAY_SAMPLES_TOLERANCE))
 
 
 class DelayPrediction:
@@ -42,6 +52,10 @@ class DelayPrediction:
         The controller's sample period T [s].
     measurement_delay, actuation_delay : float
         ``d_m`` and ``d_a`` [s] (>= 0).
+    plant : RobotPlant, optional
+        The plant of the model the prediction steps (its state is overwritten by each
+        prediction); default a :class:`~fmus.runtime.plant.RobotPlant` of ``model``, made at the
+        first prediction. The offline design gives its compiled one.
 
     Raises
     ------
@@ -50,10 +64,10 @@ class DelayPrediction:
     """
 
     def __init__(self, model: RobotParameters, period: float, measurement_delay: float,
-                 actuation_delay: float) -> None:
+                 actuation_delay: float, plant: RobotPlant | None = None) -> None:
         for name, value in (("measurement_delay", measurement_delay), ("actuation_delay", actuation_delay)):
             if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} = {value} must be a non-negative time [s]")
+                raise ValueError(MESSAGES["negative_delay"].format(name=name, value=value))
             if beyond_time_bound(name, value):
                 raise ValueError(beyond_time_bound(name, value))
         self.model = model
@@ -64,7 +78,7 @@ class DelayPrediction:
         self.segments = [(self.delay - (i - 1) * self.period - max(0.0, self.delay - i * self.period), n - i)
                          for i in range(n, 0, -1)]
         self.history: list[tuple[float, float]] = [(0.0, 0.0)] * n
-        self._plant: RobotPlant | None = None
+        self._plant: RobotPlant | None = plant
 
     def predict(self, x_hat: Sequence[float]) -> tuple[float, float, float, float]:
         """The state ``d`` after the measurement.

@@ -10,6 +10,13 @@ from __future__ import annotations
 
 from ..robot import ELBOWS_OUT, RobotParameters, inverse_dynamics
 
+#: The torque limit's check's message, ``str.format`` template shared by every kind of FMU
+#: (the native ``CONTROLLER_MESSAGE_<NAME>``, with the other controller modules' ``MESSAGES``:
+#: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "tau_max": "tau_max must be positive, got {tau_max}",
+}
+
 
 class FeedbackLinearisation:
     """Map a virtual input (TCP acceleration) to actuated torques.
@@ -27,7 +34,7 @@ class FeedbackLinearisation:
     def __init__(self, model: RobotParameters, tau_max: float,
                  working_mode: tuple[int, int] = ELBOWS_OUT) -> None:
         if not tau_max > 0:
-            raise ValueError(f"tau_max must be positive, got {tau_max}")
+            raise ValueError(MESSAGES["tau_max"].format(tau_max=tau_max))
         self.model = model
         self.tau_max = float(tau_max)
         self.working_mode = working_mode

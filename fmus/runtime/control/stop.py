@@ -30,6 +30,16 @@ import numpy as np
 
 #: The controllers' ``stopping`` output: tracking the reference, braking, holding still.
 STOP_NONE, STOP_BRAKING, STOP_HOLDING = 0, 1, 2
+#: The stop's parameter checks' messages (a value > 0, a value >= 0), ``str.format`` templates
+#: shared by every kind of FMU (the native ``CONTROLLER_MESSAGE_<NAME>``, with the other controller
+#: modules' ``MESSAGES``: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "stop_positive": "{name} = {value} must be a finite value > 0",
+    "stop_non_negative": "{name} = {value} must be a finite value >= 0",
+}
+#: The standstill hold applies from ``hold_after`` after the reference's rest less this [s] on
+#: (the native ``STOP_HOLD_TOLERANCE``: :mod:`fmus.builder.native_data`).
+HOLD_TOLERANCE = 1e-9
 
 
 class ControlledStop:
@@ -54,7 +64,8 @@ class ControlledStop:
         for name, value, low_open in (("stop_deceleration", deceleration, True), ("hold_kp", hold_kp, False),
                                       ("hold_kd", hold_kd, True), ("hold_after", hold_after, False)):
             if not (math.isfinite(value) and (value > 0.0 if low_open else value >= 0.0)):
-                raise ValueError(f"{name} = {value} must be a finite value {'>' if low_open else '>='} 0")
+                rule = "stop_positive" if low_open else "stop_non_negative"
+                raise ValueError(MESSAGES[rule].format(name=name, value=value))
         self.deceleration = float(deceleration)
         self.hold_kp, self.hold_kd, self.hold_after = float(hold_kp), float(hold_kd), float(hold_after)
         self.start_time: float | None = None
@@ -139,7 +150,8 @@ class ControlledStop:
 
     def holding(self, t: float) -> bool:
         """Whether the standstill hold applies at time ``t``: ``hold_after`` after the reference's rest."""
-        return self.start_time is not None and t - self.start_time >= self.braking_time + self.hold_after - 1e-9
+        return self.start_time is not None and \
+            t - self.start_time >= self.braking_time + self.hold_after - HOLD_TOLERANCE
 
     def hold_input(self, x_hat: tuple[float, float, float, float]) -> tuple[float, float]:
         """The standstill hold's virtual input; the first call fixes the hold point at ``x_hat``'s position.

@@ -30,7 +30,7 @@ from ..control.stop import STOP_BRAKING, STOP_HOLDING, STOP_NONE, ControlledStop
 from ..design_data import ControllerDesign, load_design
 from ..reference import PREVIEW_STEPS, preview_names
 from ..robot import IDENTIFIED, PARAMETER_INFO, RobotParameters
-from ..sampling import SAMPLE_OFFSET_TEXT, SampleClock, first_sample
+from ..sampling import PERIOD_TOLERANCE, SAMPLE_OFFSET_TEXT, SampleClock, first_sample
 from ..start_values import system_start
 from .slave_base import SlaveBase
 
@@ -39,6 +39,12 @@ _STATE_TEXT = {"x_hat": ("m", "estimated TCP x position"), "y_hat": ("m", "estim
                "vx_hat": ("m/s", "estimated TCP x velocity"), "vy_hat": ("m/s", "estimated TCP y velocity")}
 _PREVIEW_UNITS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "ax": "m/s2", "ay": "m/s2"}
 PREDICTED_STATE = ("x_pred", "y_pred", "vx_pred", "vy_pred")
+#: The sample period's check's message, ``str.format`` template shared by every kind of FMU (the native
+#: ``CONTROLLER_MESSAGE_<NAME>``, with the other controller modules' ones: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "sample_period": "sample_period = {period:.9g} s differs from the design's Ts = {ts:.9g} s (the MPC's model "
+                     "and sets are made for Ts)",
+}
 
 
 class ControllerSlave(SlaveBase):
@@ -138,9 +144,8 @@ class ControllerSlave(SlaveBase):
         """
         self.require_finite(("sample_period", "sample_offset", "measurement_delay", "actuation_delay"),
                             what="parameter")
-        if abs(self.sample_period - self.design.Ts) > 1e-9 * self.design.Ts:
-            raise ValueError(f"sample_period = {self.sample_period:.9g} s differs from the design's Ts = "
-                             f"{self.design.Ts:.9g} s (the MPC's model and sets are made for Ts)")
+        if abs(self.sample_period - self.design.Ts) > PERIOD_TOLERANCE * self.design.Ts:
+            raise ValueError(MESSAGES["sample_period"].format(period=self.sample_period, ts=self.design.Ts))
         prediction = DelayPrediction(self.identified_model(), self.sample_period, self.measurement_delay,
                                      self.actuation_delay)
         self.clock = SampleClock(self.sample_period, first_sample(self.sample_offset, self.sample_period)

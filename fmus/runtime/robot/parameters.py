@@ -42,6 +42,15 @@ PARAMETER_INFO: dict[str, tuple[str, str]] = {
     "g": ("m/s2", "gravitational acceleration along -y (0: horizontal plane)"),
 }
 
+#: The parameter checks' messages (every value finite, the lengths positive, the inertias
+#: non-negative), ``str.format`` templates shared by every kind of FMU (the native
+#: ``ROBOT_MESSAGE_<NAME>`` are generated from them: :mod:`fmus.builder.native_data`).
+MESSAGES = {
+    "not_finite": "robot parameter {name} must be a finite number, got {value}",
+    "not_positive": "robot parameter {name} must be positive, got {value}",
+    "negative": "robot parameter {name} must be non-negative, got {value}",
+}
+
 
 @dataclass(frozen=True)
 class RobotParameters:
@@ -96,13 +105,13 @@ class RobotParameters:
         for f in fields(self):
             value = getattr(self, f.name)
             if not isinstance(value, (int, float)) or value != value or abs(value) == float("inf"):
-                raise ValueError(f"robot parameter {f.name} must be a finite number, got {value!r}")
+                raise ValueError(MESSAGES["not_finite"].format(name=f.name, value=repr(value)))
         for name in ("L1", "L2", "l1", "l2"):
             if getattr(self, name) <= 0.0:
-                raise ValueError(f"robot parameter {name} must be positive, got {getattr(self, name)}")
+                raise ValueError(MESSAGES["not_positive"].format(name=name, value=getattr(self, name)))
         for name in INERTIA_NAMES:
             if getattr(self, name) < 0.0:
-                raise ValueError(f"robot parameter {name} must be non-negative, got {getattr(self, name)}")
+                raise ValueError(MESSAGES["negative"].format(name=name, value=getattr(self, name)))
 
     def with_values(self, **values: float) -> RobotParameters:
         """Return a copy with some values replaced.

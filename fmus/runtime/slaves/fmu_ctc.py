@@ -5,6 +5,13 @@ from typing import Any
 from fmus.runtime.control.ctc import ComputedTorqueController
 from fmus.runtime.fmi.controller_slave import ControllerSlave
 
+#: The stop's gains' check's message, ``str.format`` template shared by every kind of FMU (the
+#: native ``CTC_MESSAGE_<NAME>`` are generated from it and from the CTC module's ``MESSAGES`` by
+#: the builder's ``native_data``).
+MESSAGES = {
+    "stop_gain": "{name} = {value} must be > 0 (the stop's gains)",
+}
+
 
 class Ctc(ControllerSlave):
     """Computed torque control with the identified model, saturated at tau_max.
@@ -40,7 +47,7 @@ class Ctc(ControllerSlave):
         self.require_finite(("kp", "kd", "stop_kp", "stop_kd"), what="parameter")
         for name in ("stop_kp", "stop_kd"):
             if not getattr(self, name) > 0.0:
-                raise ValueError(f"{name} = {getattr(self, name)} must be > 0 (the stop's gains)")
+                raise ValueError(MESSAGES["stop_gain"].format(name=name, value=getattr(self, name)))
         self.controller = ComputedTorqueController(self.linearisation, self.kp, self.kd, bool(self.feedforward))
         self.stop_law = ComputedTorqueController(self.linearisation, self.stop_kp, self.stop_kd, True)
 

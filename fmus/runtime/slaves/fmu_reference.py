@@ -9,7 +9,14 @@ import os
 from typing import Any
 
 from fmus.runtime.fmi.slave_base import SlaveBase
-from fmus.runtime.reference import PREVIEW_STEPS, SinusoidalReference, preview_names
+from fmus.runtime.reference import (
+    MAX_FREQUENCY,
+    MAX_LENGTH,
+    MIN_RAMP,
+    PREVIEW_STEPS,
+    SinusoidalReference,
+    preview_names,
+)
 from fmus.runtime.reference_table import REFERENCE_TABLE_RESOURCE, TableReference, read_reference_table
 from fmus.runtime.sampling import beyond_time_bound
 from fmus.runtime.start_values import DEFAULT_PREVIEW_STEP
@@ -26,11 +33,20 @@ _PARAMETERS = (
 )
 _IGNORED = f" (ignored with a table: the resource {REFERENCE_TABLE_RESOURCE})"
 #: The sinusoid's bounds (name, largest magnitude, unit): with them and a ramp of 0 or at least
-#: :data:`MIN_RAMP` r, r' and r'' stay finite (at most ~4e10 m/s2) at any time within the time bound.
-_BOUNDS = (("center_x", 1e3, "m"), ("center_y", 1e3, "m"), ("amplitude_x", 1e3, "m"), ("amplitude_y", 1e3, "m"),
-           ("frequency_x", 1e3, "Hz"), ("frequency_y", 1e3, "Hz"))
-#: The shortest start-up ramp [s] (a shorter one's r'' overflows).
-MIN_RAMP = 1e-6
+#: ``MIN_RAMP`` r, r' and r'' stay finite (at most ~4e10 m/s2) at any time within the time bound.
+_BOUNDS = (("center_x", MAX_LENGTH, "m"), ("center_y", MAX_LENGTH, "m"), ("amplitude_x", MAX_LENGTH, "m"),
+           ("amplitude_y", MAX_LENGTH, "m"), ("frequency_x", MAX_FREQUENCY, "Hz"), ("frequency_y", MAX_FREQUENCY, "Hz"))
+#: The preview's, the sinusoid's bounds' and the restored trajectory's checks' messages, ``str.format``
+#: templates shared by every kind of FMU (the native ``REFERENCE_MESSAGE_<NAME>`` are generated from
+#: them and from the sinusoid module's ``MESSAGES`` by the builder's ``native_data``).
+MESSAGES = {
+    "preview_step": "preview_step must be positive, got {step}",
+    "preview_lead": "preview_lead = {lead} must be a non-negative time [s]",
+    "out_of_range": "{name} = {value:g} {unit} is out of range: give |{name}| <= {bound:g} {unit}",
+    "ramp_range": "ramp_time = {ramp_time:g} s is out of range: give 0 (no ramp) or at least {min_ramp:g} s",
+    "table_rows": "table_rows = {table_rows} (restored) but this FMU's trajectory has {rows} table rows: the FMU "
+                  "state is of another Reference",
+}
 
 
 class Reference(SlaveBase):
@@ -91,24 +107,22 @@ class Reference(SlaveBase):
             raise ValueError(self._table_error)
         rows = self._table.rows if self._table is not None else 0
         if self.table_rows != rows:
-            raise ValueError(f"table_rows = {self.table_rows} (restored) but this FMU's trajectory has {rows} "
-                             "table rows: the FMU state is of another Reference")
+            raise ValueError(MESSAGES["table_rows"].format(table_rows=self.table_rows, rows=rows))
         if self._table is not None:
             self.reference = self._table
         else:
             self.reference = SinusoidalReference(**{n: getattr(self, n) for n, _, _ in _PARAMETERS})
         if not self.preview_step > 0:
-            raise ValueError(f"preview_step must be positive, got {self.preview_step}")
+            raise ValueError(MESSAGES["preview_step"].format(step=self.preview_step))
         if not (math.isfinite(self.preview_lead) and self.preview_lead >= 0.0):
-            raise ValueError(f"preview_lead = {self.preview_lead} must be a non-negative time [s]")
+            raise ValueError(MESSAGES["preview_lead"].format(lead=self.preview_lead))
         sinusoid = self._table is None
         for name, bound, unit in _BOUNDS if sinusoid else ():
             if abs(getattr(self, name)) > bound:
-                raise ValueError(f"{name} = {getattr(self, name):g} {unit} is out of range: give |{name}| <= "
-                                 f"{bound:g} {unit}")
+                raise ValueError(MESSAGES["out_of_range"].format(name=name, value=getattr(self, name), unit=unit,
+                                                                 bound=bound))
         if sinusoid and 0.0 < self.ramp_time < MIN_RAMP:
-            raise ValueError(f"ramp_time = {self.ramp_time:g} s is out of range: give 0 (no ramp) or at least "
-                             f"{MIN_RAMP:g} s")
+            raise ValueError(MESSAGES["ramp_range"].format(ramp_time=self.ramp_time, min_ramp=MIN_RAMP))
         for name, value in (("ramp_time", self.ramp_time if sinusoid else 0.0), ("preview_step", self.preview_step),
                             ("preview_lead", self.preview_lead)):
             if beyond_time_bound(name, value):

@@ -46,6 +46,12 @@ _STATUS_OUTPUTS = (
                                         "after a detection (0: none)"),
     ("fault_injected_time", float, "s", "time the injected fault first acted (-1: none; for analysis only)"),
 )
+#: The ``monitor`` switch's check's message, ``str.format`` template shared by every kind of FMU
+#: (the native ``ESTIMATOR_MESSAGE_<NAME>`` are generated from it and from the estimator module's
+#: ``MESSAGES`` by the builder's ``native_data``).
+MESSAGES = {
+    "monitor_switch": "monitor = {monitor} must be 0 (off) or 1 (on)",
+}
 
 
 def _require_finite_estimate(what: str, values) -> None:
@@ -153,7 +159,7 @@ class TcpEstimator(SlaveBase):
             self.fault_stuck_after, self.fault_drop_every, self.fault_joint, self.fault_jump_at,
             self.fault_jump_size, self.fault_noise_after, self.fault_noise_std, self.fault_noise_seed)
         if self.monitor not in (0, 1):
-            raise ValueError(f"monitor = {self.monitor} must be 0 (off) or 1 (on)")
+            raise ValueError(MESSAGES["monitor_switch"].format(monitor=self.monitor))
         self.plausibility = PlausibilityMonitor(self.estimator.resolution, self.monitor_jerk_bound,
                                                  enabled=bool(self.monitor))
 
