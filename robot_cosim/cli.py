@@ -220,11 +220,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         check_arguments(args)
         return args.handler(args)
     except REPORTED_ERRORS as exc:
+        if _terminated_at:  # SIGTERM raised inside an FMU's own Python (pythonfmu swallows it): the real cause
+            return _report_terminated()
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 1
     except Terminated:
-        print("error: terminated (SIGTERM); what the command had begun to write was removed", file=sys.stderr)
-        return 143
+        return _report_terminated()
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
@@ -235,6 +236,14 @@ class Terminated(KeyboardInterrupt):
 
 
 _MAIN_PROCESS = os.getpid()
+#: Whether SIGTERM arrived: :class:`Terminated` raised in a pythonfmu FMU's slave code is caught there and
+#: comes back as that FMU's error, which the command then reports as the termination it is.
+_terminated_at: list[int] = []
+
+
+def _report_terminated() -> int:
+    print("error: terminated (SIGTERM); what the command had begun to write was removed", file=sys.stderr)
+    return 143
 
 
 def _terminated(signum: int, frame: object) -> None:
@@ -246,6 +255,7 @@ def _terminated(signum: int, frame: object) -> None:
     if os.getpid() != _MAIN_PROCESS:
         os.kill(os.getpid(), signal.SIGTERM)
         return
+    _terminated_at.append(signum)
     raise Terminated(signum)
 
 

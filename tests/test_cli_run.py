@@ -297,3 +297,30 @@ def test_sigterm_ends_a_run_like_ctrl_c_leaving_nothing_behind(project_fmus, tmp
                                             "removed"), err
     assert not list(temporary.iterdir()), list(temporary.iterdir())
     assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["tmp"]
+
+
+
+def test_a_sigterm_an_fmu_caught_in_its_own_python_still_ends_the_command_as_terminated(monkeypatch, capsys):
+    """SIGTERM during a pythonfmu FMU's instantiation is raised in the slave's Python, which pythonfmu catches:
+    the master then reports the FMU's failure, and the command reports the termination (exit 143)."""
+    import argparse
+    import signal
+
+    from orchestrator.errors import OrchestratorError
+    from robot_cosim import cli
+
+    def command(args):
+        try:
+            cli._terminated(signal.SIGTERM, None)  # what the signal does inside the slave's Python
+        except cli.Terminated:
+            pass  # pythonfmu's C++ catches the slave's exception and fails fmi2Instantiate
+        raise OrchestratorError("component 'reference': fmi2Instantiate failed (Failed to instantiate model)")
+
+    monkeypatch.setattr(cli, "_terminated_at", [])
+    monkeypatch.setattr(cli.signal, "signal", lambda *args: None)  # this process keeps its handlers
+    monkeypatch.setattr(cli, "check_arguments", lambda args: None)
+    monkeypatch.setattr(cli, "build_parser", lambda: type("Parser", (), {
+        "parse_args": staticmethod(lambda argv: argparse.Namespace(handler=command))})())
+    assert cli.main([]) == 143
+    assert capsys.readouterr().err.strip() == ("error: terminated (SIGTERM); what the command had begun to "
+                                               "write was removed")
