@@ -17,7 +17,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import qmc
 
 from ..design.config import DesignConfig
 from ..design.planar import polygon_polytope
@@ -149,6 +148,8 @@ def measurement_poses(polygon, n_poses: int, rng: np.random.Generator) -> np.nda
     P = np.asarray(polygon, dtype=float)
     low, high = P.min(axis=0), P.max(axis=0)
     inside = polygon_polytope(P)
+    from scipy.stats import qmc  # here, not at the top: scipy.stats costs every sweep 0.2 s to import
+
     sequence = qmc.Halton(d=2, scramble=True, seed=rng)
     points = np.empty((0, 2))
     while len(points) < n_poses:  # the polygon fills a fraction of its box: draw until enough fall inside
