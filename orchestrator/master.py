@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from . import interrupts
 from .fmu import FMUError, FMUInstance
 from .results import SimulationResult
 from .scenario import (
@@ -122,6 +123,8 @@ class CoSimulation:
                 self.close()
         except Exception:  # noqa: BLE001
             pass
+        except BaseException as exc:  # an interrupt that came while closing: raised at the next safe point
+            interrupts.hold(exc)
 
     # ----------------------------------------------------------------------------------
     # properties
@@ -193,10 +196,11 @@ class CoSimulation:
         self.state = "opening"
         try:
             self.workdir = Path(tempfile.mkdtemp(prefix="orchestrator_", dir=self._workdir_parent))
-            for name in sc.order:
-                comp = sc.components[name]
-                self._instances[name] = FMUInstance(comp.fmu, name, self.workdir / name,
-                                                    model_description=mds[name])
+            with interrupts.fmu_calls():  # an interrupt held while the FMUs load is raised here, then closed
+                for name in sc.order:
+                    comp = sc.components[name]
+                    self._instances[name] = FMUInstance(comp.fmu, name, self.workdir / name,
+                                                        model_description=mds[name])
             layout = build_layout(sc, mds, self._instances, expand_connections(sc, mds))
             self._stepper = Stepper(layout, n_steps=self.n_steps, start_time=self.start_time,
                                     step_size=self.step_size, jacobi=self.master == "jacobi",
@@ -211,12 +215,18 @@ class CoSimulation:
         return self
 
     def close(self) -> None:
-        """Terminate and free every instance, remove the extracted files. Idempotent."""
-        for inst in reversed(list(self._instances.values())):
-            inst.close()
+        """Terminate and free every instance, remove the extracted files. Idempotent.
+
+        An interrupt held while the FMUs are freed (:mod:`orchestrator.interrupts`) is raised
+        once the files are removed.
+        """
+        with interrupts.fmu_calls(raise_at_end=False):
+            for inst in reversed(list(self._instances.values())):
+                inst.close()
         if self.workdir is not None:
             shutil.rmtree(self.workdir, ignore_errors=True)
         self.state = "closed"
+        interrupts.raise_held()
 
     # ----------------------------------------------------------------------------------
     # parameters and initialisation
@@ -277,7 +287,8 @@ class CoSimulation:
         stepper.restart()
         self._failure = None
         try:
-            stepper.initialise(self.stop_time, self._params)
+            with interrupts.fmu_calls():
+                stepper.initialise(self.stop_time, self._params)
         except FMUError as exc:
             self._failure = str(exc)
             self.state = "failed"
@@ -347,8 +358,14 @@ class CoSimulation:
             raise RuntimeError(f"cannot step in state '{self.state}'")
         if k_end > self.n_steps:
             raise RuntimeError(f"the co-simulation is at its stop time (t = {self.time:.9g} s)")
+
+        def checked(k: int, n: int) -> None:  # a progress point: the master's own code raises a held interrupt
+            interrupts.raise_held()
+            progress(k, n)
+
         try:
-            self._stepper.advance(k_end, progress)
+            with interrupts.fmu_calls():  # without progress points, a held interrupt is raised after the steps
+                self._stepper.advance(k_end, None if progress is None else checked)
         except SimulationError as exc:
             self._failure = str(exc)
             self.state = "failed"
@@ -383,7 +400,8 @@ class CoSimulation:
             raise RuntimeError(f"reset() in state '{self.state}'")
         for tables in self._stepper.layout.components:
             try:
-                tables.inst.reset()
+                with interrupts.fmu_calls():
+                    tables.inst.reset()
             except FMUError as exc:
                 self._failure = str(exc)
                 raise SimulationError.from_fmu_error(exc) from exc

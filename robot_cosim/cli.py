@@ -32,6 +32,7 @@ from pathlib import Path
 
 from analysis.errors import AnalysisError
 from fmus.runtime.errors import FmusError
+from orchestrator import interrupts
 from orchestrator.errors import OrchestratorError
 from orchestrator.files import check_output_folder
 from orchestrator.scenario import read_scenario_file
@@ -218,7 +219,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         check_arguments(args)
-        return args.handler(args)
+        code = args.handler(args)
+        interrupts.raise_held()  # a SIGTERM held in FMU code no later step of the command raised
+        return code
     except REPORTED_ERRORS as exc:
         if _terminated_at:  # SIGTERM raised inside an FMU's own Python (pythonfmu swallows it): the real cause
             return _report_terminated()
@@ -236,8 +239,7 @@ class Terminated(KeyboardInterrupt):
 
 
 _MAIN_PROCESS = os.getpid()
-#: Whether SIGTERM arrived: :class:`Terminated` raised in a pythonfmu FMU's slave code is caught there and
-#: comes back as that FMU's error, which the command then reports as the termination it is.
+#: Whether SIGTERM arrived: a failure that follows is reported as the termination it is.
 _terminated_at: list[int] = []
 
 
@@ -256,6 +258,9 @@ def _terminated(signum: int, frame: object) -> None:
         os.kill(os.getpid(), signal.SIGTERM)
         return
     _terminated_at.append(signum)
+    if interrupts.inside_fmu_calls():  # raised there, pythonfmu's C++ layer would swallow it: the master raises it
+        interrupts.hold(Terminated(signum))
+        return
     raise Terminated(signum)
 
 

@@ -324,3 +324,26 @@ def test_a_sigterm_an_fmu_caught_in_its_own_python_still_ends_the_command_as_ter
     assert cli.main([]) == 143
     assert capsys.readouterr().err.strip() == ("error: terminated (SIGTERM); what the command had begun to "
                                                "write was removed")
+
+
+def test_sigterm_while_fmu_code_may_run_is_raised_by_the_master_after_it():
+    """Raised inside a pythonfmu callback, SIGTERM's exception was swallowed there and the run ended with 0."""
+    import signal
+
+    from orchestrator import interrupts
+    from robot_cosim import cli
+
+    previous = signal.getsignal(signal.SIGTERM)
+    reached = []
+    try:
+        with pytest.raises(cli.Terminated):
+            with interrupts.fmu_calls():
+                cli._terminated(signal.SIGTERM, None)  # held: nothing raised inside the FMU calls
+                reached.append("after the signal")
+        assert reached == ["after the signal"] and not interrupts.inside_fmu_calls()
+        with pytest.raises(cli.Terminated):  # outside FMU calls it is raised at once
+            cli._terminated(signal.SIGTERM, None)
+        interrupts.raise_held()  # nothing is left held
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        cli._terminated_at.clear()

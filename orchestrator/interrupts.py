@@ -1,0 +1,81 @@
+"""Interrupts held while an FMU's own code may run, raised where the master's own code runs.
+
+A pythonfmu FMU runs Python inside the importing process, called by its C++ layer. An
+exception that a signal handler raises while that code runs (a ``KeyboardInterrupt``, a
+command's termination on SIGTERM) does not come back to the master: the C++ layer swallows it,
+or turns it into a failed FMI call that the master may never see (a run then ends as if no
+signal had come). Python runs a signal handler between any two bytecodes, so a handler
+cannot tell from the stack whether a C++ layer is below it.
+
+So the master marks where FMU code may run: :class:`~orchestrator.master.CoSimulation`
+loads, initialises, steps, resets and frees its FMUs inside :func:`fmu_calls`. A handler that
+finds :func:`inside_fmu_calls` true calls :func:`hold` with its exception instead of raising
+it, and the master raises it (:func:`raise_held`) where its own code runs: at the end of
+such a block, and between the steps at the progress points of a run that reports its progress
+(about every 1 %; the command line's runs do). The
+cleanup is then what it is for any exception there: the FMUs freed, their files removed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+__all__ = ["fmu_calls", "hold", "inside_fmu_calls", "raise_held"]
+
+_depth = 0
+_held: list[BaseException] = []
+
+
+@contextlib.contextmanager
+def fmu_calls(*, raise_at_end: bool = True) -> Iterator[None]:
+    """The block in which FMU code may run: an interrupt held meanwhile is raised when it ends.
+
+    Parameters
+    ----------
+    raise_at_end : bool
+        Raise a held interrupt when the block ends normally (``False``: keep it held, for a
+        block whose caller raises it once its own cleanup is done).
+    """
+    global _depth
+    _depth += 1
+    try:
+        yield
+    finally:
+        _depth -= 1
+    if raise_at_end:
+        raise_held()
+
+
+def inside_fmu_calls() -> bool:
+    """Whether FMU code may be running now (a :func:`fmu_calls` block is open).
+
+    Returns
+    -------
+    bool
+    """
+    return _depth > 0
+
+
+def hold(exc: BaseException) -> None:
+    """Keep ``exc`` to be raised at the master's next safe point (the first held one wins).
+
+    Parameters
+    ----------
+    exc : BaseException
+        What a signal handler would have raised.
+    """
+    if not _held:
+        _held.append(exc)
+
+
+def raise_held() -> None:
+    """Raise the held interrupt, if there is one (it is then no longer held).
+
+    Raises
+    ------
+    BaseException
+        The exception given to :func:`hold`.
+    """
+    if _held:
+        raise _held.pop()
