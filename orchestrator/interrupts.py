@@ -14,17 +14,24 @@ it, and the master raises it (:func:`raise_held`) where its own code runs: at th
 such a block, and between the steps at the progress points of a run that reports its progress
 (about every 1 %; the command line's runs do). The
 cleanup is then what it is for any exception there: the FMUs freed, their files removed.
+
+The state is per thread: a signal handler runs in the main thread, and holds for the FMU
+calls of that thread, which raises it; co-simulations in other threads are not concerned.
 """
 
 from __future__ import annotations
 
 import contextlib
+import threading
 from collections.abc import Iterator
 
 __all__ = ["fmu_calls", "hold", "inside_fmu_calls", "raise_held"]
 
-_depth = 0
-_held: list[BaseException] = []
+_state = threading.local()  # depth: the open fmu_calls blocks; held: the interrupt held, if any
+
+
+def _depth() -> int:
+    return getattr(_state, "depth", 0)
 
 
 @contextlib.contextmanager
@@ -37,12 +44,11 @@ def fmu_calls(*, raise_at_end: bool = True) -> Iterator[None]:
         Raise a held interrupt when the block ends normally (``False``: keep it held, for a
         block whose caller raises it once its own cleanup is done).
     """
-    global _depth
-    _depth += 1
+    _state.depth = _depth() + 1
     try:
         yield
     finally:
-        _depth -= 1
+        _state.depth -= 1
     if raise_at_end:
         raise_held()
 
@@ -54,7 +60,7 @@ def inside_fmu_calls() -> bool:
     -------
     bool
     """
-    return _depth > 0
+    return _depth() > 0
 
 
 def hold(exc: BaseException) -> None:
@@ -65,8 +71,8 @@ def hold(exc: BaseException) -> None:
     exc : BaseException
         What a signal handler would have raised.
     """
-    if not _held:
-        _held.append(exc)
+    if getattr(_state, "held", None) is None:
+        _state.held = exc
 
 
 def raise_held() -> None:
@@ -77,5 +83,7 @@ def raise_held() -> None:
     BaseException
         The exception given to :func:`hold`.
     """
-    if _held:
-        raise _held.pop()
+    exc = getattr(_state, "held", None)
+    if exc is not None:
+        _state.held = None
+        raise exc
