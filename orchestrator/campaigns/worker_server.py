@@ -16,8 +16,7 @@ it), and every worker process :func:`orchestrator.campaigns.cluster.open_client`
 - else spawned, as multiprocessing does it: a new interpreter that imports the modules,
   started with the environment Dask gives its workers (numpy's BLAS on one thread, ...).
 
-The server lives as long as this process (a process forked from this one that should not keep
-it alive calls :func:`release_in_fork`); once it runs, later calls change nothing.
+The server lives as long as this process; once it runs, later calls change nothing.
 """
 
 from __future__ import annotations
@@ -36,7 +35,7 @@ from typing import Any
 
 from .worker import SAMPLE_IMPORTS
 
-__all__ = ["WORKER_START_METHOD", "can_fork_here", "release_in_fork", "start_worker_server"]
+__all__ = ["WORKER_START_METHOD", "can_fork_here", "start_worker_server"]
 
 #: The start method of a local cluster's worker processes, where the platform has it.
 WORKER_START_METHOD = "forkserver"
@@ -66,23 +65,6 @@ def _running() -> bool:
         os.close(server._forkserver_alive_fd)
     server._forkserver_address = server._forkserver_alive_fd = server._forkserver_pid = None
     return False
-
-
-def release_in_fork() -> None:
-    """In a process forked from the one that started the server: let go of the server.
-
-    The server ends when every copy of its alive pipe is closed; a fork holds one. This closes
-    the fork's copy and forgets the server here (this process starts no worker), so that the
-    server ends with the process that started it, not with its forks.
-    """
-    server = _server()
-    fd = getattr(server, "_forkserver_alive_fd", None)
-    if fd is not None:
-        with contextlib.suppress(OSError):
-            os.close(fd)
-    for name in _SERVER_STATE:
-        if hasattr(server, name):
-            setattr(server, name, None)
 
 
 def can_fork_here() -> bool:

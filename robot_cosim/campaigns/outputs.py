@@ -86,7 +86,6 @@ def write_campaign_outputs(campaign: sweep.Campaign, outcome: sweep.CampaignOutc
         draw_worst_sample(campaign, system, out, job)
     if drawer is not None:
         drawer.finish()  # what the child did not draw is drawn here
-    timing["worst_figures_by_second_process"] = drawer.drawn_by_child if drawer is not None else 0
     timing["client_peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
     write_summary_json(summary, out / "summary.json")  # again, with the peak over the whole command
     rate = f" ({outcome.samples_per_s:.1f} samples/s)" if outcome.samples_per_s else ""

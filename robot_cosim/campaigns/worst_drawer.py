@@ -10,10 +10,7 @@ it draws with while the cluster starts, then waits for its share of the figures
 (:meth:`WorstSampleDrawer.submit`); the command draws the others and the histogram
 meanwhile. The child has the command's campaign and system as they were at the fork, so it
 re-runs the same samples with the same code and writes the same bytes (each file written
-atomically). The child ends with the command: SIGINT and SIGTERM unwind it (removing a file
-half written, an FMU's working folder), and on Linux the command's end, however it ends,
-sends it SIGTERM; a child that confirms no figure for :data:`JOB_TIMEOUT_S` is ended and its
-figures drawn by the command.
+atomically).
 
 Where no second process can be had (one usable core or ``RMPCT_FIGURE_WORKERS=1``:
 :func:`analysis.figures.workers.figure_processes`; no ``fork``; threads already running; a
@@ -25,13 +22,9 @@ been without the child.
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import functools
 import multiprocessing
-import os
 import signal
-import sys
 import threading
 from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection
@@ -39,65 +32,39 @@ from pathlib import Path
 from typing import Any
 
 from analysis.figures.workers import figure_processes
-from orchestrator.campaigns.worker_server import release_in_fork
 
-__all__ = ["JOB_TIMEOUT_S", "STOP_TIMEOUT_S", "WorstSampleDrawer", "draw_worst_sample", "import_worst_plot",
-           "worst_sample_drawer"]
+__all__ = ["JOIN_TIMEOUT_S", "WorstSampleDrawer", "draw_worst_sample", "import_worst_plot", "worst_sample_drawer"]
 
-#: How long the command waits for the child's next figure before it ends the child and draws the rest [s].
-JOB_TIMEOUT_S = 120.0
-#: How long an ended child may take to clean up (its half-written file, its FMUs' folder) before it is killed [s].
-STOP_TIMEOUT_S = 5.0
+#: How long closing waits for the child before it is killed [s].
+JOIN_TIMEOUT_S = 30.0
 
 #: A figure job: whatever the draw function takes (for ``sweep``: label, variant, sample id).
 Job = Any
 
 
-class _Stopped(BaseException):
-    """SIGINT or SIGTERM in the child: unwinds it, so that what it was writing is removed."""
-
-
-def _stop(signum: int, frame: object) -> None:
-    raise _Stopped(signum)
-
-
-def _end_with_parent(parent: int) -> None:
-    """SIGTERM to this child when the command ends, however it ends (Linux); at once if it already has."""
-    if sys.platform.startswith("linux"):
-        try:
-            libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-            libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-    if os.getppid() != parent:
-        raise _Stopped(signal.SIGTERM)
-
-
 def _serve(draw: Callable[[Job], None], warm_up: Callable[[], None] | None, conn: Connection,
-           parent_end: Connection, parent: int) -> None:
-    """The child: warm up, take one list of jobs, draw them in order, confirm each one drawn."""
-    signal.signal(signal.SIGINT, _stop)
-    signal.signal(signal.SIGTERM, _stop)
+           parent_end: Connection) -> None:
+    """The child: warm up, take one list of jobs, draw them in order, say which were drawn."""
+    parent_end.close()
+    signal.signal(signal.SIGINT, signal.SIG_DFL)  # Ctrl-C ends it quietly; the command reports it
+    if warm_up is not None:
+        try:
+            warm_up()
+        except Exception:  # noqa: BLE001 - only a head start: drawing raises it again, and then here too
+            pass
     try:
-        parent_end.close()
-        release_in_fork()  # the campaign's fork server ends with the command, not with this child
-        _end_with_parent(parent)
-        if warm_up is not None:
-            try:
-                warm_up()
-            except Exception:  # noqa: BLE001 - only a head start: drawing raises it again, and then there too
-                pass
         jobs = conn.recv()
+    except (EOFError, OSError):  # the command ended or gave up on the child
+        return
+    try:
         for index, job in enumerate(jobs or ()):
             try:
                 draw(job)
-            except _Stopped:
-                raise
-            except Exception:  # noqa: BLE001 - the command draws it again and raises what it raises
+            except BaseException:  # noqa: BLE001 - the command draws it again and raises what it raises
                 break
             conn.send(index)  # each figure confirmed once written: a child that dies later keeps it
         conn.send(None)
-    except (_Stopped, EOFError, OSError, ValueError):  # ended, or the command is gone
+    except (OSError, ValueError):  # the command is gone
         pass
 
 
@@ -111,11 +78,6 @@ class WorstSampleDrawer:
         and, for what the child did not draw, in this process.
     warm_up : callable, optional
         Called in the child once forked (its imports), before it waits for its jobs.
-
-    Raises
-    ------
-    AnalysisError
-        If ``RMPCT_FIGURE_WORKERS`` is set to anything but a positive integer.
     """
 
     def __init__(self, draw: Callable[[Job], None], warm_up: Callable[[], None] | None = None) -> None:
@@ -123,7 +85,6 @@ class WorstSampleDrawer:
         self._conn: Connection | None = None
         self._process: Any = None
         self._given: list[Job] = []
-        self.drawn_by_child = 0  # figures the child confirmed
         if (figure_processes(2) < 2 or "fork" not in multiprocessing.get_all_start_methods()
                 or threading.active_count() > 1):
             return
@@ -133,7 +94,7 @@ class WorstSampleDrawer:
         except OSError:
             return
         try:
-            process = context.Process(target=_serve, args=(draw, warm_up, child_end, parent_end, os.getpid()),
+            process = context.Process(target=_serve, args=(draw, warm_up, child_end, parent_end),
                                       name="worst-sample-figures", daemon=True)
             process.start()
         except (OSError, ValueError):
@@ -173,53 +134,37 @@ class WorstSampleDrawer:
         return rest
 
     def finish(self) -> None:
-        """Wait for the child's share and draw here whatever it did not draw; then close.
-
-        A child that confirms no figure for :data:`JOB_TIMEOUT_S` is ended, and its figures drawn here.
-        """
-        given, done = list(self._given), set()
-        conn = self._conn
-        if conn is not None and given:
+        """Wait for the child's share and draw here whatever it did not draw; then close."""
+        given, done = self._given, set()
+        if self._conn is not None and given:
             try:
-                while conn.poll(JOB_TIMEOUT_S) and (index := conn.recv()) is not None:
+                while (index := self._conn.recv()) is not None:
                     done.add(index)
             except (EOFError, OSError):  # the child died: the figures it did not confirm are drawn here
                 pass
-        self.drawn_by_child = len(done)
-        self.close(stop=len(done) < len(given))
+        self.close()
         for index, job in enumerate(given):
             if index not in done:
                 self._draw(job)
 
-    def close(self, stop: bool = False) -> None:
-        """End the child and reap it: at once with ``stop`` (SIGTERM, then SIGKILL), else once it has ended.
-
-        Parameters
-        ----------
-        stop : bool
-            End the child now (it removes what it was writing) instead of waiting for it.
-        """
-        process = self._process
-        try:
-            if self._conn is not None:
-                self._conn.close()  # a child waiting for its jobs ends
-            if process is not None:
-                if stop and process.is_alive():
-                    process.terminate()
-                process.join(STOP_TIMEOUT_S)
-                if process.is_alive():
-                    process.kill()
-                    process.join()
-        finally:
-            self._conn, self._given = None, []
-            if process is None or not process.is_alive():
-                self._process = None
+    def close(self) -> None:
+        """End the child (it draws nothing more) and reap it."""
+        conn, process, self._conn, self._process, self._given = self._conn, self._process, None, None, []
+        if conn is not None:
+            conn.close()
+        if process is not None:
+            process.join(JOIN_TIMEOUT_S)
+            if process.is_alive():
+                process.kill()
+                process.join()
 
     def __enter__(self) -> WorstSampleDrawer:
         return self
 
     def __exit__(self, kind: object, *rest: object) -> None:
-        self.close(stop=kind is not None)  # the command failed: the child's figures are moot
+        if kind is not None and self._process is not None and self._process.is_alive():
+            self._process.kill()  # the command failed: the child's figures are moot
+        self.close()
 
 
 def worst_sample_drawer(campaign: Any, system: Any, out: Path) -> WorstSampleDrawer:

@@ -9,9 +9,7 @@ CASE(FOLDER)"``, with one thread.
 from __future__ import annotations
 
 import os
-import signal
 import threading
-import time
 from pathlib import Path
 
 from robot_cosim.campaigns.worst_drawer import WorstSampleDrawer
@@ -39,60 +37,14 @@ def child_draws_every_other_job(folder: str) -> None:
     draw = _writer(folder)
     with WorstSampleDrawer(draw) as drawer:
         assert drawer.forked
-        process = drawer._process
         here = drawer.submit(["a", "b", "c"])
         assert here == ["b"], here
         for name in here:
             draw(name)
         drawer.finish()
-    assert process.exitcode == 0 and drawer.drawn_by_child == 2, (process.exitcode, drawer.drawn_by_child)
     by = _drawn_by(folder, "abc")
     assert by["b"] == os.getpid(), by
     assert by["a"] == by["c"] != os.getpid(), by  # one child drew both of its share
-
-
-def _slow_writer(folder: Path):
-    """A draw function that writes ``name.tmp``, waits, and removes it however it is left (write_atomic's way)."""
-    def draw(name: str) -> None:
-        partial = folder / f"{name}.tmp"
-        partial.write_text(str(os.getpid()))
-        try:
-            time.sleep(60)
-            partial.rename(folder / name)
-        finally:
-            partial.unlink(missing_ok=True)
-    return draw
-
-
-def _wait_for(path: Path, seconds: float = 30.0) -> None:
-    deadline = time.monotonic() + seconds
-    while not path.exists():
-        assert time.monotonic() < deadline, f"{path} never appeared"
-        time.sleep(0.02)
-
-
-def a_failing_command_ends_the_child_which_removes_its_half_written_file(folder: str) -> None:
-    folder = Path(folder)
-    try:
-        with WorstSampleDrawer(_slow_writer(folder)) as drawer:
-            process = drawer._process
-            assert drawer.submit(["a", "b"]) == ["b"]
-            _wait_for(folder / "a.tmp")
-            raise KeyboardInterrupt  # as Ctrl-C in the command while the child draws
-    except KeyboardInterrupt:
-        pass
-    assert not process.is_alive() and process.exitcode == 0, process.exitcode  # unwound, not killed
-    assert list(folder.iterdir()) == [], list(folder.iterdir())
-
-
-def a_killed_command_ends_the_child(folder: str) -> None:
-    """The command (this process) dies by SIGKILL mid-figure: the child ends and cleans up (Linux)."""
-    folder = Path(folder)
-    drawer = WorstSampleDrawer(_slow_writer(folder))
-    drawer.submit(["a", "b"])
-    _wait_for(folder / "a.tmp")
-    print(drawer._process.pid, flush=True)
-    os.kill(os.getpid(), signal.SIGKILL)
 
 
 def dead_childs_rest_drawn_here(folder: str) -> None:

@@ -8,11 +8,9 @@ the figures are the same bytes whichever process draws them.
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -21,8 +19,7 @@ from analysis.figures.workers import WORKERS_VARIABLE
 
 ROOT = Path(__file__).resolve().parents[2]
 CASES = ("child_draws_every_other_job", "dead_childs_rest_drawn_here", "failure_in_child_fails_here",
-         "unused_child_ends_with_the_drawer", "no_child_where_threads_run",
-         "a_failing_command_ends_the_child_which_removes_its_half_written_file")
+         "unused_child_ends_with_the_drawer", "no_child_where_threads_run")
 
 
 def _run_case(case: str, folder: Path, **env: str) -> subprocess.CompletedProcess:
@@ -50,29 +47,6 @@ def test_with_one_figure_worker_everything_is_drawn_here(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
 
 
-def _gone(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")  # a zombie has ended
-    except FileNotFoundError:
-        return True
-
-
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the child's end with the command is Linux's")
-def test_a_command_killed_by_sigkill_takes_the_child_with_it(tmp_path, two_processes):
-    proc = _run_case("a_killed_command_ends_the_child", tmp_path)
-    assert proc.returncode == -9, proc.stderr[-3000:]
-    child = int(proc.stdout.split()[0])
-    deadline = time.monotonic() + 10
-    while not _gone(child):
-        assert time.monotonic() < deadline, "the child outlived the command"
-        time.sleep(0.05)
-    deadline = time.monotonic() + 10
-    while list(tmp_path.iterdir()):  # its half-written file removed as it ended
-        assert time.monotonic() < deadline, list(tmp_path.iterdir())
-        time.sleep(0.05)
-
-
 def test_the_sweeps_worst_figures_are_the_same_bytes_whoever_draws_them(project_fmus, tmp_path, two_processes):
     folders = {}
     for workers in ("2", "1"):
@@ -84,10 +58,5 @@ def test_the_sweeps_worst_figures_are_the_same_bytes_whoever_draws_them(project_
             cwd=ROOT, capture_output=True, text=True, timeout=180, env={**os.environ, WORKERS_VARIABLE: workers})
         assert proc.returncode == 0, proc.stderr[-3000:]
         folders[workers] = out
-    timings = {w: json.loads((f / "summary.json").read_text())["settings"]["timing"] for w, f in folders.items()}
-    by_second = {w: timing["worst_figures_by_second_process"] for w, timing in timings.items()}
-    assert by_second == {"2": 2, "1": 0}  # rmpct's and ctc-nff's by the second process, with two
     for name in ("worst_rmpct.png", "worst_ctc.png", "worst_ctc-nff.png", "mse_distribution.png"):
         assert (folders["2"] / name).read_bytes() == (folders["1"] / name).read_bytes(), name
-    for folder in folders.values():
-        assert not [p.name for p in folder.iterdir() if p.name.startswith(".") and p.name != ".campaign.lock"]
