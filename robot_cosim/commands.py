@@ -254,24 +254,23 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
 
     Writes ``DIR/campaign.csv`` (a row per sample and variant, appended as samples finish),
     ``DIR/campaign.json`` (what the rows depend on), and at the end ``DIR/summary.json``,
-    ``DIR/mse_distribution.png`` and ``DIR/worst_<controller>.png`` (the worst sample of each controller,
-    re-run: :mod:`.campaigns.outputs`). Re-running the same command skips the samples done. Everything the
-    arguments decide is checked before anything is written. The FMUs and ``design.json`` go to the workers by
-    content (no shared folder needed); the summary reads back only the columns it needs, so the client's memory
-    stays nearly flat in the number of samples (its peak is ``settings.timing.client_peak_rss_mib``).
+    ``DIR/mse_distribution.png`` and ``DIR/worst_<controller>.png`` (the worst sample of
+    each controller, re-run here: :mod:`.campaigns.outputs`). Re-running the same command
+    skips the samples done. Everything the arguments decide is checked before anything is
+    written. The FMUs and ``design.json`` go to the workers by content (no shared folder
+    needed); the summary reads back only the columns it needs, so the client's memory stays
+    nearly flat in the number of samples (its peak is ``settings.timing.client_peak_rss_mib``).
     A local cluster's workers are forks of one server
     (:func:`orchestrator.campaigns.worker_server.start_worker_server`): forked from this process
     once the campaign is checked, with its imports and the designs' Φ⊕V bounds
-    (:func:`.campaigns.samples.prepare_metrics`), or spawned while the scenario is checked; the cluster starts
-    while the figures' modules are imported and stops while the figures are made (a share of the
-    worst samples by a process forked before it: :mod:`.campaigns.worst_drawer`).
+    (:func:`.campaigns.samples.prepare_metrics`), or spawned while the scenario is checked;
+    the cluster starts while the figures' modules are imported and stops while the figures are made.
     """
     from orchestrator.campaigns import sweep
 
     from .campaigns.calibration import parse_calibration
     from .campaigns.faults import FaultModel
     from .campaigns.samples import SampleMetrics, perturbation_for, prepare_metrics
-    from .campaigns.worst_drawer import worst_sample_drawer
 
     if args.samples < 1:
         raise CommandError(f"--samples must be at least 1, got {args.samples}")
@@ -308,8 +307,7 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
             prepare_metrics, system.scenario, system.variants, system.design))
     started = time.perf_counter()
     progress = Progress("sweep")
-    with worst_sample_drawer(campaign, system, out) as drawer, \
-            sweep.in_background(sweep.open_client(args.workers, args.scheduler, preload=worker_modules)) as cluster:
+    with sweep.in_background(sweep.open_client(args.workers, args.scheduler, preload=worker_modules)) as cluster:
         from .campaigns.outputs import write_campaign_outputs  # its imports (matplotlib) while the cluster starts
 
         client = cluster.value()
@@ -318,7 +316,7 @@ def command_sweep(args: argparse.Namespace, log: Log = print) -> int:
         cluster.close()  # the cluster stops while the summary and the figures are made
         progress.end_line()
         write_campaign_outputs(campaign, outcome, system, out, log, requested=args.samples, started=started,
-                               cluster_start_s=connected - started, drawer=drawer)
+                               cluster_start_s=connected - started)
     if outcome.lost:
         variant, sid, reason = outcome.lost[0]
         raise CommandError(f"{len(outcome.lost)} sample(s) could not be run (first: {variant} sample {sid}: "

@@ -1,7 +1,7 @@
 """Everything drawn from result files: the report's figures, the campaign figures, the animation.
 
 - :mod:`.render`: the figures of a run report (:func:`~.render.render_figures`), drawn by up to
-  two processes (:mod:`.workers`: how many); :mod:`.cache`: the set figure kept between runs;
+  two processes; :mod:`.cache`: the set figure kept between runs;
 - :mod:`.plots`, :mod:`.time_plots`, :mod:`.zoom`, :mod:`.set_views`: the paths and the sets,
   the time plots, the zoomed inset, 2-D views of the sets;
 - :mod:`.fault_plots`, :mod:`.worst_plot`: the controlled stops; a campaign's worst sample;

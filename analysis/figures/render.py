@@ -32,14 +32,16 @@ from typing import Any
 from fmus.runtime.design_data import ControllerDesign
 from orchestrator.results import SimulationResult
 
+from ..errors import AnalysisError
 from . import cache, plots, time_plots
 from .animation import ANIMATION_FILE, animate_arm, animation_problem, default_variants
 from .fault_plots import plot_stops
-from .workers import WORKERS_VARIABLE, figure_processes
 
 __all__ = ["ANIMATION_FILE", "FIGURE_FILES", "GROUPS", "GROUPS_SETS_KEPT", "STOP_FIGURE", "WORKERS_VARIABLE",
            "animated_variants", "figure_processes", "render_figures"]
 
+#: The environment variable that caps the processes drawing a report's figures (``1``: the calling one only).
+WORKERS_VARIABLE = "RMPCT_FIGURE_WORKERS"
 #: The figures of every report, in report order.
 FIGURE_FILES = ("paths.png", "sets.png", "errors.png", "torques.png", "speed.png")
 #: The figure of the controlled stops, drawn when a run detected a sensor fault.
@@ -104,6 +106,33 @@ GROUPS = (("sets.png", "paths.png", "speed.png"), ("errors.png", "torques.png", 
 GROUPS_SETS_KEPT = (("sets.png", "paths.png", ANIMATION_FILE), ("errors.png", "torques.png", "speed.png", STOP_FIGURE))
 
 _WORKER_RUN: _Run | None = None  # a worker's copy of the run, set when it starts
+
+
+def figure_processes(groups: int = len(GROUPS)) -> int:
+    """How many processes draw the figures: the usable cores, at most one per group.
+
+    Parameters
+    ----------
+    groups : int
+        The number of figure groups.
+
+    Returns
+    -------
+    int
+        At least 1; at most :data:`WORKERS_VARIABLE` when it is set.
+
+    Raises
+    ------
+    AnalysisError
+        If :data:`WORKERS_VARIABLE` is set to anything but a positive integer.
+    """
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cap = os.environ.get(WORKERS_VARIABLE, "").strip()
+    if cap:
+        if not cap.isdigit() or int(cap) < 1:
+            raise AnalysisError(f"{WORKERS_VARIABLE} must be a positive integer, not {cap!r}")
+        cores = min(cores, int(cap))
+    return max(1, min(cores, groups))
 
 
 def _draw_group(run: _Run, names: Sequence[str], folder: str) -> list[str]:

@@ -3,8 +3,7 @@
 :func:`write_campaign_outputs` reads back the columns the summary needs
 (:func:`orchestrator.campaigns.sweep.read_table`), writes ``summary.json`` (:func:`analysis.campaign.
 summarise_campaign`, with the command's timing), ``mse_distribution.png`` and, for each
-controller, ``worst_<controller>.png`` (its worst sample, re-run: a share of them in the process
-:mod:`.worst_drawer` forked for them), and logs
+controller, ``worst_<controller>.png`` (its worst sample, re-run in this process), and logs
 the timing line and the table (:func:`analysis.campaign.format_campaign_table`).
 """
 
@@ -17,11 +16,11 @@ from pathlib import Path
 from typing import Any
 
 from analysis.campaign import format_campaign_table, plot_mse_distribution, summarise_campaign, worst_sample
+from analysis.figures.worst_plot import plot_worst_sample
 from analysis.metrics import write_summary_json
 from orchestrator.campaigns import sweep
 
 from ..system import RobotSystem
-from .worst_drawer import WorstSampleDrawer, draw_worst_sample
 
 __all__ = ["SUMMARY_COLUMNS", "write_campaign_outputs"]
 
@@ -37,7 +36,7 @@ SUMMARY_COLUMNS = (
 
 def write_campaign_outputs(campaign: sweep.Campaign, outcome: sweep.CampaignOutcome, system: RobotSystem,
                            out: Path, log: Callable[[str], Any], *, requested: int, started: float,
-                           cluster_start_s: float, drawer: WorstSampleDrawer | None = None) -> dict[str, Any]:
+                           cluster_start_s: float) -> dict[str, Any]:
     """Write ``summary.json`` and the figures of a finished ``sweep``, and log its timing and table.
 
     Parameters
@@ -58,9 +57,6 @@ def write_campaign_outputs(campaign: sweep.Campaign, outcome: sweep.CampaignOutc
         ``time.perf_counter()`` when the command asked for the cluster.
     cluster_start_s : float
         How long it waited for the cluster [s].
-    drawer : WorstSampleDrawer, optional
-        A process forked for a share of the worst samples' figures (:mod:`.worst_drawer`);
-        without one, this process draws them all.
 
     Returns
     -------
@@ -77,15 +73,17 @@ def write_campaign_outputs(campaign: sweep.Campaign, outcome: sweep.CampaignOutc
         "new_rows": outcome.new_rows, "skipped": outcome.skipped,
         "wall_time_s": time.perf_counter() - started, "lost": [list(x) for x in outcome.lost],
         "notes": outcome.notes, "timing": timing})
-    jobs = [(label, variant, int(worst["sample_id"])) for variant in variants
-            for label in [variant or "run"] for worst in [worst_sample(rows, label)] if worst is not None]
-    here = drawer.submit(jobs) if drawer is not None else jobs  # the drawer's child draws its share meanwhile
     write_summary_json(summary, out / "summary.json")
     plot_mse_distribution(rows, out / "mse_distribution.png")
-    for job in here:
-        draw_worst_sample(campaign, system, out, job)
-    if drawer is not None:
-        drawer.finish()  # what the child did not draw is drawn here
+    for variant in variants:
+        label = variant or "run"
+        worst = worst_sample(rows, label)
+        if worst is None:
+            continue
+        sid = int(worst["sample_id"])
+        result, _ = sweep.rerun_sample(campaign.scenario, variant, sid, campaign.seed, campaign.perturb)
+        if result is not None:
+            plot_worst_sample(result, system.design, label, sid, out / f"worst_{label}.png")
     timing["client_peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
     write_summary_json(summary, out / "summary.json")  # again, with the peak over the whole command
     rate = f" ({outcome.samples_per_s:.1f} samples/s)" if outcome.samples_per_s else ""
