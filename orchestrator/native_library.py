@@ -10,11 +10,13 @@ files into a fresh folder and compiles them there, so that nothing but those fil
 every file's name and bytes, the flags, the compiler's file and the platform. A changed file
 gives a new library and a library is never loaded for other sources; processes building at
 once do not clash (each compiles in a folder of its own, and the rename is atomic). A kind's
-folder keeps its :data:`KEPT` newest libraries.
+folder keeps its :data:`KEPT` newest libraries. :class:`LoadedOnce` loads such a library once
+per process, and where it cannot be, warns once and gives ``None``: the caller's Python serves.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import platform
@@ -22,10 +24,12 @@ import shutil
 import subprocess
 import sys
 import tempfile
-from collections.abc import Mapping, Sequence
+import threading
+import warnings
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
-__all__ = ["KEPT", "cache_root", "cached_library", "find_compiler"]
+__all__ = ["KEPT", "LoadedOnce", "cache_root", "cached_library", "find_compiler"]
 
 #: How many libraries of one kind the cache keeps (the newest): enough for a few checkouts side by side.
 KEPT = 8
@@ -133,3 +137,64 @@ def cached_library(kind: str, files: Mapping[str, bytes], sources: Sequence[str]
         os.replace(partial, target)
     _prune(target.parent, kind, target)
     return target
+
+
+class LoadedOnce:
+    """A compiled library loaded on first use, once per process; ``None`` and one warning where it cannot be.
+
+    Parameters
+    ----------
+    load : callable
+        ``load()`` builds (:func:`cached_library`) and loads the library.
+    what : str
+        What the library is, for the warning (``"loop"``: "the compiled loop is not available").
+    fallback : str
+        What serves without it, for the warning (``"the master steps with its Python loop"``).
+    variable : str
+        The environment variable whose value ``python`` chooses the fallback without trying.
+    errors : tuple of exception types
+        What building, loading or preparing may raise for a library that cannot be had
+        (anything else propagates).
+    """
+
+    def __init__(self, load: Callable[[], ctypes.CDLL], what: str, fallback: str, variable: str,
+                 errors: tuple[type[Exception], ...] = (OSError, subprocess.SubprocessError)) -> None:
+        self._load, self._errors = load, errors
+        self._what, self._fallback, self._variable = what, fallback, variable
+        self._lock = threading.Lock()
+        self._library: ctypes.CDLL | None = None
+        self._tried = False
+
+    def get(self, prepare: Callable[[ctypes.CDLL], None] | None = None, stacklevel: int = 3) -> ctypes.CDLL | None:
+        """The library, loaded on the first call; ``None`` (and a :class:`RuntimeWarning` once) where it cannot be.
+
+        Parameters
+        ----------
+        prepare : callable, optional
+            Called once with the loaded library (to declare and check its functions); what it
+            raises of ``errors`` makes the library unavailable, as a failed build does.
+        stacklevel : int
+            The warning's ``stacklevel``, counted from the caller of :meth:`get`.
+
+        Returns
+        -------
+        ctypes.CDLL or None
+        """
+        with self._lock:
+            if not self._tried:
+                self._tried = True
+                try:
+                    library = self._load()
+                    if prepare is not None:
+                        prepare(library)
+                    self._library = library
+                except self._errors as exc:
+                    warnings.warn(f"{self._fallback} (slower): the compiled {self._what} is not available ({exc}); "
+                                  f"set {self._variable}=python to choose it silently", RuntimeWarning,
+                                  stacklevel=stacklevel + 1)
+            return self._library
+
+    def forget(self) -> None:
+        """Forget the loaded library and any failure, so that the next use looks again (for tests)."""
+        with self._lock:
+            self._library, self._tried = None, False

@@ -25,10 +25,8 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import os
-import threading
-import warnings
 
-from orchestrator.native_library import cached_library
+from orchestrator.native_library import LoadedOnce, cached_library
 
 from ..runtime.plant import RobotPlant
 from ..runtime.robot import ELBOWS_OUT, KinematicsError, RobotParameters
@@ -50,9 +48,6 @@ class _Parameters(ctypes.Structure):
 
 
 _State = ctypes.c_double * 4
-_lock = threading.Lock()
-_library: ctypes.CDLL | None = None
-_tried = False
 
 
 def _load() -> ctypes.CDLL:
@@ -72,6 +67,10 @@ def _load() -> ctypes.CDLL:
     return library
 
 
+_PLANT = LoadedOnce(_load, "step", "the design samples with the Python plant", PLANT_VARIABLE,
+                    errors=(Exception,))  # whatever the build raised, the Python plant serves
+
+
 def plant_library() -> ctypes.CDLL | None:
     """The compiled step, built on first use; ``None`` (and a warning, once) where it cannot be.
 
@@ -80,26 +79,14 @@ def plant_library() -> ctypes.CDLL | None:
     ctypes.CDLL or None
         ``None`` also when :data:`PLANT_VARIABLE` chooses the Python plant.
     """
-    global _library, _tried
     if os.environ.get(PLANT_VARIABLE, "").strip().lower() == "python":
         return None
-    with _lock:
-        if not _tried:
-            try:
-                _library = _load()
-            except Exception as exc:  # noqa: BLE001 - whatever the build raised, the Python plant serves
-                warnings.warn(f"the design samples with the Python plant (slower): the compiled step is not "
-                              f"available ({exc}); set {PLANT_VARIABLE}=python to choose it silently",
-                              RuntimeWarning, stacklevel=3)
-            _tried = True
-        return _library
+    return _PLANT.get()
 
 
 def forget_library() -> None:
     """Forget the loaded library and any failure, so that the next use looks again (for tests)."""
-    global _library, _tried
-    with _lock:
-        _library, _tried = None, False
+    _PLANT.forget()
 
 
 class CompiledPlant(RobotPlant):

@@ -15,13 +15,10 @@ from __future__ import annotations
 
 import ctypes
 import os
-import subprocess
-import threading
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 
-from ..native_library import cached_library, find_compiler
+from ..native_library import LoadedOnce, cached_library, find_compiler
 
 __all__ = ["CFLAGS", "LOOP_VARIABLE", "SOURCE", "find_compiler", "forget_library", "python_loop_chosen",
            "step_loop_library"]
@@ -33,9 +30,6 @@ CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "
 #: The environment variable that chooses the Python loop (``python``).
 LOOP_VARIABLE = "RMPCT_STEP_LOOP"
 
-_lock = threading.Lock()
-_library: ctypes.CDLL | None = None
-_tried = False
 
 
 def python_loop_chosen() -> bool:
@@ -50,6 +44,9 @@ def python_loop_chosen() -> bool:
 
 def _load() -> ctypes.CDLL:
     return ctypes.CDLL(str(cached_library("step_loop", {SOURCE.name: SOURCE.read_bytes()}, [SOURCE.name], CFLAGS)))
+
+
+_LOOP = LoadedOnce(_load, "loop", "the master steps with its Python loop", LOOP_VARIABLE)
 
 
 def step_loop_library(prepare: Callable[[ctypes.CDLL], None]) -> ctypes.CDLL | None:
@@ -67,23 +64,9 @@ def step_loop_library(prepare: Callable[[ctypes.CDLL], None]) -> ctypes.CDLL | N
         The library, loaded as ``ctypes.CDLL`` (its calls release the GIL: pythonfmu's
         FMUs take it back in every FMI call, ctypes' logger callbacks too).
     """
-    global _library, _tried
-    with _lock:
-        if not _tried:
-            _tried = True
-            try:
-                library = _load()
-                prepare(library)
-                _library = library
-            except (OSError, subprocess.SubprocessError) as exc:
-                warnings.warn(f"the master steps with its Python loop (slower): the compiled loop is not "
-                              f"available ({exc}); set {LOOP_VARIABLE}=python to choose it silently",
-                              RuntimeWarning, stacklevel=3)
-        return _library
+    return _LOOP.get(prepare)
 
 
 def forget_library() -> None:
     """Forget the loaded library and any failure, so that the next use looks again (for tests)."""
-    global _library, _tried
-    with _lock:
-        _library, _tried = None, False
+    _LOOP.forget()
