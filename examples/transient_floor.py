@@ -24,11 +24,13 @@ from pathlib import Path
 import cvxpy as cp
 import numpy as np
 
+from fmus.design.config import load_design_config
 from fmus.runtime.reference import SinusoidalReference
-from fmus.runtime.robot import REAL, dynamics_matrices, inverse_kinematics
+from fmus.runtime.robot import dynamics_matrices, inverse_kinematics
 
 SCENARIO = Path(__file__).resolve().parents[1] / "robot_cosim" / "scenarios" / "transient.toml"
-TAU_MAX = 200.0  # N·m, the design's τ_max (fmus/design/default_design.toml)
+DESIGN = load_design_config()  # the default design: its real robot and its τ_max [N·m]
+REAL, TAU_MAX = DESIGN.real, DESIGN.tau_max
 SCALE = 1e3  # the error in mm inside the problem, for the solver's tolerances
 
 
