@@ -42,6 +42,8 @@ WORKER_START_METHOD = "forkserver"
 #: What this module sets of multiprocessing's fork server when it forks one from this process
 #: (its layout in CPython 3.11 to 3.13: from 3.14 the server also checks an authentication key).
 _SERVER_STATE = ("_forkserver_address", "_forkserver_alive_fd", "_forkserver_pid")
+#: The name of a forked server's socket folder begins with this.
+_FOLDER_PREFIX = "rmpct-forkserver-"
 
 
 def _server() -> Any:
@@ -63,6 +65,9 @@ def _running() -> bool:
         pass
     with contextlib.suppress(OSError):
         os.close(server._forkserver_alive_fd)
+    folder = os.path.dirname(server._forkserver_address or "")
+    if os.path.basename(folder).startswith(_FOLDER_PREFIX):  # a server killed (SIGKILL) could not remove it
+        shutil.rmtree(folder, ignore_errors=True)
     server._forkserver_address = server._forkserver_alive_fd = server._forkserver_pid = None
     return False
 
@@ -109,9 +114,9 @@ def _socket_folder() -> str:
     with ``os._exit``).
     """
     base = tempfile.gettempdir()
-    if len(os.fsencode(os.path.join(base, "rmpct-forkserver-xxxxxxxx", "listener"))) > _SOCKET_PATH_MAX:
+    if len(os.fsencode(os.path.join(base, f"{_FOLDER_PREFIX}xxxxxxxx", "listener"))) > _SOCKET_PATH_MAX:
         base = "/tmp"
-    return tempfile.mkdtemp(prefix="rmpct-forkserver-", dir=base)
+    return tempfile.mkdtemp(prefix=_FOLDER_PREFIX, dir=base)
 
 
 def _fork_server(prepare: Callable[[], Any] | None) -> None:

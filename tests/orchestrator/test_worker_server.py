@@ -8,8 +8,10 @@ server is replaced by the next call.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -55,8 +57,15 @@ if __name__ == "__main__":
 
 
 def test_workers_are_forks_of_a_server_that_prepared_them_and_a_killed_server_is_replaced(tmp_path):
-    script = tmp_path / "server_script.py"
+    """... leaving no socket folder behind: the killed server's (it left its ``rmpct-forkserver-*``) and the last."""
+    script, temporary = tmp_path / "server_script.py", tmp_path / "tmp"
     script.write_text(SCRIPT)
-    proc = subprocess.run([sys.executable, str(script)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    temporary.mkdir()
+    proc = subprocess.run([sys.executable, str(script)], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "TMPDIR": str(temporary)})
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.split("\n")[:3] == ["first 0 True True", "again True", "replaced 0 True True"], proc.stdout
+    deadline = time.monotonic() + 30  # the last server removes its folder once the script has ended
+    while list(temporary.glob("rmpct-forkserver-*")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not list(temporary.glob("rmpct-forkserver-*"))
