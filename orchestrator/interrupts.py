@@ -17,15 +17,22 @@ cleanup is then what it is for any exception there: the FMUs freed, their files 
 
 The state is per thread: a signal handler runs in the main thread, and holds for the FMU
 calls of that thread, which raises it; co-simulations in other threads are not concerned.
+
+Ctrl-C is such a signal: :func:`ctrl_c_held` sets :class:`CtrlC` as the handler of SIGINT for a
+block (``orchestrator.master.simulate`` and the command line use it), where Python's own
+handler is set.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 import threading
 from collections.abc import Iterator
+from typing import Any
 
-__all__ = ["fmu_calls", "hold", "inside_fmu_calls", "raise_held"]
+__all__ = ["CtrlC", "ctrl_c_held", "fmu_calls", "hold", "inside_fmu_calls", "raise_held"]
 
 _state = threading.local()  # depth: the open fmu_calls blocks; held: the interrupt held, if any
 
@@ -87,3 +94,63 @@ def raise_held() -> None:
     if exc is not None:
         _state.held = None
         raise exc
+
+
+class CtrlC:
+    """A SIGINT handler: ``KeyboardInterrupt``, held while FMU code may run.
+
+    The first Ctrl-C inside :func:`fmu_calls` is held (:func:`hold`); one outside them, or a
+    second one (the user insists), raises ``KeyboardInterrupt`` where it lands, as Python's own
+    handler does. In a process forked from the one that made it (a worker, a figure process),
+    it is Python's own handler.
+
+    Attributes
+    ----------
+    pressed : int
+        How many times Ctrl-C came (a failure that follows one is the interruption's).
+    """
+
+    def __init__(self) -> None:
+        self.pressed = 0
+        self._pid = os.getpid()
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        """Handle one SIGINT (see the class).
+
+        Raises
+        ------
+        KeyboardInterrupt
+            Outside FMU calls, for a second Ctrl-C, and in a forked process.
+        """
+        if os.getpid() != self._pid:
+            signal.default_int_handler(signum, frame)
+        self.pressed += 1
+        if self.pressed == 1 and inside_fmu_calls():
+            hold(KeyboardInterrupt())
+            return
+        raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def ctrl_c_held() -> Iterator[CtrlC | None]:
+    """For the block, :class:`CtrlC` handles SIGINT; the handler before it is set again at the end.
+
+    Only in the main thread (where signal handlers run) and where Python's own handler is set:
+    a handler someone else set (the command line's, an application's) and a SIGINT ignored
+    (a job started with ``&``) are left as they are.
+
+    Yields
+    ------
+    CtrlC or None
+        The handler set (``None`` where none was).
+    """
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield None
+        return
+    handler = CtrlC()
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield handler
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -455,6 +455,10 @@ def simulate(scenario: Scenario | str | os.PathLike, *, variant: str | None = No
              record_inputs: bool = False) -> SimulationResult:
     """Run a scenario from start to stop time.
 
+    In the main thread, where Python's own SIGINT handler is set, Ctrl-C is held while FMU code
+    may run and raised at the run's next progress point, about every 1 % of its steps
+    (:func:`orchestrator.interrupts.ctrl_c_held`): a pythonfmu FMU's C++ layer would swallow it.
+
     Parameters
     ----------
     scenario, variant, record_inputs
@@ -473,6 +477,13 @@ def simulate(scenario: Scenario | str | os.PathLike, *, variant: str | None = No
     SimulationError
         If the co-simulation fails (the rows so far are in its ``result``).
     """
-    with CoSimulation(scenario, variant=variant, record_inputs=record_inputs) as cs:
+    with interrupts.ctrl_c_held() as ctrl_c, CoSimulation(scenario, variant=variant,
+                                                          record_inputs=record_inputs) as cs:
         cs.initialise()
+        if progress is None and ctrl_c is not None:  # the run's progress points: where a held Ctrl-C is raised
+            progress = _no_progress
         return cs.run(progress=progress)
+
+
+def _no_progress(k: int, n: int) -> None:
+    """A progress callback that shows nothing."""

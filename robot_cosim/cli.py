@@ -217,22 +217,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         usage error, from argparse).
     """
     args = build_parser().parse_args(argv)
-    try:
-        check_arguments(args)
-        code = args.handler(args)
-        interrupts.raise_held()  # a SIGTERM held in FMU code no later step of the command raised
-        return code
-    except REPORTED_ERRORS as exc:
-        if _terminated_at:  # SIGTERM raised inside an FMU's own Python (pythonfmu swallows it): the real cause
+    with interrupts.ctrl_c_held() as ctrl_c:  # Ctrl-C held while FMU code may run, raised after it
+        try:
+            check_arguments(args)
+            code = args.handler(args)
+            interrupts.raise_held()  # a signal held in FMU code no later step of the command raised
+            return code
+        except REPORTED_ERRORS as exc:
+            if _terminated_at:  # SIGTERM raised inside an FMU's own Python (pythonfmu swallows it): the real cause
+                return _report_terminated()
+            if ctrl_c is not None and ctrl_c.pressed:  # the same for Ctrl-C
+                return _report_interrupted()
+            print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 1
+        except Terminated:
             return _report_terminated()
-        if _interrupted_at:  # the same for Ctrl-C
+        except KeyboardInterrupt:
             return _report_interrupted()
-        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 1
-    except Terminated:
-        return _report_terminated()
-    except KeyboardInterrupt:
-        return _report_interrupted()
 
 
 class Terminated(KeyboardInterrupt):
@@ -242,8 +243,6 @@ class Terminated(KeyboardInterrupt):
 _MAIN_PROCESS = os.getpid()
 #: Whether SIGTERM arrived: a failure that follows is reported as the termination it is.
 _terminated_at: list[int] = []
-#: Whether Ctrl-C (SIGINT) arrived: the same for the interruption.
-_interrupted_at: list[int] = []
 
 
 def _report_terminated() -> int:
@@ -272,23 +271,6 @@ def _terminated(signum: int, frame: object) -> None:
     raise Terminated(signum)
 
 
-def _interrupted(signum: int, frame: object) -> None:
-    """Ctrl-C (SIGINT) in the command's process: ``KeyboardInterrupt``, held while FMU code may run.
-
-    Held as :func:`_terminated` holds SIGTERM (pythonfmu's C++ layer would swallow it), the first
-    one; a second Ctrl-C raises at once. A process forked from the command (the campaign's fork
-    server, its Dask workers, the figure processes) raises ``KeyboardInterrupt`` as by default.
-    """
-    if os.getpid() != _MAIN_PROCESS:
-        signal.default_int_handler(signum, frame)
-    first = not _interrupted_at
-    _interrupted_at.append(signum)
-    if first and interrupts.inside_fmu_calls():
-        interrupts.hold(KeyboardInterrupt())
-        return
-    raise KeyboardInterrupt
-
-
 def run_and_exit() -> None:
     """Run :func:`main` and end the process with its exit code, without interpreter teardown.
 
@@ -296,14 +278,12 @@ def run_and_exit() -> None:
     interpreter's teardown (an abort *after* all results are written), which would turn a
     successful command into a crash (see docs/limits.md). SIGTERM ends a command as Ctrl-C
     does: its working folders and half-written outputs are removed (exit code 143). Ctrl-C ends
-    it the same way with exit code 130; both are raised where the master's own code runs, not
-    inside an FMU's (:mod:`orchestrator.interrupts`).
+    it the same way with exit code 130 (:func:`main`); both are raised where the master's own
+    code runs, not inside an FMU's (:mod:`orchestrator.interrupts`).
     """
     global _MAIN_PROCESS
     _MAIN_PROCESS = os.getpid()
     signal.signal(signal.SIGTERM, _terminated)
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not where Ctrl-C is ignored (nohup, &)
-        signal.signal(signal.SIGINT, _interrupted)
     code = main()
     sys.stdout.flush()
     sys.stderr.flush()

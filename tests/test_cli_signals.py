@@ -41,48 +41,33 @@ def test_a_signal_ends_a_run_with_its_code_leaving_nothing_behind(project_fmus, 
     assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["tmp"]
 
 
-def test_ctrl_c_while_fmu_code_may_run_is_raised_by_the_master_after_it_and_a_second_at_once(monkeypatch):
-    """The first Ctrl-C inside FMU calls is held (raised when they end); a second one is raised where it lands."""
-
-    from orchestrator import interrupts
-    from robot_cosim import cli
-
-    monkeypatch.setattr(cli, "_interrupted_at", [])
-    reached = []
-    with pytest.raises(KeyboardInterrupt):
-        with interrupts.fmu_calls():
-            cli._interrupted(signal.SIGINT, None)  # held: nothing raised inside the FMU calls
-            reached.append("after the first")
-            with pytest.raises(KeyboardInterrupt):
-                cli._interrupted(signal.SIGINT, None)  # the user insists: raised at once
-            reached.append("after the second")
-    assert reached == ["after the first", "after the second"] and not interrupts.inside_fmu_calls()
-    interrupts.raise_held()  # nothing is left held
-    monkeypatch.setattr(cli, "_interrupted_at", [])
-    with pytest.raises(KeyboardInterrupt):  # outside FMU calls it is raised at once
-        cli._interrupted(signal.SIGINT, None)
-
-
 def test_a_ctrl_c_an_fmu_caught_in_its_own_python_still_ends_the_command_as_interrupted(monkeypatch, capsys):
-    """A second Ctrl-C swallowed in an FMU's Python makes the FMU fail: the command reports the interruption (130)."""
+    """A second Ctrl-C swallowed in an FMU's Python makes the FMU fail: the command reports the interruption (130),
+    and Python's own handler is set again when the command ends."""
     import argparse
 
     from orchestrator.errors import OrchestratorError
     from robot_cosim import cli
 
     def command(args):
+        handler = signal.getsignal(signal.SIGINT)  # what main() set for the command
+        assert handler is not signal.default_int_handler
         try:
-            cli._interrupted(signal.SIGINT, None)  # outside FMU calls: raised in the slave's Python
+            handler(signal.SIGINT, None)  # outside FMU calls: raised in the slave's Python
         except KeyboardInterrupt:
             pass  # pythonfmu's C++ catches the slave's exception and fails the call
         raise OrchestratorError("component 'plant': fmi2DoStep failed")
 
-    monkeypatch.setattr(cli, "_interrupted_at", [])
-    monkeypatch.setattr(cli, "check_arguments", lambda args: None)
-    monkeypatch.setattr(cli, "build_parser", lambda: type("Parser", (), {
-        "parse_args": staticmethod(lambda argv: argparse.Namespace(handler=command))})())
-    assert cli.main([]) == 130
-    assert capsys.readouterr().err.strip() == "error: interrupted"
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal
+    try:
+        monkeypatch.setattr(cli, "check_arguments", lambda args: None)
+        monkeypatch.setattr(cli, "build_parser", lambda: type("Parser", (), {
+            "parse_args": staticmethod(lambda argv: argparse.Namespace(handler=command))})())
+        assert cli.main([]) == 130
+        assert capsys.readouterr().err.strip() == "error: interrupted"
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_a_sigterm_an_fmu_caught_in_its_own_python_still_ends_the_command_as_terminated(monkeypatch, capsys):

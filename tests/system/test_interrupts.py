@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 import threading
+import time
+from pathlib import Path
 
 import pytest
 
@@ -65,3 +71,78 @@ def test_an_interrupt_held_during_a_run_is_raised_at_its_next_progress_point_and
             cs.run(progress=progress)
     assert len(points) == 3  # raised at the next point, before its progress call
     assert cs.state == "closed" and not workdir.exists()
+
+
+def test_ctrl_c_is_held_inside_fmu_calls_raised_outside_and_a_second_one_at_once():
+    handler = interrupts.CtrlC()
+    reached = []
+    with pytest.raises(KeyboardInterrupt):
+        with interrupts.fmu_calls():
+            handler(signal.SIGINT, None)  # held: nothing raised inside the FMU calls
+            reached.append("after the first")
+            with pytest.raises(KeyboardInterrupt):
+                handler(signal.SIGINT, None)  # the user insists: raised at once
+            reached.append("after the second")
+    assert reached == ["after the first", "after the second"] and handler.pressed == 2
+    interrupts.raise_held()  # nothing is left held
+    with pytest.raises(KeyboardInterrupt):  # outside FMU calls it is raised at once
+        interrupts.CtrlC()(signal.SIGINT, None)
+
+
+def test_ctrl_c_held_sets_its_handler_only_over_pythons_own_and_sets_it_back():
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with interrupts.ctrl_c_held() as handler:
+            assert isinstance(handler, interrupts.CtrlC) and signal.getsignal(signal.SIGINT) is handler
+            with interrupts.ctrl_c_held() as inner:  # another handler is set: left as it is
+                assert inner is None and signal.getsignal(signal.SIGINT) is handler
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a job started with `&`
+        with interrupts.ctrl_c_held() as ignored:
+            assert ignored is None and signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        outcome = {}
+
+        def other() -> None:
+            with interrupts.ctrl_c_held() as in_thread:  # handlers are the main thread's
+                outcome["handler"] = in_thread
+
+        thread = threading.Thread(target=other)
+        thread.start()
+        thread.join()
+        assert outcome == {"handler": None}
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+API_RUN = """
+import os, sys
+import robot_cosim as rc
+try:
+    rc.run(controllers=["rmpct"], fmu_dir=sys.argv[1], build=False)
+    print("the run went on to its end")
+except KeyboardInterrupt:
+    print("interrupted")
+except Exception as exc:
+    print("failed:", exc)
+sys.stdout.flush()
+os._exit(0)  # without the teardown pythonfmu's native layer may abort in (docs/limits.md)
+"""
+
+
+def test_ctrl_c_ends_a_run_of_the_python_api_leaving_nothing_behind(project_fmus, tmp_path):
+    """Ctrl-C during ``robot_cosim.run`` landed inside a pythonfmu FMU's Python: the run went on, or failed."""
+    temporary = tmp_path / "tmp"
+    temporary.mkdir()
+    proc = subprocess.Popen([sys.executable, "-c", API_RUN, str(project_fmus)], cwd=Path(__file__).parents[2],
+                            text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={**os.environ, "TMPDIR": str(temporary)},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # as in a terminal
+    deadline = time.monotonic() + 120
+    while not list(temporary.glob("orchestrator_*")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert list(temporary.glob("orchestrator_*")), "the run ended before its working folder appeared"
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert out.strip() == "interrupted", out + err
+    assert not list(temporary.iterdir()), list(temporary.iterdir())
