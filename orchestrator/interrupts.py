@@ -11,8 +11,9 @@ So the master marks where FMU code may run: :class:`~orchestrator.master.CoSimul
 loads, initialises, steps, resets and frees its FMUs inside :func:`fmu_calls`. A handler that
 finds :func:`inside_fmu_calls` true calls :func:`hold` with its exception instead of raising
 it, and the master raises it (:func:`raise_held`) where its own code runs: at the end of
-such a block, and between the steps at the progress points of a run that reports its progress
-(about every 1 %; the command line's runs do). The
+such a block, and between the steps of a run, at least every
+:data:`~orchestrator.master.INTERRUPT_CHECK_STEPS` steps and at its progress points (about
+every 1 %, for a run that reports its progress). The
 cleanup is then what it is for any exception there: the FMUs freed, their files removed.
 
 The state is per thread: a signal handler runs in the main thread, and holds for the FMU
@@ -148,9 +149,9 @@ def ctrl_c_held() -> Iterator[CtrlC | None]:
             or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
         yield None
         return
-    handler = CtrlC()
-    previous = signal.signal(signal.SIGINT, handler)
+    handler, previous = CtrlC(), signal.getsignal(signal.SIGINT)
     try:
+        signal.signal(signal.SIGINT, handler)
         yield handler
     finally:
         signal.signal(signal.SIGINT, previous)

@@ -37,7 +37,11 @@ from .scenario import (
 from .stepping.layout import build_layout
 from .stepping.stepper import SimulationError, Stepper
 
-__all__ = ["SimulationError", "CoSimulation", "simulate"]
+__all__ = ["INTERRUPT_CHECK_STEPS", "SimulationError", "CoSimulation", "simulate"]
+
+#: A run raises an interrupt held while FMU code ran (:mod:`orchestrator.interrupts`) at least
+#: every this many macro steps, and at its progress points (0.1–0.2 s of a pythonfmu run).
+INTERRUPT_CHECK_STEPS = 1000
 
 
 class CoSimulation:
@@ -363,9 +367,12 @@ class CoSimulation:
             interrupts.raise_held()
             progress(k, n)
 
+        stepper, on_progress = self._stepper, None if progress is None else checked
         try:
-            with interrupts.fmu_calls():  # without progress points, a held interrupt is raised after the steps
-                self._stepper.advance(k_end, None if progress is None else checked)
+            with interrupts.fmu_calls():
+                while stepper.k < k_end:  # in chunks: a held interrupt is raised between them
+                    interrupts.raise_held()
+                    stepper.advance(min(k_end, stepper.k + INTERRUPT_CHECK_STEPS), on_progress)
         except SimulationError as exc:
             self._failure = str(exc)
             self.state = "failed"
@@ -456,8 +463,8 @@ def simulate(scenario: Scenario | str | os.PathLike, *, variant: str | None = No
     """Run a scenario from start to stop time.
 
     In the main thread, where Python's own SIGINT handler is set, Ctrl-C is held while FMU code
-    may run and raised at the run's next progress point, about every 1 % of its steps
-    (:func:`orchestrator.interrupts.ctrl_c_held`): a pythonfmu FMU's C++ layer would swallow it.
+    may run (:func:`orchestrator.interrupts.ctrl_c_held`: a pythonfmu FMU's C++ layer would
+    swallow it) and raised at the run's next check (:data:`INTERRUPT_CHECK_STEPS`).
 
     Parameters
     ----------
@@ -477,13 +484,6 @@ def simulate(scenario: Scenario | str | os.PathLike, *, variant: str | None = No
     SimulationError
         If the co-simulation fails (the rows so far are in its ``result``).
     """
-    with interrupts.ctrl_c_held() as ctrl_c, CoSimulation(scenario, variant=variant,
-                                                          record_inputs=record_inputs) as cs:
+    with interrupts.ctrl_c_held(), CoSimulation(scenario, variant=variant, record_inputs=record_inputs) as cs:
         cs.initialise()
-        if progress is None and ctrl_c is not None:  # the run's progress points: where a held Ctrl-C is raised
-            progress = _no_progress
         return cs.run(progress=progress)
-
-
-def _no_progress(k: int, n: int) -> None:
-    """A progress callback that shows nothing."""

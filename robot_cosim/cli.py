@@ -232,8 +232,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 1
         except Terminated:
             return _report_terminated()
-        except KeyboardInterrupt:
-            return _report_interrupted()
+        except KeyboardInterrupt:  # a Ctrl-C held first wins, but not over a SIGTERM that followed it
+            return _report_terminated() if _terminated_at else _report_interrupted()
 
 
 class Terminated(KeyboardInterrupt):

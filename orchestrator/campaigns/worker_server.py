@@ -44,6 +44,9 @@ WORKER_START_METHOD = "forkserver"
 _SERVER_STATE = ("_forkserver_address", "_forkserver_alive_fd", "_forkserver_pid")
 #: The name of a forked server's socket folder begins with this.
 _FOLDER_PREFIX = "rmpct-forkserver-"
+#: The socket folders of the servers forked here, with the process that forked each (a process
+#: forked from it later inherits the server's state, not the server: only its parent may remove them).
+_forked_by: dict[str, int] = {}
 
 
 def _server() -> Any:
@@ -66,7 +69,7 @@ def _running() -> bool:
     with contextlib.suppress(OSError):
         os.close(server._forkserver_alive_fd)
     folder = os.path.dirname(server._forkserver_address or "")
-    if os.path.basename(folder).startswith(_FOLDER_PREFIX):  # a server killed (SIGKILL) could not remove it
+    if _forked_by.pop(folder, None) == os.getpid():  # its server, ended: killed (SIGKILL), it could not remove it
         shutil.rmtree(folder, ignore_errors=True)
     server._forkserver_address = server._forkserver_alive_fd = server._forkserver_pid = None
     return False
@@ -151,6 +154,7 @@ def _fork_server(prepare: Callable[[], Any] | None) -> None:
         os.close(alive_r)
     server = _server()
     server._forkserver_address, server._forkserver_alive_fd, server._forkserver_pid = address, alive_w, pid
+    _forked_by[folder] = os.getpid()
 
 
 def start_worker_server(preload: Iterable[str] = (), prepare: Callable[[], Any] | None = None) -> bool:

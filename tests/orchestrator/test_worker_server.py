@@ -8,7 +8,6 @@ server is replaced by the next call.
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import time
@@ -48,24 +47,35 @@ if __name__ == "__main__":
     print("first", code, server != os.getpid(), prepared == server)
     assert worker_server.start_worker_server(prepare=prepare)  # running: nothing changes
     print("again", run_one()[1][0] == server)
+    folder = os.path.dirname(worker_server._server()._forkserver_address)
+    child = os.fork()
+    if child == 0:  # a process forked from this one inherits the server's state, not the server
+        worker_server._running()  # the server is not its child: it forgets it, and leaves the folder alone
+        os._exit(0)
+    os.waitpid(child, 0)
+    print("kept", os.path.isdir(folder), run_one()[1][0] == server)
     os.kill(server, signal.SIGKILL)
     time.sleep(0.2)
     assert worker_server.start_worker_server(prepare=prepare)
     code, (replaced, prepared) = run_one()
     print("replaced", code, replaced not in (server, os.getpid()), prepared == replaced)
+    print("removed", not os.path.exists(folder))  # the killed server's folder, which it could not remove
+    print("last", os.path.dirname(worker_server._server()._forkserver_address))
 '''
 
 
 def test_workers_are_forks_of_a_server_that_prepared_them_and_a_killed_server_is_replaced(tmp_path):
-    """... leaving no socket folder behind: the killed server's (it left its ``rmpct-forkserver-*``) and the last."""
-    script, temporary = tmp_path / "server_script.py", tmp_path / "tmp"
+    """... leaving no socket folder behind: the killed server's (it left its ``rmpct-forkserver-*``) and the last;
+    a process forked after the server started leaves the live server's folder alone."""
+    script = tmp_path / "server_script.py"
     script.write_text(SCRIPT)
-    temporary.mkdir()
-    proc = subprocess.run([sys.executable, str(script)], cwd=ROOT, capture_output=True, text=True, timeout=120,
-                          env={**os.environ, "TMPDIR": str(temporary)})
+    proc = subprocess.run([sys.executable, str(script)], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert proc.stdout.split("\n")[:3] == ["first 0 True True", "again True", "replaced 0 True True"], proc.stdout
+    lines = proc.stdout.split("\n")
+    assert lines[:5] == ["first 0 True True", "again True", "kept True True", "replaced 0 True True",
+                         "removed True"], proc.stdout
+    last = Path(lines[5].removeprefix("last "))
     deadline = time.monotonic() + 30  # the last server removes its folder once the script has ended
-    while list(temporary.glob("rmpct-forkserver-*")) and time.monotonic() < deadline:
+    while last.exists() and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not list(temporary.glob("rmpct-forkserver-*"))
+    assert last.name.startswith("rmpct-forkserver-") and not last.exists()

@@ -115,6 +115,48 @@ def test_ctrl_c_held_sets_its_handler_only_over_pythons_own_and_sets_it_back():
         signal.signal(signal.SIGINT, previous)
 
 
+def test_a_real_ctrl_c_inside_fmu_calls_is_held_until_they_end():
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    reached = []
+    try:
+        with interrupts.ctrl_c_held():
+            with pytest.raises(KeyboardInterrupt):
+                with interrupts.fmu_calls():
+                    signal.raise_signal(signal.SIGINT)  # its handler runs here, between two bytecodes
+                    reached.append("after the signal")
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert reached == ["after the signal"]
+
+
+def test_a_run_without_progress_raises_a_held_interrupt_at_its_next_check_and_the_files_go(project_fmus,
+                                                                                          monkeypatch):
+    """Without a progress callback a held interrupt waited for the run's last step."""
+    from orchestrator import master
+
+    checks, running = [], []
+    real = interrupts.raise_held
+
+    def check() -> None:
+        if running:  # the checks between the steps (not those of loading and initialising)
+            k = running[0]._stepper.k
+            checks.append(k)
+            if k == 300:
+                interrupts.hold(KeyboardInterrupt())  # as a signal handler does while FMU code runs
+        real()
+
+    monkeypatch.setattr(master, "INTERRUPT_CHECK_STEPS", 100)
+    monkeypatch.setattr(master.interrupts, "raise_held", check)
+    with pytest.raises(KeyboardInterrupt):
+        with CoSimulation(paper_scenario(project_fmus), variant="ctc") as cs:
+            workdir = cs.workdir
+            cs.initialise()
+            running.append(cs)
+            cs.run()
+    assert checks[:4] == [0, 100, 200, 300] and cs._stepper.k == 300
+    assert cs.state == "closed" and not workdir.exists()
+
+
 API_RUN = """
 import os, sys
 import robot_cosim as rc
