@@ -85,4 +85,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:  # Ctrl-C: one line and 130, as python -m orchestrator (each file is written whole)
+        print("error: interrupted", file=sys.stderr)
+        sys.exit(130)

@@ -216,9 +216,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit code: 0 on success, 1 on a reported error, 130 when interrupted (2 for a
         usage error, from argparse).
     """
-    args = build_parser().parse_args(argv)
     with interrupts.ctrl_c_held() as ctrl_c:  # Ctrl-C held while FMU code may run, raised after it
         try:
+            args = build_parser().parse_args(argv)
             check_arguments(args)
             code = args.handler(args)
             interrupts.raise_held()  # a signal held in FMU code no later step of the command raised

@@ -115,3 +115,46 @@ def test_sigterm_while_fmu_code_may_run_is_raised_by_the_master_after_it():
     finally:
         signal.signal(signal.SIGTERM, previous)
         cli._terminated_at.clear()
+
+
+INTERRUPTED_IMPORT = """
+import builtins, runpy
+real_import = builtins.__import__
+
+def interrupted(name, *args, **kwargs):
+    if name == "robot_cosim.cli":  # Ctrl-C while the command line's modules import
+        raise KeyboardInterrupt
+    return real_import(name, *args, **kwargs)
+
+builtins.__import__ = interrupted
+runpy.run_module("orchestrator", run_name="__main__")
+"""
+
+
+def test_ctrl_c_while_the_command_line_imports_is_one_line_and_130_not_a_traceback():
+    proc = subprocess.run([sys.executable, "-c", INTERRUPTED_IMPORT], cwd=ROOT, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr.strip() == "error: interrupted"
+
+
+def test_ctrl_c_during_a_build_is_one_line_and_130_leaving_only_whole_fmus(project_fmus, tmp_path):
+    import shutil
+    import zipfile
+
+    out, temporary = tmp_path / "fmus", tmp_path / "tmp"
+    shutil.copytree(project_fmus, out, ignore=shutil.ignore_patterns("*.fmu"))  # the design kept: FMUs to build
+    temporary.mkdir()
+    before = {p for p in out.rglob("*") if p.is_file()}
+    proc = subprocess.Popen([sys.executable, "-m", "fmus", "build", "--out", str(out), "--force", "--kind", "python"],
+                            cwd=ROOT, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={**os.environ, "TMPDIR": str(temporary)},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(1.0)  # the builds under way (they take several seconds)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "error: interrupted", err
+    for new in {p for p in out.rglob("*") if p.is_file()} - before:  # whole FMUs, or nothing
+        assert new.suffix == ".fmu" and zipfile.ZipFile(new).testzip() is None, new
+    assert not list(temporary.iterdir())
