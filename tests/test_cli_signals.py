@@ -146,12 +146,14 @@ def test_ctrl_c_during_a_build_is_one_line_and_130_leaving_only_whole_fmus(proje
     shutil.copytree(project_fmus, out, ignore=shutil.ignore_patterns("*.fmu"))  # the design kept: FMUs to build
     temporary.mkdir()
     before = {p for p in out.rglob("*") if p.is_file()}
-    proc = subprocess.Popen([sys.executable, "-m", "fmus", "build", "--out", str(out), "--force", "--kind", "python"],
-                            cwd=ROOT, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env={**os.environ, "TMPDIR": str(temporary)},
+    proc = subprocess.Popen([sys.executable, "-u", "-m", "fmus", "build", "--out", str(out), "--force", "--kind",
+                             "python"], cwd=ROOT, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={**os.environ, "TMPDIR": str(temporary)}, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    time.sleep(1.0)  # the builds under way (they take several seconds)
-    proc.send_signal(signal.SIGINT)
+    for line in proc.stdout:  # the first FMU built, six more under way
+        if " built " in line:
+            break
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the build's own processes too
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == "error: interrupted", err

@@ -198,13 +198,17 @@ def subprocess_env() -> dict[str, str]:
 def run_python_module(module: str, args: list[str], what: str) -> subprocess.CompletedProcess:
     """Run ``python -m module args`` in a fresh interpreter.
 
+    Its temporary files go to a folder of its own, removed here when it has ended, however it
+    ended: a build that Ctrl-C interrupts while it removes its own leaves nothing behind.
+
     Raises
     ------
     BuildError
         ``"<what> failed: <last line of its stderr>"`` if it exits non-zero.
     """
-    proc = subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True,
-                          env=subprocess_env())
+    with tempfile.TemporaryDirectory(prefix="rmpct-build-") as scratch:
+        proc = subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True,
+                              env={**subprocess_env(), "TMPDIR": scratch})
     if proc.returncode != 0:
         detail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
         raise BuildError(f"{what} failed: {detail.removeprefix('error: ')}")
