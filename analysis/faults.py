@@ -38,7 +38,7 @@ from orchestrator.results import SimulationResult
 from . import signals as sig
 from .samples import stack_columns
 
-__all__ = ["REST_SPEED", "fault_summary", "has_fault_columns"]
+__all__ = ["REST_SPEED", "fault_lines", "fault_summary", "has_fault_columns"]
 
 #: The robot is at rest below this true TCP speed [m/s] (1 mm/s).
 REST_SPEED = 1e-3
@@ -113,3 +113,34 @@ def fault_summary(result: SimulationResult) -> dict[str, Any] | None:
         error = position[after] - stack_columns(result, sig.EST_POSITION)[after]
         summary["estimate_error_max_m"] = float(np.max(np.hypot(error[:, 0], error[:, 1])))
     return summary
+
+
+def fault_lines(summaries: dict[str, dict[str, Any]]) -> list[str]:
+    """One line per run whose monitor detected a sensor fault: when, and how the robot stopped.
+
+    Parameters
+    ----------
+    summaries : dict of str to dict
+        Controller name → summary (its ``fault`` entry, :func:`fault_summary`).
+
+    Returns
+    -------
+    list of str
+        Empty when no run detected a fault.
+    """
+    lines = []
+    for name, summary in summaries.items():
+        fault = summary.get("fault") or {}
+        if not fault.get("detected"):
+            continue
+        joint = {0: "both joints", 1: "joint 1", 2: "joint 2"}.get(fault.get("joint"), "a joint")
+        injected = fault.get("injected_time_s")
+        line = (f"{sig.label(name)}: sensor fault ({fault.get('kind')}, {joint}) detected at "
+                f"{fault['detection_time_s']:g} s" + (f", injected at {injected:g} s" if injected is not None else ""))
+        if fault.get("time_to_rest_s") is not None:
+            line += (f"; at rest {fault['time_to_rest_s']:.2f} s later, "
+                     f"{1000 * fault['stopping_distance_m']:.1f} mm from where it was detected")
+        else:
+            line += "; not at rest by the end of the run"
+        lines.append(line)
+    return lines

@@ -35,8 +35,8 @@ from .errors import AnalysisError
 from .figures.render import ANIMATION_FILE, FIGURE_FILES, STOP_FIGURE, animated_variants, render_figures
 from .run_warnings import run_warnings
 
-__all__ = ["ReportError", "FIGURES", "load_run", "write_report", "render_report", "format_comparison_table",
-           "markdown_comparison_table"]
+__all__ = ["ReportError", "FIGURES", "RUN_SETTINGS", "load_run", "result_folders", "write_report", "render_report",
+           "format_comparison_table", "markdown_comparison_table"]
 
 SIGNALS_FILE = "signals.csv"
 SUMMARY_FILE = "summary.json"
@@ -61,7 +61,11 @@ class ReportError(AnalysisError, RuntimeError):
     """The run directory cannot be reported on (missing or malformed files)."""
 
 
-def _controller_dirs(run_dir: Path) -> list[Path]:
+RUN_SETTINGS = ("scenario", "stop_time", "step_size", "master", "design")  #: what the runs of one report share
+
+
+def result_folders(run_dir: Path) -> list[Path]:
+    """The folders of ``run_dir`` that hold a controller's ``signals.csv`` and ``summary.json``."""
     found = []
     for name in sig.CONTROLLERS:
         folder = run_dir / name
@@ -103,7 +107,7 @@ def load_run(run_dir: str | os.PathLike) -> tuple[ControllerDesign, dict[str, Si
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ReportError(f"run directory {run_dir} does not exist")
-    folders = _controller_dirs(run_dir)
+    folders = result_folders(run_dir)
     if not folders:
         raise ReportError(f"no results in {run_dir} (no controller folder with {SIGNALS_FILE} "
                           f"and {SUMMARY_FILE})")
@@ -130,7 +134,22 @@ def load_run(run_dir: str | os.PathLike) -> tuple[ControllerDesign, dict[str, Si
         except metrics.SummaryError as exc:
             raise ReportError(str(exc)) from None
         results[folder.name] = result
+    _check_one_run(run_dir, summaries)
     return design, results, summaries
+
+
+def _check_one_run(run_dir: Path, summaries: Mapping[str, Mapping[str, Any]]) -> None:
+    """The runs of a folder compared in one report must be of one run: the same :data:`RUN_SETTINGS`."""
+    for key in RUN_SETTINGS:
+        values: dict[str, list[str]] = {}
+        for name, summary in summaries.items():
+            value = (summary.get("settings") or {}).get(key)  # the design: its configuration's hash
+            values.setdefault(json.dumps(value.get("config_sha256") if isinstance(value, Mapping) else value),
+                              []).append(name)
+        if len(values) > 1:
+            raise ReportError(f"the results in {run_dir} are not of one run: their {key} differs ("
+                              + "; ".join(f"{', '.join(names)}: {json.loads(v)}" for v, names in values.items())
+                              + "); run them together into one folder, or report each folder of its own")
 
 
 def _fmt(value: Any, spec: str) -> str:
@@ -145,10 +164,9 @@ def _table_cells(summaries: Mapping[str, Mapping[str, Any]]) -> list[list[str]]:
         viol = "/".join(_fmt(row[k], "d") for k in ("state_outside_X", "torque_over_limit", "shift_step_failures"))
         cells.append([row["label"], _fmt(row["mse"], ".3e"), _fmt(row["mse_estimated"], ".3e"),
                       _fmt(row["mse_estimated_settled"], ".3e"), _fmt(row["rms_error_mm"], ".3f"),
-                      _fmt(row["max_error_mm"], ".3f"), viol,
-                      _fmt(row["infeasible_steps"], "d"), _fmt(row["solve_time_median_us"], ".1f"),
-                      _fmt(row["solve_time_p99_us"], ".1f"), _fmt(row["mse_reduction_pct"], "+.1f"),
-                      _fmt(row["mse_estimated_reduction_pct"], "+.1f")])
+                      _fmt(row["max_error_mm"], ".3f"), viol, _fmt(row["infeasible_steps"], "d"),
+                      _fmt(row["solve_time_median_us"], ".1f"), _fmt(row["solve_time_p99_us"], ".1f"),
+                      _fmt(row["mse_reduction_pct"], "+.1f"), _fmt(row["mse_estimated_reduction_pct"], "+.1f")])
     return cells
 
 

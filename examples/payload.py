@@ -1,4 +1,4 @@
-"""A changed robot: a 2 kg payload, redesigned from one design file, against the default design.
+"""A changed robot: a 2 kg payload at the TCP, redesigned from one design file.
 
     python examples/payload.py [--out DIR] [--fmu-dir DIR]
 

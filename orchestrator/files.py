@@ -88,7 +88,7 @@ def staged_output(out: str | os.PathLike) -> Iterator[Path]:
     ``out`` keeps what it had (the folders it created for ``out`` are removed again). An
     ``out`` that cannot be created raises :class:`OutputFolderError`.
     """
-    out = Path(out)
+    out = check_output_folder(out)  # a file, a device, below a file, not writable: one line naming it
     created = _missing_folders(out)
     try:
         out.mkdir(parents=True, exist_ok=True)

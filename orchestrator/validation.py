@@ -19,7 +19,7 @@ from typing import Any
 
 __all__ = ["COMPONENT_NAME_RULE", "MASTERS", "MAX_DEPTH", "MAX_NAME_LENGTH", "MAX_STEPS", "MIN_STEP_SIZE",
            "OUTPUT_TIMES", "STEP_TOLERANCE", "deep_merge", "is_number", "nested_deeper_than",
-           "structure_problems", "type_name"]
+           "structure_problems", "time_grid_problems", "type_name"]
 
 MASTERS = ("gauss-seidel", "jacobi")
 OUTPUT_TIMES = ("step_start", "step_end")
@@ -219,7 +219,7 @@ def _simulation_problems(sim: Mapping[str, Any]) -> list[str]:
         else:
             times[key] = float(value)
     start = times.get("start_time", 0.0) if ("start_time" in times or "start_time" not in sim) else None
-    problems += _time_grid_problems(start, times.get("step_size"), times.get("stop_time"))
+    problems += time_grid_problems(start, times.get("step_size"), times.get("stop_time"))
     if "master" in sim:
         problems += _choice_problems("[simulation]", "master", sim["master"], MASTERS)
     if "fmu_dir" in sim and not isinstance(sim["fmu_dir"], str):
@@ -227,10 +227,10 @@ def _simulation_problems(sim: Mapping[str, Any]) -> list[str]:
     return problems
 
 
-def _time_grid_problems(start: float | None, step: float | None, stop: float | None) -> list[str]:
-    """A step of :data:`MIN_STEP_SIZE` or more; a stop time a whole number of steps, at most :data:`MAX_STEPS`, on.
+def time_grid_problems(start: float | None, step: float | None, stop: float | None) -> list[str]:
+    """The problems of ``[simulation]``'s start_time, step_size and stop_time [s] (``None``: not checked).
 
-    ``None``: a value that is missing or unusable.
+    A step of :data:`MIN_STEP_SIZE` or more; a stop time a whole number of steps, at most :data:`MAX_STEPS`, on.
     """
     problems = []
     if step is not None and step <= 0:

@@ -7,7 +7,8 @@ It sits on top of the project's packages and ties them together:
 - :mod:`analysis` turns result files into metrics, figures and reports.
 
 The Python API (:mod:`.api`, docs/api.md) is re-exported here: :func:`run`, :func:`load`,
-:func:`run_system`, :func:`scenario_from_table`, :class:`Study`, :class:`VariantRun`.
+:func:`run_system`, :func:`scenario_from_table`, :class:`Study`, :class:`VariantRun`, and
+its errors (:mod:`.errors`): :data:`ERRORS`, the four packages' bases.
 
 Here too: :mod:`.cli` (``python -m orchestrator``), :mod:`.system` (the robot system's
 scenarios, build step and design), :mod:`.designs` (which design a command runs with),
@@ -21,13 +22,19 @@ the shipped scenarios in ``scenarios/``. Every error derives from
 
 from typing import Any
 
-__all__ = ["Study", "VariantRun", "load", "run", "run_system", "scenario_from_table"]
+_API = ("Study", "VariantRun", "load", "run", "run_system", "scenario_from_table")
+_ERRORS = ("ERRORS", "AnalysisError", "FmusError", "OrchestratorError", "RobotCosimError")
+__all__ = [*_API, *_ERRORS]
 
 
 def __getattr__(name: str) -> Any:
     """The API's names, imported on first use (the command line does not pay for them)."""
-    if name in __all__:
+    if name in _API:
         from . import api
 
         return getattr(api, name)
+    if name in _ERRORS:
+        from . import errors
+
+        return getattr(errors, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -114,10 +114,11 @@ class Study:
         return {label: r.summary for label, r in self.runs.items()}
 
     def table(self) -> str:
-        """The comparison table the command line prints."""
+        """The comparison table the command line prints (and a line per run that detected a sensor fault)."""
+        from analysis.faults import fault_lines
         from analysis.report import format_comparison_table
 
-        return format_comparison_table(self.summaries())
+        return "\n".join([format_comparison_table(self.summaries()), *fault_lines(self.summaries())])
 
     def warnings(self) -> list[str]:
         """The ``warning:`` lines of the run (failed hypotheses, warned or unchecked references)."""
@@ -128,12 +129,14 @@ class Study:
     def write(self, out: str | Path, *, title: str | None = None) -> Path:
         """Write the run folder: ``<variant>/signals.csv`` and ``summary.json``, ``design.json``, report.
 
-        The folder is written whole or not at all (a failure leaves what was there before).
+        The folder is written whole or not at all (a failure leaves what was there before). What
+        an earlier run wrote there and this one does not (another variant's folder, ``stop.png``,
+        ``arm.gif``) is removed then; other files are left as they are.
 
         Parameters
         ----------
         out : str or Path
-            The results folder (replaced if it exists).
+            The results folder (its run replaced if it holds one).
         title : str, optional
             The report's title (default: the folder's name).
 
@@ -154,7 +157,19 @@ class Study:
                 write_summary_json(variant_run.summary, folder / "summary.json")
             shutil.copy2(self.system.design_path, stage / "design.json")
             write_report(stage, title=title or out.resolve().name)
+            written = {entry.name for entry in stage.iterdir()}
+        for entry in _earlier_run(out, written):
+            shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
         return out / "report.md"
+
+
+def _earlier_run(out: Path, written: set[str]) -> list[Path]:
+    """What an earlier run wrote into ``out`` that this one did not: result folders and report figures."""
+    from analysis.figures.render import ANIMATION_FILE, FIGURE_FILES, STOP_FIGURE
+    from analysis.report import result_folders
+
+    figures = [out / name for name in (*FIGURE_FILES, STOP_FIGURE, ANIMATION_FILE) if (out / name).is_file()]
+    return [entry for entry in (*result_folders(out), *figures) if entry.name not in written]
 
 
 def load(scenario: str | Path | None = None, *, controllers: str | Sequence[str] = "all",

@@ -30,22 +30,19 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from analysis.errors import AnalysisError
-from fmus.runtime.errors import FmusError
 from orchestrator import interrupts
-from orchestrator.errors import OrchestratorError
 from orchestrator.files import check_output_folder
 from orchestrator.scenario import read_scenario_file
 
 from . import commands
-from .errors import CommandError, RobotCosimError
+from .errors import ERRORS, CommandError
 from .system import DEFAULT_FMU_DIR, FMU_KINDS
 
 DEFAULT_OUT = "results"
 DEFAULT_EXPORT_DIR = os.path.join("build", "ssp")
 SCENARIO_HELP = "scenario TOML (default: the paper's scenario)"
 #: The errors a command reports as one line (anything else is a bug and shows its traceback).
-REPORTED_ERRORS = (RobotCosimError, FmusError, OrchestratorError, AnalysisError)
+REPORTED_ERRORS = ERRORS
 #: The commands whose ``--out`` is a folder (``bench --out`` is a file).
 OUT_FOLDER_COMMANDS = ("run", "export", "sweep")
 
@@ -190,7 +187,7 @@ def check_arguments(args: argparse.Namespace) -> None:
     """
     stop_time = getattr(args, "stop_time", None)
     if stop_time is not None and not (0.0 < stop_time < math.inf):
-        raise CommandError(f"--stop-time must be a positive number of seconds, got {stop_time}")
+        raise CommandError(f"--stop-time must be a positive, finite number of seconds, got {stop_time}")
     if args.command in OUT_FOLDER_COMMANDS:
         check_output_folder(args.out, "--out")
     scenario = getattr(args, "scenario", None)

@@ -1,4 +1,10 @@
-"""The errors of the application: one base, and the one-line error of a command."""
+"""The errors of the application: one base, the one-line error of a command, and every error a command reports."""
+
+from analysis.errors import AnalysisError
+from fmus.runtime.errors import FmusError
+from orchestrator.errors import OrchestratorError
+
+__all__ = ["ERRORS", "AnalysisError", "CommandError", "FmusError", "OrchestratorError", "RobotCosimError"]
 
 
 class RobotCosimError(Exception):
@@ -7,3 +13,9 @@ class RobotCosimError(Exception):
 
 class CommandError(RobotCosimError):
     """A user-facing error of a command: printed as one line, exit code 1."""
+
+
+#: The bases of every error the command line reports as one line and the API raises for bad
+#: input or a failed run, one per package (a bad table is an ``FmusError``, a failed
+#: co-simulation an ``OrchestratorError``): ``except robot_cosim.ERRORS`` catches them all.
+ERRORS = (RobotCosimError, FmusError, OrchestratorError, AnalysisError)

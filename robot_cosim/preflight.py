@@ -204,7 +204,7 @@ def admissibility_violation(samples: ReferenceSamples, design: ControllerDesign,
 
 
 def _design_words(design: ControllerDesign) -> str:
-    sets = "the disturbance-compensated RMPC-T's sets" if design.variant == COMPENSATED else "the paper's sets"
+    sets = "the disturbance-compensated RMPC-T's sets" if design.variant == COMPENSATED else "RMPC-T's and RMPC's sets"
     return f"{sets}, loop delay {design.loop_delay * 1000:g} ms"
 
 

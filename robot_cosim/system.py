@@ -16,7 +16,8 @@ from typing import Any
 from analysis.guarantees import design_for_run
 from fmus.builder import DEFAULT_BUILD_DIR, build_fmus, native_dir
 from fmus.runtime.design_data import ControllerDesign, DesignFileError, load_design
-from orchestrator.scenario import Scenario, model_description, read_scenario_file, scenario_from_dict
+from orchestrator.scenario import Scenario, ScenarioError, model_description, read_scenario_file, scenario_from_dict
+from orchestrator.validation import is_number, time_grid_problems
 
 from .designs import check_fmu_designs, design_of_folder, fmu_dir_for, identity_of, requested_design
 from .errors import CommandError
@@ -112,7 +113,16 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
                 log(f"reference table of {component}: {table}")
         if design is not None:
             configure_loop(data, fmu_dir, path.parent, design.Ts, log, force=master is not None)
-    return scenario_from_dict(data, base_dir=path.parent, path=path)
+    try:
+        return scenario_from_dict(data, base_dir=path.parent, path=path)
+    except ScenarioError:
+        sim = data.get("simulation")
+        if is_number(stop_time) and isinstance(sim, dict):  # a stop time given off the grid: say so, not the file
+            start, step = (v if is_number(v) else None for v in (sim.get("start_time", 0.0), sim.get("step_size")))
+            for problem in time_grid_problems(start, step, float(stop_time))[:1]:
+                raise CommandError(f"the stop time given, {stop_time:g} s, does not fit {path.name}: "
+                                   f"{problem.removeprefix('[simulation] ')}") from None
+        raise
 
 
 def use_native_fmus(data: dict[str, Any], fmu_dir: Path) -> tuple[list[str], list[str]]:
@@ -182,11 +192,12 @@ def select_variants(scenario: Scenario, requested: str | None) -> list[str | Non
     names = scenario.variants
     if requested in (None, "all"):
         return list(names) or [None]
-    wanted = [n.strip() for n in requested.split(",")]
+    wanted, defined = [n.strip() for n in requested.split(",") if n.strip()], ", ".join(names) or "none"
+    if not wanted:
+        raise CommandError(f"no controller/variant given; the scenario defines: {defined}")
     unknown = [n for n in wanted if n not in names]
     if unknown:
-        raise CommandError(f"unknown controller/variant {', '.join(unknown)}; "
-                           f"the scenario defines: {', '.join(names) or 'none'}")
+        raise CommandError(f"unknown controller/variant {', '.join(unknown)}; the scenario defines: {defined}")
     return wanted
 
 

@@ -57,6 +57,7 @@ def test_a_bad_table_is_one_line_and_nothing_is_written(tmp_path, table, error, 
     with pytest.raises(error) as caught:
         rc.scenario_from_table(table, folder)
     assert words in str(caught.value) and "\n" not in str(caught.value)
+    assert isinstance(caught.value, rc.ERRORS)  # one except for any of the packages' errors
     assert not any(folder.glob("*.toml")) and not any(folder.glob("*.csv"))
 
 
@@ -69,7 +70,9 @@ def test_a_base_scenario_without_a_reference_is_refused(tmp_path):
 
 def test_the_api_is_the_package_s():
     for name in rc.__all__:
-        assert callable(getattr(rc, name)), name
+        assert callable(getattr(rc, name)) or name == "ERRORS", name
+    assert all(issubclass(error, Exception) for error in rc.ERRORS)
+    assert {rc.RobotCosimError, rc.FmusError, rc.OrchestratorError, rc.AnalysisError} == set(rc.ERRORS)
     assert rc.run.__doc__ and rc.Study.write.__doc__
     with pytest.raises(AttributeError):
         rc.no_such_name  # noqa: B018

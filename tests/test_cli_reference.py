@@ -115,7 +115,7 @@ def test_a_reference_fmu_of_another_name_is_checked(project_fmus, tmp_path):
     assert proc.returncode == 1
     line = proc.stderr.strip()
     assert line.startswith("error: variant rmpct:") and "component 'reference'" in line, line
-    assert "too fast" in line and "the paper's sets, loop delay 0 ms" in line, line
+    assert "too fast" in line and "RMPC-T's and RMPC's sets, loop delay 0 ms" in line, line
     assert not (tmp_path / "r").exists()
 
 

@@ -59,6 +59,20 @@ def test_short_run_writes_signals_summaries_plots_and_report(project_fmus, tmp_p
     assert "RMPC-T" in proc.stdout and "CTC" in proc.stdout
 
 
+def test_a_run_into_the_folder_of_an_earlier_run_replaces_that_run_and_keeps_other_files(project_fmus, tmp_path):
+    """A re-run of fewer controllers left the earlier run's other controllers beside it (and analysis mixed them)."""
+    out = tmp_path / "results"
+    common = ("--fmu-dir", project_fmus, "--no-build", "--fmu-kind", "native", "--out", out)
+    assert run_cli("--stop-time", "0.2", "-c", "rmpct,ctc", *common).returncode == 0
+    (out / "notes.txt").write_text("mine")
+    proc = run_cli("--stop-time", "0.3", "-c", "rmpct", *common)
+    assert proc.returncode == 0, proc.stderr
+    assert not (out / "ctc").exists() and (out / "notes.txt").read_text() == "mine"
+    assert json.loads((out / "rmpct" / "summary.json").read_text())["settings"]["stop_time"] == 0.3
+    assert subprocess.run([sys.executable, "-m", "analysis", "report", str(out)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120).returncode == 0
+
+
 def test_stuck_encoder_scenario_reports_the_fault_and_the_stop(project_fmus, tmp_path):
     out = tmp_path / "stuck"
     proc = run_cli(ROOT / "robot_cosim" / "scenarios" / "stuck_encoder.toml", "--stop-time", "3",
@@ -69,6 +83,10 @@ def test_stuck_encoder_scenario_reports_the_fault_and_the_stop(project_fmus, tmp
         assert fault["detected"] and fault["joint"] == 1 and fault["kind"] == "inconsistent"
         assert abs(fault["injected_time_s"] - 2.37) < 1e-9 and fault["detection_delay_s"] <= 0.05
         assert fault["time_to_rest_s"] is not None and fault["time_to_rest_s"] <= 0.5
+        label = {"rmpct": "RMPC-T", "ctc": "CTC"}[controller]  # the console says so too, under the table
+        line = next(x for x in proc.stdout.splitlines() if x.startswith(f"{label}: sensor fault"))
+        assert line.startswith(f"{label}: sensor fault (inconsistent, joint 1) detected at 2.38 s, injected at 2.37 s; "
+                               f"at rest {fault['time_to_rest_s']:.2f} s later"), line
     report = (out / "report.md").read_text()
     assert "## Sensor faults and controlled stops" in report and "(stop.png)" in report
     assert (out / "stop.png").is_file()
@@ -102,7 +120,10 @@ def _scenario_text(**replacements):
     ("undesigned-delay", "the loop delay 4 ms (measurement_delay + actuation_delay) has no design"),
     ("jacobi-undesigned-step", "the loop delay 10 ms (measurement_delay + actuation_delay) has no design"),
     ("stop-time-1e308", "stop_time - start_time = 1e+308 s is inf steps of 0.01 s, more than the 10000000 steps"),
-    ("option-stop-time-1e308", "1e+308 s is inf steps of 0.01 s, more than the 10000000 steps"),
+    ("option-stop-time-1e308", "the stop time given, 1e+308 s, does not fit scenario.toml: stop_time - start_time = "
+                               "1e+308 s is inf steps of 0.01 s, more than the 10000000 steps"),
+    ("option-stop-time-off-grid", "the stop time given, 0.005 s, does not fit scenario.toml: stop_time - start_time "
+                                  "= 0.005 s is not a whole number of steps of 0.01 s"),
     ("step-1e-7", "6 s is 6e+07 steps of 1e-07 s, more than the 10000000 steps"),
     ("step-1e-300", "step_size 1e-300 s is below the smallest step the master runs, 1e-09 s"),
     ("not-utf8", "the scenario file is not UTF-8 text (byte 0xe9 on line 1); TOML files are UTF-8"),
@@ -141,8 +162,8 @@ def test_bad_input_is_one_line_nonzero_and_leaves_results_alone(project_fmus, tm
         stop_time = []
         scenario.write_text(_scenario_text(**{"stop_time = 6.0": "stop_time = 1e308"} if case == "stop-time-1e308"
                                            else {"step_size = 0.01": f"step_size = {case[5:]}"}))
-    elif case == "option-stop-time-1e308":
-        stop_time = ["--stop-time", "1e308"]
+    elif case in ("option-stop-time-1e308", "option-stop-time-off-grid"):
+        stop_time = ["--stop-time", "1e308" if case == "option-stop-time-1e308" else "0.005"]
         scenario.write_text(_scenario_text())
     elif case == "not-utf8":
         scenario.write_bytes("# Caf\xe9 (Latin-1)\n".encode("latin-1") + _scenario_text().encode())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -129,6 +130,18 @@ def test_other_controller_folders_are_found(tmp_path):
     (run / "notes").mkdir()  # no result files: ignored
     _, results, summaries = load_run(run)
     assert list(results) == ["rmpct", "ctc", "ctc_ff"] and list(summaries) == list(results)
+
+
+def test_results_of_two_runs_in_one_folder_are_refused_naming_both_sides(tmp_path):
+    """A shorter re-run of one controller beside an earlier run's others was reported beside them, unremarked."""
+    run = make_run_dir(tmp_path / "run")
+    summary = json.loads((run / "rmpct" / "summary.json").read_text())
+    summary["settings"]["stop_time"] = 0.5
+    (run / "rmpct" / "summary.json").write_text(json.dumps(summary))
+    before = snapshot(run)
+    with pytest.raises(ReportError, match=r"not of one run: their stop_time differs \(rmpct: 0.5; ctc: 1.5\)"):
+        write_report(run)
+    assert snapshot(run) == before
 
 
 def test_section_of_a_set_with_non_unit_rows():

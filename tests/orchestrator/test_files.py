@@ -25,8 +25,11 @@ def test_an_output_folder_below_a_file_is_one_line_and_nothing_is_created(tmp_pa
     (tmp_path / "a-file").write_text("keep me")
     with pytest.raises(OutputFolderError, match=r"cannot be created: .*a-file is a file, not a folder"):
         check_output_folder(tmp_path / "a-file" / "results", "--out")
-    with pytest.raises(OutputFolderError, match="cannot write the output folder"), \
+    with pytest.raises(OutputFolderError, match=r"the output folder .*results cannot be created: .*a-file is a file"), \
             staged_output(tmp_path / "a-file" / "results"):
+        pass
+    with pytest.raises(OutputFolderError, match=r"the output folder .*a-file is a file, not a folder"), \
+            staged_output(tmp_path / "a-file"):  # the API's Study.write said "File exists"
         pass
     assert check_output_folder(tmp_path / "new" / "results") == tmp_path / "new" / "results"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
