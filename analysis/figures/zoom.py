@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.patches import Rectangle
+from matplotlib.ticker import MaxNLocator
 
 from orchestrator.results import SimulationResult
 
@@ -86,6 +87,8 @@ def draw_zoom(zoom: Any, ax: Any, window: tuple[float, float, float], draw: Call
     zoom.set_ylim(cy - half, cy + half)
     zoom.set_aspect("equal", adjustable="box")
     zoom.ticklabel_format(useOffset=False)
+    for axis in (zoom.xaxis, zoom.yaxis):  # long labels of a small window: few enough not to overlap
+        axis.set_major_locator(MaxNLocator(nbins=4))
     zoom.grid(True, alpha=0.3)
     zoom.set_title(f"zoom: {2e3 * half:.0f} mm × {2e3 * half:.0f} mm {why}", fontsize=10)
     zoom.tick_params(labelsize=8)
