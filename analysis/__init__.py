@@ -13,6 +13,7 @@
 - :mod:`analysis.campaign`: campaign summaries, table and figure from the rows;
   :mod:`analysis.figures.worst_plot`: the figure of a campaign's worst sample;
 - :mod:`analysis.report`: :func:`~analysis.report.write_report` for a run directory;
+  :mod:`analysis.run_folder`: what an earlier run left in it;
 - ``python -m analysis report DIR`` and ``python -m analysis animate DIR``: the same, and
   the animation of chosen variants, from the command line.
 

@@ -35,7 +35,7 @@ from .errors import AnalysisError
 from .figures.render import ANIMATION_FILE, FIGURE_FILES, STOP_FIGURE, animated_variants, render_figures
 from .run_warnings import run_warnings
 
-__all__ = ["ReportError", "FIGURES", "RUN_SETTINGS", "load_run", "result_folders", "write_report", "render_report",
+__all__ = ["ReportError", "FIGURES", "load_run", "result_folders", "write_report", "render_report",
            "format_comparison_table", "markdown_comparison_table"]
 
 SIGNALS_FILE = "signals.csv"
@@ -59,9 +59,6 @@ _HEADER = ["controller", "MSE true [m²]", "MSE est. [m²]", "MSE est. t≥0.5 s
 
 class ReportError(AnalysisError, RuntimeError):
     """The run directory cannot be reported on (missing or malformed files)."""
-
-
-RUN_SETTINGS = ("scenario", "stop_time", "step_size", "master", "design")  #: what the runs of one report share
 
 
 def result_folders(run_dir: Path) -> list[Path]:
@@ -139,17 +136,16 @@ def load_run(run_dir: str | os.PathLike) -> tuple[ControllerDesign, dict[str, Si
 
 
 def _check_one_run(run_dir: Path, summaries: Mapping[str, Mapping[str, Any]]) -> None:
-    """The runs of a folder compared in one report must be of one run: the same :data:`RUN_SETTINGS`."""
-    for key in RUN_SETTINGS:
-        values: dict[str, list[str]] = {}
-        for name, summary in summaries.items():
-            value = (summary.get("settings") or {}).get(key)  # the design: its configuration's hash
-            values.setdefault(json.dumps(value.get("config_sha256") if isinstance(value, Mapping) else value),
-                              []).append(name)
-        if len(values) > 1:
-            raise ReportError(f"the results in {run_dir} are not of one run: their {key} differs ("
-                              + "; ".join(f"{', '.join(names)}: {json.loads(v)}" for v, names in values.items())
-                              + "); run them together into one folder, or report each folder of its own")
+    """The results compared in one report are of one run: one ``settings.run_id`` (results without one pass)."""
+    runs: dict[str, list[str]] = {}
+    for name, summary in summaries.items():
+        run_id = (summary.get("settings") or {}).get("run_id")
+        if run_id is not None:
+            runs.setdefault(str(run_id), []).append(name)
+    if len(runs) > 1:
+        raise ReportError(f"the results in {run_dir} are of {len(runs)} runs ("
+                          + "; ".join(f"{', '.join(names)}: run {run}" for run, names in runs.items())
+                          + "); run them together into one folder, or report each folder of its own")
 
 
 def _fmt(value: Any, spec: str) -> str:

@@ -17,7 +17,9 @@ array of ``t, x, y`` rows. A short tour (docs/api.md has the whole)::
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import shutil
 import time
 import tomllib
@@ -130,8 +132,9 @@ class Study:
         """Write the run folder: ``<variant>/signals.csv`` and ``summary.json``, ``design.json``, report.
 
         The folder is written whole or not at all (a failure leaves what was there before). What
-        an earlier run wrote there and this one does not (another variant's folder, ``stop.png``,
-        ``arm.gif``) is removed then; other files are left as they are.
+        an earlier run wrote there and this one does not is removed then (another controller's
+        results, and its folder if nothing else is in it; ``stop.png``, ``arm.gif``:
+        :func:`analysis.run_folder.earlier_run_leftovers`); other files are left as they are.
 
         Parameters
         ----------
@@ -147,6 +150,7 @@ class Study:
         """
         from analysis.metrics import write_summary_json
         from analysis.report import write_report
+        from analysis.run_folder import earlier_run_leftovers
 
         out = Path(out)
         with staged_output(out) as stage:
@@ -158,18 +162,10 @@ class Study:
             shutil.copy2(self.system.design_path, stage / "design.json")
             write_report(stage, title=title or out.resolve().name)
             written = {entry.name for entry in stage.iterdir()}
-        for entry in _earlier_run(out, written):
-            shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+        for path in earlier_run_leftovers(out, written):  # what cannot go stays: it mixes with nothing
+            with contextlib.suppress(OSError):
+                path.rmdir() if path.is_dir() else path.unlink()
         return out / "report.md"
-
-
-def _earlier_run(out: Path, written: set[str]) -> list[Path]:
-    """What an earlier run wrote into ``out`` that this one did not: result folders and report figures."""
-    from analysis.figures.render import ANIMATION_FILE, FIGURE_FILES, STOP_FIGURE
-    from analysis.report import result_folders
-
-    figures = [out / name for name in (*FIGURE_FILES, STOP_FIGURE, ANIMATION_FILE) if (out / name).is_file()]
-    return [entry for entry in (*result_folders(out), *figures) if entry.name not in written]
 
 
 def load(scenario: str | Path | None = None, *, controllers: str | Sequence[str] = "all",
@@ -244,7 +240,7 @@ def run_system(system: RobotSystem, *, progress: bool = False, fmu_kind: str = "
     if log is not None:
         log(f"Co-simulating {system.scenario_path.name}: {scenario.stop_time - scenario.start_time:g} s at "
             f"{scenario.step_size * 1000:g} ms steps, {scenario.master}")
-    runs = {}
+    runs, run_id = {}, f"{time.strftime('%Y-%m-%dT%H:%M:%S')}-{os.getpid()}-{time.perf_counter_ns() % 10**6:06d}"
     for variant in system.variants:
         label = variant or "run"
         bar = Progress(label) if progress else None
@@ -254,7 +250,7 @@ def run_system(system: RobotSystem, *, progress: bool = False, fmu_kind: str = "
         settings = run_settings(scenario.with_variant(variant), wall, scenario=display_path(system.scenario_path),
                                 fmu_dir=display_path(system.fmu_dir), fmu_kind=fmu_kind,
                                 design={"config_sha256": system.design.config_sha256,
-                                        "config_source": system.design.config_source})
+                                        "config_source": system.design.config_source}, run_id=run_id)
         if label in system.reference_checks:
             settings["reference_check"] = system.reference_checks[label].to_dict()
         runs[label] = VariantRun(label, result, summarise_run(result, system.design, controller=label,

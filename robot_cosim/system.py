@@ -26,9 +26,7 @@ from .preflight import ReferenceCheck, check_reference
 from .tables import attach_reference_tables, table_of
 
 DEFAULT_FMU_DIR = DEFAULT_BUILD_DIR
-#: The kinds of FMU a command can run: the pythonfmu FMUs, or the native (C) ones where a
-#: block has one (the pythonfmu FMU for the others).
-FMU_KINDS = ("python", "native")
+FMU_KINDS = ("python", "native")  #: the pythonfmu FMUs, or the native (C) ones where a block has one
 SCENARIO_DIR = Path(str(resources.files(__package__) / "scenarios"))
 
 
@@ -97,7 +95,7 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
     if isinstance(simulation, dict):
         simulation.setdefault("fmu_dir", str(fmu_dir.resolve()))
         if stop_time is not None:
-            simulation["stop_time"] = stop_time
+            own_stop, simulation["stop_time"] = simulation.get("stop_time"), stop_time
         if master is not None:
             simulation["master"] = master
         if fmu_kind == "native":
@@ -116,10 +114,11 @@ def read_scenario(path: Path, fmu_dir: Path, stop_time: float | None = None,
     try:
         return scenario_from_dict(data, base_dir=path.parent, path=path)
     except ScenarioError:
-        sim = data.get("simulation")
-        if is_number(stop_time) and isinstance(sim, dict):  # a stop time given off the grid: say so, not the file
-            start, step = (v if is_number(v) else None for v in (sim.get("start_time", 0.0), sim.get("step_size")))
-            for problem in time_grid_problems(start, step, float(stop_time))[:1]:
+        if is_number(stop_time) and isinstance(simulation, dict):  # the stop time given is off the grid: say so
+            start, step = (v if is_number(v) else None for v in (simulation.get("start_time", 0.0),
+                                                                  simulation.get("step_size")))
+            own = time_grid_problems(start, step, own_stop if is_number(own_stop) else None)
+            for problem in [p for p in time_grid_problems(start, step, float(stop_time)) if p not in own][:1]:
                 raise CommandError(f"the stop time given, {stop_time:g} s, does not fit {path.name}: "
                                    f"{problem.removeprefix('[simulation] ')}") from None
         raise

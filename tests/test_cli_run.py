@@ -63,14 +63,35 @@ def test_a_run_into_the_folder_of_an_earlier_run_replaces_that_run_and_keeps_oth
     """A re-run of fewer controllers left the earlier run's other controllers beside it (and analysis mixed them)."""
     out = tmp_path / "results"
     common = ("--fmu-dir", project_fmus, "--no-build", "--fmu-kind", "native", "--out", out)
-    assert run_cli("--stop-time", "0.2", "-c", "rmpct,ctc", *common).returncode == 0
+    assert run_cli("--stop-time", "0.2", "-c", "rmpct,ctc,rmpc", *common).returncode == 0
     (out / "notes.txt").write_text("mine")
+    shutil.copytree(out / "ctc", out / "ctc_baseline")  # the user's copy, under another name: kept
+    (out / "rmpc" / "notes.txt").write_text("mine too")  # the user's file in a run's folder: kept, and its folder
+    (out / "rmpct-dc").mkdir()  # a folder named like a controller, without results: left alone
+    (out / "linked").symlink_to(out / "ctc_baseline")
     proc = run_cli("--stop-time", "0.3", "-c", "rmpct", *common)
     assert proc.returncode == 0, proc.stderr
-    assert not (out / "ctc").exists() and (out / "notes.txt").read_text() == "mine"
+    assert not (out / "ctc").exists() and sorted(p.name for p in (out / "rmpc").iterdir()) == ["notes.txt"]
+    assert (out / "notes.txt").read_text() == "mine" and (out / "ctc_baseline" / "summary.json").is_file()
+    assert (out / "rmpct-dc").is_dir() and (out / "linked").is_symlink()
     assert json.loads((out / "rmpct" / "summary.json").read_text())["settings"]["stop_time"] == 0.3
+    for folder in ("ctc_baseline", "rmpc", "rmpct-dc"):  # what analysis would take for results, or refuse
+        shutil.rmtree(out / folder)
+    (out / "linked").unlink()
     assert subprocess.run([sys.executable, "-m", "analysis", "report", str(out)], cwd=ROOT, capture_output=True,
                           text=True, timeout=120).returncode == 0
+
+
+def test_a_variant_with_its_own_master_is_one_run(project_fmus, tmp_path):
+    """A variant's own [simulation] keys made the report of its run refuse it as two runs."""
+    scenario = tmp_path / "scenario.toml"
+    scenario.write_text(_scenario_text() + '\n[variants.ctc.simulation]\nmaster = "jacobi"\n')
+    proc = run_cli(scenario, "--stop-time", "0.2", "-c", "rmpct,ctc", "--fmu-dir", project_fmus, "--no-build",
+                   "--fmu-kind", "native", "--out", tmp_path / "out")
+    assert proc.returncode == 0, proc.stderr
+    masters = {n: json.loads((tmp_path / "out" / n / "summary.json").read_text())["settings"]["master"]
+               for n in ("rmpct", "ctc")}
+    assert masters == {"rmpct": "gauss-seidel", "ctc": "jacobi"}
 
 
 def test_stuck_encoder_scenario_reports_the_fault_and_the_stop(project_fmus, tmp_path):
@@ -124,6 +145,7 @@ def _scenario_text(**replacements):
                                "1e+308 s is inf steps of 0.01 s, more than the 10000000 steps"),
     ("option-stop-time-off-grid", "the stop time given, 0.005 s, does not fit scenario.toml: stop_time - start_time "
                                   "= 0.005 s is not a whole number of steps of 0.01 s"),
+    ("option-stop-time-bad-step", "scenario.toml: [simulation] step_size 1e-300 s is below the smallest step"),
     ("step-1e-7", "6 s is 6e+07 steps of 1e-07 s, more than the 10000000 steps"),
     ("step-1e-300", "step_size 1e-300 s is below the smallest step the master runs, 1e-09 s"),
     ("not-utf8", "the scenario file is not UTF-8 text (byte 0xe9 on line 1); TOML files are UTF-8"),
@@ -158,6 +180,8 @@ def test_bad_input_is_one_line_nonzero_and_leaves_results_alone(project_fmus, tm
     elif case == "jacobi-undesigned-step":  # Jacobi at 5 ms: a loop delay of 10 ms, not designed
         scenario.write_text(_scenario_text(**{"step_size = 0.01": "step_size = 0.005",
                                               'master = "gauss-seidel"': 'master = "jacobi"'}))
+    elif case == "option-stop-time-bad-step":  # the file's own step is wrong, not the stop time given
+        scenario.write_text(_scenario_text(**{"step_size = 0.01": "step_size = 1e-300"}))
     elif case in ("stop-time-1e308", "step-1e-7", "step-1e-300"):  # the scenario's own time grid
         stop_time = []
         scenario.write_text(_scenario_text(**{"stop_time = 6.0": "stop_time = 1e308"} if case == "stop-time-1e308"

@@ -135,13 +135,18 @@ def test_other_controller_folders_are_found(tmp_path):
 def test_results_of_two_runs_in_one_folder_are_refused_naming_both_sides(tmp_path):
     """A shorter re-run of one controller beside an earlier run's others was reported beside them, unremarked."""
     run = make_run_dir(tmp_path / "run")
-    summary = json.loads((run / "rmpct" / "summary.json").read_text())
-    summary["settings"]["stop_time"] = 0.5
-    (run / "rmpct" / "summary.json").write_text(json.dumps(summary))
+    for name, run_id, stop_time in (("rmpct", "B", 0.5), ("ctc", "A", 1.5)):
+        summary = json.loads((run / name / "summary.json").read_text())
+        summary["settings"].update(run_id=run_id, stop_time=stop_time)  # a variant may have its own stop time
+        (run / name / "summary.json").write_text(json.dumps(summary))
     before = snapshot(run)
-    with pytest.raises(ReportError, match=r"not of one run: their stop_time differs \(rmpct: 0.5; ctc: 1.5\)"):
+    with pytest.raises(ReportError, match=r"are of 2 runs \(rmpct: run B; ctc: run A\)"):
         write_report(run)
     assert snapshot(run) == before
+    summary = json.loads((run / "rmpct" / "summary.json").read_text())
+    summary["settings"]["run_id"] = "A"  # one run, its variants' stop times apart: reported
+    (run / "rmpct" / "summary.json").write_text(json.dumps(summary))
+    write_report(run)
 
 
 def test_section_of_a_set_with_non_unit_rows():
