@@ -14,12 +14,19 @@ the new report does not draw (``stop.png``, ``arm.gif``).
 from __future__ import annotations
 
 import json
+import os
+import time
 from collections.abc import Iterable
 from pathlib import Path
 
 from .figures.render import ANIMATION_FILE, FIGURE_FILES, STOP_FIGURE
 
-__all__ = ["earlier_run_leftovers"]
+__all__ = ["earlier_run_leftovers", "new_run_id"]
+
+
+def new_run_id() -> str:
+    """An id for the summaries of one run: the time, this process and a counter's last digits."""
+    return f"{time.strftime('%Y-%m-%dT%H:%M:%S')}-{os.getpid()}-{time.perf_counter_ns() % 10**6:06d}"
 
 
 def _of_a_run(folder: Path) -> bool:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 import shutil
 import time
 import tomllib
@@ -235,12 +234,13 @@ def run_system(system: RobotSystem, *, progress: bool = False, fmu_kind: str = "
     Study
     """
     from analysis.metrics import summarise_run
+    from analysis.run_folder import new_run_id
 
     scenario = system.scenario
     if log is not None:
         log(f"Co-simulating {system.scenario_path.name}: {scenario.stop_time - scenario.start_time:g} s at "
             f"{scenario.step_size * 1000:g} ms steps, {scenario.master}")
-    runs, run_id = {}, f"{time.strftime('%Y-%m-%dT%H:%M:%S')}-{os.getpid()}-{time.perf_counter_ns() % 10**6:06d}"
+    runs, run_id = {}, new_run_id()
     for variant in system.variants:
         label = variant or "run"
         bar = Progress(label) if progress else None

@@ -83,6 +83,7 @@ def command_run_ssp(args: argparse.Namespace, log: Log = print) -> int:
     from analysis import signals as sig
     from analysis.metrics import summarise_run, write_summary_json
     from analysis.report import format_comparison_table, write_report
+    from analysis.run_folder import new_run_id
     from analysis.run_warnings import run_warnings
     from orchestrator.ssp import open_ssp
 
@@ -113,7 +114,7 @@ def command_run_ssp(args: argparse.Namespace, log: Log = print) -> int:
         folder.mkdir()
         write_csv(result, folder / "signals.csv")
         if design is not None and all(name in result for name in sig.REQUIRED):
-            settings = run_settings(scenario, wall, ssp=display_path(ssp_path))
+            settings = run_settings(scenario, wall, ssp=display_path(ssp_path), run_id=new_run_id())
             if "run" in checks:
                 settings["reference_check"] = checks["run"].to_dict()
             summaries[label] = summarise_run(result, design, controller=label, settings=settings)

@@ -82,6 +82,17 @@ def test_a_run_into_the_folder_of_an_earlier_run_replaces_that_run_and_keeps_oth
                           text=True, timeout=120).returncode == 0
 
 
+def test_an_ssp_run_into_the_folder_of_a_toml_run_is_not_reported_with_it(project_fmus, tmp_path):
+    out, ssp = tmp_path / "results", tmp_path / "rmpct.ssp"
+    assert run_cli("--stop-time", "0.2", "-c", "rmpct,ctc", "--fmu-dir", project_fmus, "--no-build", "--fmu-kind",
+                   "native", "--out", out).returncode == 0
+    write_ssp(read_scenario(default_scenario(), project_fmus, 0.2).with_variant("rmpct"), ssp)
+    assert run_cli("--ssp", ssp, "--out", out).returncode == 0  # its rmpct/ replaces the TOML run's
+    proc = subprocess.run([sys.executable, "-m", "analysis", "report", str(out)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 1 and "are of 2 runs (rmpct: run " in proc.stderr, proc.stderr
+
+
 def test_a_variant_with_its_own_master_is_one_run(project_fmus, tmp_path):
     """A variant's own [simulation] keys made the report of its run refuse it as two runs."""
     scenario = tmp_path / "scenario.toml"
