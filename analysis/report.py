@@ -35,8 +35,8 @@ from .errors import AnalysisError
 from .figures.render import ANIMATION_FILE, FIGURE_FILES, STOP_FIGURE, animated_variants, render_figures
 from .run_warnings import run_warnings
 
-__all__ = ["ReportError", "FIGURES", "load_run", "result_folders", "write_report", "render_report",
-           "format_comparison_table", "markdown_comparison_table"]
+__all__ = ["ReportError", "FIGURES", "load_run", "write_report", "render_report", "format_comparison_table",
+           "markdown_comparison_table"]
 
 SIGNALS_FILE = "signals.csv"
 SUMMARY_FILE = "summary.json"
@@ -61,8 +61,7 @@ class ReportError(AnalysisError, RuntimeError):
     """The run directory cannot be reported on (missing or malformed files)."""
 
 
-def result_folders(run_dir: Path) -> list[Path]:
-    """The folders of ``run_dir`` that hold a controller's ``signals.csv`` and ``summary.json``."""
+def _controller_dirs(run_dir: Path) -> list[Path]:
     found = []
     for name in sig.CONTROLLERS:
         folder = run_dir / name
@@ -104,7 +103,7 @@ def load_run(run_dir: str | os.PathLike) -> tuple[ControllerDesign, dict[str, Si
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ReportError(f"run directory {run_dir} does not exist")
-    folders = result_folders(run_dir)
+    folders = _controller_dirs(run_dir)
     if not folders:
         raise ReportError(f"no results in {run_dir} (no controller folder with {SIGNALS_FILE} "
                           f"and {SUMMARY_FILE})")

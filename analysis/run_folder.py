@@ -20,6 +20,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from .figures.render import ANIMATION_FILE, FIGURE_FILES, STOP_FIGURE
+from .report import SIGNALS_FILE, SUMMARY_FILE
 
 __all__ = ["earlier_run_leftovers", "new_run_id"]
 
@@ -32,11 +33,11 @@ def new_run_id() -> str:
 def _of_a_run(folder: Path) -> bool:
     """Whether ``folder`` is a controller folder as a run wrote it (its summary: a ``run_id``, its variant)."""
     try:
-        settings = json.loads((folder / "summary.json").read_text()).get("settings")
+        settings = json.loads((folder / SUMMARY_FILE).read_text()).get("settings")
     except (OSError, ValueError, AttributeError):
         return False
     return (isinstance(settings, dict) and "run_id" in settings and (settings.get("variant") or "run") == folder.name
-            and (folder / "signals.csv").is_file())
+            and (folder / SIGNALS_FILE).is_file())
 
 
 def earlier_run_leftovers(out: Path, written: Iterable[str]) -> list[Path]:
@@ -58,5 +59,5 @@ def earlier_run_leftovers(out: Path, written: Iterable[str]) -> list[Path]:
     folders = [p for p in sorted(out.iterdir()) if p.name not in written and p.is_dir() and not p.is_symlink()
                and _of_a_run(p)]
     figures = [out / name for name in (*FIGURE_FILES, STOP_FIGURE, ANIMATION_FILE) if name not in written]
-    return ([f / name for f in folders for name in ("summary.json", "signals.csv")]
+    return ([f / name for f in folders for name in (SUMMARY_FILE, SIGNALS_FILE)]
             + [f for f in figures if f.is_file() and not f.is_symlink()] + folders)

@@ -41,8 +41,6 @@ from .system import DEFAULT_FMU_DIR, FMU_KINDS
 DEFAULT_OUT = "results"
 DEFAULT_EXPORT_DIR = os.path.join("build", "ssp")
 SCENARIO_HELP = "scenario TOML (default: the paper's scenario)"
-#: The errors a command reports as one line (anything else is a bug and shows its traceback).
-REPORTED_ERRORS = ERRORS
 #: The commands whose ``--out`` is a folder (``bench --out`` is a file).
 OUT_FOLDER_COMMANDS = ("run", "export", "sweep")
 
@@ -220,7 +218,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             code = args.handler(args)
             interrupts.raise_held()  # a signal held in FMU code no later step of the command raised
             return code
-        except REPORTED_ERRORS as exc:
+        except ERRORS as exc:  # one line (anything else is a bug and shows its traceback)
             if _terminated_at:  # SIGTERM raised inside an FMU's own Python (pythonfmu swallows it): the real cause
                 return _report_terminated()
             if ctrl_c is not None and ctrl_c.pressed:  # the same for Ctrl-C
